@@ -1,0 +1,37 @@
+# One set-up path for people and CI: every target creates .venv if it is missing.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+# One BLAS/OpenMP thread per solve: IPOPT/MUMPS on 2 cores runs slower with more
+# (reference/planner-notes.md: 2.3x slower with default threads and a second job).
+export OMP_NUM_THREADS ?= 1
+export MAVLINK20 := 1
+
+.PHONY: demo test lint bench clean venv
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test,mavproxy]'
+	$(BIN)/python -m pip install --quiet --no-deps 'mavproxy>=1.8'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/mintraj demo
+
+lint: $(STAMP)
+	$(BIN)/ruff check planner gcs sitl logs mavio mintraj tests bench
+	$(BIN)/mypy
+
+test: lint
+	$(BIN)/python -m pytest tests
+
+bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
+	$(BIN)/python -m bench.run
+
+clean:
+	rm -rf $(VENV) .mypy_cache .pytest_cache .ruff_cache

@@ -1,0 +1,1 @@
+"""The ground station: plan -> setpoints, the MAVLink link, the flight procedure, missions."""

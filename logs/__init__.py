@@ -1,0 +1,1 @@
+"""Flight logs: one MCAP file per flight, and replay against the planned path."""

@@ -1,0 +1,90 @@
+"""MAVLink 2 message signing, with pymavlink's replay-lockout defect closed.
+
+Key convention: SHA-256 of a passphrase (MAVProxy's ``signing setup``), 32 bytes; a key
+file holds either the passphrase (text) or 32 raw bytes / 64 hex digits.
+
+The defect (pymavlink 2.4.x ``MAVLink.check_signature``): it records the stream's
+timestamp *before* it verifies the HMAC, so one forged packet stamped in the future
+makes every genuine packet after it look like a replay. ``enable_signing`` installs a
+check that verifies first and only then stores the timestamp.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import struct
+import time
+import types
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+# Signing timestamps count 10 us ticks since 2015-01-01 00:00:00 UTC (MAVLink spec,
+# "Message signing").
+_EPOCH_2015_S = 1420070400
+_ONE_MINUTE_TICKS = 6000 * 1000
+_UNPACK_TS = struct.Struct("<IH")
+
+
+class SigningKeyError(ValueError):
+    """A key file that cannot be read or holds no usable key."""
+
+
+def key_from_passphrase(passphrase: str) -> bytes:
+    return hashlib.sha256(passphrase.encode()).digest()
+
+
+def load_key(path: str | Path) -> bytes:
+    """Read a signing key file: 32 raw bytes, 64 hex digits, or a passphrase."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as err:
+        raise SigningKeyError(f"cannot read signing key {p}: {err.strerror or err}") from None
+    if len(raw) == 32:
+        return raw
+    text = raw.decode("utf-8", errors="strict").strip() if raw else ""
+    if not text:
+        raise SigningKeyError(f"signing key file {p} is empty; expected a passphrase, "
+                              "64 hex digits or 32 raw bytes")
+    if len(text) == 64 and all(c in "0123456789abcdefABCDEF" for c in text):
+        return bytes.fromhex(text)
+    return key_from_passphrase(text)
+
+
+def now_ticks() -> int:
+    return int((max(time.time(), _EPOCH_2015_S) - _EPOCH_2015_S) * 100_000)
+
+
+def _verified_first(self: Any, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+    """pymavlink's signature check, reordered: HMAC first, replay window second."""
+    signing = self.signing
+    if signing.secret_key is None:
+        return False
+    digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]
+    if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
+        return False
+    tlow, thigh = _UNPACK_TS.unpack(bytes(msgbuf[-12:-6]))
+    timestamp = tlow + (thigh << 32)
+    stream_key = (msgbuf[-13], src_system, src_component)
+    last = signing.stream_timestamps.get(stream_key)
+    if last is not None:
+        if timestamp <= last:
+            return False  # a replay, or a packet reordered behind a newer one
+    elif timestamp + _ONE_MINUTE_TICKS < signing.timestamp:
+        return False  # a new stream must be no more than a minute old
+    signing.stream_timestamps[stream_key] = timestamp
+    signing.timestamp = max(signing.timestamp, timestamp)
+    return True
+
+
+def enable_signing(conn: Any, key: bytes, sign_outgoing: bool = True,
+                   allow_unsigned: Callable[[Any, int], bool] | None = None,
+                   link_id: int = 0) -> None:
+    """Sign what ``conn`` sends and reject unsigned, wrong-key and replayed packets."""
+    if len(key) != 32:
+        raise SigningKeyError(f"a MAVLink signing key has 32 bytes, got {len(key)}")
+    conn.setup_signing(key, sign_outgoing=sign_outgoing, allow_unsigned_callback=allow_unsigned,
+                       initial_timestamp=now_ticks(), link_id=link_id)
+    conn.mav.check_signature = types.MethodType(_verified_first, conn.mav)

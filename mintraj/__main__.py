@@ -1,0 +1,5 @@
+import sys
+
+from mintraj.cli import main
+
+sys.exit(main())

@@ -1,0 +1,58 @@
+"""What every vehicle model offers: one set of CasADi equations for optimizer and simulator.
+
+A model is written once with CasADi symbols. ``f(x, u, wind, smoothing)`` returns the
+state derivative as a CasADi expression of whatever symbol type it is given (SX or MX;
+numbers work too and give a DM). ``smoothing == 0`` is the exact model (``fabs``,
+``fmax``, ``if_else`` as in the equations: the simulator and the RK validation use it);
+``smoothing > 0`` swaps every non-smooth operation for a smooth stand-in of that width,
+which is what the optimizer needs for exact second derivatives.
+
+Frames: positions NED (m), body frame x forward, y right, z down; wind is NED (m/s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class Trim:
+    """An equilibrium: f(state, control) = 0. Arrays in the model's name order."""
+
+    state: FloatArray
+    control: FloatArray
+    residual: float  # max |f| at the returned point
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Box bounds per name; a missing name is unbounded. Values (lower, upper)."""
+
+    state: dict[str, tuple[float, float]]
+    control: dict[str, tuple[float, float]]
+
+
+@runtime_checkable
+class VehicleModel(Protocol):
+    name: str
+    state_names: tuple[str, ...]
+    control_names: tuple[str, ...]
+
+    def f(self, x: Any, u: Any, wind_ned_m_s: Any = None, smoothing: float = 0.0) -> Any:
+        """dx/dt as a CasADi expression (column vector of len(state_names))."""
+        ...
+
+    def hover_trim(self, position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                   yaw_rad: float = 0.0) -> Trim:
+        """Hover at ``position_ned_m`` with heading ``yaw_rad``: zero velocity and rates."""
+        ...
+
+    def default_bounds(self) -> Bounds:
+        """The model's physical bounds (for HeLion: the seed's Table 3)."""
+        ...
