@@ -1,0 +1,48 @@
+"""The ground station's clock: vehicle time, possibly running faster than wall time.
+
+The SITL's ``--speed F`` runs the vehicle clock F times faster than the wall clock; a
+ground station flying it must run its stream and its timeouts on the same time base, or
+a 50 Hz stream arrives at 50/F Hz of vehicle time. Every duration in gcs/ (stream
+periods, timeouts, pre-stream, abort latencies) is in *vehicle seconds* and goes through
+one ``Clock``; ``speed=1`` is a real vehicle.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Clock:
+    """Monotonic vehicle-time clock: ``now_s()`` advances ``speed`` vehicle seconds per
+    wall second, from an arbitrary origin (time.monotonic's)."""
+
+    speed: float = 1.0
+    _origin_wall_s: float = field(default_factory=time.monotonic, compare=False)
+
+    def __post_init__(self) -> None:
+        if not (self.speed > 0 and self.speed < 1e6):
+            raise ValueError(f"clock speed must be a positive factor, got {self.speed}")
+
+    def now_s(self) -> float:
+        return (time.monotonic() - self._origin_wall_s) * self.speed
+
+    def wall_s(self, vehicle_s: float) -> float:
+        """A vehicle-time duration in wall seconds."""
+        return vehicle_s / self.speed
+
+    def sleep(self, vehicle_s: float) -> None:
+        if vehicle_s > 0:
+            time.sleep(vehicle_s / self.speed)
+
+    def sleep_until(self, deadline_s: float) -> float:
+        """Sleep until the absolute vehicle time ``deadline_s``; returns the lateness (s).
+
+        An absolute deadline is what keeps a stream drift-free: the time the loop body
+        takes is absorbed, not added, as a sleep(dt) loop would add it every period.
+        """
+        remaining = deadline_s - self.now_s()
+        if remaining > 0:
+            time.sleep(remaining / self.speed)
+        return self.now_s() - deadline_s

@@ -1,0 +1,295 @@
+"""The ground station's MAVLink link: connection, own heartbeat, receive loop, waits.
+
+One ``Link`` owns one pymavlink connection (``mavio.open_connection``: MAVSDK's
+connection grammar, MAVLink 2). From ``open()`` on it sends its own HEARTBEAT at 1 Hz
+(vehicle time, see ``gcs.clock``) as a ground station, and a receive thread decodes
+everything that arrives, keeps the latest message of each type from the vehicle, and
+hands messages to subscribers. Every wait has a timeout and an error that says what it
+waited for and on which connection.
+
+Hooks: ``add_listener(fn)`` sees every message sent (``"tx"``) and received (``"rx"``)
+with its raw bytes, for the flight recorder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import mavio  # noqa: F401  (MAVLINK20 before pymavlink loads)
+from gcs.clock import Clock
+from mavio.connection import ConnectionSpec, open_connection, parse_connection
+from mavio.signing import enable_signing
+
+# MAVLink common enums (mavlink.io/en/messages/common.html).
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+MAV_STATE_ACTIVE = 4
+MAV_COMP_ID_MISSIONPLANNER = 190
+MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
+                    4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
+
+Listener = Callable[[Any, str, int], None]
+"""``fn(msg, direction, wall_time_ns)``; direction ``"tx"`` or ``"rx"``; raw bytes are
+``msg.get_msgbuf()``."""
+
+
+class LinkError(RuntimeError):
+    """A link problem a user can act on (no vehicle, no answer, refusal): exit code 2."""
+
+    exit_code = 2
+
+
+class LinkTimeout(LinkError):
+    """Nothing that was waited for arrived in time."""
+
+
+class CommandRefused(LinkError):
+    """The vehicle answered a command with something other than ACCEPTED."""
+
+    def __init__(self, what: str, result: int) -> None:
+        self.result = result
+        super().__init__(f"{what} refused by the vehicle: MAV_RESULT "
+                         f"{MAV_RESULT_NAMES.get(result, result)}")
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """How to reach the vehicle. ``connect`` in MAVSDK's grammar (mavio.connection)."""
+
+    connect: str
+    system_id: int = 255
+    component_id: int = MAV_COMP_ID_MISSIONPLANNER
+    heartbeat_rate_hz: float = 1.0
+    signing_key: bytes | None = None
+    clock: Clock = field(default_factory=Clock)
+
+
+@dataclass(frozen=True)
+class VehicleAddress:
+    system_id: int
+    component_id: int
+
+
+class Link:
+    """A MAVLink link to one vehicle. Use as a context manager, or ``open``/``close``."""
+
+    def __init__(self, config: LinkConfig) -> None:
+        self.config = config
+        self.clock = config.clock
+        self.spec: ConnectionSpec = parse_connection(config.connect)
+        self._conn: Any = None
+        self._send_lock = threading.Lock()
+        self._state_lock = threading.Lock()
+        self._listeners: list[Listener] = []
+        self._subscribers: list[tuple[frozenset[str] | None, queue.Queue[Any]]] = []
+        self._latest: dict[str, tuple[float, Any]] = {}
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.vehicle: VehicleAddress | None = None
+        self.rx_count = 0
+        self.tx_count = 0
+        self._boot_wall_s = time.monotonic()
+
+    # ---- life cycle ---------------------------------------------------------------
+    def open(self) -> Link:
+        try:
+            self._conn = open_connection(self.spec, self.config.system_id,
+                                         self.config.component_id)
+        except OSError as err:
+            raise LinkError(f"cannot open {self.spec}: {err.strerror or err}") from None
+        if self.config.signing_key is not None:
+            enable_signing(self._conn, self.config.signing_key)
+        for target, name in ((self._receive_loop, "mavlink-rx"),
+                             (self._heartbeat_loop, "mavlink-heartbeat")):
+            thread = threading.Thread(target=target, name=name, daemon=True)
+            thread.start()
+            self._threads.append(thread)
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        for thread in self._threads:
+            thread.join(timeout=2.0)
+        self._threads.clear()
+        if self._conn is not None:
+            with contextlib.suppress(OSError):
+                self._conn.close()
+            self._conn = None
+
+    def __enter__(self) -> Link:
+        return self.open() if self._conn is None else self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def mav(self) -> Any:
+        """The pymavlink MAVLink object, for ``*_encode`` constructors."""
+        if self._conn is None:
+            raise LinkError(f"link {self.spec} is not open")
+        return self._conn.mav
+
+    def add_listener(self, fn: Listener) -> None:
+        self._listeners.append(fn)
+
+    def time_boot_ms(self) -> int:
+        """Our own time since the link opened, in vehicle milliseconds."""
+        return int(self.clock.now_s() * 1000) & 0xFFFFFFFF
+
+    # ---- sending ------------------------------------------------------------------
+    def send(self, msg: Any) -> None:
+        """Encode, sign if enabled, write; listeners see it as ``"tx"``."""
+        if self._conn is None:
+            raise LinkError(f"link {self.spec} is not open")
+        with self._send_lock:
+            try:
+                self._conn.mav.send(msg)
+            except OSError as err:
+                raise LinkError(f"cannot send on {self.spec}: {err.strerror or err}") from None
+            self.tx_count += 1
+        self._notify(msg, "tx")
+
+    def _heartbeat_loop(self) -> None:
+        period_s = 1.0 / self.config.heartbeat_rate_hz
+        deadline = self.clock.now_s()
+        while not self._stop.is_set():
+            with contextlib.suppress(LinkError, OSError):
+                self.send(self.mav.heartbeat_encode(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0,
+                                                    MAV_STATE_ACTIVE))
+            deadline += period_s
+            self._stop.wait(max(0.0, self.clock.wall_s(deadline - self.clock.now_s())))
+
+    # ---- receiving ----------------------------------------------------------------
+    def _receive_loop(self) -> None:
+        conn = self._conn
+        while not self._stop.is_set():
+            try:
+                msg = conn.recv_match(blocking=True, timeout=0.05)
+            except (OSError, ValueError):
+                if self._stop.is_set():
+                    return
+                time.sleep(0.01)
+                continue
+            except Exception:  # pymavlink raises bare errors on some corrupt frames
+                continue
+            if msg is None:
+                continue
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
+                continue
+            if self.vehicle is not None and msg.get_srcSystem() != self.vehicle.system_id:
+                continue
+            self.rx_count += 1
+            now = self.clock.now_s()
+            with self._state_lock:
+                self._latest[kind] = (now, msg)
+                subscribers = list(self._subscribers)
+            for kinds, q in subscribers:
+                if kinds is None or kind in kinds:
+                    q.put((now, msg))
+            self._notify(msg, "rx")
+
+    def _notify(self, msg: Any, direction: str) -> None:
+        now_ns = time.time_ns()
+        for fn in self._listeners:
+            with contextlib.suppress(Exception):  # a recorder must never stop the link
+                fn(msg, direction, now_ns)
+
+    def latest(self, kind: str) -> tuple[float, Any] | None:
+        """(vehicle-time of receipt, message) of the newest ``kind`` from the vehicle."""
+        with self._state_lock:
+            return self._latest.get(kind)
+
+    @contextlib.contextmanager
+    def subscribe(self, kinds: Iterable[str] | None = None) -> Iterator[queue.Queue[Any]]:
+        """A queue of (receipt time, message) for ``kinds`` (all if None), from now on.
+
+        Subscribe *before* sending a request, so the answer cannot slip past.
+        """
+        entry = (frozenset(kinds) if kinds is not None else None, queue.Queue())
+        with self._state_lock:
+            self._subscribers.append(entry)
+        try:
+            yield entry[1]
+        finally:
+            with self._state_lock:
+                self._subscribers.remove(entry)
+
+    def next_message(self, q: queue.Queue[Any], deadline_s: float) -> Any | None:
+        """The next message from ``q`` before the vehicle-time ``deadline_s``, or None."""
+        remaining = deadline_s - self.clock.now_s()
+        if remaining <= 0:
+            try:
+                return q.get_nowait()[1]
+            except queue.Empty:
+                return None
+        try:
+            return q.get(timeout=self.clock.wall_s(remaining))[1]
+        except queue.Empty:
+            return None
+
+    def wait_message(self, kinds: Iterable[str], what: str, timeout_s: float,
+                     condition: Callable[[Any], bool] | None = None) -> Any:
+        """Block for a message of ``kinds`` passing ``condition``; LinkTimeout saying
+        ``what`` was awaited and where."""
+        deadline = self.clock.now_s() + timeout_s
+        with self.subscribe(kinds) as q:
+            while True:
+                msg = self.next_message(q, deadline)
+                if msg is None:
+                    raise LinkTimeout(f"no {what} on {self.spec} within {timeout_s:g} s")
+                if condition is None or condition(msg):
+                    return msg
+
+    # ---- the vehicle --------------------------------------------------------------
+    def wait_vehicle(self, timeout_s: float) -> Any:
+        """Wait for an autopilot's HEARTBEAT (not a GCS's); bind the link to it."""
+        hb = self.wait_message(
+            ["HEARTBEAT"], "HEARTBEAT from an autopilot (is the vehicle running and "
+            "sending to this address?)", timeout_s,
+            lambda m: m.type != MAV_TYPE_GCS and m.autopilot != MAV_AUTOPILOT_INVALID)
+        self.vehicle = VehicleAddress(hb.get_srcSystem(), hb.get_srcComponent())
+        with self._state_lock:  # forget what other systems said before we chose
+            self._latest = {k: v for k, v in self._latest.items()
+                            if v[1].get_srcSystem() == self.vehicle.system_id}
+        return hb
+
+    def target(self) -> VehicleAddress:
+        if self.vehicle is None:
+            raise LinkError(f"no vehicle bound on {self.spec}; call wait_vehicle first")
+        return self.vehicle
+
+    def command_long(self, command: int, params: tuple[float, ...] = (), what: str = "",
+                     timeout_s: float = 1.0, retries: int = 3) -> Any:
+        """COMMAND_LONG, retried (confirmation counting up) until a COMMAND_ACK for it.
+
+        IN_PROGRESS keeps the wait open; anything but ACCEPTED raises CommandRefused.
+        """
+        vehicle = self.target()
+        p = tuple(float(x) for x in params) + (0.0,) * (7 - len(params))
+        label = what or f"MAV_CMD {command}"
+        for attempt in range(retries + 1):
+            with self.subscribe(["COMMAND_ACK"]) as q:
+                self.send(self.mav.command_long_encode(vehicle.system_id, vehicle.component_id,
+                                                       command, attempt, *p))
+                deadline = self.clock.now_s() + timeout_s
+                while True:
+                    ack = self.next_message(q, deadline)
+                    if ack is None:
+                        break
+                    if ack.command != command:
+                        continue
+                    if ack.result == 5:  # IN_PROGRESS: the final answer follows
+                        deadline = self.clock.now_s() + timeout_s
+                        continue
+                    if ack.result != 0:
+                        raise CommandRefused(label, ack.result)
+                    return ack
+        raise LinkTimeout(f"no COMMAND_ACK for {label} on {self.spec} after "
+                          f"{retries + 1} tries of {timeout_s:g} s")

@@ -1,0 +1,213 @@
+"""Plan -> setpoints: sampling a plan at a fixed rate, origin mapping, type_mask.
+
+Frames: every position here is local NED (north, east, down) in metres; velocity in
+m/s, acceleration in m/s^2, yaw in rad (0 = north, positive clockwise seen from above,
+as MAVLink's LOCAL_NED) and yaw rate in rad/s. Times are seconds from the plan's start.
+
+Sampling goes through ``Plan.position_ned_m(t, derivative)``, the barycentric
+interpolation of the plan's own LGL polynomials, never a linear interpolation between
+nodes: position, velocity and acceleration feed-forward of one setpoint are the
+polynomial and its derivatives at the same instant.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.plan import Plan
+
+FloatArray = NDArray[np.float64]
+
+
+class PositionTargetIgnore(enum.IntFlag):
+    """POSITION_TARGET_TYPEMASK of SET_POSITION_TARGET_LOCAL_NED: a set bit means *ignore*.
+
+    Values from the MAVLink common message set (``POSITION_TARGET_TYPEMASK``,
+    mavlink.io/en/messages/common.html). ``ACCEL_IS_FORCE`` is not an ignore bit: set,
+    it makes the vehicle read afx..afz as a force; we never set it.
+    """
+
+    X = 1
+    Y = 2
+    Z = 4
+    VX = 8
+    VY = 16
+    VZ = 32
+    AX = 64
+    AY = 128
+    AZ = 256
+    ACCEL_IS_FORCE = 512
+    YAW = 1024
+    YAW_RATE = 2048
+
+
+_I = PositionTargetIgnore
+IGNORE_POSITION = _I.X | _I.Y | _I.Z
+IGNORE_VELOCITY = _I.VX | _I.VY | _I.VZ
+IGNORE_ACCELERATION = _I.AX | _I.AY | _I.AZ
+
+#: Streaming a plan: position, velocity, acceleration feed-forward, yaw and yaw rate
+#: all used, so nothing is ignored (0).
+MASK_TRAJECTORY = PositionTargetIgnore(0)
+#: Holding a point (pre-stream, final hold, abort hold): position and yaw only. This is
+#: 0x9F8 = 2552, the mask MAVSDK's set_position_ned sends (reference/mavlink-notes.md).
+MASK_POSITION_YAW = IGNORE_VELOCITY | IGNORE_ACCELERATION | _I.YAW_RATE
+
+#: MAV_FRAME_LOCAL_NED (MAVLink common MAV_FRAME).
+FRAME_LOCAL_NED = 1
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """One setpoint at plan time ``t_s``, in the vehicle's local NED frame."""
+
+    t_s: float
+    north_m: float
+    east_m: float
+    down_m: float
+    north_m_s: float
+    east_m_s: float
+    down_m_s: float
+    north_m_s2: float
+    east_m_s2: float
+    down_m_s2: float
+    yaw_rad: float
+    yaw_rate_rad_s: float
+    type_mask: int = int(MASK_TRAJECTORY)
+
+    @property
+    def position_ned_m(self) -> tuple[float, float, float]:
+        return (self.north_m, self.east_m, self.down_m)
+
+    def holding(self) -> Setpoint:
+        """This point as a hold: same position and yaw, no motion, position+yaw mask."""
+        return Setpoint(self.t_s, self.north_m, self.east_m, self.down_m, 0.0, 0.0, 0.0,
+                        0.0, 0.0, 0.0, self.yaw_rad, 0.0, int(MASK_POSITION_YAW))
+
+    def is_finite(self) -> bool:
+        return all(math.isfinite(v) for v in (
+            self.north_m, self.east_m, self.down_m, self.north_m_s, self.east_m_s,
+            self.down_m_s, self.north_m_s2, self.east_m_s2, self.down_m_s2, self.yaw_rad,
+            self.yaw_rate_rad_s))
+
+
+def hold_at(north_m: float, east_m: float, down_m: float, yaw_rad: float,
+            t_s: float = 0.0) -> Setpoint:
+    return Setpoint(t_s, north_m, east_m, down_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw_rad, 0.0,
+                    int(MASK_POSITION_YAW))
+
+
+@dataclass(frozen=True, eq=False)
+class SetpointStream:
+    """A plan sampled at ``rate_hz``, already mapped into the vehicle's local frame.
+
+    Arrays (n = number of samples): ``t_s`` (n,) plan time; ``position_ned_m``,
+    ``velocity_ned_m_s``, ``acceleration_ned_m_s2`` (n, 3); ``yaw_rad``,
+    ``yaw_rate_rad_s`` (n,). Sample k is sent at stream time ``t_s[k]``; the last sample
+    is the plan's end (t = tf) even when tf is not a multiple of the period, and after it
+    the stream holds ``final_hold``.
+    """
+
+    rate_hz: float
+    offset_ned_m: tuple[float, float, float]
+    t_s: FloatArray
+    position_ned_m: FloatArray
+    velocity_ned_m_s: FloatArray
+    acceleration_ned_m_s2: FloatArray
+    yaw_rad: FloatArray
+    yaw_rate_rad_s: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.t_s.size)
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1])
+
+    def __getitem__(self, k: int) -> Setpoint:
+        p, v, a = self.position_ned_m[k], self.velocity_ned_m_s[k], self.acceleration_ned_m_s2[k]
+        return Setpoint(float(self.t_s[k]), float(p[0]), float(p[1]), float(p[2]),
+                        float(v[0]), float(v[1]), float(v[2]), float(a[0]), float(a[1]),
+                        float(a[2]), float(self.yaw_rad[k]), float(self.yaw_rate_rad_s[k]))
+
+    def __iter__(self) -> Iterator[Setpoint]:
+        return (self[k] for k in range(len(self)))
+
+    @property
+    def start_hold(self) -> Setpoint:
+        return self[0].holding()
+
+    @property
+    def final_hold(self) -> Setpoint:
+        return self[len(self) - 1].holding()
+
+    def at(self, t_s: float) -> Setpoint:
+        """The sample due at stream time ``t_s`` (the last one at or before it); past the
+        end, the final hold."""
+        if t_s >= self.duration_s:
+            return self.final_hold
+        k = int(np.searchsorted(self.t_s, t_s, side="right")) - 1
+        return self[max(k, 0)]
+
+
+def sample_times_s(tf_s: float, rate_hz: float) -> FloatArray:
+    """0, dt, 2 dt, ... up to tf, and tf itself as the last sample."""
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"setpoint rate must be a positive number of Hz, got {rate_hz}")
+    n = math.floor(tf_s * rate_hz + 1e-9)
+    t = np.arange(n + 1, dtype=float) / rate_hz
+    if tf_s - t[-1] > 1e-9:
+        t = np.append(t, tf_s)
+    else:
+        t[-1] = tf_s
+    return t
+
+
+def plan_start_ned_m(plan: Plan) -> FloatArray:
+    return np.asarray(plan.position_ned_m(0.0)[0], dtype=float)
+
+
+def sample_plan(plan: Plan, rate_hz: float = 50.0,
+                offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SetpointStream:
+    """Sample ``plan`` at ``rate_hz``; vehicle local NED = plan NED + ``offset_ned_m``."""
+    t = sample_times_s(plan.tf_s, rate_hz)
+    offset = np.asarray(offset_ned_m, dtype=float).reshape(3)
+    if not np.all(np.isfinite(offset)):
+        raise ValueError(f"origin offset must be finite, got {offset_ned_m}")
+    position = plan.position_ned_m(t, 0) + offset[None, :]
+    velocity = plan.position_ned_m(t, 1)
+    acceleration = plan.position_ned_m(t, 2)
+    yaw = plan.yaw_rad(t, 0)
+    yaw_rate = plan.yaw_rad(t, 1)
+    # The plan ends at rest: its last setpoint is its end point, with the end's own
+    # derivatives (zero for a hover-to-hover plan), evaluated from the plan as well.
+    return SetpointStream(float(rate_hz), (float(offset[0]), float(offset[1]), float(offset[2])),
+                          t, position, velocity, acceleration, yaw, yaw_rate)
+
+
+def origin_offset_ned_m(plan: Plan, anchor_ned_m: tuple[float, float, float]
+                        ) -> tuple[float, float, float]:
+    """The offset that puts the plan's start point at ``anchor_ned_m`` (vehicle local)."""
+    start = plan_start_ned_m(plan)
+    return (float(anchor_ned_m[0] - start[0]), float(anchor_ned_m[1] - start[1]),
+            float(anchor_ned_m[2] - start[2]))
+
+
+def set_position_target_args(sp: Setpoint, time_boot_ms: int, target_system: int,
+                             target_component: int) -> tuple[int | float, ...]:
+    """Arguments of pymavlink's ``set_position_target_local_ned_encode``/``_send``, in
+    the message's field order (common.xml, id 84)."""
+    return (int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, FRAME_LOCAL_NED,
+            int(sp.type_mask), sp.north_m, sp.east_m, sp.down_m, sp.north_m_s, sp.east_m_s,
+            sp.down_m_s, sp.north_m_s2, sp.east_m_s2, sp.down_m_s2, sp.yaw_rad,
+            sp.yaw_rate_rad_s)
