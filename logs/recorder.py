@@ -1,0 +1,475 @@
+"""FlightRecorder: one crash-safe MCAP file per flight (topics in logs/topics.py).
+
+Use::
+
+    from logs.recorder import FlightRecorder
+
+    with FlightRecorder("flight.mcap", metadata={"setup": {"vehicle": "sitl"}}) as rec:
+        rec.attach_plan(plan)                  # attachment + /plan/path + "planner" metadata
+        rec.mavlink(msg, "tx")                 # every MAVLink message sent ...
+        rec.mavlink(msg, "rx")                 # ... and received (pymavlink MAVLink_message)
+        rec.reference(t_plan_s=..., position_ned_m=..., velocity_ned_m_s=...,
+                      accel_ned_m_s2=..., yaw_rad=..., vehicle_time_s=...)
+        rec.tracking_error(vehicle_time_s, error_ned_m)
+        rec.event("warning", "setpoint stream late", vehicle_time_s=None)
+        rec.truth(vehicle_time_s, position_ned_m, velocity_ned_m_s, attitude_rpy_rad)
+
+All methods are thread-safe (one lock); the recorder may be shared by a sender thread and
+a receiver thread. Vectors are sequences of three floats; NaN and infinities are written
+as JSON null.
+
+``mavlink(msg, direction)`` writes the frame's bytes (``msg.get_msgbuf()``; a message that
+was never packed is packed with system 0, component 0) on ``/mavlink/raw`` and decodes:
+
+* SET_POSITION_TARGET_LOCAL_NED, tx -> ``/setpoint`` with every field as on the wire, its
+  ``type_mask`` and its packet ``sequence``;
+* LOCAL_POSITION_NED, rx -> ``/vehicle/local_position`` and ``/vehicle/pose``
+  (``foxglove.PoseInFrame`` in frame ``ned``, oriented by the latest ATTITUDE);
+* ATTITUDE, rx -> ``/vehicle/attitude``;
+* HEARTBEAT, rx, not from a ground station -> ``/vehicle/mode`` when mode or arming changes
+  (names by ``pymavlink.mavutil.mode_string_v10``, e.g. OFFBOARD, LOITER);
+* STATUSTEXT, rx -> ``/events`` (``foxglove.Log``, MAV_SEVERITY mapped onto LogLevel).
+
+Times. log_time is the recording host's wall clock in ns (``time.time_ns()`` at open,
+advanced by the monotonic clock, so it never runs backwards); a caller may pass
+``log_time_ns`` (same clock) for the moment a message really arrived, and a value earlier
+than the last one written is raised to it, so log_time never decreases. publish_time and
+each message's ``timestamp`` are the vehicle's time: ``time_boot_ms`` of the message where
+it carries one; otherwise the vehicle clock estimated as the last vehicle stamp received
+(rx ``time_boot_ms``, or ``truth()``'s ``vehicle_time_s``) plus the host time elapsed since.
+Until the first vehicle stamp arrives, the estimate is the host time elapsed since the
+recorder was opened. Methods taking ``vehicle_time_s`` use it as given.
+
+Crash safety: chunks are small (``chunk_size`` bytes, default 32 KiB) and the open chunk
+is written out at least every ``flush_interval_s`` (default 0.25 s; a background thread
+does it while the recorder is idle), so a process killed with SIGKILL loses at most the
+messages of the last ``flush_interval_s``. ``close()`` (or leaving the ``with`` block)
+writes the summary and footer; a file without them is still read by logs.reader.
+"""
+
+from __future__ import annotations
+
+import binascii
+import json
+import math
+import struct
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Protocol
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+from logs import topics as T
+from planner.plan import Plan
+
+__all__ = ["FlightRecorder", "RecorderClosedError"]
+
+LIBRARY = "mintraj-logs/1"
+_MAV_TYPE_GCS = 6
+# MAV_SEVERITY (0 EMERGENCY ... 7 DEBUG) -> foxglove.LogLevel (1 DEBUG ... 5 FATAL).
+_SEVERITY_TO_LEVEL = {0: 5, 1: 5, 2: 5, 3: 4, 4: 3, 5: 2, 6: 2, 7: 1}
+_F32X11 = struct.Struct("<11f")
+_IDENTITY_Q = '{"x":0.0,"y":0.0,"z":0.0,"w":1.0}'
+
+
+class MavlinkMessage(Protocol):
+    """What the recorder uses of a pymavlink ``MAVLink_message``."""
+
+    def get_type(self) -> str: ...
+    def get_msgbuf(self) -> bytes | bytearray: ...
+    def get_msgId(self) -> int: ...
+
+
+class RecorderClosedError(RuntimeError):
+    """A call on a recorder after close()."""
+
+
+def _n(value: Any) -> str:
+    """A float as JSON: shortest repr, or null for NaN and infinities."""
+    v = float(value)
+    return repr(v) if v - v == 0.0 else "null"
+
+
+def _v3(values: Sequence[float] | np.ndarray) -> str:
+    a, b, c = values
+    return f"[{_n(a)},{_n(b)},{_n(c)}]"
+
+
+def _stamp(ns: int) -> str:
+    sec, nsec = divmod(max(0, ns), 1_000_000_000)
+    return f'{{"sec":{sec},"nsec":{nsec}}}'
+
+
+def _quaternion_xyzw(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """Body FRD orientation in NED from ZYX Euler angles (rad)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+
+
+def _q_json(q: Sequence[float]) -> str:
+    x, y, z, w = (_n(c) for c in q)
+    return f'{{"x":{x},"y":{y},"z":{z},"w":{w}}}'
+
+
+def _metadata_strings(values: Mapping[str, Any]) -> dict[str, str]:
+    """MCAP metadata is str -> str: strings stay, everything else becomes JSON."""
+    out = {}
+    for key, value in values.items():
+        out[str(key)] = value if isinstance(value, str) else json.dumps(
+            _json_safe(value), sort_keys=True)
+    return out
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return str(value)
+
+
+class FlightRecorder:
+    """Writes one flight to ``path`` (see the module docstring for topics and times)."""
+
+    def __init__(self, path: str | Path, metadata: Mapping[str, Mapping[str, Any]] | None = None,
+                 *, chunk_size: int = 32 * 1024, flush_interval_s: float = 0.25,
+                 compression: str = "zstd") -> None:
+        if compression not in ("zstd", "lz4", "none"):
+            raise ValueError(f"compression must be zstd, lz4 or none, got {compression!r}")
+        if flush_interval_s <= 0:
+            raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s}")
+        self.path = Path(path)
+        self._lock = threading.RLock()
+        self._closed = False
+        self._file = open(self.path, "wb")  # noqa: SIM115  (closed in close())
+        kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}[compression]
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=kind)
+        self._writer.start(profile=T.PROFILE, library=LIBRARY)
+        self._channels: dict[str, int] = {}
+        for topic in T.ALL_TOPICS:
+            schema_id = self._writer.register_schema(topic.schema_name, T.SCHEMA_ENCODING,
+                                                     topic.schema_bytes)
+            self._channels[topic.name] = self._writer.register_channel(
+                topic.name, T.MESSAGE_ENCODING, schema_id)
+        self._ch_raw = self._channels[T.MAVLINK_RAW.name]
+        self._ch_setpoint = self._channels[T.SETPOINT.name]
+        self._ch_local = self._channels[T.LOCAL_POSITION.name]
+        self._ch_pose = self._channels[T.VEHICLE_POSE.name]
+        self._ch_att = self._channels[T.ATTITUDE.name]
+        self._ch_mode = self._channels[T.MODE.name]
+        self._ch_events = self._channels[T.EVENTS.name]
+
+        self._flush_interval_ns = int(flush_interval_s * 1e9)
+        self._wall0_ns = time.time_ns()
+        self._mono0_ns = time.monotonic_ns()
+        self._last_log_ns = 0
+        self._last_flush_mono_ns = self._mono0_ns
+        self._dirty = False
+        self._vehicle_anchor: tuple[int, int] | None = None  # (host log ns, vehicle ns)
+        self._attitude_q = _IDENTITY_Q
+        self._modes: dict[int, tuple[int, int]] = {}
+        self._packer = mavlink2.MAVLink(None, srcSystem=0, srcComponent=0)
+        self.message_count = 0
+
+        self._writer.add_metadata(T.METADATA_RECORDER, {
+            "library": LIBRARY, "opened_unix_ns": str(self._wall0_ns),
+            "frames": "ned: local NED (m); world: ENU, Z up",
+            "times": "log_time: host wall clock ns; publish_time and timestamp: vehicle time",
+        })
+        for name, values in (metadata or {}).items():
+            self._writer.add_metadata(str(name), _metadata_strings(values))
+        x, y, z, w = T.NED_IN_ENU_QUATERNION_XYZW
+        self._write(self._channels[T.TF.name], self._log_time(None), 0, (
+            f'{{"timestamp":{_stamp(0)},"parent_frame_id":"{T.FRAME_WORLD_ENU}",'
+            f'"child_frame_id":"{T.FRAME_NED}",'
+            f'"translation":{{"x":0.0,"y":0.0,"z":0.0}},'
+            f'"rotation":{{"x":{x!r},"y":{y!r},"z":{z!r},"w":{w!r}}}}}'))
+        self._flush_locked(time.monotonic_ns())
+
+        self._stop = threading.Event()
+        self._flusher = threading.Thread(target=self._flush_loop, name="mcap-flush", daemon=True)
+        self._flusher.start()
+
+    # ---- context manager -----------------------------------------------------------
+    def __enter__(self) -> FlightRecorder:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    # ---- clocks --------------------------------------------------------------------
+    def _log_time(self, given_ns: int | None) -> int:
+        now = self._wall0_ns + (time.monotonic_ns() - self._mono0_ns) if given_ns is None \
+            else int(given_ns)
+        if now < self._last_log_ns:
+            now = self._last_log_ns
+        self._last_log_ns = now
+        return now
+
+    def _vehicle_now(self, log_ns: int) -> int:
+        anchor = self._vehicle_anchor
+        if anchor is None:
+            return max(0, log_ns - self._wall0_ns)
+        return max(0, anchor[1] + (log_ns - anchor[0]))
+
+    # ---- writing -------------------------------------------------------------------
+    def _write(self, channel: int, log_ns: int, vehicle_ns: int, data: str) -> None:
+        if self._closed:
+            raise RecorderClosedError(f"recorder for {self.path} is closed")
+        self._writer.add_message(channel, log_ns, data.encode(), vehicle_ns)
+        self.message_count += 1
+        self._dirty = True
+
+    def _maybe_flush(self) -> None:
+        mono = time.monotonic_ns()
+        if mono - self._last_flush_mono_ns >= self._flush_interval_ns:
+            self._flush_locked(mono)
+
+    def _flush_locked(self, mono_ns: int) -> None:
+        self._writer.flush()
+        self._last_flush_mono_ns = mono_ns
+        self._dirty = False
+
+    def _flush_loop(self) -> None:
+        period = self._flush_interval_ns / 1e9 / 2
+        while not self._stop.wait(period):
+            with self._lock:
+                if self._closed:
+                    return
+                if self._dirty:
+                    self._maybe_flush()
+
+    def flush(self) -> None:
+        """Write the open chunk out now (the file then reads back up to here)."""
+        with self._lock:
+            if not self._closed:
+                self._flush_locked(time.monotonic_ns())
+
+    def close(self) -> None:
+        """Write summary and footer and close the file. Safe to call twice."""
+        self._stop.set()
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            try:
+                self._writer.finish()
+            finally:
+                self._file.close()
+        if self._flusher is not threading.current_thread():
+            self._flusher.join(timeout=5)
+
+    # ---- plan ----------------------------------------------------------------------
+    def attach_plan(self, plan: Plan, *, path_step_s: float = 0.1,
+                    log_time_ns: int | None = None) -> None:
+        """Plan JSON as attachment, its path as ``/plan/path``, its settings as metadata."""
+        text = plan.to_json()
+        times = np.unique(np.append(np.arange(0.0, plan.tf_s, path_step_s), plan.tf_s))
+        positions = plan.position_ned_m(times)
+        yaws = plan.yaw_rad(times)
+        poses = ",".join(
+            f'{{"position":{{"x":{_n(p[0])},"y":{_n(p[1])},"z":{_n(p[2])}}},'
+            f'"orientation":{_q_json(_quaternion_xyzw(0.0, 0.0, float(yaw)))}}}'
+            for p, yaw in zip(positions, yaws, strict=True))
+        settings = {
+            "model": plan.model, "tf_s": plan.tf_s, "node_count": plan.node_count,
+            "segment_count": len(plan.segments), "converged": plan.converged,
+            "problem": plan.problem, "solver": plan.solver, "validation": plan.validation,
+        }
+        with self._lock:
+            log_ns = self._log_time(log_time_ns)
+            vehicle_ns = self._vehicle_now(log_ns)
+            self._writer.add_attachment(create_time=self._wall0_ns, log_time=log_ns,
+                                        name=T.PLAN_ATTACHMENT_NAME,
+                                        media_type=T.PLAN_MEDIA_TYPE, data=text.encode())
+            self._writer.add_metadata(T.METADATA_PLANNER, _metadata_strings(settings))
+            self._write(self._channels[T.PLAN_PATH.name], log_ns, vehicle_ns,
+                        f'{{"timestamp":{_stamp(vehicle_ns)},"frame_id":"{T.FRAME_NED}",'
+                        f'"poses":[{poses}]}}')
+            self._flush_locked(time.monotonic_ns())
+
+    # ---- MAVLink -------------------------------------------------------------------
+    def mavlink(self, msg: MavlinkMessage, direction: str, log_time_ns: int | None = None) -> None:
+        """Record one MAVLink message sent ("tx") or received ("rx") by the recording side."""
+        if direction != "tx" and direction != "rx":
+            raise ValueError(f'direction must be "tx" or "rx", got {direction!r}')
+        name = msg.get_type()
+        buf = msg.get_msgbuf()
+        if not buf and name != "BAD_DATA":
+            buf = msg.pack(self._packer)  # type: ignore[attr-defined]
+        b64 = binascii.b2a_base64(bytes(buf), newline=False).decode("ascii")
+        with self._lock:
+            log_ns = self._log_time(log_time_ns)
+            boot_ms = getattr(msg, "time_boot_ms", None) if direction == "rx" else None
+            if boot_ms is not None:
+                vehicle_ns = int(boot_ms) * 1_000_000
+                self._vehicle_anchor = (log_ns, vehicle_ns)
+            else:
+                vehicle_ns = self._vehicle_now(log_ns)
+            stamp = _stamp(vehicle_ns)
+            self._write(self._ch_raw, log_ns, vehicle_ns,
+                        f'{{"timestamp":{stamp},"direction":"{direction}",'
+                        f'"msgid":{msg.get_msgId()},"name":"{name}","data_base64":"{b64}"}}')
+            if direction == "tx":
+                if name == "SET_POSITION_TARGET_LOCAL_NED":
+                    self._setpoint(msg, log_ns, vehicle_ns, stamp)
+            elif name == "LOCAL_POSITION_NED":
+                self._local_position(msg, log_ns, vehicle_ns, stamp)
+            elif name == "ATTITUDE":
+                self._attitude(msg, log_ns, vehicle_ns, stamp)
+            elif name == "HEARTBEAT":
+                self._heartbeat(msg, log_ns, vehicle_ns, stamp)
+            elif name == "STATUSTEXT":
+                self._statustext(msg, log_ns, vehicle_ns, stamp)
+            self._maybe_flush()
+
+    def _setpoint(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
+        # The wire carries float32: record the values as sent, not the sender's float64.
+        x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate = (_n(v) for v in _F32X11.unpack(
+            _F32X11.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy, m.afz, m.yaw,
+                         m.yaw_rate)))
+        self._write(self._ch_setpoint, log_ns, vehicle_ns, (
+            f'{{"timestamp":{stamp},"sequence":{m.get_seq()},"system_id":{m.get_srcSystem()},'
+            f'"component_id":{m.get_srcComponent()},"time_boot_ms":{int(m.time_boot_ms)},'
+            f'"target_system":{int(m.target_system)},'
+            f'"target_component":{int(m.target_component)},'
+            f'"coordinate_frame":{int(m.coordinate_frame)},"type_mask":{int(m.type_mask)},'
+            f'"x":{x},"y":{y},"z":{z},"vx":{vx},"vy":{vy},"vz":{vz},'
+            f'"afx":{afx},"afy":{afy},"afz":{afz},"yaw":{yaw},"yaw_rate":{yaw_rate}}}'))
+
+    def _local_position(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
+        x, y, z = _n(m.x), _n(m.y), _n(m.z)
+        self._write(self._ch_local, log_ns, vehicle_ns, (
+            f'{{"timestamp":{stamp},"time_boot_ms":{int(m.time_boot_ms)},'
+            f'"position_ned_m":[{x},{y},{z}],'
+            f'"velocity_ned_m_s":[{_n(m.vx)},{_n(m.vy)},{_n(m.vz)}]}}'))
+        self._write(self._ch_pose, log_ns, vehicle_ns, (
+            f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_NED}","pose":{{"position":'
+            f'{{"x":{x if x != "null" else 0.0},"y":{y if y != "null" else 0.0},'
+            f'"z":{z if z != "null" else 0.0}}},"orientation":{self._attitude_q}}}}}'))
+
+    def _attitude(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
+        r, p, y = float(m.roll), float(m.pitch), float(m.yaw)
+        if all(math.isfinite(a) for a in (r, p, y)):
+            self._attitude_q = _q_json(_quaternion_xyzw(r, p, y))
+        self._write(self._ch_att, log_ns, vehicle_ns, (
+            f'{{"timestamp":{stamp},"time_boot_ms":{int(m.time_boot_ms)},'
+            f'"roll_rad":{_n(r)},"pitch_rad":{_n(p)},"yaw_rad":{_n(y)},'
+            f'"rollspeed_rad_s":{_n(m.rollspeed)},"pitchspeed_rad_s":{_n(m.pitchspeed)},'
+            f'"yawspeed_rad_s":{_n(m.yawspeed)}}}'))
+
+    def _heartbeat(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
+        if int(m.type) == _MAV_TYPE_GCS:
+            return
+        key = (int(m.base_mode), int(m.custom_mode))
+        sysid = m.get_srcSystem()
+        if self._modes.get(sysid) == key:
+            return
+        self._modes[sysid] = key
+        mode = mavutil.mode_string_v10(m)
+        armed = bool(key[0] & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+        text = f"{mode} {'armed' if armed else 'disarmed'}"
+        self._write(self._ch_mode, log_ns, vehicle_ns, (
+            f'{{"timestamp":{stamp},"mode":{json.dumps(mode)},'
+            f'"armed":{"true" if armed else "false"},"text":{json.dumps(text)},'
+            f'"base_mode":{key[0]},"custom_mode":{key[1]},"autopilot":{int(m.autopilot)}}}'))
+
+    def _statustext(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
+        text = m.text if isinstance(m.text, str) else bytes(m.text).decode("utf-8", "replace")
+        self._write_log(log_ns, vehicle_ns, _SEVERITY_TO_LEVEL.get(int(m.severity), 0),
+                        text.rstrip("\x00"), f"vehicle {m.get_srcSystem()}")
+
+    def _write_log(self, log_ns: int, vehicle_ns: int, level: int, text: str, name: str) -> None:
+        self._write(self._ch_events, log_ns, vehicle_ns, (
+            f'{{"timestamp":{_stamp(vehicle_ns)},"level":{level},"message":{json.dumps(text)},'
+            f'"name":{json.dumps(name)},"file":"","line":0}}'))
+
+    # ---- other sources -------------------------------------------------------------
+    def _vehicle_ns(self, vehicle_time_s: float | None, log_ns: int) -> int:
+        if vehicle_time_s is None or not math.isfinite(vehicle_time_s):
+            return self._vehicle_now(log_ns)
+        return max(0, round(vehicle_time_s * 1e9))
+
+    def reference(self, t_plan_s: float, position_ned_m: Sequence[float],
+                  velocity_ned_m_s: Sequence[float], accel_ned_m_s2: Sequence[float],
+                  yaw_rad: float, vehicle_time_s: float | None,
+                  log_time_ns: int | None = None) -> None:
+        """A plan sample as the ground station used it at ``vehicle_time_s``."""
+        with self._lock:
+            log_ns = self._log_time(log_time_ns)
+            vns = self._vehicle_ns(vehicle_time_s, log_ns)
+            self._write(self._channels[T.PLAN_REFERENCE.name], log_ns, vns, (
+                f'{{"timestamp":{_stamp(vns)},"t_plan_s":{_n(t_plan_s)},'
+                f'"position_ned_m":{_v3(position_ned_m)},'
+                f'"velocity_ned_m_s":{_v3(velocity_ned_m_s)},'
+                f'"accel_ned_m_s2":{_v3(accel_ned_m_s2)},"yaw_rad":{_n(yaw_rad)}}}'))
+            self._maybe_flush()
+
+    def tracking_error(self, vehicle_time_s: float | None, error_ned_m: Sequence[float],
+                       log_time_ns: int | None = None) -> None:
+        """Vehicle position minus reference (NED, m) as computed live."""
+        e = [float(v) for v in error_ned_m]
+        with self._lock:
+            log_ns = self._log_time(log_time_ns)
+            vns = self._vehicle_ns(vehicle_time_s, log_ns)
+            self._write(self._channels[T.TRACKING_ERROR.name], log_ns, vns, (
+                f'{{"timestamp":{_stamp(vns)},"error_ned_m":{_v3(e)},'
+                f'"error_norm_m":{_n(math.sqrt(e[0]**2 + e[1]**2 + e[2]**2))}}}'))
+            self._maybe_flush()
+
+    def event(self, level: str | int, text: str, vehicle_time_s: float | None = None,
+              name: str = "mintraj", log_time_ns: int | None = None) -> None:
+        """A ``foxglove.Log`` line on ``/events``; level is a LogLevel name or number."""
+        if isinstance(level, str):
+            if level.lower() not in T.LOG_LEVELS:
+                raise ValueError(f"level must be one of {', '.join(T.LOG_LEVELS)}, got {level!r}")
+            code = T.LOG_LEVELS[level.lower()]
+        else:
+            code = int(level)
+            if not 0 <= code <= 5:
+                raise ValueError(f"level must be 0..5, got {level}")
+        with self._lock:
+            log_ns = self._log_time(log_time_ns)
+            self._write_log(log_ns, self._vehicle_ns(vehicle_time_s, log_ns), code, text, name)
+            self._maybe_flush()
+
+    def truth(self, vehicle_time_s: float, position_ned_m: Sequence[float],
+              velocity_ned_m_s: Sequence[float], attitude_rpy_rad: Sequence[float],
+              angular_rate_frd_rad_s: Sequence[float] | None = None,
+              extra: Mapping[str, float] | None = None, log_time_ns: int | None = None) -> None:
+        """The simulator's true state at ``vehicle_time_s`` (also sets the vehicle clock)."""
+        rate = "null" if angular_rate_frd_rad_s is None else _v3(angular_rate_frd_rad_s)
+        more = ",".join(f"{json.dumps(str(k))}:{_n(v)}" for k, v in (extra or {}).items())
+        with self._lock:
+            log_ns = self._log_time(log_time_ns)
+            vns = self._vehicle_ns(vehicle_time_s, log_ns)
+            self._vehicle_anchor = (log_ns, vns)
+            self._write(self._channels[T.TRUTH.name], log_ns, vns, (
+                f'{{"timestamp":{_stamp(vns)},"position_ned_m":{_v3(position_ned_m)},'
+                f'"velocity_ned_m_s":{_v3(velocity_ned_m_s)},'
+                f'"attitude_rpy_rad":{_v3(attitude_rpy_rad)},'
+                f'"angular_rate_frd_rad_s":{rate},"extra":{{{more}}}}}'))
+            self._maybe_flush()
