@@ -1,0 +1,47 @@
+"""Supervised children are always stopped, and a child that never gets ready is reported."""
+
+import os
+import sys
+import textwrap
+
+import pytest
+
+from mintraj.supervise import Child, ChildError, supervised
+
+SLEEPER = textwrap.dedent("""
+    import signal, sys, time
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # a stubborn child: SIGTERM is needed
+    print("child: ready", file=sys.stderr, flush=True)
+    time.sleep(60)
+""")
+
+
+def _gone(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_children_are_stopped_when_the_block_raises():
+    child = Child("sleeper", [sys.executable, "-c", SLEEPER])
+    with pytest.raises(RuntimeError, match="boom"), supervised(child):
+        child.wait_ready("child: ready", timeout_s=20)
+        raise RuntimeError("boom")
+    assert not child.alive
+    assert _gone(child.proc.pid)
+
+
+def test_a_child_that_dies_before_ready_says_so_with_its_last_words():
+    child = Child("crasher", [sys.executable, "-c",
+                              "import sys; print('bad flag --x', file=sys.stderr); sys.exit(2)"])
+    with pytest.raises(ChildError, match=r"exited with code 2.*bad flag"), supervised(child):
+        child.wait_ready("ready", timeout_s=20)
+
+
+def test_a_child_that_never_gets_ready_times_out_naming_the_marker():
+    child = Child("mute", [sys.executable, "-c", "import time; time.sleep(30)"])
+    with pytest.raises(ChildError, match="printed no 'sitl: ready'"), supervised(child):
+        child.wait_ready("sitl: ready", timeout_s=0.5)
+    assert not child.alive
