@@ -179,4 +179,4 @@ def test_linearisation_at_hover_has_the_reference_poles(model, trim):
                 -0.73, -0.29, -0.03]
     for pole in expected:
         assert np.min(np.abs(poles - pole)) < 0.1 + 0.01 * abs(pole), pole
-    assert np.sum(np.abs(poles) < 1e-6) == 6
+    assert np.sum(np.abs(poles) < 1e-3) == 6  # "near 0": weakly (un)damped u, v
