@@ -212,7 +212,8 @@ class Link:
 
         Subscribe *before* sending a request, so the answer cannot slip past.
         """
-        entry = (frozenset(kinds) if kinds is not None else None, queue.Queue())
+        q: queue.Queue[Any] = queue.Queue()
+        entry = (frozenset(kinds) if kinds is not None else None, q)
         with self._state_lock:
             self._subscribers.append(entry)
         try:

@@ -1,0 +1,574 @@
+"""The flight procedure: fly a plan on a PX4 or ArduPilot vehicle over MAVLink.
+
+``fly_plan(plan, FlightConfig(...)) -> FlightResult`` is the library call; the
+``mintraj upload`` command and the end-to-end flight test wrap it. Steps (pymavlink
+backend):
+
+1. check the plan (converged, inside the fence) before anything is sent;
+2. open the link (own heartbeat from the start), wait for an autopilot's heartbeat and
+   identify PX4 or ArduPilot from it;
+3. wait for a valid local position (LOCAL_POSITION_NED, finite, arriving);
+4. map the plan's start onto the vehicle (its position, ``takeoff_altitude_m`` above it if
+   it is on the ground, or a given offset) and sample the plan (gcs.setpoints);
+5. PX4: pre-stream the start point (>= 1 s), arm if needed, switch to OFFBOARD and
+   confirm it from the heartbeat; a vehicle on the ground climbs to the start point in
+   OFFBOARD, which is PX4's offboard take-off (PX4 user guide, "Offboard Mode": the
+   vehicle must be receiving setpoints before the switch, and follows them once armed).
+   ArduPilot: GUIDED confirmed, arm, MAV_CMD_NAV_TAKEOFF to the start altitude if on the
+   ground (ArduCopter ignores position targets until it has taken off, ArduPilot docs
+   "Copter Commands in Guided Mode"), then pre-stream the start point;
+6. wait to be at the start, then stream the plan on absolute deadlines (gcs.stream)
+   while watching LOCAL_POSITION_NED against the plan: abort to hold on a tracking error
+   over ``abort_error_m``, on leaving the mode, or on telemetry silence;
+7. hold the final point, then land (``land=True``) or switch to the autopilot's hold
+   mode, and only then stop streaming: the vehicle is never left in OFFBOARD/GUIDED
+   without a stream.
+
+All durations are vehicle seconds on ``config.clock`` (a SITL at ``--speed F``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gcs.checks import Fence, check_plan
+from gcs.clock import Clock
+from gcs.link import Link, LinkConfig, LinkError, LinkTimeout
+from gcs.setpoints import Setpoint, hold_at, origin_offset_ned_m, sample_plan
+from gcs.stream import SetpointStreamer
+from gcs.telemetry import (
+    ARDU_BRAKE,
+    ARDU_GUIDED,
+    ARDU_LAND,
+    ARDU_LOITER,
+    LANDED_ON_GROUND,
+    PX4_HOLD,
+    PX4_LAND,
+    PX4_OFFBOARD,
+    Autopilot,
+    LocalPosition,
+    VehicleStatus,
+    mode_name,
+    same_mode,
+)
+from planner.plan import Plan
+
+# MAVLink common MAV_CMD values.
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAVLINK_MSG_ID_LOCAL_POSITION_NED = 32
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+
+
+class FlightError(LinkError):
+    """The flight could not start (refusal, bad state): exit code 2."""
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Live progress while streaming (plan time, vehicle-reported position, error)."""
+
+    t_s: float
+    duration_s: float
+    error_m: float
+    position_ned_m: tuple[float, float, float]
+    mode: str
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """How to fly. Distances in m, times in vehicle seconds, rates in Hz."""
+
+    connect: str
+    backend: str = "pymavlink"
+    rate_hz: float = 50.0
+    abort_error_m: float = 2.0
+    land: bool = False
+    speed: float = 1.0
+    origin_offset_ned_m: tuple[float, float, float] | None = None
+    takeoff_altitude_m: float = 5.0
+    prestream_s: float = 1.0
+    start_tolerance_m: float = 0.5
+    final_hold_s: float = 1.0
+    telemetry_timeout_s: float = 1.0
+    connect_timeout_s: float = 15.0
+    position_timeout_s: float = 15.0
+    command_timeout_s: float = 1.0
+    mode_timeout_s: float = 3.0
+    reach_start_timeout_s: float = 60.0
+    land_timeout_s: float = 60.0
+    signing_key: bytes | None = None
+    fence: Fence | None = None
+    log_path: str | None = None
+    progress: Callable[[Progress], None] | None = None
+    progress_period_s: float = 0.5
+    system_id: int = 255
+
+    def __post_init__(self) -> None:
+        if self.backend not in ("pymavlink", "mavsdk"):
+            raise FlightError(f"backend {self.backend!r}: expected pymavlink or mavsdk")
+        for name in ("rate_hz", "abort_error_m", "speed", "prestream_s", "telemetry_timeout_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise FlightError(f"{name} must be a positive number, got {value}")
+        if self.prestream_s < 1.0:
+            raise FlightError(f"prestream_s must be >= 1 s (PX4 needs setpoints before "
+                              f"OFFBOARD), got {self.prestream_s}")
+
+    def clock(self) -> Clock:
+        return Clock(self.speed)
+
+
+@dataclass(frozen=True)
+class FlightTimings:
+    """Vehicle-time stamps (s, on the flight's clock) of the procedure's steps."""
+
+    connected_s: float | None = None
+    position_valid_s: float | None = None
+    mode_confirmed_s: float | None = None
+    armed_s: float | None = None
+    at_start_s: float | None = None
+    stream_start_s: float | None = None
+    stream_end_s: float | None = None
+    abort_detected_s: float | None = None
+    hold_commanded_s: float | None = None
+    hold_confirmed_s: float | None = None
+    landed_s: float | None = None
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """What happened. ``aborted`` with ``reason`` when the procedure had to stop."""
+
+    completed: bool
+    aborted: bool
+    reason: str
+    autopilot: str
+    backend: str
+    offset_ned_m: tuple[float, float, float]
+    setpoints_sent: int
+    setpoints_skipped: int
+    stream_duration_s: float
+    max_error_m: float
+    rms_error_m: float
+    max_lateness_s: float
+    final_position_ned_m: tuple[float, float, float] | None
+    final_mode: str
+    timings: FlightTimings = field(default_factory=FlightTimings)
+
+    def summary(self) -> str:
+        state = "aborted: " + self.reason if self.aborted else (
+            "completed" if self.completed else self.reason)
+        return (f"{state}; {self.setpoints_sent} setpoints over {self.stream_duration_s:.2f} s, "
+                f"tracking error RMS {self.rms_error_m:.3f} m max {self.max_error_m:.3f} m; "
+                f"vehicle {self.autopilot} in {self.final_mode}")
+
+
+def fly_plan(plan: Plan, config: FlightConfig, recorder: Any | None = None) -> FlightResult:
+    """Fly ``plan`` with the configured backend. Raises errors with ``exit_code`` 2 for
+    bad input and refusals (the vehicle left holding if it was flying)."""
+    check_plan(plan, config.fence)
+    if config.backend == "mavsdk":
+        from gcs.mavsdk_backend import fly_plan_mavsdk
+        return fly_plan_mavsdk(plan, config, recorder)
+    owned = None
+    if recorder is None and config.log_path:
+        owned = recorder = _open_recorder(config, plan)
+    try:
+        with Link(LinkConfig(config.connect, system_id=config.system_id,
+                             signing_key=config.signing_key, clock=config.clock())) as link:
+            if recorder is not None:
+                _wire_recorder(link, recorder, plan)
+            return _Flight(plan, config, link, recorder).run()
+    finally:
+        if owned is not None:
+            owned.close()
+
+
+def _open_recorder(config: FlightConfig, plan: Plan) -> Any:
+    from logs.recorder import FlightRecorder  # optional: logs/ may be absent
+
+    assert config.log_path is not None
+    rec = FlightRecorder(config.log_path, metadata={"setup": {
+        "tool": "mintraj upload", "backend": config.backend, "connect": config.connect,
+        "rate_hz": config.rate_hz, "speed": config.speed,
+        "abort_error_m": config.abort_error_m}})
+    rec.attach_plan(plan)
+    return rec
+
+
+def _wire_recorder(link: Link, recorder: Any, plan: Plan) -> None:
+    def on_message(msg: Any, direction: str, wall_ns: int) -> None:
+        recorder.mavlink(msg, direction, log_time_ns=wall_ns)
+    link.add_listener(on_message)
+
+
+class _Flight:
+    def __init__(self, plan: Plan, config: FlightConfig, link: Link, recorder: Any) -> None:
+        self.plan, self.config, self.link, self.recorder = plan, config, link, recorder
+        self.clock = link.clock
+        self.autopilot = "?"
+        self.streamer: SetpointStreamer | None = None
+        self.t: dict[str, float | None] = {}
+        self.errors: list[float] = []
+        self.offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    # ---- helpers ------------------------------------------------------------------
+    def _event(self, level: str, text: str) -> None:
+        if self.recorder is not None:
+            with contextlib.suppress(Exception):
+                self.recorder.event(level, text)
+
+    def status(self) -> VehicleStatus:
+        latest = self.link.latest("HEARTBEAT")
+        if latest is None:
+            raise LinkTimeout(f"no HEARTBEAT from the vehicle on {self.link.spec}")
+        return VehicleStatus.from_heartbeat(latest[1])
+
+    def position(self) -> tuple[float, LocalPosition] | None:
+        latest = self.link.latest("LOCAL_POSITION_NED")
+        if latest is None:
+            return None
+        return latest[0], LocalPosition.from_message(latest[1])
+
+    def wait_status(self, what: str, ok: Callable[[VehicleStatus], bool], timeout_s: float
+                    ) -> VehicleStatus:
+        """Wait for a heartbeat whose decoded status passes ``ok`` (the proof of a mode or
+        arming change: an ACK alone is not)."""
+        now = self.status()
+        if ok(now):
+            return now
+        msg = self.link.wait_message(["HEARTBEAT"], what, timeout_s,
+                                     lambda m: ok(VehicleStatus.from_heartbeat(m)))
+        return VehicleStatus.from_heartbeat(msg)
+
+    def set_mode(self, custom_mode: int, timeout_s: float | None = None) -> VehicleStatus:
+        ap = self.autopilot
+        name = mode_name(ap, custom_mode)
+        if ap == Autopilot.PX4:
+            params: tuple[float, ...] = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                         (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
+        else:
+            params = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
+        self.link.command_long(MAV_CMD_DO_SET_MODE, params, f"mode change to {name}",
+                               self.config.command_timeout_s)
+        return self.wait_status(f"HEARTBEAT showing mode {name}",
+                                lambda s: same_mode(ap, s.custom_mode, custom_mode),
+                                timeout_s or self.config.mode_timeout_s)
+
+    def arm(self) -> None:
+        self.link.command_long(MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm",
+                               self.config.command_timeout_s)
+        self.wait_status("HEARTBEAT showing the vehicle armed", lambda s: s.armed,
+                         self.config.mode_timeout_s)
+        self.t["armed_s"] = self.clock.now_s()
+
+    def on_ground(self) -> bool:
+        ext = self.link.latest("EXTENDED_SYS_STATE")
+        if ext is not None and ext[1].landed_state != 0:
+            return bool(ext[1].landed_state == LANDED_ON_GROUND)
+        return not self.status().armed
+
+    def offboard_mode(self) -> int:
+        return PX4_OFFBOARD if self.autopilot == Autopilot.PX4 else ARDU_GUIDED
+
+    # ---- the procedure ------------------------------------------------------------
+    def run(self) -> FlightResult:
+        cfg, link = self.config, self.link
+        hb = link.wait_vehicle(cfg.connect_timeout_s)
+        self.t["connected_s"] = self.clock.now_s()
+        try:
+            self.autopilot = VehicleStatus.from_heartbeat(hb).autopilot
+        except ValueError as err:
+            raise FlightError(f"vehicle on {link.spec}: {err}") from None
+        self._event("info", f"connected to a {self.autopilot} vehicle on {link.spec}")
+        with contextlib.suppress(LinkError):  # a vehicle may stream at its own rate
+            link.command_long(MAV_CMD_SET_MESSAGE_INTERVAL,
+                              (MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20_000), "LOCAL_POSITION_NED "
+                              "at 50 Hz", cfg.command_timeout_s, retries=1)
+        start_pos = self._wait_local_position()
+        self.t["position_valid_s"] = self.clock.now_s()
+        grounded = self.on_ground()
+        if cfg.origin_offset_ned_m is not None:
+            self.offset = tuple(float(v) for v in cfg.origin_offset_ned_m)  # type: ignore[assignment]
+        else:
+            anchor_down = start_pos.down_m - (cfg.takeoff_altitude_m if grounded else 0.0)
+            self.offset = origin_offset_ned_m(self.plan, (start_pos.north_m, start_pos.east_m,
+                                                          anchor_down))
+        stream = sample_plan(self.plan, cfg.rate_hz, self.offset)
+        try:
+            return self._fly(stream, grounded)
+        except BaseException:
+            self._leave_safe()
+            raise
+        finally:
+            if self.streamer is not None:
+                self.streamer.stop()
+
+    def _wait_local_position(self) -> LocalPosition:
+        deadline = self.clock.now_s() + self.config.position_timeout_s
+        good = 0
+        with self.link.subscribe(["LOCAL_POSITION_NED"]) as q:
+            while good < 5:
+                msg = self.link.next_message(q, deadline)
+                if msg is None:
+                    raise LinkTimeout(
+                        f"no valid local position (LOCAL_POSITION_NED) from the vehicle on "
+                        f"{self.link.spec} within {self.config.position_timeout_s:g} s: is its "
+                        "position estimate ready?")
+                pos = LocalPosition.from_message(msg)
+                good = good + 1 if pos.is_finite() else 0
+        return pos
+
+    def _start_streamer(self, first: Setpoint) -> SetpointStreamer:
+        on_sent = None
+        if self.recorder is not None:
+            rec = self.recorder
+
+            def on_sent(sp: Setpoint, now_s: float) -> None:
+                # The setpoint itself is recorded from the wire (tx); this is the plan
+                # sample behind it. Vehicle time: the recorder's estimate from rx stamps.
+                with contextlib.suppress(Exception):
+                    rec.reference(sp.t_s, sp.position_ned_m,
+                                  (sp.north_m_s, sp.east_m_s, sp.down_m_s),
+                                  (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2), sp.yaw_rad, None)
+        self.streamer = SetpointStreamer(self.link, self.config.rate_hz, on_sent)
+        return self.streamer.start(first)
+
+    def _fly(self, stream: Any, grounded: bool) -> FlightResult:
+        cfg = self.config
+        start = stream.start_hold
+        target_mode = self.offboard_mode()
+        if self.autopilot == Autopilot.PX4:
+            streamer = self._start_streamer(start if not grounded else self._here_hold())
+            self.clock.sleep(cfg.prestream_s)
+            streamer.hold(start)
+            if not self.status().armed:
+                self.arm()
+            self.set_mode(target_mode)
+        else:
+            if grounded:
+                self.set_mode(target_mode)
+                if not self.status().armed:
+                    self.arm()
+                takeoff_alt = -(start.down_m - self._home_down())
+                self.link.command_long(MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan,
+                                                             math.nan, takeoff_alt),
+                                       f"take-off to {takeoff_alt:.1f} m",
+                                       cfg.command_timeout_s)
+                self._wait_until(lambda p: p.down_m <= start.down_m + cfg.start_tolerance_m,
+                                 f"the take-off to {takeoff_alt:.1f} m", cfg.reach_start_timeout_s)
+            streamer = self._start_streamer(start)
+            self.clock.sleep(cfg.prestream_s)
+            self.set_mode(target_mode)
+        self.t["mode_confirmed_s"] = self.clock.now_s()
+        self._event("info", f"{mode_name(self.autopilot, target_mode)} confirmed; going to the "
+                    "plan's start")
+        self._wait_until(lambda p: _dist(p.position_ned_m, start.position_ned_m)
+                         <= cfg.start_tolerance_m, "the vehicle at the plan's start",
+                         cfg.reach_start_timeout_s, watch_mode=target_mode)
+        self.t["at_start_s"] = self.clock.now_s()
+        reason = self._stream(stream, target_mode)
+        if reason:
+            return self._abort(reason)
+        self.t["stream_end_s"] = self.clock.now_s()
+        self._finish()
+        return self._result(completed=True, aborted=False, reason="completed")
+
+    def _home_down(self) -> float:
+        home = self.link.latest("HOME_POSITION")
+        return float(home[1].z) if home is not None else 0.0
+
+    def _here_hold(self) -> Setpoint:
+        pos = self.position()
+        yaw = 0.0
+        att = self.link.latest("ATTITUDE")
+        if att is not None and math.isfinite(att[1].yaw):
+            yaw = float(att[1].yaw)
+        assert pos is not None
+        p = pos[1]
+        return hold_at(p.north_m, p.east_m, p.down_m, yaw)
+
+    def _check_flight(self, target_mode: int) -> str:
+        """A reason to abort, or ''."""
+        now = self.clock.now_s()
+        pos = self.position()
+        if pos is None or now - pos[0] > self.config.telemetry_timeout_s:
+            return (f"telemetry lost: no LOCAL_POSITION_NED for "
+                    f"{self.config.telemetry_timeout_s:g} s")
+        hb = self.link.latest("HEARTBEAT")
+        if hb is None or now - hb[0] > max(3.0, 3 * self.config.telemetry_timeout_s):
+            return "telemetry lost: no HEARTBEAT for 3 s"
+        status = VehicleStatus.from_heartbeat(hb[1])
+        if not same_mode(self.autopilot, status.custom_mode, target_mode):
+            return f"vehicle left {mode_name(self.autopilot, target_mode)} for {status.mode}"
+        if self.streamer is not None and self.streamer.error is not None:
+            return f"setpoint stream failed: {self.streamer.error}"
+        return ""
+
+    def _wait_until(self, ok: Callable[[LocalPosition], bool], what: str, timeout_s: float,
+                    watch_mode: int | None = None) -> None:
+        deadline = self.clock.now_s() + timeout_s
+        with self.link.subscribe(["LOCAL_POSITION_NED"]) as q:
+            while True:
+                msg = self.link.next_message(q, deadline)
+                if msg is None:
+                    raise LinkTimeout(f"waited {timeout_s:g} s on {self.link.spec} for {what}")
+                if watch_mode is not None:
+                    reason = self._check_flight(watch_mode)
+                    if reason:
+                        raise FlightError(f"while waiting for {what}: {reason}")
+                if ok(LocalPosition.from_message(msg)):
+                    return
+
+    def _stream(self, stream: Any, target_mode: int) -> str:
+        """Play the stream and watch it; '' when done, else the abort reason."""
+        cfg, plan = self.config, self.plan
+        assert self.streamer is not None
+        offset = np.asarray(self.offset)
+        start_s = self.streamer.play(stream)
+        self.t["stream_start_s"] = start_s
+        self._event("info", f"streaming {len(stream)} setpoints at {cfg.rate_hz:g} Hz")
+        end_s = start_s + stream.duration_s + cfg.final_hold_s
+        next_progress = start_s
+        mode = mode_name(self.autopilot, target_mode)
+        with self.link.subscribe(["LOCAL_POSITION_NED"]) as q:
+            while True:
+                now = self.clock.now_s()
+                if now >= end_s:
+                    return ""
+                msg = self.link.next_message(q, min(end_s, now + 0.05 * cfg.telemetry_timeout_s))
+                if msg is not None:
+                    t_plan = self.clock.now_s() - start_s
+                    if t_plan >= 0:
+                        expected = plan.position_ned_m(t_plan)[0] + offset
+                        p = LocalPosition.from_message(msg)
+                        err_ned = np.asarray(p.position_ned_m) - expected
+                        err = float(np.linalg.norm(err_ned))
+                        if not math.isfinite(err):
+                            return "vehicle reported a non-finite position"
+                        self.errors.append(err)
+                        if self.recorder is not None:
+                            with contextlib.suppress(Exception):
+                                self.recorder.tracking_error(None, err_ned)
+                        if err > cfg.abort_error_m:
+                            return (f"tracking error {err:.2f} m over the {cfg.abort_error_m:g} m "
+                                    f"threshold at t = {t_plan:.2f} s")
+                        if cfg.progress is not None and now >= next_progress:
+                            next_progress = now + cfg.progress_period_s
+                            cfg.progress(Progress(min(t_plan, stream.duration_s),
+                                                  stream.duration_s, err, p.position_ned_m, mode))
+                reason = self._check_flight(target_mode)
+                if reason:
+                    return reason
+
+    def _hold_mode(self) -> list[int]:
+        if self.autopilot == Autopilot.PX4:
+            return [PX4_HOLD]
+        return [ARDU_BRAKE, ARDU_LOITER]
+
+    def _command_hold(self) -> bool:
+        """Command the autopilot's hold mode; True once the heartbeat shows it."""
+        for mode in self._hold_mode():
+            if self.t.get("hold_commanded_s") is None:
+                self.t["hold_commanded_s"] = self.clock.now_s()
+            try:
+                self.set_mode(mode)
+                self.t["hold_confirmed_s"] = self.clock.now_s()
+                return True
+            except LinkError as err:
+                self._event("warning", f"hold ({mode_name(self.autopilot, mode)}) failed: {err}")
+        return False
+
+    def _abort(self, reason: str) -> FlightResult:
+        self.t["abort_detected_s"] = self.clock.now_s()
+        self._event("error", f"abort: {reason}")
+        assert self.streamer is not None
+        try:
+            here = self._here_hold()
+            self.streamer.hold(here)  # keep a stream alive until the hold is confirmed
+        except (AssertionError, LinkError):
+            pass
+        held = False
+        try:
+            status = self.status()
+            if any(same_mode(self.autopilot, status.custom_mode, m) for m in self._hold_mode()):
+                held = True  # the vehicle's own failsafe already holds
+            else:
+                held = self._command_hold()
+        except LinkError as err:
+            reason += f"; hold not confirmed ({err})"
+        if not held and "hold not confirmed" not in reason:
+            reason += "; hold not confirmed by the vehicle"
+        return self._result(completed=False, aborted=True, reason=reason)
+
+    def _finish(self) -> None:
+        cfg = self.config
+        if cfg.land:
+            self.set_mode(PX4_LAND if self.autopilot == Autopilot.PX4 else ARDU_LAND)
+            assert self.streamer is not None
+            self.streamer.stop()
+            self.wait_status("HEARTBEAT showing the vehicle landed and disarmed",
+                             lambda s: not s.armed, cfg.land_timeout_s)
+            self.t["landed_s"] = self.clock.now_s()
+            return
+        if not self._command_hold():
+            raise FlightError("the vehicle did not confirm its hold mode after the plan; it is "
+                              "still being streamed the final point")
+
+    def _leave_safe(self) -> None:
+        """After an error: a flying vehicle in our offboard mode is put into hold while the
+        stream still runs; a vehicle armed on the ground by us is disarmed."""
+        if self.streamer is None or not self.streamer.running:
+            return
+        try:
+            status = self.status()
+            if same_mode(self.autopilot, status.custom_mode, self.offboard_mode()):
+                with contextlib.suppress(Exception):
+                    self.streamer.hold(self._here_hold())
+                self._command_hold()
+            elif status.armed and self.on_ground() and self.t.get("armed_s") is not None:
+                with contextlib.suppress(LinkError):
+                    self.link.command_long(MAV_CMD_COMPONENT_ARM_DISARM, (0.0,), "disarm",
+                                           self.config.command_timeout_s)
+        except LinkError as err:
+            print(f"mintraj: could not leave the vehicle holding: {err}", file=sys.stderr)
+
+    def _result(self, completed: bool, aborted: bool, reason: str) -> FlightResult:
+        stats = self.streamer.stats() if self.streamer is not None else None
+        pos = self.position()
+        try:
+            final_mode = self.status().mode
+        except LinkError:
+            final_mode = "unknown"
+        errors = np.asarray(self.errors)
+        return FlightResult(
+            completed=completed, aborted=aborted, reason=reason, autopilot=self.autopilot,
+            backend="pymavlink", offset_ned_m=self.offset,
+            setpoints_sent=stats.sent if stats else 0,
+            setpoints_skipped=stats.skipped if stats else 0,
+            stream_duration_s=_elapsed(self.clock.now_s(), self.t.get("stream_start_s")),
+            max_error_m=float(errors.max()) if errors.size else 0.0,
+            rms_error_m=float(np.sqrt(np.mean(errors**2))) if errors.size else 0.0,
+            max_lateness_s=stats.max_lateness_s if stats else 0.0,
+            final_position_ned_m=pos[1].position_ned_m if pos else None,
+            final_mode=final_mode,
+            timings=FlightTimings(**{k: v for k, v in self.t.items()
+                                     if k in FlightTimings.__dataclass_fields__}))
+
+
+def _dist(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    return math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b, strict=True)))
+
+
+def _elapsed(now_s: float, since_s: float | None) -> float:
+    return 0.0 if since_s is None else now_s - since_s
