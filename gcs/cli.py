@@ -1,0 +1,124 @@
+"""`mintraj upload`: fly a plan file on a vehicle (a thin shell over gcs.flight)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import Any
+
+from gcs.checks import check_plan, parse_fence
+from gcs.flight import FlightConfig, FlightError, FlightResult, Progress, fly_plan
+from mavio.connection import ConnectionStringError, parse_connection
+from mavio.signing import SigningKeyError, load_key
+from planner.plan import PlanFileError, load_plan
+
+
+class UsageError(ValueError):
+    exit_code = 2
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "upload", help="fly a plan on a vehicle: setpoint stream (default) or mission",
+        description="Check a plan, connect to a PX4 or ArduPilot vehicle, and fly the plan "
+                    "as a SET_POSITION_TARGET_LOCAL_NED stream in OFFBOARD/GUIDED (or as a "
+                    "mission with --mission). Exit 0 when flown, 1 when the flight was "
+                    "aborted to hold, 2 for bad input or a vehicle that refused.")
+    p.add_argument("plan", help="plan file (mintraj-plan/1, from 'mintraj plan')")
+    p.add_argument("--connect", default="udpin://0.0.0.0:14540",
+                   help="MAVSDK-style connection string (default udpin://0.0.0.0:14540)")
+    p.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink")
+    p.add_argument("--rate-hz", type=float, default=50.0, help="setpoint rate (default 50)")
+    p.add_argument("--mission", action="store_true",
+                   help="upload the plan as a waypoint mission, read it back, and fly it")
+    p.add_argument("--abort-error-m", type=float, default=2.0,
+                   help="abort to hold above this tracking error (default 2 m)")
+    p.add_argument("--land", action="store_true", help="land at the end")
+    p.add_argument("--log", metavar="FLIGHT.MCAP", help="record the flight to MCAP")
+    p.add_argument("--fence", metavar="SPEC",
+                   help="refuse plans leaving box:N0,N1,E0,E1,D0,D1 or cylinder:N,E,R,D0,D1 "
+                        "(plan frame, NED m)")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="vehicle clock speed factor (a SITL run with --speed F); default 1")
+    p.add_argument("--origin", metavar="N,E,D",
+                   help="vehicle local NED = plan NED + this offset (m); default: the plan's "
+                        "start at the vehicle, --takeoff-altitude-m above it if on the ground")
+    p.add_argument("--takeoff-altitude-m", type=float, default=5.0)
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file")
+    p.add_argument("--quiet", action="store_true", help="no live progress")
+    p.set_defaults(handler=run)
+
+
+def _offset(text: str | None) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise UsageError(f"--origin {text!r}: expected three numbers N,E,D in metres")
+    return (values[0], values[1], values[2])
+
+
+def _printer(stream: Any) -> Any:
+    tty = stream.isatty()
+    last = [-1e9]
+
+    def show(p: Progress) -> None:
+        line = (f"t {p.t_s:6.2f} / {p.duration_s:.2f} s   tracking error {p.error_m:5.2f} m   "
+                f"NED ({p.position_ned_m[0]:7.2f}, {p.position_ned_m[1]:7.2f}, "
+                f"{p.position_ned_m[2]:7.2f})   {p.mode}")
+        if tty:
+            print("\r" + line, end="", file=stream, flush=True)
+        elif p.t_s - last[0] >= 2.0:
+            last[0] = p.t_s
+            print(line, file=stream, flush=True)
+    return show
+
+
+def run(args: argparse.Namespace) -> int:
+    # planner's and mavio's input errors carry no exit code of their own: they are bad
+    # input here, exit 2 with their one line.
+    try:
+        return _run(args)
+    except (PlanFileError, ConnectionStringError, SigningKeyError) as err:
+        raise UsageError(str(err)) from None
+
+
+def _run(args: argparse.Namespace) -> int:
+    # Everything a user can get wrong is checked before any byte goes out.
+    parse_connection(args.connect)
+    for name in ("rate_hz", "abort_error_m", "speed", "takeoff_altitude_m"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0):
+            raise UsageError(f"--{name.replace('_', '-')} must be a positive number, "
+                             f"got {value}")
+    fence = parse_fence(args.fence) if args.fence else None
+    plan = load_plan(args.plan)
+    check_plan(plan, fence)
+    key = None
+    if args.signing_key:
+        key = load_key(args.signing_key)
+    config = FlightConfig(
+        connect=args.connect, backend=args.backend, rate_hz=args.rate_hz,
+        abort_error_m=args.abort_error_m, land=args.land, speed=args.speed,
+        origin_offset_ned_m=_offset(args.origin), takeoff_altitude_m=args.takeoff_altitude_m,
+        signing_key=key, fence=fence, log_path=args.log,
+        progress=None if args.quiet else _printer(sys.stderr))
+    if args.mission:
+        if args.backend != "pymavlink":
+            raise UsageError("--mission flies with the pymavlink backend only")
+        from gcs.mission_flight import fly_mission
+        result: FlightResult = fly_mission(plan, config)
+    else:
+        result = fly_plan(plan, config)
+    if config.progress is not None and sys.stderr.isatty():
+        print(file=sys.stderr)
+    print(f"mintraj upload: {result.summary()}")
+    if result.aborted:
+        return 1
+    if not result.completed:
+        raise FlightError(result.reason)
+    return 0
