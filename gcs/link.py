@@ -92,6 +92,7 @@ class Link:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self.vehicle: VehicleAddress | None = None
+        self._first_autopilot: Any = None
         self.rx_count = 0
         self.tx_count = 0
         self._boot_wall_s = time.monotonic()
@@ -189,6 +190,8 @@ class Link:
             now = self.clock.now_s()
             with self._state_lock:
                 self._latest[kind] = (now, msg)
+                if kind == "HEARTBEAT" and _is_autopilot(msg) and self._first_autopilot is None:
+                    self._first_autopilot = msg
                 subscribers = list(self._subscribers)
             for kinds, q in subscribers:
                 if kinds is None or kind in kinds:
@@ -251,10 +254,12 @@ class Link:
     # ---- the vehicle --------------------------------------------------------------
     def wait_vehicle(self, timeout_s: float) -> Any:
         """Wait for an autopilot's HEARTBEAT (not a GCS's); bind the link to it."""
-        hb = self.wait_message(
-            ["HEARTBEAT"], "HEARTBEAT from an autopilot (is the vehicle running and "
-            "sending to this address?)", timeout_s,
-            lambda m: m.type != MAV_TYPE_GCS and m.autopilot != MAV_AUTOPILOT_INVALID)
+        with self._state_lock:
+            hb = self._first_autopilot  # one that came before anybody waited
+        if hb is None:
+            hb = self.wait_message(
+                ["HEARTBEAT"], "HEARTBEAT from an autopilot (is the vehicle running and "
+                "sending to this address?)", timeout_s, _is_autopilot)
         self.vehicle = VehicleAddress(hb.get_srcSystem(), hb.get_srcComponent())
         with self._state_lock:  # forget what other systems said before we chose
             self._latest = {k: v for k, v in self._latest.items()
@@ -294,3 +299,7 @@ class Link:
                     return ack
         raise LinkTimeout(f"no COMMAND_ACK for {label} on {self.spec} after "
                           f"{retries + 1} tries of {timeout_s:g} s")
+
+
+def _is_autopilot(hb: Any) -> bool:
+    return bool(hb.type != MAV_TYPE_GCS and hb.autopilot != MAV_AUTOPILOT_INVALID)
