@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import itertools
 import json
 import math
 import threading
@@ -60,7 +61,7 @@ def test_recorded_flight_reads_back_with_mcap_alone(flight_mcap: Path, plan: Pla
 
     rows = _file_order(flight_mcap)
     log_times = [msg.log_time for _, _, msg in rows]
-    assert all(b >= a for a, b in zip(log_times, log_times[1:], strict=False))
+    assert all(b >= a for a, b in itertools.pairwise(log_times))
     assert len(rows) == summary.statistics.message_count
     for topic, _, msg in rows:
         body = _strict_json(msg.data)

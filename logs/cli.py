@@ -1,0 +1,40 @@
+"""`mintraj replay`: a thin shell over logs.replay.replay."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from logs.reader import LogReadError
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "replay", help="compare a recorded flight (MCAP or .tlog) with its plan",
+        description="Compare a recorded flight with its plan: metrics.json, PNG plots and "
+                    "report.md in --out. The plan comes from the MCAP attachment unless "
+                    "--plan is given (a .tlog needs --plan).")
+    p.add_argument("flight", type=Path, help="flight.mcap (also cut short) or flight.tlog")
+    p.add_argument("--plan", type=Path, default=None, help="plan file (mintraj-plan/1)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: <flight>_replay beside the file)")
+    p.add_argument("--plan-start", type=float, default=None, metavar="VEHICLE_TIME_S",
+                   help="vehicle time (s) of plan start, instead of the setpoint stream's start")
+    p.add_argument("--no-plots", action="store_true", help="metrics and report only")
+    p.set_defaults(handler=_replay)
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from logs.replay import replay
+
+    out = args.out or args.flight.with_name(f"{args.flight.stem}_replay")
+    if out.exists() and not out.is_dir():
+        raise LogReadError(f"--out {out} exists and is not a folder; expected a folder")
+    result = replay(args.flight, out, args.plan, plan_start_s=args.plan_start,
+                    plots=not args.no_plots)
+    m = result.metrics
+    lag = "n/a" if m.lag_s is None else f"{m.lag_s:.3f} s"
+    print(f"replay: RMS position error {m.rms_position_error_m:.3f} m, max "
+          f"{m.max_position_error_m:.3f} m, lag {lag}; report {result.report_path}")
+    return 0

@@ -1,0 +1,365 @@
+"""Read a flight back: a mintraj MCAP file (finished, cut short or still being written) or a
+MAVLink telemetry log (``.tlog``, as MAVProxy and QGroundControl write them).
+
+``read_flight(path) -> FlightLog``. All times are the vehicle's clock in seconds
+(``time_boot_ms`` / 1000); positions and velocities local NED (m, m/s).
+
+MCAP: read sequentially (``mcap.stream_reader.StreamReader``), record by record, so a file
+without summary or footer still yields every message of every complete chunk; the first
+record that cannot be read ends the file, and FlightLog.warnings says so once.
+reference/mavlink-notes.md: ``make_reader`` reads garbage as the footer of a cut file.
+
+tlog: each MAVLink frame is preceded by the host's receive time, 8-byte big-endian
+microseconds since the Unix epoch (the format MAVProxy and QGroundControl write);
+``pymavlink.mavutil.mavlink_connection`` parses it. Messages that carry no vehicle time
+(setpoints, heartbeats) get it from the host clock through the last LOCAL_POSITION_NED
+received before them, as the recorder does.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import struct
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from numpy.typing import NDArray
+
+from logs import topics as T
+from planner.plan import Plan, PlanFileError, plan_from_dict
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+# POSITION_TARGET_TYPEMASK bits: a set bit means "ignore this field".
+_IGNORE_POSITION = (1, 2, 4)
+_IGNORE_VELOCITY = (8, 16, 32)
+_IGNORE_ACCEL = (64, 128, 256)
+_IGNORE_YAW = 1024
+_MAV_TYPE_GCS = 6
+
+
+class LogReadError(ValueError):
+    """A file that is neither a readable MCAP nor a tlog, or holds nothing to replay."""
+
+    exit_code = 2
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """Vehicle states: ``t_s`` (n,) increasing; ``position_ned_m``, ``velocity_ned_m_s`` (n, 3)."""
+
+    t_s: FloatArray
+    position_ned_m: FloatArray
+    velocity_ned_m_s: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.t_s.size)
+
+
+@dataclass(frozen=True, eq=False)
+class Setpoints:
+    """Setpoints as sent: (n,) times, (n, 3) NED vectors; NaN where ``type_mask`` ignores."""
+
+    t_s: FloatArray
+    position_ned_m: FloatArray
+    velocity_ned_m_s: FloatArray
+    accel_ned_m_s2: FloatArray
+    yaw_rad: FloatArray
+    type_mask: IntArray
+    sequence: IntArray
+
+    def __len__(self) -> int:
+        return int(self.t_s.size)
+
+
+@dataclass(frozen=True)
+class ModeChange:
+    t_s: float
+    mode: str
+    armed: bool
+
+
+@dataclass(frozen=True)
+class Event:
+    t_s: float
+    level: int
+    text: str
+
+
+@dataclass(frozen=True, eq=False)
+class FlightLog:
+    """What a flight file holds, in vehicle time (s) and local NED."""
+
+    source: Path
+    format: str  # "mcap" or "tlog"
+    complete: bool  # False: no footer (cut short or still being written)
+    track: Track
+    setpoints: Setpoints
+    modes: tuple[ModeChange, ...]
+    events: tuple[Event, ...]
+    reference_t_s: FloatArray  # vehicle time of each /plan/reference sample
+    reference_t_plan_s: FloatArray  # its plan time
+    plan: Plan | None
+    message_count: int
+    metadata: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+
+
+def read_flight(path: str | Path) -> FlightLog:
+    """Read ``path`` (MCAP or tlog, told apart by content). Raises LogReadError (one line)."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as err:
+        raise LogReadError(f"cannot read {p}: {err.strerror or err}") from None
+    if data.startswith(MCAP_MAGIC):
+        return _read_mcap(p, data)
+    if _looks_like_tlog(data):
+        return _read_tlog(p)
+    raise LogReadError(f"{p} is neither an MCAP file (starts with \\x89MCAP0) nor a MAVLink "
+                       "telemetry log (.tlog: 8-byte timestamp, then a MAVLink frame); "
+                       "expected a flight log written by mintraj, MAVProxy or QGroundControl")
+
+
+# ---- MCAP --------------------------------------------------------------------------
+class _Collector:
+    """Gathers the decoded topics replay needs; skips the rest without parsing JSON."""
+
+    def __init__(self) -> None:
+        self.topics: dict[int, str] = {}
+        self.rows: dict[str, list[tuple[int, int, bytes]]] = {
+            t.name: [] for t in (T.LOCAL_POSITION, T.SETPOINT, T.MODE, T.EVENTS,
+                                 T.PLAN_REFERENCE, T.TRUTH)}
+        self.count = 0
+        self.plan_text: bytes | None = None
+        self.metadata: dict[str, dict[str, str]] = {}
+
+    def handle(self, record: object) -> None:
+        if isinstance(record, Message):
+            self.count += 1
+            rows = self.rows.get(self.topics.get(record.channel_id, ""))
+            if rows is not None:
+                rows.append((record.log_time, record.publish_time, record.data))
+        elif isinstance(record, Channel):
+            self.topics[record.id] = record.topic
+        elif isinstance(record, Attachment):
+            if record.name == T.PLAN_ATTACHMENT_NAME:
+                self.plan_text = record.data
+        elif isinstance(record, Metadata):
+            self.metadata[record.name] = dict(record.metadata)
+
+
+def _read_mcap(path: Path, data: bytes) -> FlightLog:
+    col = _Collector()
+    complete = False
+    failure = ""
+    stream = io.BytesIO(data)
+    try:
+        for record in StreamReader(stream, emit_chunks=True).records:
+            if isinstance(record, Chunk):
+                for inner in breakup_chunk(record, validate_crc=True):
+                    col.handle(inner)
+            elif isinstance(record, Footer):
+                complete = True
+            elif not isinstance(record, Schema):
+                col.handle(record)
+    except Exception as err:  # any unreadable record ends a cut file; say which, once
+        failure = f"{type(err).__name__} at byte {stream.tell()} of {len(data)}"
+    warnings: list[str] = []
+    if not complete:
+        warnings.append(f"{path.name}: no MCAP footer ({failure or 'file ends early'}): the "
+                        f"file was cut short or is still being written; recovered "
+                        f"{col.count} complete messages and report on those")
+    plan = None
+    if col.plan_text is not None:
+        try:
+            plan = plan_from_dict(json.loads(col.plan_text))
+        except (PlanFileError, ValueError) as err:
+            warnings.append(f"{path.name}: attached plan.json unreadable ({err}); ignored")
+    anchor_rows = col.rows[T.LOCAL_POSITION.name]
+    track = _track_from_json(anchor_rows)
+    if len(track) == 0 and col.rows[T.TRUTH.name]:
+        anchor_rows = col.rows[T.TRUTH.name]
+        track = _track_from_json(anchor_rows)
+        warnings.append(f"{path.name}: no LOCAL_POSITION_NED recorded; comparing the SITL "
+                        "ground truth (/sitl/truth) instead")
+    first = (anchor_rows[0][0], anchor_rows[0][1]) if anchor_rows else None
+    for name in (T.SETPOINT.name, T.MODE.name, T.EVENTS.name):
+        col.rows[name] = _before_first_stamp(col.rows[name], first)
+    ref = [json.loads(d) for _, _, d in col.rows[T.PLAN_REFERENCE.name]]
+    ref_t = np.array([t for _, t, _ in col.rows[T.PLAN_REFERENCE.name]], dtype=float) / 1e9
+    ref_plan = np.array([np.nan if r["t_plan_s"] is None else r["t_plan_s"] for r in ref], float)
+    modes = tuple(ModeChange(t / 1e9, b["mode"], bool(b["armed"])) for t, b in
+                  ((t, json.loads(d)) for _, t, d in col.rows[T.MODE.name]))
+    events = tuple(Event(t / 1e9, int(b["level"]), str(b["message"])) for t, b in
+                   ((t, json.loads(d)) for _, t, d in col.rows[T.EVENTS.name]))
+    return FlightLog(source=path, format="mcap", complete=complete, track=track,
+                     setpoints=_setpoints_from_json(col.rows[T.SETPOINT.name]),
+                     modes=modes, events=events, reference_t_s=ref_t,
+                     reference_t_plan_s=ref_plan, plan=plan, message_count=col.count,
+                     metadata=col.metadata, warnings=tuple(warnings))
+
+
+def _before_first_stamp(rows: list[tuple[int, int, bytes]],
+                        first: tuple[int, int] | None) -> list[tuple[int, int, bytes]]:
+    """Vehicle time of messages recorded before the first vehicle stamp.
+
+    The recorder could only guess those (host time since it opened); now that the first
+    stamp is known, count back from it by host time.
+    """
+    if first is None:
+        return rows
+    log0, vehicle0 = first
+    return [(log, vehicle0 + (log - log0) if log <= log0 else pub, data)
+            for log, pub, data in rows]
+
+
+def _floats(values: list[Any]) -> list[float]:
+    return [np.nan if v is None else float(v) for v in values]
+
+
+def _track_from_json(rows: list[tuple[int, int, bytes]]) -> Track:
+    if not rows:
+        empty = np.zeros((0, 3))
+        return Track(np.zeros(0), empty, empty.copy())
+    t = np.empty(len(rows))
+    pv = np.empty((len(rows), 6))
+    loads = json.loads
+    for k, (_, stamp, data) in enumerate(rows):
+        body = loads(data)
+        t[k] = stamp / 1e9
+        pv[k, :3] = _floats(body["position_ned_m"])
+        pv[k, 3:] = _floats(body["velocity_ned_m_s"])
+    return _sorted_track(t, pv[:, :3], pv[:, 3:])
+
+
+def _sorted_track(t: FloatArray, p: FloatArray, v: FloatArray) -> Track:
+    """Time order, one sample per time stamp (a message heard twice counts once)."""
+    order = np.argsort(t, kind="stable")
+    t, p, v = t[order], p[order], v[order]
+    keep = np.concatenate([[True], np.diff(t) > 0]) if t.size else np.zeros(0, bool)
+    keep &= np.all(np.isfinite(p), axis=1)
+    return Track(t[keep], p[keep], v[keep])
+
+
+def _setpoints_from_json(rows: list[tuple[int, int, bytes]]) -> Setpoints:
+    n = len(rows)
+    t = np.empty(n)
+    vals = np.empty((n, 10))
+    mask = np.empty(n, dtype=np.int64)
+    seq = np.empty(n, dtype=np.int64)
+    loads = json.loads
+    for k, (_, stamp, data) in enumerate(rows):
+        b = loads(data)
+        t[k] = stamp / 1e9
+        vals[k] = _floats([b["x"], b["y"], b["z"], b["vx"], b["vy"], b["vz"],
+                           b["afx"], b["afy"], b["afz"], b["yaw"]])
+        mask[k] = b["type_mask"]
+        seq[k] = b["sequence"]
+    return _make_setpoints(t, vals, mask, seq)
+
+
+def _make_setpoints(t: FloatArray, vals: FloatArray, mask: IntArray, seq: IntArray) -> Setpoints:
+    for col, bit in enumerate(_IGNORE_POSITION + _IGNORE_VELOCITY + _IGNORE_ACCEL
+                              + (_IGNORE_YAW,)):
+        vals[(mask & bit) != 0, col] = np.nan
+    order = np.argsort(t, kind="stable")
+    vals = vals[order]
+    return Setpoints(t_s=t[order], position_ned_m=vals[:, 0:3], velocity_ned_m_s=vals[:, 3:6],
+                     accel_ned_m_s2=vals[:, 6:9], yaw_rad=vals[:, 9], type_mask=mask[order],
+                     sequence=seq[order])
+
+
+# ---- tlog --------------------------------------------------------------------------
+def _looks_like_tlog(data: bytes) -> bool:
+    """A timestamp within 1990..2100 in µs, then a MAVLink 1 (0xFE) or 2 (0xFD) frame."""
+    if len(data) < 8 + 8:
+        return False
+    (stamp_us,) = struct.unpack(">Q", data[:8])
+    return data[8] in (0xFD, 0xFE) and 631_152_000_000_000 < stamp_us < 4_102_444_800_000_000
+
+
+def _read_tlog(path: Path) -> FlightLog:
+    from pymavlink import mavutil
+
+    conn: Any = mavutil.mavlink_connection(str(path), dialect="common")
+    positions: dict[int, list[tuple[float, float, list[float]]]] = {}
+    setpoints: list[tuple[float, list[float], int, int]] = []
+    beats: list[tuple[float, int, Any]] = []
+    texts: list[tuple[float, int, int, str]] = []
+    count = 0
+    try:
+        while True:
+            msg = conn.recv_msg()
+            if msg is None:
+                break
+            count += 1
+            host_s = float(getattr(msg, "_timestamp", 0.0))
+            name = msg.get_type()
+            if name == "LOCAL_POSITION_NED":
+                positions.setdefault(msg.get_srcSystem(), []).append(
+                    (host_s, msg.time_boot_ms / 1000.0,
+                     [msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz]))
+            elif name == "SET_POSITION_TARGET_LOCAL_NED":
+                setpoints.append((host_s, [msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.afx,
+                                           msg.afy, msg.afz, msg.yaw], msg.type_mask,
+                                  msg.get_seq()))
+            elif name == "HEARTBEAT" and msg.type != _MAV_TYPE_GCS:
+                beats.append((host_s, msg.get_srcSystem(), msg))
+            elif name == "STATUSTEXT":
+                texts.append((host_s, msg.get_srcSystem(), msg.severity, str(msg.text)))
+    finally:
+        conn.close()
+    if not positions:
+        empty = np.zeros((0, 3))
+        track = Track(np.zeros(0), empty, empty.copy())
+        to_vehicle: Callable[[FloatArray], FloatArray] = lambda h: h  # noqa: E731
+        vehicle = -1
+    else:
+        vehicle = max(positions, key=lambda s: len(positions[s]))
+        rows = positions[vehicle]
+        host = np.array([r[0] for r in rows])
+        boot = np.array([r[1] for r in rows])
+        pv = np.array([r[2] for r in rows], dtype=float)
+        track = _sorted_track(boot.copy(), pv[:, :3], pv[:, 3:])
+        to_vehicle = _host_to_vehicle(host, boot)
+    sp_t = to_vehicle(np.array([s[0] for s in setpoints], dtype=float))
+    sp = _make_setpoints(sp_t, np.array([s[1] for s in setpoints], dtype=float).reshape(-1, 10),
+                         np.array([s[2] for s in setpoints], dtype=np.int64),
+                         np.array([s[3] for s in setpoints], dtype=np.int64))
+    modes: list[ModeChange] = []
+    last: tuple[int, int] | None = None
+    for host_s, sysid, hb in beats:
+        if vehicle != -1 and sysid != vehicle:
+            continue
+        key = (int(hb.base_mode), int(hb.custom_mode))
+        if key != last:
+            last = key
+            t_v = float(to_vehicle(np.array([host_s]))[0])
+            modes.append(ModeChange(t_v, mavutil.mode_string_v10(hb), bool(key[0] & 128)))
+    sev = {0: 5, 1: 5, 2: 5, 3: 4, 4: 3, 5: 2, 6: 2, 7: 1}
+    events = tuple(Event(float(to_vehicle(np.array([h]))[0]), sev.get(s, 0), txt)
+                   for h, _, s, txt in texts)
+    return FlightLog(source=path, format="tlog", complete=True, track=track, setpoints=sp,
+                     modes=tuple(modes), events=events, reference_t_s=np.zeros(0),
+                     reference_t_plan_s=np.zeros(0), plan=None, message_count=count)
+
+
+def _host_to_vehicle(host_s: FloatArray, boot_s: FloatArray) -> Callable[[FloatArray], FloatArray]:
+    """Host time -> vehicle time: last vehicle stamp at or before, plus host time since."""
+    order = np.argsort(host_s, kind="stable")
+    h, b = host_s[order], boot_s[order]
+
+    def convert(t: FloatArray) -> FloatArray:
+        k = np.clip(np.searchsorted(h, t, side="right") - 1, 0, max(h.size - 1, 0))
+        return np.asarray(b[k] + (t - h[k]))
+
+    return convert
