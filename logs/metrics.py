@@ -105,11 +105,15 @@ class Comparison:
     path_distance_m: FloatArray
 
 
-def compare(flight: FlightLog, plan: Plan, alignment: Alignment) -> tuple[Metrics, Comparison]:
-    track = flight.track
-    if len(track) == 0:
+def require_positions(flight: FlightLog) -> None:
+    if len(flight.track) == 0:
         raise LogReadError(f"{flight.source.name}: no position messages (LOCAL_POSITION_NED) "
                            "in the file; nothing to compare with the plan")
+
+
+def compare(flight: FlightLog, plan: Plan, alignment: Alignment) -> tuple[Metrics, Comparison]:
+    require_positions(flight)
+    track = flight.track
     t_plan_all = track.t_s - alignment.plan_start_vehicle_s
     inside = (t_plan_all >= 0.0) & (t_plan_all <= plan.tf_s)
     if not np.any(inside):

@@ -19,24 +19,27 @@ a receiver thread. Vectors are sequences of three floats; NaN and infinities are
 as JSON null.
 
 ``mavlink(msg, direction)`` writes the frame's bytes (``msg.get_msgbuf()``; a message that
-was never packed is packed with system 0, component 0) on ``/mavlink/raw`` and decodes:
+was never packed is packed with system 0, component 0) on ``/mavlink/raw`` and decodes by
+message type, whichever side records (a ground station sends setpoints and receives
+telemetry; a SITL the other way round):
 
-* SET_POSITION_TARGET_LOCAL_NED, tx -> ``/setpoint`` with every field as on the wire, its
-  ``type_mask`` and its packet ``sequence``;
-* LOCAL_POSITION_NED, rx -> ``/vehicle/local_position`` and ``/vehicle/pose``
+* SET_POSITION_TARGET_LOCAL_NED -> ``/setpoint`` with every field as on the wire (float32
+  values, NaN as null), its ``type_mask``, packet ``sequence`` and ``direction``;
+* LOCAL_POSITION_NED -> ``/vehicle/local_position`` and ``/vehicle/pose``
   (``foxglove.PoseInFrame`` in frame ``ned``, oriented by the latest ATTITUDE);
-* ATTITUDE, rx -> ``/vehicle/attitude``;
-* HEARTBEAT, rx, not from a ground station -> ``/vehicle/mode`` when mode or arming changes
-  (names by ``pymavlink.mavutil.mode_string_v10``, e.g. OFFBOARD, LOITER);
-* STATUSTEXT, rx -> ``/events`` (``foxglove.Log``, MAV_SEVERITY mapped onto LogLevel).
+* ATTITUDE -> ``/vehicle/attitude``;
+* HEARTBEAT not from a ground station (type 6) -> ``/vehicle/mode`` when mode or arming
+  changes (names by ``pymavlink.mavutil.mode_string_v10``, e.g. OFFBOARD, LOITER);
+* STATUSTEXT -> ``/events`` (``foxglove.Log``, MAV_SEVERITY mapped onto LogLevel).
 
 Times. log_time is the recording host's wall clock in ns (``time.time_ns()`` at open,
 advanced by the monotonic clock, so it never runs backwards); a caller may pass
 ``log_time_ns`` (same clock) for the moment a message really arrived, and a value earlier
 than the last one written is raised to it, so log_time never decreases. publish_time and
 each message's ``timestamp`` are the vehicle's time: ``time_boot_ms`` of the message where
-it carries one; otherwise the vehicle clock estimated as the last vehicle stamp received
-(rx ``time_boot_ms``, or ``truth()``'s ``vehicle_time_s``) plus the host time elapsed since.
+it carries one (except setpoint messages, whose ``time_boot_ms`` is the sender's clock);
+otherwise the vehicle clock estimated as the last vehicle stamp seen (such a
+``time_boot_ms``, or ``truth()``'s ``vehicle_time_s``) plus the host time elapsed since.
 Until the first vehicle stamp arrives, the estimate is the host time elapsed since the
 recorder was opened. Methods taking ``vehicle_time_s`` use it as given.
 
@@ -75,6 +78,10 @@ _MAV_TYPE_GCS = 6
 # MAV_SEVERITY (0 EMERGENCY ... 7 DEBUG) -> foxglove.LogLevel (1 DEBUG ... 5 FATAL).
 _SEVERITY_TO_LEVEL = {0: 5, 1: 5, 2: 5, 3: 4, 4: 3, 5: 2, 6: 2, 7: 1}
 _F32X11 = struct.Struct("<11f")
+_F32X6 = struct.Struct("<6f")
+# Messages whose time_boot_ms is the sender's (ground station's) clock, not the vehicle's.
+_SENDER_CLOCK = frozenset({"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT",
+                           "SET_ATTITUDE_TARGET"})
 _IDENTITY_Q = '{"x":0.0,"y":0.0,"z":0.0,"w":1.0}'
 
 
@@ -323,7 +330,7 @@ class FlightRecorder:
         b64 = binascii.b2a_base64(bytes(buf), newline=False).decode("ascii")
         with self._lock:
             log_ns = self._log_time(log_time_ns)
-            boot_ms = getattr(msg, "time_boot_ms", None) if direction == "rx" else None
+            boot_ms = None if name in _SENDER_CLOCK else getattr(msg, "time_boot_ms", None)
             if boot_ms is not None:
                 vehicle_ns = int(boot_ms) * 1_000_000
                 self._vehicle_anchor = (log_ns, vehicle_ns)
@@ -333,9 +340,8 @@ class FlightRecorder:
             self._write(self._ch_raw, log_ns, vehicle_ns,
                         f'{{"timestamp":{stamp},"direction":"{direction}",'
                         f'"msgid":{msg.get_msgId()},"name":"{name}","data_base64":"{b64}"}}')
-            if direction == "tx":
-                if name == "SET_POSITION_TARGET_LOCAL_NED":
-                    self._setpoint(msg, log_ns, vehicle_ns, stamp)
+            if name == "SET_POSITION_TARGET_LOCAL_NED":
+                self._setpoint(msg, log_ns, vehicle_ns, stamp, direction)
             elif name == "LOCAL_POSITION_NED":
                 self._local_position(msg, log_ns, vehicle_ns, stamp)
             elif name == "ATTITUDE":
@@ -346,13 +352,15 @@ class FlightRecorder:
                 self._statustext(msg, log_ns, vehicle_ns, stamp)
             self._maybe_flush()
 
-    def _setpoint(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
+    def _setpoint(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str,
+                  direction: str) -> None:
         # The wire carries float32: record the values as sent, not the sender's float64.
         x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate = (_n(v) for v in _F32X11.unpack(
             _F32X11.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy, m.afz, m.yaw,
                          m.yaw_rate)))
         self._write(self._ch_setpoint, log_ns, vehicle_ns, (
-            f'{{"timestamp":{stamp},"sequence":{m.get_seq()},"system_id":{m.get_srcSystem()},'
+            f'{{"timestamp":{stamp},"direction":"{direction}","sequence":{m.get_seq()},'
+            f'"system_id":{m.get_srcSystem()},'
             f'"component_id":{m.get_srcComponent()},"time_boot_ms":{int(m.time_boot_ms)},'
             f'"target_system":{int(m.target_system)},'
             f'"target_component":{int(m.target_component)},'
@@ -361,25 +369,25 @@ class FlightRecorder:
             f'"afx":{afx},"afy":{afy},"afz":{afz},"yaw":{yaw},"yaw_rate":{yaw_rate}}}'))
 
     def _local_position(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
-        x, y, z = _n(m.x), _n(m.y), _n(m.z)
+        x, y, z, vx, vy, vz = (_n(v) for v in _F32X6.unpack(
+            _F32X6.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz)))  # as on the wire: float32
         self._write(self._ch_local, log_ns, vehicle_ns, (
             f'{{"timestamp":{stamp},"time_boot_ms":{int(m.time_boot_ms)},'
-            f'"position_ned_m":[{x},{y},{z}],'
-            f'"velocity_ned_m_s":[{_n(m.vx)},{_n(m.vy)},{_n(m.vz)}]}}'))
+            f'"position_ned_m":[{x},{y},{z}],"velocity_ned_m_s":[{vx},{vy},{vz}]}}'))
         self._write(self._ch_pose, log_ns, vehicle_ns, (
             f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_NED}","pose":{{"position":'
             f'{{"x":{x if x != "null" else 0.0},"y":{y if y != "null" else 0.0},'
             f'"z":{z if z != "null" else 0.0}}},"orientation":{self._attitude_q}}}}}'))
 
     def _attitude(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
-        r, p, y = float(m.roll), float(m.pitch), float(m.yaw)
+        r, p, y, wr, wp, wy = _F32X6.unpack(_F32X6.pack(
+            m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed))
         if all(math.isfinite(a) for a in (r, p, y)):
             self._attitude_q = _q_json(_quaternion_xyzw(r, p, y))
         self._write(self._ch_att, log_ns, vehicle_ns, (
             f'{{"timestamp":{stamp},"time_boot_ms":{int(m.time_boot_ms)},'
             f'"roll_rad":{_n(r)},"pitch_rad":{_n(p)},"yaw_rad":{_n(y)},'
-            f'"rollspeed_rad_s":{_n(m.rollspeed)},"pitchspeed_rad_s":{_n(m.pitchspeed)},'
-            f'"yawspeed_rad_s":{_n(m.yawspeed)}}}'))
+            f'"rollspeed_rad_s":{_n(wr)},"pitchspeed_rad_s":{_n(wp)},"yawspeed_rad_s":{_n(wy)}}}'))
 
     def _heartbeat(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
         if int(m.type) == _MAV_TYPE_GCS:

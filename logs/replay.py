@@ -13,7 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from logs.metrics import Alignment, Metrics, align, compare
+from logs.metrics import Alignment, Metrics, align, compare, require_positions
 from logs.reader import FlightLog, LogReadError, read_flight
 from planner.plan import Plan, PlanFileError, load_plan
 
@@ -58,6 +58,7 @@ def replay(flight_path: str | Path, out_dir: str | Path, plan: Plan | str | Path
     for text in flight.warnings:
         warn(text)
     the_plan, plan_source = resolve_plan(flight, plan)
+    require_positions(flight)
     alignment = align(flight, plan_start_s)
     metrics, comparison = compare(flight, the_plan, alignment)
     out = Path(out_dir)

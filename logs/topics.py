@@ -192,9 +192,11 @@ PLAN_REFERENCE = Topic("/plan/reference", "mintraj.PlanReference", _object(
 
 SETPOINT = Topic("/setpoint", "mintraj.SetPositionTargetLocalNed", _object(
     "mintraj.SetPositionTargetLocalNed",
-    "SET_POSITION_TARGET_LOCAL_NED exactly as sent (MAVLink field names and units); "
+    "SET_POSITION_TARGET_LOCAL_NED exactly as on the wire (MAVLink field names and units); "
     "sequence is the MAVLink packet sequence number",
     {
+        "direction": {"type": "string", "enum": ["tx", "rx"],
+                      "description": "tx: sent by the recording side; rx: received"},
         "sequence": _int("MAVLink packet sequence, 0-255"),
         "system_id": _int("sender system id"),
         "component_id": _int("sender component id"),
