@@ -251,9 +251,13 @@ class _Flight:
                                      lambda m: ok(VehicleStatus.from_heartbeat(m)))
         return VehicleStatus.from_heartbeat(msg)
 
-    def set_mode(self, custom_mode: int, timeout_s: float | None = None) -> VehicleStatus:
+    def set_mode(self, custom_mode: int, timeout_s: float | None = None,
+                 also_accept: tuple[int, ...] = ()) -> VehicleStatus:
+        """DO_SET_MODE, then wait for the heartbeat to show ``custom_mode`` (or one of
+        ``also_accept``)."""
         ap = self.autopilot
         name = mode_name(ap, custom_mode)
+        accepted = (custom_mode, *also_accept)
         if ap == Autopilot.PX4:
             params: tuple[float, ...] = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                                          (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
@@ -262,7 +266,7 @@ class _Flight:
         self.link.command_long(MAV_CMD_DO_SET_MODE, params, f"mode change to {name}",
                                self.config.command_timeout_s)
         return self.wait_status(f"HEARTBEAT showing mode {name}",
-                                lambda s: same_mode(ap, s.custom_mode, custom_mode),
+                                lambda s: any(same_mode(ap, s.custom_mode, m) for m in accepted),
                                 timeout_s or self.config.mode_timeout_s)
 
     def arm(self) -> None:
@@ -478,11 +482,13 @@ class _Flight:
 
     def _command_hold(self) -> bool:
         """Command the autopilot's hold mode; True once the heartbeat shows it."""
-        for mode in self._hold_mode():
+        holds = tuple(self._hold_mode())
+        for mode in holds:
             if self.t.get("hold_commanded_s") is None:
                 self.t["hold_commanded_s"] = self.clock.now_s()
             try:
-                self.set_mode(mode)
+                # ArduCopter's BRAKE ends in LOITER by itself; either one is holding.
+                self.set_mode(mode, also_accept=holds)
                 self.t["hold_confirmed_s"] = self.clock.now_s()
                 return True
             except LinkError as err:
