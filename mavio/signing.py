@@ -88,3 +88,18 @@ def enable_signing(conn: Any, key: bytes, sign_outgoing: bool = True,
     conn.setup_signing(key, sign_outgoing=sign_outgoing, allow_unsigned_callback=allow_unsigned,
                        initial_timestamp=now_ticks(), link_id=link_id)
     conn.mav.check_signature = types.MethodType(_verified_first, conn.mav)
+
+
+def enable_signing_mav(mav: Any, key: bytes, sign_outgoing: bool = True,
+                       allow_unsigned: Callable[[Any, int], bool] | None = None,
+                       link_id: int = 0) -> None:
+    """``enable_signing`` for a bare pymavlink ``MAVLink`` protocol object (no mavfile),
+    as the SITL uses it: same key rules, same verify-first replay check."""
+    if len(key) != 32:
+        raise SigningKeyError(f"a MAVLink signing key has 32 bytes, got {len(key)}")
+    mav.signing.secret_key = key
+    mav.signing.sign_outgoing = sign_outgoing
+    mav.signing.allow_unsigned_callback = allow_unsigned
+    mav.signing.link_id = link_id
+    mav.signing.timestamp = now_ticks()
+    mav.check_signature = types.MethodType(_verified_first, mav)

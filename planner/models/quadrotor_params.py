@@ -1,0 +1,45 @@
+"""The flight-test quadrotor's numbers: one place, each with its unit and its source.
+
+Source of the few hard facts: the seed paper, section "Flight test" (NUS quadrotor,
+2.7 kg with sensors, 86 cm tip to tip, 740 kV T-Motors on 4S, DJI Naza attitude loop,
+RPT outer loop, gusts up to 2 m/s). No airframe data are public; every other number is an
+ESTIMATE (shared/reference/helion-model.md, "The flight-test quadrotor and its tracker"),
+marked so below. Change them here and nowhere else.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class QuadrotorParams:
+    # --- from the seed paper ---------------------------------------------------------
+    mass_kg: float = 2.7                 # seed: "2.7 kg with sensors"
+    tip_to_tip_m: float = 0.86           # seed: "86 cm from tip-to-tip"
+    # --- estimates ---------------------------------------------------------------------
+    arm_m: float = 0.277                 # ESTIMATE: hub to motor, if the 86 cm include 12" props
+    thrust_coeff_n_s2: float = 2.9e-5    # ESTIMATE: k_f of a 12" prop, N per (rad/s)^2
+    rotor_speed_max_rad_s: float = 750.0  # ESTIMATE: 740 kV on 4S loaded, ~7200 rpm
+    torque_per_thrust_m: float = 0.016   # ESTIMATE: yaw torque / thrust of a 12" prop
+    inertia_kg_m2: tuple[float, float, float] = (0.035, 0.035, 0.060)  # ESTIMATE (Ixx, Iyy, Izz)
+    motor_time_constant_s: float = 0.04  # ESTIMATE: 0.03-0.06 s for this motor class
+    drag_n_s_m: tuple[float, float, float] = (0.40, 0.40, 0.60)  # ESTIMATE: linear body drag
+    gravity_m_s2: float = 9.781          # same local g as the HeLion model (Singapore)
+    # --- the Naza-like attitude loop (estimates: 2nd order, wn 5-8 rad/s, zeta 0.7-0.9) --
+    attitude_wn_rad_s: float = 8.0       # ESTIMATE
+    attitude_zeta: float = 0.8           # ESTIMATE
+    yaw_rate_gain_1_s: float = 6.0       # ESTIMATE: yaw-rate loop bandwidth
+    tilt_max_rad: float = math.radians(35.0)  # ESTIMATE: Naza-like tilt limit
+
+    @property
+    def rotor_thrust_max_n(self) -> float:
+        return self.thrust_coeff_n_s2 * self.rotor_speed_max_rad_s ** 2
+
+    @property
+    def hover_thrust_per_rotor_n(self) -> float:
+        return self.mass_kg * self.gravity_m_s2 / 4.0
+
+
+QUADROTOR = QuadrotorParams()

@@ -1,0 +1,951 @@
+"""The MAVLink face: what a PX4 (or ArduCopter) autopilot says and does on the wire.
+
+One instance owns the vehicle's behaviour above the tracker: arming, modes, takeoff,
+landing, hold, return, missions, offboard setpoints and their loss failsafe, parameters,
+telemetry. It is driven by two calls: ``handle_datagram(bytes)`` for every UDP datagram
+and ``tick()`` every ``TICK_S`` of vehicle time. Nothing that arrives can raise out of
+``handle_datagram``: every frame is parsed on its own and every handler is guarded.
+What MAVSDK needs from a PX4-like vehicle: shared/reference/mavlink-notes.md.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mavio.signing import enable_signing_mav
+from sitl.guidance import GotoShaper, global_to_ned, ned_to_global
+from sitl.mission import GLOBAL_FRAMES, LOCAL_FRAMES, RELATIVE_FRAMES, MissionProtocol
+from sitl.modes import Mode, custom_mode, requested_mode
+from sitl.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamStore
+from sitl.vehicles import SimVehicle
+
+TICK_S = 0.02
+MAX_POSITION_M = 1.0e5
+MAX_SPEED_M_S = 100.0
+MAX_ACCEL_M_S2 = 50.0
+
+# MAVLink enums used below (common.xml).
+ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_ARDUPILOTMEGA = 12, 3
+CUSTOM_MODE_ENABLED, SAFETY_ARMED = 1, 128
+MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
+LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4
+SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_RTL = 16, 19, 20
+CMD_NAV_LAND, CMD_NAV_TAKEOFF, CMD_DO_SET_MODE = 21, 22, 176
+CMD_DO_CHANGE_SPEED, CMD_DO_SET_HOME, CMD_DO_REPOSITION = 178, 179, 192
+CMD_MISSION_START, CMD_ARM_DISARM, CMD_GET_HOME = 300, 400, 410
+CMD_SET_MESSAGE_INTERVAL, CMD_REQUEST_MESSAGE, CMD_REQUEST_CAPABILITIES = 511, 512, 520
+CMD_USER_1 = 31010
+FORCE_MAGIC = 21196
+# Sensors reported present, enabled and healthy in SYS_STATUS: gyro, accel, mag, baro,
+# GPS, motor outputs, geofence (MAVProxy reports a breach without it), AHRS,
+# pre-arm checks passed.
+SENSORS = 1 | 2 | 4 | 8 | 32 | (1 << 15) | (1 << 20) | (1 << 21) | (1 << 28)
+# SET_POSITION_TARGET type_mask bits (POSITION_TARGET_TYPEMASK): 1 = ignore.
+TM_X, TM_Y, TM_Z, TM_VX, TM_VY, TM_VZ = 1, 2, 4, 8, 16, 32
+TM_AX, TM_AY, TM_AZ, TM_FORCE, TM_YAW, TM_YAW_RATE = 64, 128, 256, 512, 1024, 2048
+FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED, FRAME_BODY_NED, FRAME_BODY_OFFSET_NED = 1, 7, 8, 9
+
+# Message: default rate (Hz, vehicle time).
+DEFAULT_RATES_HZ = {
+    "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 50.0, "LOCAL_POSITION_NED": 50.0,
+    "GLOBAL_POSITION_INT": 10.0, "GPS_RAW_INT": 5.0, "EXTENDED_SYS_STATE": 5.0,
+    "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "MISSION_CURRENT": 1.0,
+    "ATTITUDE_QUATERNION": 10.0,
+}
+MESSAGE_IDS = {"HEARTBEAT": 0, "SYS_STATUS": 1, "GPS_RAW_INT": 24, "ATTITUDE": 30,
+               "ATTITUDE_QUATERNION": 31, "LOCAL_POSITION_NED": 32,
+               "GLOBAL_POSITION_INT": 33, "MISSION_CURRENT": 42, "VFR_HUD": 74,
+               "AUTOPILOT_VERSION": 148, "HOME_POSITION": 242, "EXTENDED_SYS_STATE": 245}
+NAMES_BY_ID = {v: k for k, v in MESSAGE_IDS.items()}
+
+
+@dataclass(frozen=True)
+class AutopilotConfig:
+    ardupilot: bool = False
+    system_id: int = 1
+    test_hooks: bool = False
+    home_lat_deg: float = 47.397742   # PX4 SITL's default home (Zurich)
+    home_lon_deg: float = 8.545594
+    home_alt_m: float = 488.0
+    signing_key: bytes | None = None
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """An accepted offboard setpoint, NED, with its arrival time on the vehicle clock."""
+
+    position_ned_m: np.ndarray | None
+    velocity_ned_m_s: np.ndarray | None
+    accel_ned_m_s2: np.ndarray | None
+    yaw_rad: float | None
+    yaw_rate_rad_s: float | None
+    received_s: float
+
+    @property
+    def needs_stream(self) -> bool:
+        return self.velocity_ned_m_s is not None or self.accel_ned_m_s2 is not None
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+class Autopilot:
+    def __init__(self, vehicle: SimVehicle, send_bytes: Callable[[bytes], None],
+                 config: AutopilotConfig,
+                 feed_forward: Callable[[float], np.ndarray | None] | None = None) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+        self.mavlink = mavlink
+        self.vehicle = vehicle
+        self.config = config
+        self._send_bytes = send_bytes
+        self.feed_forward = feed_forward
+        self.mav = mavlink.MAVLink(None, srcSystem=config.system_id, srcComponent=1)
+        self.mav.robust_parsing = True
+        if config.signing_key is not None:
+            enable_signing_mav(self.mav, config.signing_key)
+        self.params = ParamStore(ARDUPILOT_PARAMS if config.ardupilot else PX4_PARAMS,
+                                 bytewise_ints=not config.ardupilot)
+        self.mission = MissionProtocol(self.mav, self.send, self._mission_changed)
+        self.mode = Mode.HOLD
+        self.armed = False
+        self.idle_on_ground = True
+        self.setpoint: Setpoint | None = None
+        self.offboard_started_s = 0.0
+        self.shaper: GotoShaper | None = None
+        self.after_shaper: Mode | None = None
+        self.land_xy = np.zeros(2)
+        self.land_z = 0.0
+        self.landed_since_s: float | None = None
+        self.guided_stopped = False
+        self.home_ned = np.zeros(3)
+        self.mission_seq = 0
+        self.mission_done = False
+        self.mission_wait_until: float | None = None
+        self.rtl_phase = 0
+        self.cruise_m_s: float | None = None
+        self.rates_hz = dict(DEFAULT_RATES_HZ)
+        self._next_due = dict.fromkeys(self.rates_hz, 0.0)
+        self._last_text: dict[str, float] = {}
+        self.counters = {"datagrams": 0, "messages": 0, "bad_data": 0, "rejected_setpoints": 0,
+                         "handler_errors": 0, "ignored_target": 0}
+        self._hold_here()
+
+    # ---- output -----------------------------------------------------------------------
+    def send(self, msg: Any) -> None:
+        try:
+            self._send_bytes(bytes(msg.pack(self.mav)))
+        finally:
+            self.mav.seq = (self.mav.seq + 1) % 256
+
+    def text(self, severity: int, message: str, key: str | None = None,
+             min_interval_s: float = 0.0) -> None:
+        """STATUSTEXT (50 characters), at most once per ``min_interval_s`` per ``key``."""
+        now = self.vehicle.time_s
+        if key is not None:
+            last = self._last_text.get(key)
+            if last is not None and now - last < min_interval_s:
+                return
+            self._last_text[key] = now
+        self.send(self.mav.statustext_encode(severity, message[:50].encode()))
+
+    @property
+    def time_boot_ms(self) -> int:
+        return int(self.vehicle.time_s * 1000.0) & 0xFFFFFFFF
+
+    # ---- input ------------------------------------------------------------------------
+    def handle_datagram(self, data: bytes) -> None:
+        self.counters["datagrams"] += 1
+        mav = self.mav
+        mav.buf = bytearray()  # one datagram, one parse: no leftovers between datagrams
+        mav.buf_index = 0
+        mav.expected_length = self.mavlink.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
+        try:
+            messages = mav.parse_buffer(data) or []
+        except Exception:
+            self.counters["bad_data"] += 1
+            return
+        for msg in messages:
+            if msg.get_type() == "BAD_DATA":
+                self.counters["bad_data"] += 1
+                continue
+            self.counters["messages"] += 1
+            try:
+                self._dispatch(msg)
+            except Exception as err:  # a handler bug must not stop the vehicle
+                self.counters["handler_errors"] += 1
+                self.text(SEV_WARNING, f"error handling {msg.get_type()}: {err}"[:50],
+                          key="handler", min_interval_s=1.0)
+
+    def _for_us(self, msg: Any) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        ok = ts in (0, self.config.system_id) and tc in (0, 1)
+        if not ok:
+            self.counters["ignored_target"] += 1
+        return bool(ok)
+
+    def _dispatch(self, msg: Any) -> None:
+        kind = msg.get_type()
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if kind in ("HEARTBEAT", "PING", "RADIO_STATUS", "SYSTEM_TIME"):
+            return
+        if kind == "TIMESYNC":
+            if msg.tc1 == 0:
+                self.send(self.mav.timesync_encode(int(self.vehicle.time_s * 1e9), msg.ts1))
+            return
+        if hasattr(msg, "target_system") and not self._for_us(msg):
+            return
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self._command(msg, src)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._setpoint(msg)
+        elif kind.startswith("PARAM_"):
+            self._param(msg, src)
+        elif kind.startswith("MISSION_"):
+            if kind == "MISSION_SET_CURRENT":
+                self._set_current(int(msg.seq))
+            else:
+                self.mission.handle(msg, src)
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self._ftp_nak(msg, src)
+        elif kind == "SET_MODE":
+            mode = requested_mode((msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF,
+                                  False) if not self.config.ardupilot else \
+                requested_mode(msg.custom_mode, 0, True)
+            if mode is not None:
+                self._set_mode(mode)
+
+    # ---- commands ---------------------------------------------------------------------
+    def _ack(self, command: int, result: int, dst: tuple[int, int]) -> None:
+        self.send(self.mav.command_ack_encode(command, result, 0, 0, dst[0], dst[1]))
+
+    def _command(self, msg: Any, src: tuple[int, int]) -> None:
+        cmd = int(msg.command)
+        p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)]
+        if msg.get_type() == "COMMAND_INT":
+            frame = int(msg.frame)
+            if frame in GLOBAL_FRAMES and cmd in (CMD_DO_REPOSITION, CMD_DO_SET_HOME):
+                p += [msg.x / 1e7, msg.y / 1e7, float(msg.z)]
+            else:
+                p += [float(msg.x), float(msg.y), float(msg.z)]
+        else:
+            p += [float(msg.param5), float(msg.param6), float(msg.param7)]
+        result = self._run_command(cmd, p)
+        self._ack(cmd, result, src)
+
+    def _run_command(self, cmd: int, p: list[float]) -> int:
+        if cmd == CMD_ARM_DISARM:
+            if not _finite(p[0]):
+                return DENIED
+            return self._arm(p[0] > 0.5, force=abs(p[1] - FORCE_MAGIC) < 0.5)
+        if cmd == CMD_DO_SET_MODE:
+            if not _finite(p[1]):
+                return DENIED
+            mode = requested_mode(p[1], p[2] if _finite(p[2]) else 0.0, self.config.ardupilot)
+            if mode is None:
+                self.text(SEV_WARNING, f"mode {p[1]:g}/{p[2]:g} not supported", "mode", 1.0)
+                return DENIED
+            return self._set_mode(mode)
+        if cmd == CMD_NAV_TAKEOFF:
+            return self._takeoff(p[6])
+        if cmd == CMD_NAV_LAND:
+            if not self.armed:
+                return DENIED
+            return self._set_mode(Mode.LAND)
+        if cmd == CMD_NAV_RTL:
+            return self._set_mode(Mode.RTL) if self.armed else DENIED
+        if cmd == CMD_MISSION_START:
+            if not self.mission.items:
+                return DENIED
+            if _finite(p[0]) and 0 <= p[0] < len(self.mission.items):
+                self.mission_seq = int(p[0])
+            return self._set_mode(Mode.MISSION)
+        if cmd == CMD_DO_REPOSITION:
+            return self._reposition(p)
+        if cmd == CMD_DO_CHANGE_SPEED:
+            if _finite(p[1]) and 0.2 <= p[1] <= 20.0:
+                self.cruise_m_s = p[1]
+                if self.shaper is not None:
+                    self.shaper.speed_h = p[1]
+                return ACCEPTED
+            return DENIED
+        if cmd == CMD_DO_SET_HOME:
+            if p[0] > 0.5:
+                self.home_ned = self.vehicle.position_ned_m()
+            elif _finite(p[4], p[5], p[6]):
+                n, e = global_to_ned(p[4], p[5], self.config.home_lat_deg,
+                                     self.config.home_lon_deg)
+                self.home_ned = np.array([n, e, self.config.home_alt_m - p[6]])
+            else:
+                return DENIED
+            self.send(self._home_position())
+            return ACCEPTED
+        if cmd == CMD_SET_MESSAGE_INTERVAL:
+            return self._set_interval(p[0], p[1])
+        if cmd == CMD_REQUEST_MESSAGE:
+            return self._request_message(p[0], p[1])
+        if cmd == CMD_REQUEST_CAPABILITIES:
+            self.send(self._autopilot_version())
+            return ACCEPTED
+        if cmd == CMD_GET_HOME:
+            self.send(self._home_position())
+            return ACCEPTED
+        if cmd == CMD_USER_1:
+            if not self.config.test_hooks:
+                return UNSUPPORTED
+            if not _finite(p[0], p[1], p[2]) or max(abs(p[0]), abs(p[1]), abs(p[2])) > 1e3:
+                self.text(SEV_WARNING, "test hook: displacement must be finite", "hook", 1.0)
+                return DENIED
+            self.vehicle.teleport([p[0], p[1], p[2]])
+            self.text(SEV_NOTICE, f"test hook: moved by {p[0]:.2f} {p[1]:.2f} {p[2]:.2f} m")
+            return ACCEPTED
+        return UNSUPPORTED
+
+    def _arm(self, arm: bool, force: bool) -> int:
+        if arm == self.armed:
+            return ACCEPTED
+        if arm:
+            self.armed = True
+            self.idle_on_ground = self.vehicle.on_ground
+            self.vehicle.reset_integrators()
+            self.landed_since_s = None
+            if self.mode in (Mode.HOLD, Mode.POSCTL):
+                self._hold_here()
+            self.text(SEV_INFO, "Armed by external command")
+        else:
+            if not (self.vehicle.on_ground or self.idle_on_ground) and not force:
+                self.text(SEV_CRITICAL, "Disarming denied: not landed")
+                return DENIED
+            self._disarm("Disarmed by external command")
+        self.send(self._heartbeat())
+        return ACCEPTED
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self.idle_on_ground = True
+        self.text(SEV_INFO, why)
+        self.send(self._heartbeat())
+
+    def _set_mode(self, mode: Mode) -> int:
+        now = self.vehicle.time_s
+        if mode == Mode.OFFBOARD and not self.config.ardupilot:
+            sp = self.setpoint
+            if sp is None or now - sp.received_s > self.params_loss_s():
+                self.text(SEV_WARNING, "Offboard denied: no setpoint stream", "ob", 1.0)
+                return DENIED
+        if mode == Mode.MISSION and not self.mission.items:
+            self.text(SEV_WARNING, "Mission denied: no mission uploaded", "mis", 1.0)
+            return DENIED
+        previous = self.mode
+        self.mode = mode
+        if mode == Mode.OFFBOARD:
+            if previous != Mode.OFFBOARD:
+                self.offboard_started_s = now
+            self.guided_stopped = False
+            fresh = self.setpoint is not None and \
+                now - self.setpoint.received_s <= self.params_loss_s()
+            if fresh and self.setpoint is not None:
+                self._apply_setpoint(self.setpoint)
+            elif previous != Mode.OFFBOARD:
+                self._hold_here()  # GUIDED without a target: stay
+        elif mode in (Mode.HOLD, Mode.POSCTL):
+            self._hold_here()
+        elif mode == Mode.LAND:
+            self._start_land()
+        elif mode == Mode.RTL:
+            self.rtl_phase = 0
+            self._rtl_leg()
+        elif mode == Mode.MISSION:
+            if previous != Mode.MISSION or self.mission_done:
+                if self.mission_done:
+                    self.mission_seq = 0
+                self.mission_done = False
+                self.mission_wait_until = None
+                self._mission_item_start()
+        elif mode == Mode.TAKEOFF:
+            pass  # set up by _takeoff
+        if mode != Mode.OFFBOARD and self.feed_forward is not None:
+            self.vehicle.set_feed_forward(None)
+        self.send(self._heartbeat())
+        self._next_due["HEARTBEAT"] = now + 0.1  # a second heartbeat soon after a change
+        return ACCEPTED
+
+    def params_loss_s(self) -> float:
+        if self.config.ardupilot:
+            return float(self.params["GUID_TIMEOUT"])
+        return float(self.params["COM_OF_LOSS_T"])
+
+    def _speeds(self) -> tuple[float, float, float, float]:
+        """(horizontal, up, down m/s, acceleration m/s^2) for auto modes."""
+        if self.config.ardupilot:
+            pr = self.params
+            h = pr["WPNAV_SPEED"] / 100.0
+            return (self.cruise_m_s or h, pr["WPNAV_SPEED_UP"] / 100.0,
+                    pr["WPNAV_SPEED_DN"] / 100.0, pr["WPNAV_ACCEL"] / 100.0)
+        pr = self.params
+        return (self.cruise_m_s or pr["MPC_XY_CRUISE"], pr["MPC_Z_V_AUTO_UP"],
+                pr["MPC_Z_V_AUTO_DN"], pr["MPC_ACC_HOR"])
+
+    def _goto(self, target_ned_m: np.ndarray, then: Mode | None = None) -> None:
+        h, up, dn, acc = self._speeds()
+        start = self.vehicle.position_ned_m()
+        if self.shaper is not None:
+            start = self.shaper.position  # keep the reference continuous
+            vel = self.shaper.velocity
+        else:
+            vel = self.vehicle.velocity_ned_m_s()
+        self.shaper = GotoShaper(start, vel, np.asarray(target_ned_m, dtype=float), h, up, dn,
+                                 acc)
+        self.after_shaper = then
+
+    def _hold_here(self) -> None:
+        pos = self.vehicle.position_ned_m()
+        if self.vehicle.on_ground:
+            pos[2] = 0.0
+        self.shaper = None
+        self._goto(pos)
+
+    def _takeoff(self, alt_amsl_m: float) -> int:
+        if not self.armed:
+            self.text(SEV_WARNING, "Takeoff denied: disarmed", "to", 1.0)
+            return DENIED
+        if self.config.ardupilot:
+            if self.mode != Mode.OFFBOARD:
+                self.text(SEV_WARNING, "Takeoff denied: not in GUIDED", "to", 1.0)
+                return DENIED
+            alt = alt_amsl_m if _finite(alt_amsl_m) and alt_amsl_m > 0 else \
+                self.params["PILOT_TKOFF_ALT"] / 100.0
+        else:
+            home_amsl_m = self.config.home_alt_m - self.home_ned[2]
+            alt = alt_amsl_m - home_amsl_m if _finite(alt_amsl_m) \
+                else self.params["MIS_TAKEOFF_ALT"]
+            if not (0.5 <= alt <= 200.0):
+                alt = self.params["MIS_TAKEOFF_ALT"]
+        pos = self.vehicle.position_ned_m()
+        target = np.array([pos[0], pos[1], self.home_ned[2] - alt])
+        self.idle_on_ground = False
+        self.landed_since_s = None
+        if self.config.ardupilot:
+            self.setpoint = Setpoint(target, None, None, self.vehicle.euler_rad()[2], None,
+                                     self.vehicle.time_s)
+            self.shaper = None
+            self._goto(target)
+            self.send(self._heartbeat())
+            return ACCEPTED
+        self.mode = Mode.TAKEOFF
+        self.shaper = None
+        self._goto(target, then=Mode.HOLD)
+        self.send(self._heartbeat())
+        return ACCEPTED
+
+    def _reposition(self, p: list[float]) -> int:
+        if not self.armed:
+            return DENIED
+        pos = self.vehicle.position_ned_m()
+        target = pos.copy()
+        if _finite(p[4], p[5]):
+            if not (-90 <= p[4] <= 90 and -180 <= p[5] <= 180):
+                return DENIED
+            target[0], target[1] = global_to_ned(p[4], p[5], self.config.home_lat_deg,
+                                                 self.config.home_lon_deg)
+        if _finite(p[6]):
+            target[2] = self.config.home_alt_m - p[6]
+        if _finite(p[0]) and p[0] > 0:
+            self.cruise_m_s = min(p[0], 20.0)
+        self.mode = Mode.HOLD
+        self.idle_on_ground = False
+        self._goto(target)
+        self.send(self._heartbeat())
+        return ACCEPTED
+
+    def _start_land(self) -> None:
+        pos = self.vehicle.position_ned_m()
+        self.land_xy = pos[0:2].copy()
+        self.land_z = float(self.shaper.position[2]) if self.shaper is not None else pos[2]
+        self.shaper = None
+
+    def _rtl_leg(self) -> None:
+        pos = self.vehicle.position_ned_m()
+        alt = (self.params["RTL_ALT"] / 100.0 if self.config.ardupilot
+               else self.params["RTL_RETURN_ALT"])
+        safe_z = min(pos[2], self.home_ned[2] - alt)
+        if self.rtl_phase == 0:
+            self._goto(np.array([pos[0], pos[1], safe_z]))
+        elif self.rtl_phase == 1:
+            self._goto(np.array([self.home_ned[0], self.home_ned[1], pos[2]]))
+        else:
+            self._start_land()
+
+    # ---- offboard setpoints -----------------------------------------------------------
+    def _setpoint(self, msg: Any) -> None:
+        mask = int(msg.type_mask)
+        frame = int(msg.coordinate_frame)
+        reject = None
+        if frame not in (FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED, FRAME_BODY_NED,
+                         FRAME_BODY_OFFSET_NED):
+            reject = f"frame {frame} (expected 1, 7, 8 or 9)"
+        use_p = not mask & (TM_X | TM_Y | TM_Z)
+        use_v = not mask & (TM_VX | TM_VY | TM_VZ)
+        use_a = not mask & (TM_AX | TM_AY | TM_AZ) and not mask & TM_FORCE
+        use_yaw = not mask & TM_YAW
+        use_rate = not mask & TM_YAW_RATE
+        p = np.array([msg.x, msg.y, msg.z], dtype=float)
+        v = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+        a = np.array([msg.afx, msg.afy, msg.afz], dtype=float)
+        checks = ((use_p, p, MAX_POSITION_M, "position"), (use_v, v, MAX_SPEED_M_S, "velocity"),
+                  (use_a, a, MAX_ACCEL_M_S2, "acceleration"))
+        for used, values, limit, name in checks:
+            if reject is None and used:
+                if not np.all(np.isfinite(values)):
+                    reject = f"non-finite {name}"
+                elif np.max(np.abs(values)) > limit:
+                    reject = f"{name} beyond {limit:g}"
+        if reject is None and use_yaw and not (math.isfinite(msg.yaw) and abs(msg.yaw) < 100):
+            reject = "non-finite yaw"
+        if reject is None and use_rate and not (math.isfinite(msg.yaw_rate)
+                                                and abs(msg.yaw_rate) < 20):
+            reject = "non-finite yaw rate"
+        if reject is None and not (use_p or use_v or use_a):
+            reject = "type_mask ignores position, velocity and acceleration"
+        if reject is not None:
+            self.counters["rejected_setpoints"] += 1
+            self.text(SEV_WARNING, f"setpoint rejected: {reject}", "sp", 1.0)
+            return
+        yaw_now = self.vehicle.euler_rad()[2]
+        if frame in (FRAME_BODY_NED, FRAME_BODY_OFFSET_NED):
+            c, s = math.cos(yaw_now), math.sin(yaw_now)
+            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            p, v, a = rot @ p, rot @ v, rot @ a
+        if frame != FRAME_LOCAL_NED and use_p:
+            p = p + self.vehicle.position_ned_m()
+        yaw = float(msg.yaw) if use_yaw else None
+        rate = float(msg.yaw_rate) if use_rate else None
+        if yaw is None and rate is None:
+            yaw = (self.setpoint.yaw_rad if self.setpoint is not None
+                   and self.setpoint.yaw_rad is not None else yaw_now)
+        sp = Setpoint(p if use_p else None, v if use_v else None, a if use_a else None, yaw,
+                      rate, self.vehicle.time_s)
+        self.setpoint = sp
+        if self.mode == Mode.OFFBOARD:
+            self.guided_stopped = False
+            self._apply_setpoint(sp)
+
+    def _apply_setpoint(self, sp: Setpoint) -> None:
+        self.shaper = None
+        if self.armed and self.idle_on_ground:
+            wants_up = (sp.position_ned_m is not None and sp.position_ned_m[2] < -0.2) or \
+                (sp.velocity_ned_m_s is not None and sp.velocity_ned_m_s[2] < -0.1) or \
+                (sp.accel_ned_m_s2 is not None and sp.accel_ned_m_s2[2] < -0.5)
+            if wants_up:
+                self.idle_on_ground = False
+        self.vehicle.set_reference(sp.position_ned_m, sp.velocity_ned_m_s, sp.accel_ned_m_s2,
+                                   sp.yaw_rad, sp.yaw_rate_rad_s)
+        self.vehicle.ref[16] = self.vehicle.time_s - sp.received_s
+
+    # ---- parameters -------------------------------------------------------------------
+    def _param_value(self, name: str) -> Any:
+        spec = self.params.spec(name)
+        assert spec is not None
+        return self.mav.param_value_encode(name.encode(), self.params.encode(name), spec.type,
+                                           len(self.params), self.params.index(name))
+
+    def _param(self, msg: Any, src: tuple[int, int]) -> None:
+        kind = msg.get_type()
+        if kind == "PARAM_REQUEST_LIST":
+            for spec in self.params.specs:
+                self.send(self._param_value(spec.name))
+            return
+        if kind == "PARAM_REQUEST_READ":
+            index = int(msg.param_index)
+            if 0 <= index < len(self.params):
+                self.send(self._param_value(self.params.specs[index].name))
+                return
+            name = _param_name(msg.param_id)
+            if self.params.spec(name) is not None:
+                self.send(self._param_value(name))
+            return
+        if kind == "PARAM_SET":
+            name = _param_name(msg.param_id)
+            if self.params.spec(name) is None:
+                self.text(SEV_WARNING, f"no parameter {name}"[:50], "param", 0.5)
+                return
+            value = self.params.decode(name, float(msg.param_value), int(msg.param_type))
+            refused = self.params.set(name, value)
+            if refused is not None:
+                self.text(SEV_WARNING, refused, "param", 0.5)
+            self.send(self._param_value(name))
+
+    # ---- missions ---------------------------------------------------------------------
+    def _mission_changed(self) -> None:
+        self.mission_seq = 0
+        self.mission_done = False
+        if self.mode == Mode.MISSION:
+            self._set_mode(Mode.HOLD)
+        self.send(self._mission_current())
+
+    def _set_current(self, seq: int) -> None:
+        if 0 <= seq < len(self.mission.items):
+            self.mission_seq = seq
+            self.mission_done = False
+            if self.mode == Mode.MISSION:
+                self._mission_item_start()
+            self.send(self._mission_current())
+
+    def _item_target(self, item: Any) -> np.ndarray:
+        pos = self.shaper.target.copy() if self.shaper is not None else \
+            self.vehicle.position_ned_m()
+        if item.frame in GLOBAL_FRAMES and _finite(item.x, item.y) and \
+                not (item.x == 0 and item.y == 0):
+            pos[0], pos[1] = global_to_ned(item.x, item.y, self.config.home_lat_deg,
+                                           self.config.home_lon_deg)
+        elif item.frame in LOCAL_FRAMES and _finite(item.x, item.y):
+            pos[0], pos[1] = item.x, item.y
+        if _finite(item.z):
+            if item.frame in RELATIVE_FRAMES:
+                pos[2] = self.home_ned[2] - item.z
+            elif item.frame in LOCAL_FRAMES:
+                pos[2] = item.z
+            elif item.frame in GLOBAL_FRAMES:
+                pos[2] = self.config.home_alt_m - item.z
+        return pos
+
+    def _mission_item_start(self) -> None:
+        items = self.mission.items
+        self.mission_wait_until = None
+        if self.mission_seq >= len(items):
+            self.mission_done = True
+            self._goto(self.shaper.target if self.shaper is not None
+                       else self.vehicle.position_ned_m())
+            self.text(SEV_INFO, "Mission finished, loitering")
+            self.send(self._mission_current())
+            return
+        item = items[self.mission_seq]
+        self.send(self._mission_current())
+        if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_TAKEOFF):
+            if self.armed:
+                self.idle_on_ground = False
+            target = self._item_target(item)
+            if item.command == CMD_NAV_TAKEOFF:
+                pos = self.vehicle.position_ned_m()
+                target[0:2] = pos[0:2]
+            self._goto(target)
+        elif item.command == CMD_NAV_LAND:
+            target = self._item_target(item)
+            self._goto(np.array([target[0], target[1], self.vehicle.position_ned_m()[2]]))
+        elif item.command == CMD_NAV_RTL:
+            self._goto(np.array([self.home_ned[0], self.home_ned[1],
+                                 self.vehicle.position_ned_m()[2]]))
+        elif item.command == CMD_DO_CHANGE_SPEED and _finite(item.param2) and \
+                0.2 <= item.param2 <= 20:
+            self.cruise_m_s = item.param2
+            if self.shaper is not None:
+                self.shaper.speed_h = item.param2
+
+    def _mission_reached(self) -> None:
+        self.send(self.mav.mission_item_reached_encode(self.mission_seq))
+        self.mission_seq += 1
+        self._mission_item_start()
+
+    def _mission_tick(self) -> None:
+        if self.mission_done or not self.armed:
+            return
+        items = self.mission.items
+        if self.mission_seq >= len(items):
+            return
+        item = items[self.mission_seq]
+        pos = self.vehicle.position_ned_m()
+        if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_TAKEOFF):
+            radius = item.param2 if item.command == CMD_NAV_WAYPOINT and \
+                _finite(item.param2) and item.param2 > 0 else self._acceptance_m()
+            if self.shaper is not None and self.shaper.arrived(pos, radius):
+                hold = item.param1 if _finite(item.param1) and item.command != \
+                    CMD_NAV_TAKEOFF else 0.0
+                if self.mission_wait_until is None:
+                    self.mission_wait_until = self.vehicle.time_s + max(0.0, hold)
+                if self.vehicle.time_s >= self.mission_wait_until:
+                    self._mission_reached()
+        elif item.command in (CMD_NAV_LAND, CMD_NAV_RTL):
+            if self.shaper is not None and self.shaper.arrived(pos, 0.5):
+                self._start_land()
+            if self.shaper is None and self.idle_on_ground:
+                self._mission_reached()
+        else:
+            self._mission_reached()  # DO_* items and unknown ones: done at once
+
+    def _acceptance_m(self) -> float:
+        if self.config.ardupilot:
+            return float(self.params["WPNAV_RADIUS"]) / 100.0
+        return float(self.params["NAV_ACC_RAD"])
+
+    # ---- the periodic part ------------------------------------------------------------
+    def tick(self) -> None:
+        """Guidance, failsafes and telemetry; call every TICK_S of vehicle time."""
+        now = self.vehicle.time_s
+        self.mission.poll()
+        if self.mode == Mode.OFFBOARD:
+            self._offboard_tick(now)
+        elif self.mode == Mode.MISSION:
+            self._mission_tick()
+        if self.mode == Mode.LAND or (self.shaper is None and self.mode in (Mode.RTL,
+                                                                            Mode.MISSION)):
+            self._land_tick()
+        if self.shaper is not None and self.mode != Mode.OFFBOARD:
+            p, v, a = self.shaper.advance(TICK_S)
+            yaw = self.vehicle.ref[9] if self.vehicle.ref[14] else self.vehicle.euler_rad()[2]
+            self.vehicle.set_reference(p, v, a, float(yaw))
+            if self.after_shaper is not None and self.shaper.arrived(
+                    self.vehicle.position_ned_m(), 0.3):
+                nxt, self.after_shaper = self.after_shaper, None
+                if self.mode == Mode.TAKEOFF:
+                    self.text(SEV_INFO, "Takeoff complete")
+                self.mode = nxt
+                self.send(self._heartbeat())
+            if self.mode == Mode.RTL and self.rtl_phase < 2 and self.shaper.arrived(
+                    self.vehicle.position_ned_m(), 0.5):
+                self.rtl_phase += 1
+                self._rtl_leg()
+        self.vehicle.armed[0] = 1.0 if self.armed and not self.idle_on_ground else 0.0
+        self._telemetry(now)
+
+    def _offboard_tick(self, now: float) -> None:
+        sp = self.setpoint
+        age = now - sp.received_s if sp is not None else math.inf
+        if self.config.ardupilot:
+            if sp is not None and sp.needs_stream and age > self.params_loss_s() and \
+                    not self.guided_stopped and self.shaper is None:
+                self.guided_stopped = True
+                self.text(SEV_WARNING, "GUIDED: target timed out, stopping")
+                self._hold_here()
+            if self.shaper is not None:
+                self.shaper_in_guided()
+            return
+        if age > self.params_loss_s():
+            action = int(self.params["COM_OBL_RC_ACT"])
+            target = {3: Mode.RTL, 4: Mode.LAND}.get(action, Mode.HOLD)
+            self.text(SEV_CRITICAL, f"Failsafe: offboard lost {age:.1f} s, {target.value}")
+            if action in (6, 7):
+                self._set_mode(Mode.HOLD)
+                self._disarm("Failsafe: disarmed (offboard lost)")
+            else:
+                self._set_mode(target)
+            return
+        if self.feed_forward is not None:
+            self.vehicle.set_feed_forward(self.feed_forward(now - self.offboard_started_s))
+
+    def shaper_in_guided(self) -> None:
+        """ArduCopter flies takeoff and stop targets in GUIDED from the shaper."""
+        assert self.shaper is not None
+        p, v, a = self.shaper.advance(TICK_S)
+        yaw = self.vehicle.ref[9] if self.vehicle.ref[14] else self.vehicle.euler_rad()[2]
+        self.vehicle.set_reference(p, v, a, float(yaw))
+
+    def _land_tick(self) -> None:
+        now = self.vehicle.time_s
+        if self.idle_on_ground:
+            if self.armed and self.landed_since_s is not None:
+                delay = (self.params["DISARM_DELAY"] if self.config.ardupilot
+                         else self.params["COM_DISARM_LAND"])
+                if delay > 0 and now - self.landed_since_s >= delay:
+                    self._disarm("Disarmed after landing")
+            return
+        speed = (self.params["LAND_SPEED"] / 100.0 if self.config.ardupilot
+                 else self.params["MPC_LAND_SPEED"])
+        self.land_z = min(self.land_z + speed * TICK_S, 0.3)
+        self.vehicle.set_reference(np.array([self.land_xy[0], self.land_xy[1], self.land_z]),
+                                   np.array([0.0, 0.0, speed]), None,
+                                   float(self.vehicle.ref[9]) if self.vehicle.ref[14]
+                                   else self.vehicle.euler_rad()[2])
+        if self.vehicle.state[2] >= -0.01:
+            if self.landed_since_s is None:
+                self.landed_since_s = now
+            elif now - self.landed_since_s > 0.5:
+                self.idle_on_ground = True
+                self.landed_since_s = now
+                self.text(SEV_INFO, "Landing detected")
+        else:
+            self.landed_since_s = None
+
+    # ---- telemetry --------------------------------------------------------------------
+    def _set_interval(self, msg_id: float, interval_us: float) -> int:
+        if not _finite(msg_id, interval_us):
+            return DENIED
+        name = NAMES_BY_ID.get(int(msg_id))
+        if name is None:
+            return ACCEPTED if interval_us == -1 else UNSUPPORTED
+        if interval_us < 0:
+            self.rates_hz[name] = 0.0
+        elif interval_us == 0:
+            self.rates_hz[name] = DEFAULT_RATES_HZ.get(name, 0.0)
+        else:
+            self.rates_hz[name] = min(1e6 / interval_us, 250.0)
+        if name == "HEARTBEAT" and self.rates_hz[name] < 0.5:
+            self.rates_hz[name] = 1.0  # the heartbeat never stops
+        self._next_due[name] = self.vehicle.time_s
+        return ACCEPTED
+
+    def _request_message(self, msg_id: float, param2: float) -> int:
+        if not _finite(msg_id):
+            return DENIED
+        mid = int(msg_id)
+        if mid == 22 and _finite(param2) and 0 <= param2 < len(self.params):  # PARAM_VALUE
+            self.send(self._param_value(self.params.specs[int(param2)].name))
+            return ACCEPTED
+        name = NAMES_BY_ID.get(mid)
+        if name is None:
+            return UNSUPPORTED
+        self.send(self._build(name))
+        return ACCEPTED
+
+    def _telemetry(self, now: float) -> None:
+        for name, rate in self.rates_hz.items():
+            if rate <= 0:
+                continue
+            if now >= self._next_due[name] - 1e-9:
+                self._next_due[name] = max(self._next_due[name] + 1.0 / rate, now)
+                self.send(self._build(name))
+
+    def _build(self, name: str) -> Any:
+        return getattr(self, "_" + name.lower())()
+
+    def _heartbeat(self) -> Any:
+        base = CUSTOM_MODE_ENABLED | (SAFETY_ARMED if self.armed else 0)
+        if self.config.ardupilot:
+            base |= 4 | 8 | 16  # auto, guided, stabilize enabled (ArduCopter sets these)
+        return self.mav.heartbeat_encode(
+            self.vehicle.spec.mav_type,
+            MAV_AUTOPILOT_ARDUPILOTMEGA if self.config.ardupilot else MAV_AUTOPILOT_PX4,
+            base, custom_mode(self.mode, self.config.ardupilot),
+            MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY, 3)
+
+    def _sys_status(self) -> Any:
+        return self.mav.sys_status_encode(SENSORS, SENSORS, SENSORS, 200, 16000, -1, 95, 0, 0,
+                                          0, 0, 0, 0)
+
+    def _attitude(self) -> Any:
+        phi, theta, psi = self.vehicle.euler_rad()
+        p, q, r = self.vehicle.body_rates_rad_s()
+        return self.mav.attitude_encode(self.time_boot_ms, phi, theta, psi, p, q, r)
+
+    def _attitude_quaternion(self) -> Any:
+        phi, theta, psi = self.vehicle.euler_rad()
+        p, q, r = self.vehicle.body_rates_rad_s()
+        cr, sr = math.cos(phi / 2), math.sin(phi / 2)
+        cp, sp = math.cos(theta / 2), math.sin(theta / 2)
+        cy, sy = math.cos(psi / 2), math.sin(psi / 2)
+        return self.mav.attitude_quaternion_encode(
+            self.time_boot_ms, cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, p, q, r)
+
+    def _measured(self) -> tuple[np.ndarray, np.ndarray]:
+        noise = self.vehicle.noise
+        return (self.vehicle.position_ned_m() + noise[0:3],
+                self.vehicle.velocity_ned_m_s() + noise[3:6])
+
+    def _local_position_ned(self) -> Any:
+        pos, vel = self._measured()
+        return self.mav.local_position_ned_encode(self.time_boot_ms, *pos, *vel)
+
+    def _global(self) -> tuple[float, float, float]:
+        pos, _ = self._measured()
+        c = self.config
+        return ned_to_global(pos[0], pos[1], pos[2], c.home_lat_deg, c.home_lon_deg,
+                             c.home_alt_m)
+
+    def _global_position_int(self) -> Any:
+        lat, lon, alt = self._global()
+        _, vel = self._measured()
+        heading = math.degrees(self.vehicle.euler_rad()[2]) % 360.0
+        rel = -(self._measured()[0][2] - self.home_ned[2])
+        return self.mav.global_position_int_encode(
+            self.time_boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+            round(rel * 1000), *(int(np.clip(round(x * 100), -32000, 32000)) for x in vel),
+            round(heading * 100) % 36000)
+
+    def _gps_raw_int(self) -> Any:
+        lat, lon, alt = self._global()
+        _, vel = self._measured()
+        speed = math.hypot(vel[0], vel[1])
+        course = math.degrees(math.atan2(vel[1], vel[0])) % 360.0
+        return self.mav.gps_raw_int_encode(
+            int(self.vehicle.time_s * 1e6), 3, round(lat * 1e7), round(lon * 1e7),
+            round(alt * 1000), 80, 120, min(int(speed * 100), 65534),
+            round(course * 100) % 36000, 11)  # the flight test saw 11 satellites (seed)
+
+    def _extended_sys_state(self) -> Any:
+        if not self.armed or self.idle_on_ground:
+            landed = LANDED_ON_GROUND
+        elif self.mode == Mode.TAKEOFF:
+            landed = LANDED_TAKEOFF
+        elif self.mode == Mode.LAND or (self.mode in (Mode.RTL, Mode.MISSION)
+                                        and self.shaper is None):
+            landed = LANDED_LANDING
+        else:
+            landed = LANDED_IN_AIR
+        return self.mav.extended_sys_state_encode(0, landed)
+
+    def _home_position(self) -> Any:
+        c = self.config
+        h = self.home_ned
+        lat, lon, alt = ned_to_global(float(h[0]), float(h[1]), float(h[2]), c.home_lat_deg,
+                                      c.home_lon_deg, c.home_alt_m)
+        return self.mav.home_position_encode(
+            round(lat * 1e7), round(lon * 1e7), round(alt * 1000), *self.home_ned,
+            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(self.vehicle.time_s * 1e6))
+
+    def _vfr_hud(self) -> Any:
+        vel = self.vehicle.velocity_ned_m_s()
+        speed = float(math.hypot(vel[0], vel[1]))
+        heading = round(math.degrees(self.vehicle.euler_rad()[2])) % 360
+        throttle = int(np.clip(np.mean(self.vehicle.control) * 100, 0, 100))
+        return self.mav.vfr_hud_encode(speed, speed, heading, throttle,
+                                       -self.vehicle.state[2], -vel[2])
+
+    def _mission_current(self) -> Any:
+        n = len(self.mission.items)
+        state = 5 if self.mission_done else (3 if self.mode == Mode.MISSION else
+                                             (2 if n else 1))
+        return self.mav.mission_current_encode(min(self.mission_seq, max(n - 1, 0)), n, state,
+                                               0)
+
+    def _autopilot_version(self) -> Any:
+        # MAV_PROTOCOL_CAPABILITY: MISSION_INT 4, COMMAND_INT 8, SET_POSITION_TARGET_LOCAL
+        # _NED 128, MAVLINK2 8192, MISSION_INT upload 1024? (bit 10 is "MISSION_INT"),
+        # PARAM_ENCODE_BYTEWISE 2048 (PX4) or PARAM_ENCODE_C_CAST 1 << 17 (ArduPilot).
+        caps = 4 | 8 | 128 | 8192 | (1 << 10)
+        caps |= (1 << 17) if self.config.ardupilot else 2048
+        if self.config.signing_key is not None:
+            caps |= 1 << 14  # MAV_PROTOCOL_CAPABILITY_MAVLINK2_SIGNING? (informative)
+        return self.mav.autopilot_version_encode(
+            caps, 0x01080000, 0, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8, 0, 0,
+            self.config.system_id, b"\0" * 18)
+
+    def _ftp_nak(self, msg: Any, src: tuple[int, int]) -> None:
+        """Answer MAVLink FTP with NAK "unknown command": we keep no files. MAVProxy then
+        falls back to the parameter protocol at once (mavlink-notes.md)."""
+        payload = bytes(msg.payload)
+        if len(payload) < 12:
+            return
+        seq = struct.unpack_from("<H", payload, 0)[0]
+        session, opcode = payload[2], payload[3]
+        reply = bytearray(251)
+        struct.pack_into("<HBBBBBB", reply, 0, (seq + 1) & 0xFFFF, session, 129, 1, opcode,
+                         0, 0)
+        reply[12] = 9  # ERR_UnknownCommand
+        self.send(self.mav.file_transfer_protocol_encode(0, src[0], src[1], bytes(reply)))
+
+
+def _param_name(raw: Any) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return str(raw).split("\x00", 1)[0].strip()

@@ -1,0 +1,248 @@
+"""Run a simulated vehicle: the clock, the loop, and the in-process API.
+
+    from sitl import Sitl, SitlConfig
+    with Sitl(SitlConfig(mavlink="udpout://127.0.0.1:14540", speed=10.0)) as sim:
+        ...                      # the vehicle runs in a thread; sim.port is its UDP port
+    # leaving the block stops it
+
+Clock: the vehicle's clock (time_boot_ms, every timer, every telemetry rate) is the
+simulated time; it runs ``speed`` times faster than the wall clock. The physics is the same
+at every speed: a fixed step (sitl/vehicles.py) per ``spec.dt_s`` of vehicle time. If the
+machine cannot keep up, the vehicle clock falls behind (``Sitl.stats`` says by how much);
+it never takes bigger steps.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sitl.autopilot import TICK_S, Autopilot, AutopilotConfig
+from sitl.environment import Environment, EnvironmentConfig
+from sitl.link import UdpLink
+from sitl.vehicles import SimVehicle, make_quadrotor
+
+VEHICLES = ("quadrotor", "helion")
+AUTOPILOTS = ("px4", "ardupilot")
+
+
+class SitlConfigError(ValueError):
+    exit_code = 2
+
+
+@dataclass(frozen=True)
+class SitlConfig:
+    """Everything that defines one simulated vehicle run."""
+
+    vehicle: str = "quadrotor"
+    mavlink: str = "udpout://127.0.0.1:14540"
+    autopilot: str = "px4"
+    speed: float = 1.0
+    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
+    signing_key: bytes | None = None
+    log_path: str | None = None
+    plan_path: str | None = None
+    test_hooks: bool = False
+    system_id: int = 1
+
+    def __post_init__(self) -> None:
+        if self.vehicle not in VEHICLES:
+            raise SitlConfigError(f"unknown vehicle {self.vehicle!r}: expected "
+                                  f"{' or '.join(VEHICLES)}")
+        if self.autopilot not in AUTOPILOTS:
+            raise SitlConfigError(f"unknown autopilot {self.autopilot!r}: expected "
+                                  f"{' or '.join(AUTOPILOTS)}")
+        if not (math.isfinite(self.speed) and 0.01 <= self.speed <= 10000):
+            raise SitlConfigError(f"speed must be a factor in 0.01..10000, got {self.speed}")
+        if not 1 <= self.system_id <= 255:
+            raise SitlConfigError(f"system id must be 1..255, got {self.system_id}")
+
+
+@dataclass(frozen=True)
+class TruthSample:
+    """Ground truth at one autopilot tick (NED, SI), for the truth log and for tests."""
+
+    time_s: float
+    position_ned_m: tuple[float, float, float]
+    velocity_ned_m_s: tuple[float, float, float]
+    euler_rad: tuple[float, float, float]
+    body_rates_rad_s: tuple[float, float, float]
+    wind_ned_m_s: tuple[float, float, float]
+    control: tuple[float, ...]
+    mode: str
+    armed: bool
+
+
+def make_vehicle(name: str) -> SimVehicle:
+    if name == "quadrotor":
+        return make_quadrotor()
+    from sitl.helion_vehicle import make_helion
+
+    return make_helion()
+
+
+def plan_feed_forward(plan_path: str | None,
+                      vehicle: SimVehicle) -> Callable[[float], np.ndarray | None] | None:
+    """The plan's controls as a function of time since the setpoint stream began."""
+    if plan_path is None:
+        return None
+    from planner.plan import PlanFileError, load_plan
+
+    try:
+        plan = load_plan(plan_path)
+    except PlanFileError as err:
+        raise SitlConfigError(str(err)) from None
+    names = tuple(vehicle.model.control_names)
+    if plan.model != vehicle.model.name or tuple(plan.control_names) != names:
+        return None  # a plan for another model (or a point mass): nothing to feed forward
+    tf = plan.tf_s
+
+    def feed_forward(t_s: float) -> np.ndarray | None:
+        if t_s > tf:
+            return None
+        return np.asarray(plan.controls_at(max(t_s, 0.0))[0])
+
+    return feed_forward
+
+
+class Sitl:
+    def __init__(self, config: SitlConfig,
+                 truth_sink: Callable[[TruthSample], None] | None = None) -> None:
+        self.config = config
+        self.vehicle = make_vehicle(config.vehicle)
+        self.environment = Environment(config.environment, self.vehicle.spec.dt_s)
+        ff = plan_feed_forward(config.plan_path, self.vehicle)
+        self.link = UdpLink(config.mavlink)
+        self.autopilot = Autopilot(
+            self.vehicle, self.link.send,
+            AutopilotConfig(ardupilot=config.autopilot == "ardupilot",
+                            system_id=config.system_id, test_hooks=config.test_hooks,
+                            signing_key=config.signing_key), feed_forward=ff)
+        self._sinks: list[Callable[[TruthSample], None]] = []
+        if truth_sink is not None:
+            self._sinks.append(truth_sink)
+        self._recorder: Any = None
+        if config.log_path is not None:
+            self._recorder = _open_truth_log(config.log_path)
+            if self._recorder is not None:
+                self._sinks.append(self._recorder.write)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.ready = threading.Event()
+        self.error: BaseException | None = None
+        self.stats = {"steps": 0, "wall_s": 0.0, "lag_resets": 0}
+
+    # ---- the in-process API -----------------------------------------------------------
+    @property
+    def port(self) -> int:
+        """The vehicle's own UDP port (where clients that talk first should send)."""
+        return self.link.local_port
+
+    def start(self) -> Sitl:
+        self._thread = threading.Thread(target=self._run_guarded, name="sitl", daemon=True)
+        self._thread.start()
+        if not self.ready.wait(10.0):
+            raise RuntimeError("the SITL thread did not become ready within 10 s")
+        return self
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            if self._thread.is_alive():
+                raise RuntimeError(f"the SITL thread did not stop within {timeout_s} s")
+            self._thread = None
+        self.close()
+
+    def close(self) -> None:
+        self.link.close()
+        if self._recorder is not None:
+            self._recorder.close()
+            self._recorder = None
+
+    def __enter__(self) -> Sitl:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def request_stop(self) -> None:
+        self._stop.set()
+
+    def _run_guarded(self) -> None:
+        try:
+            self.run()
+        except BaseException as err:  # surfaced to the caller via .error
+            self.error = err
+            self.ready.set()
+            raise
+
+    # ---- the loop ---------------------------------------------------------------------
+    def run(self) -> None:
+        """Fly until ``request_stop()`` (or ``stop()``)."""
+        v, ap, env, link = self.vehicle, self.autopilot, self.environment, self.link
+        dt = v.spec.dt_s
+        steps_per_tick = max(1, round(TICK_S / dt))
+        speed = self.config.speed
+        ap.tick()
+        self.ready.set()
+        wall0 = time.monotonic()
+        sim0 = v.time_s
+        k = 0
+        while not self._stop.is_set():
+            for data in link.receive():
+                ap.handle_datagram(data)
+            now = time.monotonic()
+            target = sim0 + (now - wall0) * speed
+            deadline = now + 0.005
+            while v.time_s + dt <= target + 1e-9:
+                if env.active:
+                    env.fill(v.wind, v.noise)
+                v.step()
+                k += 1
+                if k % steps_per_tick == 0:
+                    ap.tick()
+                    if self._sinks:
+                        self._emit()
+                if time.monotonic() > deadline:
+                    break
+            if target - v.time_s > 0.5:  # cannot keep up: let the vehicle clock slip
+                self.stats["lag_resets"] += 1
+                wall0 = time.monotonic()
+                sim0 = v.time_s
+            wait_s = (v.time_s + dt - target) / speed
+            if wait_s > 0:
+                select.select([link.sock], [], [], min(wait_s, 0.02))
+        self.stats["steps"] = k
+        self.stats["wall_s"] = time.monotonic() - wall0
+
+    def _emit(self) -> None:
+        v = self.vehicle
+        sample = TruthSample(
+            time_s=v.time_s, position_ned_m=_triple(v.state[0:3]),
+            velocity_ned_m_s=_triple(v.velocity_ned_m_s()), euler_rad=v.euler_rad(),
+            body_rates_rad_s=v.body_rates_rad_s(),
+            wind_ned_m_s=_triple(v.wind),
+            control=tuple(v.control.tolist()), mode=self.autopilot.mode.value,
+            armed=self.autopilot.armed)
+        for sink in self._sinks:
+            sink(sample)
+
+
+def _triple(a: np.ndarray) -> tuple[float, float, float]:
+    return float(a[0]), float(a[1]), float(a[2])
+
+
+def _open_truth_log(path: str) -> Any:
+    """The logs package's recorder for SITL ground truth, if it is there (see report)."""
+    from sitl.truth_log import TruthLog
+
+    return TruthLog(Path(path))
