@@ -1,0 +1,139 @@
+"""The ground station against the real SITL process over real UDP."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common
+
+from gcs.clock import Clock
+from gcs.flight import FlightConfig, fly_plan
+from gcs.link import Link, LinkConfig
+from gcs.setpoints import MASK_TRAJECTORY
+from gcs.telemetry import VehicleStatus
+from tests.gcs.rig import SitlProcess, Tap, free_udp_port
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def _decode(data: bytes):
+    return common.MAVLink(None).decode(bytearray(data))
+
+
+def _fly(plan, speed, autopilot="px4", backend="pymavlink", **options):
+    port = free_udp_port()
+    with Tap(port) as tap, SitlProcess(tap.port, speed=speed, autopilot=autopilot,
+                                       extra=options.pop("sitl_extra", ())) as sitl:
+        config = FlightConfig(connect=f"udpin://127.0.0.1:{port}", speed=speed,
+                              backend=backend, **options)
+        result = fly_plan(plan, config)
+    return result, tap, sitl
+
+
+def _check_flown(result, plan, offset_expected=True):
+    assert result.completed and not result.aborted, result.reason
+    end = np.asarray(plan.position_ned_m(plan.tf_s)[0]) + np.asarray(result.offset_ned_m)
+    assert np.linalg.norm(np.asarray(result.final_position_ned_m) - end) < 0.3
+    assert result.max_error_m < 1.0
+    assert result.rms_error_m < 0.3
+
+
+def test_pymavlink_flies_paper2_on_px4_and_the_rate_at_the_vehicle_is_within_1_percent(
+        paper2_line):
+    speed = 2.0
+    result, tap, _ = _fly(paper2_line, speed)
+    _check_flown(result, paper2_line)
+    assert result.final_mode == "AUTO.LOITER"  # left holding, not in OFFBOARD
+    arrivals = tap.arrivals(84)
+    t = np.array([a[0] for a in arrivals])
+    masks = np.array([_decode(d).type_mask for _, d in arrivals])
+    played = t[masks == int(MASK_TRAJECTORY)]
+    # every plan sample reached the vehicle, in its own time
+    assert abs(len(played) - round(paper2_line.tf_s * 50)) <= 2 + result.setpoints_skipped
+    whole_flight_rate_hz = (len(t) - 1) / ((t[-1] - t[0]) * speed)
+    print(f"setpoint rate at the vehicle over the flight: {whole_flight_rate_hz:.3f} Hz "
+          f"({len(t)} setpoints, {result.setpoints_skipped} skipped)")
+    assert abs(whole_flight_rate_hz - 50.0) <= 0.5, whole_flight_rate_hz
+    # the plan's start went out for >= 1 s before OFFBOARD was asked for
+    set_mode = [tt for tt, d in tap.to_vehicle_commands(176)]
+    assert set_mode and (set_mode[0] - t[0]) * speed >= 1.0
+
+
+def test_mavsdk_backend_flies_paper2_on_px4(paper2_line):
+    result, tap, _ = _fly(paper2_line, 2.0, backend="mavsdk")
+    _check_flown(result, paper2_line)
+    assert result.backend == "mavsdk" and result.final_mode == "HOLD"
+    assert len(tap.arrivals(84)) >= paper2_line.tf_s * 50
+
+
+def test_pymavlink_flies_paper2_on_the_ardupilot_face(paper2_line):
+    result, tap, _ = _fly(paper2_line, 4.0, autopilot="ardupilot")
+    _check_flown(result, paper2_line)
+    assert result.autopilot == "ardupilot" and result.final_mode in ("LOITER", "BRAKE")
+    takeoffs = tap.to_vehicle_commands(22)
+    assert takeoffs, "ArduCopter needs MAV_CMD_NAV_TAKEOFF in GUIDED before position targets"
+
+
+def test_pushed_off_the_path_the_ground_station_commands_hold_within_half_a_second(
+        paper2_line):
+    speed = 1.0
+    port = free_udp_port()
+    pushed_at: list[float] = []
+    with Tap(port) as tap, SitlProcess(tap.port, speed=speed,
+                                       extra=("--test-hooks",)) as sitl:
+        pusher = Link(LinkConfig(f"udpout://127.0.0.1:{sitl.port}", system_id=254,
+                                 clock=Clock(speed))).open()
+
+        def push_when_streaming():
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                sps = tap.arrivals(84)
+                played = [d for _, d in sps[-200:] if _decode(d).type_mask == 0]
+                if len(played) > 100:  # 2 s into the plan
+                    pusher.wait_vehicle(5.0)
+                    pushed_at.append(time.monotonic())
+                    pusher.command_long(31010, (0.0, 3.0, 0.0), "test push 3 m east")
+                    return
+                time.sleep(0.02)
+
+        thread = threading.Thread(target=push_when_streaming)
+        thread.start()
+        result = fly_plan(paper2_line, FlightConfig(connect=f"udpin://127.0.0.1:{port}",
+                                                    speed=speed))
+        thread.join()
+        pusher.close()
+    assert pushed_at, "the push never happened"
+    assert result.aborted and "tracking error" in result.reason
+    holds = [tt for tt, d in tap.to_vehicle_commands(176)
+             if (_decode(d).param2, _decode(d).param3) == (4, 3)]
+    assert holds, "no hold (AUTO.LOITER) command reached the vehicle"
+    latency_s = (holds[0] - pushed_at[0]) * speed
+    print(f"push -> hold command at the vehicle: {latency_s * 1e3:.0f} ms")
+    assert 0 < latency_s <= 0.5, latency_s
+    assert result.final_mode == "AUTO.LOITER"
+
+
+def test_a_failure_while_in_offboard_leaves_the_vehicle_holding(paper2_line):
+    """Going to the start times out (a tiny budget): the procedure fails with its one-line
+    error, and the vehicle it put into OFFBOARD is in hold before the stream stops."""
+    from gcs.link import LinkTimeout
+
+    port = free_udp_port()
+    with Tap(port) as tap, SitlProcess(tap.port, speed=4.0):
+        config = FlightConfig(connect=f"udpin://127.0.0.1:{port}", speed=4.0,
+                              reach_start_timeout_s=0.5)
+        with pytest.raises(LinkTimeout, match="plan's start"):
+            fly_plan(paper2_line, config)
+        with Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(4.0))) as link:
+            hb = link.wait_vehicle(5.0)
+            status = VehicleStatus.from_heartbeat(
+                link.wait_message(["HEARTBEAT"], "heartbeat", 5.0,
+                                  lambda m: m.get_srcSystem() == hb.get_srcSystem()))
+    assert status.mode == "AUTO.LOITER", status
+    # the hold was commanded while setpoints were still going out
+    last_sp = tap.arrivals(84)[-1][0]
+    hold = [tt for tt, d in tap.to_vehicle_commands(176) if _decode(d).param2 == 4]
+    assert hold and hold[-1] <= last_sp + 0.05
