@@ -290,7 +290,8 @@ def _looks_like_tlog(data: bytes) -> bool:
 def _read_tlog(path: Path) -> FlightLog:
     from pymavlink import mavutil
 
-    conn: Any = mavutil.mavlink_connection(str(path), dialect="common")
+    # mavlogfile directly: mavlink_connection() picks its reader by file extension.
+    conn: Any = mavutil.mavlogfile(str(path), robust_parsing=True)
     positions: dict[int, list[tuple[float, float, list[float]]]] = {}
     setpoints: list[tuple[float, list[float], int, int]] = []
     beats: list[tuple[float, int, Any]] = []
