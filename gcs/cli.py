@@ -45,6 +45,8 @@ def register(subparsers: Any) -> None:
                    help="vehicle local NED = plan NED + this offset (m); default: the plan's "
                         "start at the vehicle, --takeoff-altitude-m above it if on the ground")
     p.add_argument("--takeoff-altitude-m", type=float, default=5.0)
+    p.add_argument("--connect-timeout-s", type=float, default=15.0,
+                   help="how long to wait for the vehicle's heartbeat (default 15 s)")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file")
     p.add_argument("--quiet", action="store_true", help="no live progress")
     p.set_defaults(handler=run)
@@ -90,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     # Everything a user can get wrong is checked before any byte goes out.
     parse_connection(args.connect)
-    for name in ("rate_hz", "abort_error_m", "speed", "takeoff_altitude_m"):
+    for name in ("rate_hz", "abort_error_m", "speed", "takeoff_altitude_m",
+                 "connect_timeout_s"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
             raise UsageError(f"--{name.replace('_', '-')} must be a positive number, "
@@ -106,6 +109,7 @@ def _run(args: argparse.Namespace) -> int:
         abort_error_m=args.abort_error_m, land=args.land, speed=args.speed,
         origin_offset_ned_m=_offset(args.origin), takeoff_altitude_m=args.takeoff_altitude_m,
         signing_key=key, fence=fence, log_path=args.log,
+        connect_timeout_s=args.connect_timeout_s,
         progress=None if args.quiet else _printer(sys.stderr))
     if args.mission:
         if args.backend != "pymavlink":

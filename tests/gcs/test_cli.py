@@ -1,0 +1,121 @@
+"""`mintraj upload`: bad input ends in one line and exit 2 before anything is sent."""
+
+from __future__ import annotations
+
+import json
+import socket
+
+import pytest
+
+from mintraj.cli import main
+from planner.kinematics import straight_line_plan
+from tests.gcs.rig import SitlProcess, Tap, free_udp_port
+
+
+@pytest.fixture
+def listener():
+    """A UDP socket where a vehicle would be: the ground station must send it nothing."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    s.settimeout(0.3)
+    yield s
+    s.close()
+
+
+def _nothing_arrived(sock):
+    try:
+        sock.recv(65535)
+    except TimeoutError:
+        return True
+    return False
+
+
+@pytest.fixture
+def plan_file(tmp_path):
+    path = tmp_path / "plan.json"
+    straight_line_plan((0, 0, -5), (50, 0, -5), 3.8, 0.8, 0.85).save(path)
+    return path
+
+
+def _run(capsys, argv):
+    code = main(["upload", *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    return code, err
+
+
+def _bad(capsys, listener, argv, expected):
+    code, err = _run(capsys, [*argv, "--connect",
+                              f"udpout://127.0.0.1:{listener.getsockname()[1]}"])
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith("mintraj upload: "), err
+    assert expected in err[0], err[0]
+    assert _nothing_arrived(listener), "something was sent for a plan that was refused"
+
+
+def test_missing_plan(capsys, listener, tmp_path):
+    _bad(capsys, listener, [str(tmp_path / "nope.json")], "cannot read plan file")
+
+
+def test_corrupt_plan(capsys, listener, tmp_path):
+    path = tmp_path / "bad.json"
+    path.write_text('{"format": "mintraj-plan/1", "segm')
+    _bad(capsys, listener, [str(path)], "is not JSON")
+
+
+def test_not_converged_plan(capsys, listener, tmp_path, plan_file):
+    data = json.loads(plan_file.read_text())
+    data["solver"]["success"] = False
+    data["solver"]["status"] = "Maximum_Iterations_Exceeded"
+    path = tmp_path / "unconverged.json"
+    path.write_text(json.dumps(data))
+    _bad(capsys, listener, [str(path)], "did not converge")
+
+
+def test_plan_outside_the_fence(capsys, listener, plan_file):
+    _bad(capsys, listener, [str(plan_file), "--fence", "box:-5,40,-5,5,-20,0"],
+         "leaves the fence")
+    _bad(capsys, listener, [str(plan_file), "--fence", "cylinder:0,0,30,-20,0"],
+         "leaves the fence")
+
+
+def test_malformed_fence_and_numbers(capsys, listener, plan_file):
+    _bad(capsys, listener, [str(plan_file), "--fence", "sphere:1,2"], "expected box:")
+    _bad(capsys, listener, [str(plan_file), "--rate-hz", "0"], "--rate-hz must be")
+    _bad(capsys, listener, [str(plan_file), "--origin", "1,2"], "N,E,D")
+
+
+def test_malformed_connection_string(capsys, plan_file):
+    code, err = _run(capsys, [str(plan_file), "--connect", "udp://1.2.3.4"])
+    assert code == 2 and len(err) == 1 and "expected udpin://" in err[0]
+
+
+def test_no_vehicle_answering(capsys, plan_file):
+    port = free_udp_port()
+    code, err = _run(capsys, [str(plan_file), "--connect", f"udpin://127.0.0.1:{port}",
+                              "--connect-timeout-s", "1"])
+    assert code == 2 and len(err) == 1
+    assert "no HEARTBEAT from an autopilot" in err[0] and str(port) in err[0]
+
+
+@pytest.mark.timeout(120)
+def test_upload_flies_logs_and_lands(capsys, plan_file, tmp_path):
+    from mcap.reader import make_reader
+
+    port = free_udp_port()
+    log = tmp_path / "flight.mcap"
+    with Tap(port) as tap, SitlProcess(tap.port, speed=4.0):
+        code = main(["upload", str(plan_file), "--connect", f"udpin://127.0.0.1:{port}",
+                     "--speed", "4", "--land", "--log", str(log)])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "completed" in out.out and "LAND" in out.out, out.out
+    with log.open("rb") as f:
+        reader = make_reader(f)
+        topics = {}
+        for _schema, channel, _message in reader.iter_messages():
+            topics[channel.topic] = topics.get(channel.topic, 0) + 1
+        attachments = [a.name for a in reader.iter_attachments()]
+    sent = len(tap.arrivals(84))
+    assert topics.get("/setpoint", 0) >= 0.99 * sent
+    assert topics.get("/vehicle/local_position", 0) > 100
+    assert attachments, "the plan is not attached"
