@@ -21,8 +21,20 @@ def register(subparsers: Any) -> None:
                    help="output folder (default: <flight>_replay beside the file)")
     p.add_argument("--plan-start", type=float, default=None, metavar="VEHICLE_TIME_S",
                    help="vehicle time (s) of plan start, instead of the setpoint stream's start")
+    p.add_argument("--origin", type=_triple, default=None, metavar="N,E,D",
+                   help="vehicle local NED = plan NED + this offset (m); default: read off "
+                        "the setpoints")
     p.add_argument("--no-plots", action="store_true", help="metrics and report only")
     p.set_defaults(handler=_replay)
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    try:
+        n, e, d = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected three numbers N,E,D in metres, got {text!r}") from None
+    return n, e, d
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -32,7 +44,7 @@ def _replay(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise LogReadError(f"--out {out} exists and is not a folder; expected a folder")
     result = replay(args.flight, out, args.plan, plan_start_s=args.plan_start,
-                    plots=not args.no_plots)
+                    origin_offset_ned_m=args.origin, plots=not args.no_plots)
     m = result.metrics
     lag = "n/a" if m.lag_s is None else f"{m.lag_s:.3f} s"
     print(f"replay: RMS position error {m.rms_position_error_m:.3f} m, max "

@@ -6,6 +6,11 @@ setpoint which plan time it carried (then t0 = median(vehicle time - plan time);
 exact also when a ground station streams hold setpoints before the plan starts), or the
 caller gives ``plan_start_s``.
 
+Origin: a ground station flies the plan shifted so that it starts where the vehicle stands
+(vehicle local NED = plan NED + offset, gcs.setpoints.sample_plan). The offset is read off
+the setpoints (median of setpoint minus plan over the plan's span) unless given; the plan
+is compared in the vehicle's frame, shifted by it.
+
 Errors are vehicle minus plan, local NED, over the vehicle samples whose plan time lies in
 [0, tf]. Lag is the delay that maximises the cross-correlation of flown and planned
 velocity (all three axes, on a uniform grid at the median sample interval,
@@ -18,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,11 +39,20 @@ AXES = ("x", "y", "z")  # NED: north, east, down
 
 @dataclass(frozen=True)
 class Alignment:
-    """Plan time t = vehicle time - ``plan_start_vehicle_s``; ``source`` says what set it."""
+    """Plan time t = vehicle time - ``plan_start_vehicle_s``; vehicle local NED = plan NED +
+    ``origin_offset_ned_m`` (a ground station flies the plan from where the vehicle stands).
+    ``source`` and ``offset_source`` say what set each."""
 
     plan_start_vehicle_s: float
     source: str  # "setpoints", "reference" or "given"
     setpoint_stream_start_s: float | None
+    origin_offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    offset_source: str = "none"  # "setpoints", "given" or "none"
+
+    def planned_ned_m(self, plan: Plan, t_plan_s: FloatArray, derivative: int = 0) -> FloatArray:
+        """The plan in the vehicle's local frame (position shifted by the origin offset)."""
+        out = plan.position_ned_m(t_plan_s, derivative)
+        return out + np.asarray(self.origin_offset_ned_m) if derivative == 0 else out
 
 
 @dataclass(frozen=True)
@@ -69,10 +84,12 @@ class Metrics:
     setpoints: int
     plan_start_vehicle_s: float
     alignment: str
+    origin_offset_ned_m: tuple[float, float, float]
+    origin_offset_source: str
 
-    def to_dict(self) -> dict[str, float | int | str | None]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready: NaN and infinities become None (null)."""
-        out: dict[str, float | int | str | None] = {}
+        out: dict[str, Any] = {}
         for key, value in asdict(self).items():
             if isinstance(value, float) and not math.isfinite(value):
                 value = None
@@ -80,19 +97,32 @@ class Metrics:
         return out
 
 
-def align(flight: FlightLog, plan_start_s: float | None = None) -> Alignment:
+def align(flight: FlightLog, plan: Plan, plan_start_s: float | None = None,
+          origin_offset_ned_m: tuple[float, float, float] | None = None) -> Alignment:
+    """Plan start in vehicle time, and the origin offset (median of setpoint - plan)."""
     sp = flight.setpoints
     stream_start = float(sp.t_s[0]) if len(sp) else None
-    if plan_start_s is not None:
-        return Alignment(float(plan_start_s), "given", stream_start)
     ok = np.isfinite(flight.reference_t_plan_s)
-    if np.any(ok):
+    if plan_start_s is not None:
+        t0, source = float(plan_start_s), "given"
+    elif np.any(ok):
         t0 = float(np.median(flight.reference_t_s[ok] - flight.reference_t_plan_s[ok]))
-        return Alignment(t0, "reference", stream_start)
-    if stream_start is None:
+        source = "reference"
+    elif stream_start is not None:
+        t0, source = stream_start, "setpoints"
+    else:
         raise LogReadError(f"{flight.source.name}: no setpoints (SET_POSITION_TARGET_LOCAL_NED "
                            "sent) to align the plan with; pass --plan-start VEHICLE_TIME_S")
-    return Alignment(stream_start, "setpoints", stream_start)
+    if origin_offset_ned_m is not None:
+        offset = tuple(float(v) for v in origin_offset_ned_m)
+        return Alignment(t0, source, stream_start, (offset[0], offset[1], offset[2]), "given")
+    t = sp.t_s - t0
+    use = (t >= 0.0) & (t <= plan.tf_s) & np.all(np.isfinite(sp.position_ned_m), axis=1)
+    if not np.any(use):
+        return Alignment(t0, source, stream_start)
+    d = np.median(sp.position_ned_m[use] - plan.position_ned_m(t[use]), axis=0)
+    return Alignment(t0, source, stream_start, (float(d[0]), float(d[1]), float(d[2])),
+                     "setpoints")
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,7 +155,7 @@ def compare(flight: FlightLog, plan: Plan, alignment: Alignment) -> tuple[Metric
     t = t_plan_all[inside]
     p = track.position_ned_m[inside]
     v = track.velocity_ned_m_s[inside]
-    e_p = p - plan.position_ned_m(t)
+    e_p = p - alignment.planned_ned_m(plan, t)
     e_v = v - plan.position_ned_m(t, 1)
     norm_p = np.linalg.norm(e_p, axis=1)
     v_ok = np.all(np.isfinite(e_v), axis=1)
@@ -133,7 +163,7 @@ def compare(flight: FlightLog, plan: Plan, alignment: Alignment) -> tuple[Metric
     rms_axis_p = np.sqrt(np.mean(e_p**2, axis=0))
     max_axis_p = np.max(np.abs(e_p), axis=0)
     rms_axis_v = np.sqrt(np.mean(e_v[v_ok] ** 2, axis=0)) if np.any(v_ok) else np.full(3, np.nan)
-    distance = path_distance_m(plan, p)
+    distance = path_distance_m(plan, p - np.asarray(alignment.origin_offset_ned_m))
     metrics = Metrics(
         rms_position_error_m=float(np.sqrt(np.mean(norm_p**2))),
         max_position_error_m=float(np.max(norm_p)),
@@ -160,6 +190,8 @@ def compare(flight: FlightLog, plan: Plan, alignment: Alignment) -> tuple[Metric
         setpoints=len(flight.setpoints),
         plan_start_vehicle_s=alignment.plan_start_vehicle_s,
         alignment=alignment.source,
+        origin_offset_ned_m=alignment.origin_offset_ned_m,
+        origin_offset_source=alignment.offset_source,
     )
     return metrics, Comparison(t, e_p, e_v, distance)
 
@@ -230,5 +262,5 @@ def _setpoint_deviation(flight: FlightLog, plan: Plan, alignment: Alignment) -> 
     ok = (t >= 0.0) & (t <= plan.tf_s) & np.all(np.isfinite(sp.position_ned_m), axis=1)
     if not np.any(ok):
         return None
-    d = np.linalg.norm(sp.position_ned_m[ok] - plan.position_ned_m(t[ok]), axis=1)
+    d = np.linalg.norm(sp.position_ned_m[ok] - alignment.planned_ned_m(plan, t[ok]), axis=1)
     return float(np.max(d))

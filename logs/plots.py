@@ -54,9 +54,9 @@ def plot_all(flight: FlightLog, plan: Plan, alignment: Alignment, comparison: Co
     t_lo, t_hi = float(t_track[0]), float(t_track[-1])
     grid = _plan_samples(plan, t_lo, t_hi)
     return [
-        _horizontal(flight, plan, out_dir / "path_horizontal.png"),
+        _horizontal(flight, plan, alignment, out_dir / "path_horizontal.png"),
         _series(flight.track.position_ned_m, flight.setpoints.position_ned_m,
-                plan.position_ned_m(grid), t_track, t_sp, grid, "position (m)",
+                alignment.planned_ned_m(plan, grid), t_track, t_sp, grid, "position (m)",
                 "Position against time (NED)", out_dir / "position.png"),
         _series(flight.track.velocity_ned_m_s, flight.setpoints.velocity_ned_m_s,
                 plan.position_ned_m(grid, 1), t_track, t_sp, grid, "velocity (m/s)",
@@ -65,10 +65,10 @@ def plot_all(flight: FlightLog, plan: Plan, alignment: Alignment, comparison: Co
     ]
 
 
-def _horizontal(flight: FlightLog, plan: Plan, path: Path) -> Path:
+def _horizontal(flight: FlightLog, plan: Plan, alignment: Alignment, path: Path) -> Path:
     fig = Figure(figsize=(7.0, 6.0))
     ax = fig.add_subplot()
-    planned = plan.position_ned_m(np.linspace(0.0, plan.tf_s, 1500))
+    planned = alignment.planned_ned_m(plan, np.linspace(0.0, plan.tf_s, 1500))
     ax.plot(planned[:, 1], planned[:, 0], **PLAN_STYLE)  # type: ignore[arg-type]
     sp = flight.setpoints.position_ned_m
     s = _thin(len(sp), 400)

@@ -13,6 +13,7 @@ Use::
         rec.tracking_error(vehicle_time_s, error_ned_m)
         rec.event("warning", "setpoint stream late", vehicle_time_s=None)
         rec.truth(vehicle_time_s, position_ned_m, velocity_ned_m_s, attitude_rpy_rad)
+        rec.write_truth(dataclasses.asdict(sample))   # the same from a mapping
 
 All methods are thread-safe (one lock); the recorder may be shared by a sender thread and
 a receiver thread. Vectors are sequences of three floats; NaN and infinities are written
@@ -481,3 +482,35 @@ class FlightRecorder:
                 f'"attitude_rpy_rad":{_v3(attitude_rpy_rad)},'
                 f'"angular_rate_frd_rad_s":{rate},"extra":{{{more}}}}}'))
             self._maybe_flush()
+
+    def write_truth(self, sample: Mapping[str, Any], log_time_ns: int | None = None) -> None:
+        """``truth()`` from a mapping (e.g. ``dataclasses.asdict`` of a SITL truth sample).
+
+        Keys: ``vehicle_time_s`` or ``time_s``; ``position_ned_m``; ``velocity_ned_m_s``;
+        ``attitude_rpy_rad`` or ``euler_rad``; optional ``angular_rate_frd_rad_s`` or
+        ``body_rates_rad_s``. Every other number, flag or sequence of numbers goes into
+        ``extra`` (sequences as ``name_0``, ``name_1`` ...); strings are left out.
+        """
+        def first(*keys: str) -> Any:
+            for key in keys:
+                if key in sample:
+                    return sample[key]
+            raise KeyError(f"truth sample lacks {' or '.join(keys)}; has {', '.join(sample)}")
+
+        used = {"vehicle_time_s", "time_s", "position_ned_m", "velocity_ned_m_s",
+                "attitude_rpy_rad", "euler_rad", "angular_rate_frd_rad_s", "body_rates_rad_s"}
+        extra: dict[str, float] = {}
+        for key, value in sample.items():
+            if key in used or isinstance(value, str):
+                continue
+            if isinstance(value, bool | int | float | np.generic):
+                extra[key] = float(value)
+            elif isinstance(value, list | tuple | np.ndarray):
+                for i, v in enumerate(value):
+                    if isinstance(v, bool | int | float | np.generic):
+                        extra[f"{key}_{i}"] = float(v)
+        rates = next((sample[k] for k in ("angular_rate_frd_rad_s", "body_rates_rad_s")
+                      if k in sample), None)
+        self.truth(float(first("vehicle_time_s", "time_s")), first("position_ned_m"),
+                   first("velocity_ned_m_s"), first("attitude_rpy_rad", "euler_rad"),
+                   angular_rate_frd_rad_s=rates, extra=extra, log_time_ns=log_time_ns)

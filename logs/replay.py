@@ -51,7 +51,8 @@ def resolve_plan(flight: FlightLog, plan: Plan | str | Path | None) -> tuple[Pla
 
 
 def replay(flight_path: str | Path, out_dir: str | Path, plan: Plan | str | Path | None = None,
-           *, plan_start_s: float | None = None, plots: bool = True,
+           *, plan_start_s: float | None = None,
+           origin_offset_ned_m: tuple[float, float, float] | None = None, plots: bool = True,
            warn: Callable[[str], None] = _stderr) -> ReplayResult:
     """Compare one flight with its plan and write the report into ``out_dir``."""
     flight = read_flight(flight_path)
@@ -59,7 +60,7 @@ def replay(flight_path: str | Path, out_dir: str | Path, plan: Plan | str | Path
         warn(text)
     the_plan, plan_source = resolve_plan(flight, plan)
     require_positions(flight)
-    alignment = align(flight, plan_start_s)
+    alignment = align(flight, the_plan, plan_start_s, origin_offset_ned_m)
     metrics, comparison = compare(flight, the_plan, alignment)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -101,7 +102,10 @@ def _report(flight: FlightLog, plan: Plan, plan_source: str, m: Metrics,
         + ("" if flight.complete else " (**file cut short: no footer; complete messages "
                                       "recovered**)"),
         f"- Plan: model `{plan.model}`, {plan.tf_s:.3f} s, from {plan_source}",
-        f"- Plan start: vehicle time {m.plan_start_vehicle_s:.3f} s (aligned by {m.alignment})",
+        f"- Plan start: vehicle time {m.plan_start_vehicle_s:.3f} s (aligned by {m.alignment}); "
+        f"origin offset (vehicle NED - plan NED) "
+        f"{', '.join(f'{v:.3f}' for v in m.origin_offset_ned_m)} m "
+        f"({m.origin_offset_source})",
         f"- Flight: {m.flight_duration_s:.2f} s of positions ({m.position_samples} samples), "
         f"{m.setpoints} setpoints; compared {m.compared_samples} samples over "
         f"{m.compared_duration_s:.2f} s",

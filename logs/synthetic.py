@@ -6,7 +6,9 @@ at the stream rate, and the vehicle's LOCAL_POSITION_NED / ATTITUDE (rx) at the 
 HEARTBEAT at 1 Hz (POSCTL before the stream, OFFBOARD during, LOITER after).
 
 The vehicle's position is the plan delayed by ``lag_s`` plus a constant ``offset_ned_m``
-and seeded Gaussian noise (``noise_m``); its velocity the delayed plan velocity plus noise.
+(a tracking error) and seeded Gaussian noise (``noise_m``); its velocity the delayed plan
+velocity plus noise. ``origin_ned_m`` shifts setpoints and vehicle alike (where a ground
+station put the plan).
 Vehicle time (``time_boot_ms``) of plan start is ``boot_at_start_s``.
 """
 
@@ -43,6 +45,9 @@ class SyntheticFlight:
     post_roll_s: float = 1.0
     boot_at_start_s: float = 20.0
     seed: int = 1
+    # Where the ground station put the plan: setpoints and vehicle in local NED are the
+    # plan shifted by this (gcs.setpoints.sample_plan's origin offset).
+    origin_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -65,13 +70,14 @@ def messages(plan: Plan, flight: SyntheticFlight) -> Iterator[TimedMessage]:
     n_post = round(flight.post_roll_s / dt)
     t_plan = np.arange(-n_pre, n_plan + n_post) * dt
     delayed = t_plan - flight.lag_s
-    pos = plan.position_ned_m(delayed) + np.asarray(flight.offset_ned_m)
+    origin = np.asarray(flight.origin_ned_m, dtype=float)
+    pos = plan.position_ned_m(delayed) + np.asarray(flight.offset_ned_m) + origin
     vel = plan.position_ned_m(delayed, 1)
     yaw = plan.yaw_rad(delayed)
     if flight.noise_m > 0:
         pos = pos + rng.normal(0.0, flight.noise_m, pos.shape)
         vel = vel + rng.normal(0.0, flight.noise_m, vel.shape)
-    ref_p = plan.position_ned_m(t_plan)
+    ref_p = plan.position_ned_m(t_plan) + origin
     ref_v = plan.position_ned_m(t_plan, 1)
     ref_a = plan.position_ned_m(t_plan, 2)
     ref_yaw = plan.yaw_rad(t_plan)

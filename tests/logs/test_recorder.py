@@ -207,3 +207,22 @@ def test_a_closed_recorder_refuses_more_and_bad_directions_are_refused(tmp_path:
     rec.close()
     with pytest.raises(RecorderClosedError):
         rec.mavlink(msg, "rx")
+
+
+def test_truth_from_a_mapping_keeps_numbers_and_leaves_out_text(tmp_path: Path) -> None:
+    path = tmp_path / "truth.mcap"
+    with FlightRecorder(path) as rec:
+        rec.write_truth({"time_s": 1.5, "position_ned_m": (1.0, 2.0, -3.0),
+                         "velocity_ned_m_s": (0.1, 0.2, 0.3), "euler_rad": (0.01, 0.02, 0.5),
+                         "body_rates_rad_s": (0.0, 0.1, 0.0), "wind_ned_m_s": (1.0, 0.0, 0.0),
+                         "control": (0.5, 0.25), "mode": "OFFBOARD", "armed": True})
+        with pytest.raises(KeyError, match="position_ned_m"):
+            rec.write_truth({"time_s": 2.0})
+    msg = next(m for t, _, m in _file_order(path) if t == "/sitl/truth")
+    body = _strict_json(msg.data)
+    assert msg.publish_time == 1_500_000_000
+    assert body["attitude_rpy_rad"] == [0.01, 0.02, 0.5]
+    assert body["angular_rate_frd_rad_s"] == [0.0, 0.1, 0.0]
+    assert body["extra"] == {"wind_ned_m_s_0": 1.0, "wind_ned_m_s_1": 0.0,
+                             "wind_ned_m_s_2": 0.0, "control_0": 0.5, "control_1": 0.25,
+                             "armed": 1.0}

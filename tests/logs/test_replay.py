@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -92,6 +93,22 @@ def test_lag_is_the_delay_the_vehicle_flew_with(plan: Plan, tmp_path: Path) -> N
         assert metrics["lag_s"] == pytest.approx(lag, abs=0.01)
         # the error of a pure delay: |p(t) - p(t - lag)| <= v_max * lag, met at cruise
         assert metrics["max_position_error_m"] <= 3.0 * lag + 0.03
+
+
+def test_a_plan_flown_from_another_origin_compares_in_the_vehicle_frame(
+        plan: Plan, tmp_path: Path) -> None:
+    base = record_flight(tmp_path / "here.mcap", plan)
+    moved_flight = dataclasses.replace(FLIGHT, origin_ned_m=(5.0, -3.0, -1.5))
+    moved = record_flight(tmp_path / "there.mcap", plan, moved_flight)
+    a = replay(base, tmp_path / "a", plots=False).metrics
+    b = replay(moved, tmp_path / "b", plots=False).metrics
+    assert b.origin_offset_ned_m == pytest.approx((5.0, -3.0, -1.5), abs=1e-5)
+    assert a.origin_offset_ned_m == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
+    for key in ("rms_position_error_m", "max_position_error_m", "rms_path_distance_m",
+                "lag_s", "rms_velocity_error_m_s"):
+        assert getattr(b, key) == pytest.approx(getattr(a, key), rel=1e-4, abs=1e-5), key
+    given = replay(moved, tmp_path / "c", plots=False, origin_offset_ned_m=(0.0, 0.0, 0.0))
+    assert given.metrics.rms_position_error_m > 5.0  # the shift itself, when told it is none
 
 
 def test_path_distance_matches_a_brute_force_nearest_point(flight_mcap: Path,
