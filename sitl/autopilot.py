@@ -133,11 +133,13 @@ class Autopilot:
         self.mission_wait_until: float | None = None
         self.rtl_phase = 0
         self.cruise_m_s: float | None = None
+        self.failsafe_at_s = math.nan  # vehicle time of the last offboard-loss failsafe
         self.rates_hz = dict(DEFAULT_RATES_HZ)
         self._next_due = dict.fromkeys(self.rates_hz, 0.0)
         self._last_text: dict[str, float] = {}
         self.counters = {"datagrams": 0, "messages": 0, "bad_data": 0, "rejected_setpoints": 0,
-                         "handler_errors": 0, "ignored_target": 0}
+                         "handler_errors": 0, "ignored_target": 0,
+                         "telemetry_errors": 0}
         self._hold_here()
 
     # ---- output -----------------------------------------------------------------------
@@ -283,7 +285,8 @@ class Autopilot:
         if cmd == CMD_DO_SET_HOME:
             if p[0] > 0.5:
                 self.home_ned = self.vehicle.position_ned_m()
-            elif _finite(p[4], p[5], p[6]):
+            elif _finite(p[4], p[5], p[6]) and abs(p[4]) <= 90 and abs(p[5]) <= 180 and \
+                    abs(p[6] - self.config.home_alt_m) < 1e4:
                 n, e = global_to_ned(p[4], p[5], self.config.home_lat_deg,
                                      self.config.home_lon_deg)
                 self.home_ned = np.array([n, e, self.config.home_alt_m - p[6]])
@@ -461,6 +464,9 @@ class Autopilot:
                                                  self.config.home_lon_deg)
         if _finite(p[6]):
             target[2] = self.config.home_alt_m - p[6]
+        if not self._reachable(target):
+            self.text(SEV_WARNING, "reposition denied: target out of range", "rep", 1.0)
+            return DENIED
         if _finite(p[0]) and p[0] > 0:
             self.cruise_m_s = min(p[0], 20.0)
         self.mode = Mode.HOLD
@@ -468,6 +474,12 @@ class Autopilot:
         self._goto(target)
         self.send(self._heartbeat())
         return ACCEPTED
+
+    def _reachable(self, target_ned_m: np.ndarray) -> bool:
+        """Within MAX_POSITION_M of home horizontally, 0..1 km up: else refused."""
+        return bool(np.all(np.isfinite(target_ned_m))
+                    and math.hypot(target_ned_m[0], target_ned_m[1]) < MAX_POSITION_M
+                    and -1000.0 <= target_ned_m[2] - self.home_ned[2] <= 1.0)
 
     def _start_land(self) -> None:
         pos = self.vehicle.position_ned_m()
@@ -633,9 +645,15 @@ class Autopilot:
         item = items[self.mission_seq]
         self.send(self._mission_current())
         if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_TAKEOFF):
+            target = self._item_target(item)
+            if not self._reachable(target):
+                self.text(SEV_WARNING, f"mission item {item.seq} out of range: skipped")
+                self.send(self.mav.mission_item_reached_encode(self.mission_seq))
+                self.mission_seq += 1
+                self._mission_item_start()
+                return
             if self.armed:
                 self.idle_on_ground = False
-            target = self._item_target(item)
             if item.command == CMD_NAV_TAKEOFF:
                 pos = self.vehicle.position_ned_m()
                 target[0:2] = pos[0:2]
@@ -690,8 +708,22 @@ class Autopilot:
 
     # ---- the periodic part ------------------------------------------------------------
     def tick(self) -> None:
-        """Guidance, failsafes and telemetry; call every TICK_S of vehicle time."""
+        """Guidance, failsafes and telemetry; call every TICK_S of vehicle time.
+
+        A fault in guidance must not silence the telemetry (the heartbeat above all), and
+        one message that cannot be encoded must not hold back the others: both guarded.
+        """
         now = self.vehicle.time_s
+        try:
+            self._guidance_tick(now)
+        except Exception as err:
+            self.counters["handler_errors"] += 1
+            self.text(SEV_WARNING, f"guidance error: {err}"[:50], "guid", 1.0)
+            self._hold_here()
+        self.vehicle.armed[0] = 1.0 if self.armed and not self.idle_on_ground else 0.0
+        self._telemetry(now)
+
+    def _guidance_tick(self, now: float) -> None:
         self.mission.poll()
         if self.mode == Mode.OFFBOARD:
             self._offboard_tick(now)
@@ -715,8 +747,6 @@ class Autopilot:
                     self.vehicle.position_ned_m(), 0.5):
                 self.rtl_phase += 1
                 self._rtl_leg()
-        self.vehicle.armed[0] = 1.0 if self.armed and not self.idle_on_ground else 0.0
-        self._telemetry(now)
 
     def _offboard_tick(self, now: float) -> None:
         sp = self.setpoint
@@ -733,6 +763,7 @@ class Autopilot:
         if age > self.params_loss_s():
             action = int(self.params["COM_OBL_RC_ACT"])
             target = {3: Mode.RTL, 4: Mode.LAND}.get(action, Mode.HOLD)
+            self.failsafe_at_s = now
             self.text(SEV_CRITICAL, f"Failsafe: offboard lost {age:.1f} s, {target.value}")
             if action in (6, 7):
                 self._set_mode(Mode.HOLD)
@@ -813,7 +844,10 @@ class Autopilot:
                 continue
             if now >= self._next_due[name] - 1e-9:
                 self._next_due[name] = max(self._next_due[name] + 1.0 / rate, now)
-                self.send(self._build(name))
+                try:
+                    self.send(self._build(name))
+                except Exception:
+                    self.counters["telemetry_errors"] += 1
 
     def _build(self, name: str) -> Any:
         return getattr(self, "_" + name.lower())()

@@ -1,0 +1,115 @@
+"""Shared pieces of the SITL tests: free ports, a SITL in a thread or a process, a
+pymavlink ground station. Everything over real loopback UDP sockets."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from mavio.connection import open_connection
+from sitl import Sitl, SitlConfig
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def free_udp_port() -> int:
+    """A port the OS just gave us (bound to port 0, then released)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextmanager
+def sitl_thread(**config: Any) -> Iterator[tuple[Sitl, Any]]:
+    """A SITL in this process sending to a pymavlink GCS on a fresh port: (sim, gcs)."""
+    port = free_udp_port()
+    gcs = open_connection(f"udpin://127.0.0.1:{port}", source_system=255,
+                          source_component=190)
+    sim = Sitl(SitlConfig(mavlink=f"udpout://127.0.0.1:{port}", **config))
+    sim.start()
+    try:
+        wait_for(gcs, "HEARTBEAT", 10.0)
+        gcs.target_system, gcs.target_component = 1, 1
+        yield sim, gcs
+    finally:
+        sim.stop()
+        gcs.close()
+
+
+@contextmanager
+def sitl_process(*args: str, port: int | None = None) -> Iterator[tuple[subprocess.Popen[str],
+                                                                        int]]:
+    """``python -m sitl --mavlink udpout://127.0.0.1:PORT ARGS``; yields (process, PORT)."""
+    port = port or free_udp_port()
+    env = dict(os.environ, MAVLINK20="1", OMP_NUM_THREADS="1")
+    proc = subprocess.Popen([sys.executable, "-m", "sitl", "--mavlink",
+                             f"udpout://127.0.0.1:{port}", *args],
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+    try:
+        assert proc.stderr is not None
+        line = proc.stderr.readline()
+        assert line.startswith("sitl: ready"), f"expected the ready line, got {line!r}"
+        yield proc, port
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+        if proc.stderr is not None:
+            proc.stderr.close()
+
+
+def wait_for(conn: Any, kind: str | list[str], timeout_s: float,
+             condition: Callable[[Any], bool] | None = None) -> Any:
+    """The next message of ``kind`` (meeting ``condition``), or fail naming what we waited for."""
+    end = time.monotonic() + timeout_s
+    while True:
+        left = end - time.monotonic()
+        if left <= 0:
+            raise AssertionError(f"no {kind} {'meeting the condition ' if condition else ''}"
+                                 f"within {timeout_s} s")
+        msg = conn.recv_match(type=kind, blocking=True, timeout=min(left, 0.5))
+        if msg is not None and (condition is None or condition(msg)):
+            return msg
+
+
+def command(conn: Any, cmd: int, *params: float, timeout_s: float = 5.0) -> int:
+    """COMMAND_LONG and its COMMAND_ACK's result."""
+    p = list(params) + [0.0] * (7 - len(params))
+    conn.mav.command_long_send(1, 1, cmd, 0, *p)
+    ack = wait_for(conn, "COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
+    return int(ack.result)
+
+
+def heartbeat_mode(conn: Any, timeout_s: float,
+                   condition: Callable[[Any], bool]) -> Any:
+    return wait_for(conn, "HEARTBEAT", timeout_s,
+                    lambda m: m.get_srcComponent() == 1 and condition(m))
+
+
+PX4_OFFBOARD = 6 << 16
+PX4_HOLD = (4 << 16) | (3 << 24)
+PX4_MISSION = (4 << 16) | (4 << 24)
+POSITION_ONLY_MASK = 0b0000_1001_1111_1000  # 2552: position + yaw (MAVSDK set_position_ned)
+
+
+def latest(conn: Any, kind: str, timeout_s: float = 5.0) -> Any:
+    """The newest ``kind`` message: everything queued is read first, older ones dropped."""
+    newest = None
+    while (msg := conn.recv_match(type=kind, blocking=False)) is not None:
+        newest = msg
+    fresh = conn.recv_match(type=kind, blocking=True, timeout=0.3)
+    if fresh is not None:
+        return fresh
+    return newest if newest is not None else wait_for(conn, kind, timeout_s)

@@ -1,0 +1,51 @@
+"""A pymavlink script uploads a 3-waypoint mission, starts it, and sees every item reached."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sitl.guidance import ned_to_global
+from tests.sitl.helpers import command, heartbeat_mode, sitl_thread, wait_for
+
+WAYPOINTS_NED = [(0.0, 0.0, -4.0), (8.0, 0.0, -4.0), (8.0, 6.0, -6.0)]
+
+
+@pytest.mark.timeout(60)
+def test_pymavlink_mission_of_three_waypoints_reaches_each_and_ends_at_the_last() -> None:
+    with sitl_thread(speed=8.0) as (sim, gcs):
+        c = sim.autopilot.config
+        gcs.mav.mission_count_send(1, 1, len(WAYPOINTS_NED), 0)
+        for _ in WAYPOINTS_NED:
+            req = wait_for(gcs, "MISSION_REQUEST_INT", 5.0)
+            n, e, d = WAYPOINTS_NED[req.seq]
+            lat, lon, _ = ned_to_global(n, e, d, c.home_lat_deg, c.home_lon_deg, c.home_alt_m)
+            gcs.mav.mission_item_int_send(1, 1, req.seq, 6, 16, 0, 1, 0.0, 0.3, 0.0,
+                                          math.nan, round(lat * 1e7), round(lon * 1e7), -d, 0)
+        ack = wait_for(gcs, "MISSION_ACK", 5.0)
+        assert ack.type == 0, f"mission refused with MAV_MISSION_RESULT {ack.type}"
+        assert command(gcs, 400, 1.0) == 0
+        assert command(gcs, 300, 0.0, 2.0) == 0  # MAV_CMD_MISSION_START
+        heartbeat_mode(gcs, 5.0, lambda m: m.custom_mode == (4 << 16) | (4 << 24))
+        reached = [wait_for(gcs, "MISSION_ITEM_REACHED", 60.0).seq for _ in WAYPOINTS_NED]
+        assert reached == [0, 1, 2]
+        pos = wait_for(gcs, "LOCAL_POSITION_NED", 5.0)
+        error = np.linalg.norm(np.array([pos.x, pos.y, pos.z]) - WAYPOINTS_NED[-1])
+        assert error < 0.3, f"ended {error:.2f} m from the last waypoint"
+        # The vehicle downloads the same mission back.
+        gcs.mav.mission_request_list_send(1, 1, 0)
+        assert wait_for(gcs, "MISSION_COUNT", 5.0).count == 3
+
+
+@pytest.mark.timeout(30)
+def test_mission_upload_with_a_bad_frame_is_refused_and_the_old_mission_kept() -> None:
+    with sitl_thread(speed=2.0) as (sim, gcs):
+        gcs.mav.mission_count_send(1, 1, 1, 0)
+        req = wait_for(gcs, "MISSION_REQUEST_INT", 5.0)
+        gcs.mav.mission_item_int_send(1, 1, req.seq, 99, 16, 0, 1, 0, 0, 0, 0, 0, 0, 5.0, 0)
+        ack = wait_for(gcs, "MISSION_ACK", 5.0)
+        assert ack.type == 2  # MAV_MISSION_UNSUPPORTED_FRAME
+        assert sim.autopilot.mission.items == []
+        assert command(gcs, 300) == 2  # nothing to start: denied

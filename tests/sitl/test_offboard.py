@@ -1,0 +1,149 @@
+"""Offboard entry rules, setpoint type_mask handling, and the setpoint-loss failsafe."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from tests.sitl.helpers import (
+    POSITION_ONLY_MASK,
+    PX4_HOLD,
+    PX4_OFFBOARD,
+    command,
+    heartbeat_mode,
+    latest,
+    sitl_thread,
+    wait_for,
+)
+
+SPEED = 4.0
+
+
+def _take_off(gcs, altitude_m: float = 5.0) -> None:  # type: ignore[no-untyped-def]
+    gcs.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", altitude_m, 9)
+    echo = wait_for(gcs, "PARAM_VALUE", 5.0, lambda m: m.param_id == "MIS_TAKEOFF_ALT")
+    assert echo.param_value == pytest.approx(altitude_m)
+    assert command(gcs, 400, 1.0) == 0
+    assert command(gcs, 22, *([math.nan] * 7)) == 0
+    wait_for(gcs, "LOCAL_POSITION_NED", 30.0, lambda m: m.z < -(altitude_m - 0.2))
+
+
+def _stream(gcs, duration_s: float, position_ned, mask: int = POSITION_ONLY_MASK,  # type: ignore[no-untyped-def]
+            velocity=(0.0, 0.0, 0.0), rate_hz: float = 20.0) -> int:
+    """Send setpoints at ``rate_hz`` of vehicle time; returns the newest time_boot_ms seen
+    before the last setpoint went out (so never later than its arrival)."""
+    last_ms = 0
+    end = time.monotonic() + duration_s / SPEED
+    while time.monotonic() < end:
+        while (msg := gcs.recv_match(type="ATTITUDE", blocking=False)) is not None:
+            last_ms = msg.time_boot_ms
+        gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, mask, *position_ned, *velocity,
+                                                   0, 0, 0, 0.0, 0.0)
+        time.sleep(1.0 / rate_hz / SPEED)
+    return last_ms
+
+
+@pytest.mark.timeout(60)
+def test_offboard_is_refused_without_a_setpoint_stream() -> None:
+    with sitl_thread(speed=SPEED) as (_sim, gcs):
+        assert command(gcs, 176, 1, 6, 0) == 2  # DENIED
+        _stream(gcs, 0.5, (0.0, 0.0, -2.0))
+        assert command(gcs, 176, 1, 6, 0) == 0
+        heartbeat_mode(gcs, 5.0, lambda m: m.custom_mode == PX4_OFFBOARD)
+
+
+@pytest.mark.timeout(90)
+def test_setpoint_loss_switches_to_hold_within_loss_time_plus_0_1_s_and_holds_0_5_m() -> None:
+    with sitl_thread(speed=SPEED) as (sim, gcs):
+        _take_off(gcs)
+        _stream(gcs, 0.5, (0.0, 0.0, -5.0))
+        assert command(gcs, 176, 1, 6, 0) == 0
+        last_ms = _stream(gcs, 3.0, (2.0, 1.0, -5.0))
+        loss_s = sim.autopilot.params["COM_OF_LOSS_T"]
+        # Streaming stopped: watch the clock in telemetry until the heartbeat says HOLD.
+        seen_ms = last_ms
+        failsafe_ms = None
+        texts = []
+        end = time.monotonic() + 10.0
+        while failsafe_ms is None and time.monotonic() < end:
+            msg = gcs.recv_match(type=["ATTITUDE", "HEARTBEAT", "STATUSTEXT"], blocking=True,
+                                 timeout=0.5)
+            if msg is None:
+                continue
+            if msg.get_type() == "ATTITUDE":
+                seen_ms = msg.time_boot_ms
+            elif msg.get_type() == "STATUSTEXT":
+                texts.append(msg.text)
+            elif msg.custom_mode == PX4_HOLD:
+                # The first clock reading after the heartbeat: never earlier than the switch.
+                failsafe_ms = wait_for(gcs, "ATTITUDE", 2.0).time_boot_ms
+        assert failsafe_ms is not None, "the heartbeat never showed HOLD after the loss"
+        delay_s = (failsafe_ms - last_ms) / 1000.0  # an upper bound of the true delay
+        assert delay_s <= loss_s + 0.1, f"failsafe heartbeat {delay_s:.3f} s after the loss"
+        # The vehicle's own account, exact: the switch came between loss_s and one tick more.
+        exact_s = sim.autopilot.failsafe_at_s - sim.autopilot.setpoint.received_s
+        assert loss_s <= exact_s <= loss_s + 0.021, exact_s
+        assert any("offboard lost" in t for t in texts), texts
+        hold = wait_for(gcs, "LOCAL_POSITION_NED", 2.0)
+        hold_at = np.array([hold.x, hold.y, hold.z])
+        worst = 0.0
+        t_end_ms = hold.time_boot_ms + 5000
+        while True:
+            m = wait_for(gcs, "LOCAL_POSITION_NED", 5.0)
+            worst = max(worst, float(np.linalg.norm(np.array([m.x, m.y, m.z]) - hold_at)))
+            if m.time_boot_ms >= t_end_ms:
+                break
+        assert worst < 0.5, f"drifted {worst:.2f} m while holding"
+
+
+@pytest.mark.timeout(60)
+def test_velocity_setpoint_in_body_frame_moves_the_vehicle_along_its_heading() -> None:
+    with sitl_thread(speed=SPEED) as (sim, gcs):
+        _take_off(gcs, 3.0)
+        mask = 0b0000_1101_1100_0111  # velocity + yaw: 3527
+        # Turn east first (position + yaw), then 1 m/s forward in the body frame (8).
+        _stream(gcs, 0.5, (0.0, 0.0, -3.0))
+        assert command(gcs, 176, 1, 6, 0) == 0
+        gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, POSITION_ONLY_MASK, 0, 0, -3,
+                                                   0, 0, 0, 0, 0, 0, math.pi / 2, 0)
+        _stream_position_yaw(gcs, 3.0)
+        yaw = latest(gcs, "ATTITUDE").yaw
+        assert yaw == pytest.approx(math.pi / 2, abs=0.05)
+        start = latest(gcs, "LOCAL_POSITION_NED")
+        _stream_frame8(gcs, 4.0, mask)
+        end = latest(gcs, "LOCAL_POSITION_NED")
+        assert end.y - start.y > 1.5, (start.y, end.y)
+        assert abs(end.x - start.x) < 0.3
+        assert abs(end.vz) < 0.3
+
+
+def _stream_position_yaw(gcs, duration_s: float) -> None:  # type: ignore[no-untyped-def]
+    end = time.monotonic() + duration_s / SPEED
+    while time.monotonic() < end:
+        gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, POSITION_ONLY_MASK, 0, 0, -3,
+                                                   0, 0, 0, 0, 0, 0, math.pi / 2, 0)
+        time.sleep(0.05 / SPEED)
+
+
+def _stream_frame8(gcs, duration_s: float, mask: int) -> None:  # type: ignore[no-untyped-def]
+    end = time.monotonic() + duration_s / SPEED
+    while time.monotonic() < end:
+        gcs.mav.set_position_target_local_ned_send(0, 1, 1, 8, mask, 0, 0, 0, 1.0, 0, 0, 0, 0,
+                                                   0, math.pi / 2, 0)
+        time.sleep(0.05 / SPEED)
+
+
+@pytest.mark.timeout(30)
+def test_non_finite_setpoints_are_rejected_and_said_so() -> None:
+    with sitl_thread(speed=SPEED) as (sim, gcs):
+        before = sim.vehicle.ref.copy()
+        gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, POSITION_ONLY_MASK, math.nan,
+                                                   0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
+        text = wait_for(gcs, "STATUSTEXT", 5.0, lambda m: "rejected" in m.text)
+        assert "non-finite position" in text.text
+        assert sim.autopilot.setpoint is None
+        assert sim.autopilot.counters["rejected_setpoints"] == 1
+        assert np.all(np.isfinite(sim.vehicle.ref)) and before.shape == sim.vehicle.ref.shape
