@@ -1,0 +1,297 @@
+"""`mintraj flight-test`: the paper's whole chain on one machine, plan to report.
+
+plan (or load) -> start the SITL as its own process on a free loopback port -> fly the
+plan with the ground station while it records MCAP -> stop the SITL -> replay the log
+against the plan -> ``plan.json``, ``flight.mcap``, ``truth.mcap``, ``metrics.json``,
+plots and ``report.md`` in the output folder, and a one-screen summary.
+
+Time base: the SITL runs ``speed`` times faster than the wall clock and the ground
+station's clock is scaled by the same factor, so every figure is in vehicle seconds and
+does not depend on the factor (beyond scheduling noise).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mintraj.supervise import Child, ChildError, free_udp_port, python_module_argv, supervised
+
+DEFAULT_SPEED = 4.0
+SITL_READY = "sitl: ready"
+
+
+class FlightTestError(RuntimeError):
+    """Bad input to the flight test (exit 2)."""
+
+    exit_code = 2
+
+
+@dataclass(frozen=True)
+class FlightTestConfig:
+    """One end-to-end run. Wind and gusts in m/s, times in vehicle seconds."""
+
+    example: str = "paper-2"
+    plan_path: Path | None = None
+    vehicle: str = "quadrotor"
+    autopilot: str = "px4"
+    backend: str = "pymavlink"
+    wind_m_s: float = 0.0
+    gust_m_s: float = 2.0
+    seed: int = 0
+    speed: float = DEFAULT_SPEED
+    out_dir: Path = Path("runs/flight-test")
+    max_rms_m: float | None = None
+    abort_error_m: float = 2.0
+    rate_hz: float = 50.0
+    land: bool = True
+    signing_key_path: Path | None = None
+    sitl_extra_args: tuple[str, ...] = ()
+    quiet: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("speed", "rate_hz", "abort_error_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise FlightTestError(f"--{name.replace('_', '-')} must be a positive number, "
+                                      f"got {value}")
+        for name in ("wind_m_s", "gust_m_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise FlightTestError(f"--{name.replace('_', '-')} must be >= 0, got {value}")
+
+
+@dataclass(frozen=True)
+class FlightTestResult:
+    """Where everything went, and the figures of the summary."""
+
+    out_dir: Path
+    plan_path: Path
+    flight_log: Path
+    truth_log: Path | None
+    metrics_path: Path | None
+    report_path: Path | None
+    tf_s: float
+    completed: bool
+    aborted: bool
+    reason: str
+    rms_position_error_m: float | None
+    max_position_error_m: float | None
+    wall_time_s: float
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def passed(self) -> bool:
+        return self.completed and not self.aborted
+
+
+def _say(cfg: FlightTestConfig, text: str) -> None:
+    if not cfg.quiet:
+        print(text, file=sys.stderr, flush=True)
+
+
+def make_plan(cfg: FlightTestConfig, out: Path) -> Any:
+    """Load ``--plan`` (checked), or solve the named example; either way write plan.json."""
+    from planner.plan import PlanFileError, load_plan
+
+    target = out / "plan.json"
+    if cfg.plan_path is not None:
+        try:
+            plan = load_plan(cfg.plan_path)
+        except PlanFileError as err:
+            raise FlightTestError(str(err)) from None
+        if Path(cfg.plan_path).resolve() != target.resolve():
+            shutil.copyfile(cfg.plan_path, target)
+        return plan
+    from planner.examples import example
+    from planner.problem import Method
+    from planner.solve import solve
+    from planner.validate import validate_plan
+
+    ex = example(cfg.example)
+    _say(cfg, f"flight-test: planning {cfg.example} ({ex.description}) ...")
+    plan = solve(ex.build(), Method(mesh=ex.mesh))
+    plan = plan.replace(validation=validate_plan(plan))
+    plan.save(target)
+    return plan
+
+
+def sitl_argv(cfg: FlightTestConfig, port: int, out: Path, plan_path: Path) -> list[str]:
+    argv = python_module_argv(
+        "sitl", "--vehicle", cfg.vehicle, "--autopilot", cfg.autopilot,
+        "--mavlink", f"udpout://127.0.0.1:{port}", "--speed", f"{cfg.speed:g}",
+        "--wind-m-s", f"{cfg.wind_m_s:g}", "--gust-m-s", f"{cfg.gust_m_s:g}",
+        "--seed", str(cfg.seed), "--log", str(out / "truth.mcap"))
+    if cfg.vehicle == "helion":
+        argv += ["--plan", str(plan_path)]  # the plan's controls as feed-forward
+    if cfg.signing_key_path is not None:
+        argv += ["--signing-key", str(cfg.signing_key_path)]
+    return argv + list(cfg.sitl_extra_args)
+
+
+def run_flight_test(cfg: FlightTestConfig,
+                    on_progress: Callable[[Any], None] | None = None) -> FlightTestResult:
+    """Plan, fly in SITL, record, replay. Every process it starts, it stops."""
+    from gcs.flight import FlightConfig, fly_plan
+    from logs.replay import replay
+
+    started = time.monotonic()
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plan = make_plan(cfg, out)
+    plan_path = out / "plan.json"
+    flight_log = out / "flight.mcap"
+    port = free_udp_port()
+    key = None
+    if cfg.signing_key_path is not None:
+        from mavio.signing import SigningKeyError, load_key
+        try:
+            key = load_key(cfg.signing_key_path)
+        except SigningKeyError as err:
+            raise FlightTestError(str(err)) from None
+
+    progress = on_progress or (None if cfg.quiet else _progress_line)
+    sitl = Child("sitl", sitl_argv(cfg, port, out, plan_path), log_path=out / "sitl.log")
+    notes: list[str] = []
+    with supervised(sitl):
+        sitl.wait_ready(SITL_READY, timeout_s=60.0)
+        _say(cfg, f"flight-test: SITL {cfg.vehicle}/{cfg.autopilot} at x{cfg.speed:g} on "
+                  f"udp 127.0.0.1:{port}; flying {plan.model} plan of {plan.tf_s:.3f} s "
+                  f"with the {cfg.backend} backend")
+        flight_cfg = FlightConfig(
+            connect=f"udpin://127.0.0.1:{port}", backend=cfg.backend, rate_hz=cfg.rate_hz,
+            abort_error_m=cfg.abort_error_m, land=cfg.land, speed=cfg.speed,
+            signing_key=key, log_path=str(flight_log), progress=progress)
+        result = fly_plan(plan, flight_cfg)
+        if not sitl.alive:
+            notes.append(f"the SITL died during the flight: {sitl.last_lines(3)}")
+    if not cfg.quiet and progress is _progress_line and sys.stderr.isatty():
+        print(file=sys.stderr)
+    metrics_path = report_path = None
+    rms = max_err = None
+    try:
+        rep = replay(flight_log, out, plan)
+        metrics_path, report_path = rep.metrics_path, rep.report_path
+        rms, max_err = rep.metrics.rms_position_error_m, rep.metrics.max_position_error_m
+    except Exception as err:  # a flight too short to compare still leaves its log
+        if getattr(err, "exit_code", None) is None:
+            raise
+        notes.append(f"replay: {err}")
+    truth = out / "truth.mcap"
+    res = FlightTestResult(
+        out_dir=out, plan_path=plan_path, flight_log=flight_log,
+        truth_log=truth if truth.exists() else None, metrics_path=metrics_path,
+        report_path=report_path, tf_s=plan.tf_s, completed=result.completed,
+        aborted=result.aborted, reason=result.reason, rms_position_error_m=rms,
+        max_position_error_m=max_err, wall_time_s=time.monotonic() - started,
+        notes=tuple(notes))
+    (out / "flight-test.json").write_text(json.dumps(
+        {"config": _jsonable(asdict(cfg)), "result": _jsonable(asdict(res)),
+         "flight": _jsonable(asdict(result))}, indent=1, allow_nan=False) + "\n")
+    return res
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, bytes):
+        return "<redacted>"
+    return value
+
+
+_last_line_s = [-math.inf]
+
+
+def _progress_line(p: Any) -> None:
+    """One updating line on a terminal; a line every 2 s of flight in a log file."""
+    text = f"  t {p.t_s:6.2f}/{p.duration_s:.2f} s  error {p.error_m:5.2f} m  {p.mode:<10}"
+    if sys.stderr.isatty():
+        print("\r" + text, end="", file=sys.stderr, flush=True)
+    elif p.t_s - _last_line_s[0] >= 2.0 or p.t_s < _last_line_s[0] or p.t_s >= p.duration_s:
+        _last_line_s[0] = p.t_s
+        print(text, file=sys.stderr, flush=True)
+
+
+def summary(res: FlightTestResult) -> str:
+    def f(v: float | None) -> str:
+        return "n/a" if v is None else f"{v:.3f} m"
+
+    state = "completed" if res.passed else ("ABORTED: " + res.reason if res.aborted
+                                             else "NOT COMPLETED: " + res.reason)
+    lines = [
+        f"flight test {state}",
+        f"  plan        t_f {res.tf_s:.4f} s  ({res.plan_path})",
+        f"  tracking    RMS {f(res.rms_position_error_m)}  max {f(res.max_position_error_m)}",
+        f"  flight log  {res.flight_log}",
+    ]
+    if res.truth_log:
+        lines.append(f"  truth log   {res.truth_log}")
+    if res.report_path:
+        lines.append(f"  report      {res.report_path}  (metrics: {res.metrics_path})")
+    lines += [f"  note        {n}" for n in res.notes]
+    lines.append(f"  wall time   {res.wall_time_s:.1f} s")
+    return "\n".join(lines)
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "flight-test", help="plan, fly in SITL, record MCAP, replay: the whole chain",
+        description="Plans (or loads) a trajectory, starts the SITL on a free local UDP "
+                    "port, flies it with the ground station while recording MCAP, replays "
+                    "the log against the plan and writes a report.")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--example", default="paper-2", help="named example (default paper-2)")
+    src.add_argument("--plan", type=Path, help="fly this plan file instead of planning")
+    p.add_argument("--vehicle", choices=("quadrotor", "helion"), default="quadrotor")
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
+    p.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink")
+    p.add_argument("--wind-m-s", type=float, default=0.0, help="steady wind, m/s (default 0)")
+    p.add_argument("--gust-m-s", type=float, default=2.0,
+                   help="Dryden gust intensity, m/s (default 2, as in the seed's flight test)")
+    p.add_argument("--seed", type=int, default=0, help="seed of gusts and noise")
+    p.add_argument("--speed", type=float, default=DEFAULT_SPEED,
+                   help=f"SITL speed factor; 1 is real time (default {DEFAULT_SPEED:g})")
+    p.add_argument("--out", type=Path, default=Path("runs/flight-test"), help="output folder")
+    p.add_argument("--max-rms-m", type=float, default=None,
+                   help="exit 1 when the RMS position error is larger (for CI)")
+    p.add_argument("--abort-error-m", type=float, default=2.0)
+    p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
+    p.add_argument("--no-land", action="store_true", help="hold at the end instead of landing")
+    p.add_argument("--quiet", action="store_true", help="only the summary")
+    p.set_defaults(handler=_handle)
+
+
+def _handle(args: argparse.Namespace) -> int:
+    cfg = FlightTestConfig(
+        example=args.example, plan_path=args.plan, vehicle=args.vehicle,
+        autopilot=args.autopilot, backend=args.backend, wind_m_s=args.wind_m_s,
+        gust_m_s=args.gust_m_s, seed=args.seed, speed=args.speed, out_dir=args.out,
+        max_rms_m=args.max_rms_m, abort_error_m=args.abort_error_m,
+        signing_key_path=args.signing_key, land=not args.no_land, quiet=args.quiet)
+    try:
+        res = run_flight_test(cfg)
+    except ChildError as err:
+        raise FlightTestError(str(err)) from None
+    print(summary(res))
+    if not res.passed:
+        return 1
+    if cfg.max_rms_m is not None and (res.rms_position_error_m is None
+                                      or res.rms_position_error_m > cfg.max_rms_m):
+        print(f"mintraj flight-test: RMS position error {res.rms_position_error_m} m exceeds "
+              f"--max-rms-m {cfg.max_rms_m}", file=sys.stderr)
+        return 1
+    return 0
