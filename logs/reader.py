@@ -4,9 +4,10 @@ MAVLink telemetry log (``.tlog``, as MAVProxy and QGroundControl write them).
 ``read_flight(path) -> FlightLog``. All times are the vehicle's clock in seconds
 (``time_boot_ms`` / 1000); positions and velocities local NED (m, m/s).
 
-MCAP: read sequentially (``mcap.stream_reader.StreamReader``), record by record, so a file
-without summary or footer still yields every message of every complete chunk; the first
-record that cannot be read ends the file, and FlightLog.warnings says so once.
+MCAP: read sequentially, record by record (records decoded with mcap's own record classes,
+chunks decompressed and CRC-checked by mcap), so a file without summary or footer still
+yields every message of every complete chunk; the first record that cannot be read ends
+the file, and FlightLog.warnings says so once.
 reference/mavlink-notes.md: ``make_reader`` reads garbage as the footer of a cut file.
 
 tlog: each MAVLink frame is preceded by the host's receive time, 8-byte big-endian
@@ -27,8 +28,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata
+from mcap.stream_reader import get_chunk_data_stream
 from numpy.typing import NDArray
 
 from logs import topics as T
@@ -140,16 +143,22 @@ class _Collector:
                                  T.PLAN_REFERENCE, T.TRUTH)}
         self.count = 0
         self.plan_text: bytes | None = None
+        self.complete = False  # the footer was read
+        self.position = 0
         self.metadata: dict[str, dict[str, str]] = {}
+
+        self.by_channel: dict[int, list[tuple[int, int, bytes]]] = {}
 
     def handle(self, record: object) -> None:
         if isinstance(record, Message):
             self.count += 1
-            rows = self.rows.get(self.topics.get(record.channel_id, ""))
+            rows = self.by_channel.get(record.channel_id)
             if rows is not None:
                 rows.append((record.log_time, record.publish_time, record.data))
         elif isinstance(record, Channel):
             self.topics[record.id] = record.topic
+            if record.topic in self.rows:
+                self.by_channel[record.id] = self.rows[record.topic]
         elif isinstance(record, Attachment):
             if record.name == T.PLAN_ATTACHMENT_NAME:
                 self.plan_text = record.data
@@ -157,22 +166,66 @@ class _Collector:
             self.metadata[record.name] = dict(record.metadata)
 
 
+_RECORD_HEAD = struct.Struct("<BQ")  # every record: opcode u8, body length u64
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # Message: channel_id, sequence, log_time, publish_time
+_OUTER_READERS: dict[int, Any] = {Opcode.CHUNK: Chunk.read, Opcode.CHANNEL: Channel.read,
+                                  Opcode.ATTACHMENT: Attachment.read,
+                                  Opcode.METADATA: Metadata.read, Opcode.FOOTER: Footer.read}
+
+
+def _scan(data: bytes | memoryview, col: _Collector, outer: bool) -> None:
+    """Walk the records of the file (``outer``) or of one decompressed chunk.
+
+    MCAP spec: every record is opcode u8 + length u64 + body; a Message body starts with
+    channel_id u16, sequence u32, log_time u64, publish_time u64, then the data. Messages
+    are parsed only on the channels replay reads, and index records are skipped unread:
+    making a record object for each (mcap's StreamReader) costs most of a replay. A record
+    that runs past the end raises EOFError: the file was cut there.
+    """
+    size = len(data)
+    pos = len(MCAP_MAGIC) if outer else 0
+    head, msg_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    wanted = col.by_channel
+    count = 0
+    try:
+        while pos < size:
+            if pos + 9 > size:
+                raise EOFError(f"record header cut at byte {pos}")
+            opcode, length = head(data, pos)
+            body = pos + 9
+            end = body + length
+            if end > size:
+                raise EOFError(f"record at byte {pos} ({length} bytes) runs past the end")
+            if opcode == Opcode.MESSAGE:
+                count += 1
+                channel, _, log_time, publish_time = msg_head(data, body)
+                rows = wanted.get(channel)
+                if rows is not None:
+                    rows.append((log_time, publish_time, bytes(data[body + 22:end])))
+            elif opcode in _OUTER_READERS:
+                record = _OUTER_READERS[opcode](ReadDataStream(io.BytesIO(data[body:end])))
+                if isinstance(record, Chunk):
+                    stream, length = get_chunk_data_stream(record, validate_crc=True)
+                    _scan(stream.read(length), col, outer=False)
+                elif isinstance(record, Footer):
+                    col.complete = True
+                    return
+                else:
+                    col.handle(record)
+            pos = end
+    finally:
+        col.count += count
+        col.position = pos
+
+
 def _read_mcap(path: Path, data: bytes) -> FlightLog:
     col = _Collector()
-    complete = False
     failure = ""
-    stream = io.BytesIO(data)
     try:
-        for record in StreamReader(stream, emit_chunks=True).records:
-            if isinstance(record, Chunk):
-                for inner in breakup_chunk(record, validate_crc=True):
-                    col.handle(inner)
-            elif isinstance(record, Footer):
-                complete = True
-            elif not isinstance(record, Schema):
-                col.handle(record)
+        _scan(memoryview(data), col, outer=True)
     except Exception as err:  # any unreadable record ends a cut file; say which, once
-        failure = f"{type(err).__name__} at byte {stream.tell()} of {len(data)}"
+        failure = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+    complete = col.complete
     warnings: list[str] = []
     if not complete:
         warnings.append(f"{path.name}: no MCAP footer ({failure or 'file ends early'}): the "
@@ -230,15 +283,15 @@ def _track_from_json(rows: list[tuple[int, int, bytes]]) -> Track:
     if not rows:
         empty = np.zeros((0, 3))
         return Track(np.zeros(0), empty, empty.copy())
-    t = np.empty(len(rows))
-    pv = np.empty((len(rows), 6))
-    loads = json.loads
-    for k, (_, stamp, data) in enumerate(rows):
-        body = loads(data)
-        t[k] = stamp / 1e9
-        pv[k, :3] = _floats(body["position_ned_m"])
-        pv[k, 3:] = _floats(body["velocity_ned_m_s"])
+    t = np.array([stamp for _, stamp, _ in rows], dtype=float) / 1e9
+    pv = np.array([_floats(b["position_ned_m"] + b["velocity_ned_m_s"])
+                   for b in _loads_all(rows)], dtype=float).reshape(-1, 6)
     return _sorted_track(t, pv[:, :3], pv[:, 3:])
+
+
+def _loads_all(rows: list[tuple[int, int, bytes]]) -> list[Any]:
+    """Decode many JSON messages in one call (one array), much faster than one by one."""
+    return list(json.loads(b"[" + b",".join(data for _, _, data in rows) + b"]"))
 
 
 def _sorted_track(t: FloatArray, p: FloatArray, v: FloatArray) -> Track:
@@ -251,19 +304,13 @@ def _sorted_track(t: FloatArray, p: FloatArray, v: FloatArray) -> Track:
 
 
 def _setpoints_from_json(rows: list[tuple[int, int, bytes]]) -> Setpoints:
-    n = len(rows)
-    t = np.empty(n)
-    vals = np.empty((n, 10))
-    mask = np.empty(n, dtype=np.int64)
-    seq = np.empty(n, dtype=np.int64)
-    loads = json.loads
-    for k, (_, stamp, data) in enumerate(rows):
-        b = loads(data)
-        t[k] = stamp / 1e9
-        vals[k] = _floats([b["x"], b["y"], b["z"], b["vx"], b["vy"], b["vz"],
-                           b["afx"], b["afy"], b["afz"], b["yaw"]])
-        mask[k] = b["type_mask"]
-        seq[k] = b["sequence"]
+    bodies = _loads_all(rows)
+    t = np.array([stamp for _, stamp, _ in rows], dtype=float) / 1e9
+    vals = np.array([_floats([b["x"], b["y"], b["z"], b["vx"], b["vy"], b["vz"],
+                              b["afx"], b["afy"], b["afz"], b["yaw"]]) for b in bodies],
+                    dtype=float).reshape(-1, 10)
+    mask = np.array([b["type_mask"] for b in bodies], dtype=np.int64)
+    seq = np.array([b["sequence"] for b in bodies], dtype=np.int64)
     return _make_setpoints(t, vals, mask, seq)
 
 

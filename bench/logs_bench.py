@@ -1,0 +1,164 @@
+"""Flight-log benchmarks: recorder throughput against plain mcap writing, and replay time.
+
+1. Recorder: the messages of a 50 Hz flight (setpoint tx, LOCAL_POSITION_NED and ATTITUDE
+   rx, HEARTBEAT 1 Hz), real packed MAVLink 2, through ``FlightRecorder.mavlink``; peer:
+   the very MCAP messages the recorder wrote (read back from its file) written again with
+   ``mcap.writer.Writer`` alone, same chunk size and compression, in the same run. The
+   recorder's extra work is decoding, JSON encoding, base64 of the raw frame, the lock and
+   the flush policy. Best of three for each.
+2. Replay: a synthesized 10-minute 50 Hz flight recorded through the recorder, then
+   ``logs.replay.replay`` in process (read, metrics, plots, report) with its phases timed,
+   and ``mintraj replay`` as a fresh process (imports included) as the peer.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import logs  # noqa: F401  (MAVLINK20 before pymavlink)
+from logs import synthetic
+from logs.metrics import align, compare
+from logs.reader import read_flight
+from logs.recorder import FlightRecorder
+from planner.kinematics import straight_line_plan
+
+CALLS = 30_000
+FLIGHT_50HZ_MSG_S = 50 * 3 * 2 + 50  # setpoint, position, attitude: raw + decoded; pose
+
+
+def _flight_messages(count: int) -> list[synthetic.TimedMessage]:
+    plan = straight_line_plan(np.zeros(3), np.array([300.0, 100.0, -20.0]), 3.0, 1.0, 1.0)
+    out = []
+    for item in synthetic.messages(plan, synthetic.SyntheticFlight(rate_hz=50.0)):
+        out.append(item)
+        if len(out) == count:
+            break
+    return out
+
+
+def _time_recorder(items: list[synthetic.TimedMessage], path: Path) -> tuple[float, int]:
+    t0 = time.perf_counter()
+    with FlightRecorder(path) as rec:
+        for item in items:
+            rec.mavlink(item.message, item.direction)
+        count = rec.message_count
+    return time.perf_counter() - t0, count
+
+
+def _time_plain_mcap(source: Path, path: Path) -> tuple[float, int]:
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    with source.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        rows = [(m.channel_id, m.log_time, m.data, m.publish_time)
+                for _, _, m in reader.iter_messages(log_time_order=False)]
+    t0 = time.perf_counter()
+    with path.open("wb") as out:
+        w = Writer(out, chunk_size=32 * 1024, compression=CompressionType.ZSTD)
+        w.start()
+        for sch in summary.schemas.values():
+            w.register_schema(sch.name, sch.encoding, sch.data)
+        for ch in summary.channels.values():
+            w.register_channel(ch.topic, ch.message_encoding, ch.schema_id)
+        for channel, log_time, data, publish_time in rows:
+            w.add_message(channel, log_time, data, publish_time)
+        w.finish()
+    return time.perf_counter() - t0, len(rows)
+
+
+def _recorder_section(tmp: Path) -> list[str]:
+    items = _flight_messages(CALLS)
+    rec_runs = [_time_recorder(items, tmp / f"rec{k}.mcap") for k in range(3)]
+    rec_s, rec_msgs = min(rec_runs)
+    raw_s, raw_msgs = min(_time_plain_mcap(tmp / "rec0.mcap", tmp / f"raw{k}.mcap")
+                          for k in range(3))
+    rec_rate, raw_rate = rec_msgs / rec_s, raw_msgs / raw_s
+    calls_rate = len(items) / rec_s
+    return [
+        "### Recorder throughput",
+        "",
+        f"{len(items)} MAVLink messages of a 50 Hz flight -> {rec_msgs} MCAP messages "
+        "(raw frame + decoded topics), best of 3:",
+        "",
+        "| writer | MCAP messages/s | MAVLink messages/s |",
+        "|---|---|---|",
+        f"| `FlightRecorder.mavlink` | {rec_rate:,.0f} | {calls_rate:,.0f} |",
+        f"| plain `mcap.writer.Writer`, same messages | {raw_rate:,.0f} | - |",
+        "",
+        f"- Recorder / plain mcap: **{rec_rate / raw_rate:.2f}x** (goal >= 100k messages/s: "
+        f"{'met' if rec_rate >= 100_000 else 'not met'})",
+        f"- A 50 Hz flight writes about {FLIGHT_50HZ_MSG_S} MCAP messages/s: the recorder "
+        f"has {rec_rate / FLIGHT_50HZ_MSG_S:,.0f}x headroom.",
+        "",
+    ]
+
+
+def _replay_section(tmp: Path) -> list[str]:
+    plan = straight_line_plan(np.zeros(3), np.array([480.0, 320.0, -30.0]), 1.0, 0.5, 0.5)
+    flight = synthetic.SyntheticFlight(rate_hz=50.0, lag_s=0.3, noise_m=0.02,
+                                       pre_roll_s=2.0, post_roll_s=600.0 - plan.tf_s - 2.0)
+    path = tmp / "ten_minutes.mcap"
+    with FlightRecorder(path) as rec:
+        calls = synthetic.record(rec, plan, flight, host_start_ns=1_800_000_000_000_000_000)
+    size_mb = path.stat().st_size / 1e6
+
+    from logs.replay import replay
+    import matplotlib  # noqa: F401  (imports outside the timing)
+
+    t0 = time.perf_counter()
+    flight_log = read_flight(path)
+    t1 = time.perf_counter()
+    alignment = align(flight_log, plan)
+    compare(flight_log, plan, alignment)
+    t2 = time.perf_counter()
+    result = replay(path, tmp / "out_nofig", plots=False, warn=lambda _: None)
+    t3 = time.perf_counter()
+    replay(path, tmp / "out", warn=lambda _: None)
+    t4 = time.perf_counter()
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "mintraj", "replay", str(path), "--out",
+                    str(tmp / "cli")], check=True, capture_output=True)
+    cli_s = time.perf_counter() - start
+    full_s = t4 - t3
+    duration = result.metrics.flight_duration_s
+    return [
+        "### Replay of a 10-minute 50 Hz flight",
+        "",
+        f"{duration:.0f} s of flight, {calls} MAVLink messages, "
+        f"{flight_log.message_count} MCAP messages, {size_mb:.1f} MB:",
+        "",
+        "| step | s |",
+        "|---|---|",
+        f"| read the MCAP file (logs.reader) | {t1 - t0:.2f} |",
+        f"| align + metrics | {t2 - t1:.2f} |",
+        f"| replay without plots (read, metrics, metrics.json, report.md) | {t3 - t2:.2f} |",
+        f"| **replay with the four PNG plots** | **{full_s:.2f}** |",
+        f"| `mintraj replay` as a new process (Python start-up and imports included) "
+        f"| {cli_s:.2f} |",
+        "",
+        f"- Goal <= 2 s: {'met' if full_s <= 2.0 else 'not met'} in process "
+        f"({full_s:.2f} s); the new process adds {cli_s - full_s:.2f} s of start-up.",
+        "",
+    ]
+
+
+def run() -> str:
+    with tempfile.TemporaryDirectory(prefix="logs_bench_") as name:
+        tmp = Path(name)
+        lines = ["## Flight logs (logs/)", ""]
+        lines += _recorder_section(tmp)
+        lines += _replay_section(tmp)
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(run())
