@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mavio.relay import FaultRelay, Faults
 from mintraj.supervise import Child, ChildError, free_udp_port, python_module_argv, supervised
 
 DEFAULT_SPEED = 4.0
@@ -33,6 +34,27 @@ class FlightTestError(RuntimeError):
     """Bad input to the flight test (exit 2)."""
 
     exit_code = 2
+
+
+@dataclass(frozen=True)
+class LinkFaults:
+    """Faults on the link, injected by a relay between vehicle and ground station.
+
+    Times are vehicle seconds (the relay's wall-clock figures are divided by the speed
+    factor). ``cut_at_s`` is plan time: the link is cut for ``cut_duration_s`` once the
+    stream has reached that point.
+    """
+
+    to_vehicle: Faults = field(default_factory=Faults)
+    to_gcs: Faults = field(default_factory=Faults)
+    cut_at_s: float | None = None
+    cut_duration_s: float = 0.0
+    seed: int = 0
+
+    def scaled(self, faults: Faults, speed: float) -> Faults:
+        return Faults(loss=faults.loss, delay_s=faults.delay_s / speed,
+                      jitter_s=faults.jitter_s / speed, duplicate=faults.duplicate,
+                      reorder=faults.reorder, reorder_hold_s=faults.reorder_hold_s / speed)
 
 
 @dataclass(frozen=True)
@@ -55,6 +77,8 @@ class FlightTestConfig:
     land: bool = True
     signing_key_path: Path | None = None
     sitl_extra_args: tuple[str, ...] = ()
+    link_faults: LinkFaults | None = None
+    start_tolerance_m: float = 0.15
     quiet: bool = False
 
     def __post_init__(self) -> None:
@@ -149,7 +173,7 @@ def run_flight_test(cfg: FlightTestConfig,
     plan = make_plan(cfg, out)
     plan_path = out / "plan.json"
     flight_log = out / "flight.mcap"
-    port = free_udp_port()
+    gcs_port = free_udp_port()
     key = None
     if cfg.signing_key_path is not None:
         from mavio.signing import SigningKeyError, load_key
@@ -158,21 +182,40 @@ def run_flight_test(cfg: FlightTestConfig,
         except SigningKeyError as err:
             raise FlightTestError(str(err)) from None
 
-    progress = on_progress or (None if cfg.quiet else _progress_line)
-    sitl = Child("sitl", sitl_argv(cfg, port, out, plan_path), log_path=out / "sitl.log")
+    relay = None
+    vehicle_port = gcs_port  # where the SITL sends: the ground station, or the relay
+    if cfg.link_faults is not None:
+        lf = cfg.link_faults
+        # The SITL is the relay's source; the ground station its target.
+        relay = FaultRelay(("127.0.0.1", gcs_port), to_target=lf.scaled(lf.to_gcs, cfg.speed),
+                           to_source=lf.scaled(lf.to_vehicle, cfg.speed), seed=lf.seed)
+        vehicle_port = relay.port
+    progress = _with_cut(cfg, relay, on_progress or (None if cfg.quiet else _progress_line))
+    sitl = Child("sitl", sitl_argv(cfg, vehicle_port, out, plan_path),
+                 log_path=out / "sitl.log")
+    (out / "sitl.pid").write_text(f"{sitl.proc.pid}\n")  # for whoever must prove it gone
     notes: list[str] = []
-    with supervised(sitl):
-        sitl.wait_ready(SITL_READY, timeout_s=60.0)
-        _say(cfg, f"flight-test: SITL {cfg.vehicle}/{cfg.autopilot} at x{cfg.speed:g} on "
-                  f"udp 127.0.0.1:{port}; flying {plan.model} plan of {plan.tf_s:.3f} s "
-                  f"with the {cfg.backend} backend")
-        flight_cfg = FlightConfig(
-            connect=f"udpin://127.0.0.1:{port}", backend=cfg.backend, rate_hz=cfg.rate_hz,
-            abort_error_m=cfg.abort_error_m, land=cfg.land, speed=cfg.speed,
-            signing_key=key, log_path=str(flight_log), progress=progress)
-        result = fly_plan(plan, flight_cfg)
-        if not sitl.alive:
-            notes.append(f"the SITL died during the flight: {sitl.last_lines(3)}")
+    try:
+        if relay is not None:
+            relay.start()
+        with supervised(sitl):
+            sitl.wait_ready(SITL_READY, timeout_s=60.0)
+            _say(cfg, f"flight-test: SITL {cfg.vehicle}/{cfg.autopilot} at x{cfg.speed:g} "
+                      f"sending to udp 127.0.0.1:{vehicle_port}"
+                      f"{' (fault relay)' if relay else ''}; flying {plan.model} plan of "
+                      f"{plan.tf_s:.3f} s with the {cfg.backend} backend")
+            flight_cfg = FlightConfig(
+                connect=f"udpin://127.0.0.1:{gcs_port}", backend=cfg.backend,
+                rate_hz=cfg.rate_hz, abort_error_m=cfg.abort_error_m, land=cfg.land,
+                speed=cfg.speed, signing_key=key, log_path=str(flight_log),
+                progress=progress, start_tolerance_m=cfg.start_tolerance_m)
+            result = fly_plan(plan, flight_cfg)
+            if not sitl.alive:
+                notes.append(f"the SITL died during the flight: {sitl.last_lines(3)}")
+    finally:
+        if relay is not None:
+            relay.stop()
+            notes.append(_relay_note(relay))
     if not cfg.quiet and progress is _progress_line and sys.stderr.isatty():
         print(file=sys.stderr)
     metrics_path = report_path = None
@@ -197,6 +240,34 @@ def run_flight_test(cfg: FlightTestConfig,
         {"config": _jsonable(asdict(cfg)), "result": _jsonable(asdict(res)),
          "flight": _jsonable(asdict(result))}, indent=1, allow_nan=False) + "\n")
     return res
+
+
+def _with_cut(cfg: FlightTestConfig, relay: FaultRelay | None,
+              progress: Callable[[Any], None] | None) -> Callable[[Any], None] | None:
+    """Wrap the progress callback so that it cuts the link when the plan reaches cut_at_s."""
+    lf = cfg.link_faults
+    if relay is None or lf is None or lf.cut_at_s is None:
+        return progress
+    done = [False]
+    cut_at_s, wall_s = lf.cut_at_s, lf.cut_duration_s / cfg.speed
+
+    def on_progress(p: Any) -> None:
+        if not done[0] and p.t_s >= cut_at_s:
+            done[0] = True
+            relay.cut(wall_s)
+            _say(cfg, f"flight-test: link cut for {lf.cut_duration_s:g} s at plan time "
+                      f"{p.t_s:.2f} s")
+        if progress is not None:
+            progress(p)
+
+    return on_progress
+
+
+def _relay_note(relay: FaultRelay) -> str:
+    up, down = relay.stats.to_source, relay.stats.to_target
+    return (f"fault relay: to vehicle {up.forwarded}/{up.received} forwarded "
+            f"({up.dropped} lost, {up.cut} cut, {up.duplicated} duplicated); to ground "
+            f"station {down.forwarded}/{down.received} ({down.dropped} lost, {down.cut} cut)")
 
 
 def _jsonable(value: Any) -> Any:
@@ -271,8 +342,28 @@ def register(sub: Any) -> None:
     p.add_argument("--abort-error-m", type=float, default=2.0)
     p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
     p.add_argument("--no-land", action="store_true", help="hold at the end instead of landing")
+    faults = p.add_argument_group("link faults (a relay between vehicle and ground station)")
+    faults.add_argument("--link-loss", type=float, default=0.0, metavar="P",
+                        help="probability a datagram is lost, each way")
+    faults.add_argument("--link-jitter-s", type=float, default=0.0, metavar="S",
+                        help="random extra latency in [0, S) s, each way")
+    faults.add_argument("--link-cut-at-s", type=float, default=None, metavar="T",
+                        help="cut the link at plan time T s ...")
+    faults.add_argument("--link-cut-s", type=float, default=3.0, metavar="D",
+                        help="... for D s (default 3)")
     p.add_argument("--quiet", action="store_true", help="only the summary")
     p.set_defaults(handler=_handle)
+
+
+def _link_faults(args: argparse.Namespace) -> LinkFaults | None:
+    if not (args.link_loss or args.link_jitter_s or args.link_cut_at_s is not None):
+        return None
+    try:
+        each_way = Faults(loss=args.link_loss, jitter_s=args.link_jitter_s)
+    except ValueError as err:
+        raise FlightTestError(str(err)) from None
+    return LinkFaults(to_vehicle=each_way, to_gcs=each_way, cut_at_s=args.link_cut_at_s,
+                      cut_duration_s=args.link_cut_s, seed=args.seed)
 
 
 def _handle(args: argparse.Namespace) -> int:
@@ -281,7 +372,8 @@ def _handle(args: argparse.Namespace) -> int:
         autopilot=args.autopilot, backend=args.backend, wind_m_s=args.wind_m_s,
         gust_m_s=args.gust_m_s, seed=args.seed, speed=args.speed, out_dir=args.out,
         max_rms_m=args.max_rms_m, abort_error_m=args.abort_error_m,
-        signing_key_path=args.signing_key, land=not args.no_land, quiet=args.quiet)
+        signing_key_path=args.signing_key, land=not args.no_land, quiet=args.quiet,
+        link_faults=_link_faults(args))
     try:
         res = run_flight_test(cfg)
     except ChildError as err:
