@@ -101,7 +101,7 @@ def _finite(*values: float) -> bool:
 class Autopilot:
     def __init__(self, vehicle: SimVehicle, send_bytes: Callable[[bytes], None],
                  config: AutopilotConfig,
-                 feed_forward: Callable[[float], np.ndarray | None] | None = None) -> None:
+                 feed_forward: Any = None) -> None:
         from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
         self.mavlink = mavlink
@@ -380,6 +380,7 @@ class Autopilot:
             pass  # set up by _takeoff
         if mode != Mode.OFFBOARD and self.feed_forward is not None:
             self.vehicle.set_feed_forward(None)
+            self.feed_forward.reset()
         self.send(self._heartbeat())
         self._next_due["HEARTBEAT"] = now + 0.1  # a second heartbeat soon after a change
         return ACCEPTED
@@ -552,6 +553,8 @@ class Autopilot:
         if self.mode == Mode.OFFBOARD:
             self.guided_stopped = False
             self._apply_setpoint(sp)
+            if self.feed_forward is not None:
+                self.feed_forward.observe(sp.received_s, sp.velocity_ned_m_s, sp.accel_ned_m_s2)
 
     def _apply_setpoint(self, sp: Setpoint) -> None:
         self.shaper = None
@@ -772,7 +775,11 @@ class Autopilot:
                 self._set_mode(target)
             return
         if self.feed_forward is not None:
-            self.vehicle.set_feed_forward(self.feed_forward(now - self.offboard_started_s))
+            ff = self.feed_forward.at(now)
+            if ff is None:
+                self.vehicle.set_feed_forward(None)
+            else:
+                self.vehicle.set_feed_forward(ff[0], ff[1])
 
     def shaper_in_guided(self) -> None:
         """ArduCopter flies takeoff and stop targets in GUIDED from the shaper."""

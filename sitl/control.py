@@ -76,9 +76,18 @@ def extrapolated_reference(ref: Any) -> tuple[Any, Any, Any]:
     return p_r + (v_r * tau + 0.5 * a_r * tau**2) * ref[11], v_r + a_r * tau, a_r
 
 
+def _clamp_accel(a: Any, tuning: RptTuning) -> Any:
+    """Clamp the horizontal part by its norm (keeps its direction), the vertical alone."""
+    a_h = ca.sqrt(a[0] ** 2 + a[1] ** 2 + 1e-12)
+    scale = ca.fmin(1.0, tuning.accel_limit_horizontal_m_s2 / a_h)
+    lim_v = tuning.accel_limit_vertical_m_s2
+    return ca.vertcat(a[0] * scale, a[1] * scale, ca.fmin(ca.fmax(a[2], -lim_v), lim_v))
+
+
 def rpt_outer_loop(position: Any, velocity: Any, integral: Any, ref: Any, dt: Any,
-                   tuning: RptTuning) -> tuple[Any, Any]:
-    """Acceleration command (NED, m/s^2) and the next integrator state (3,)."""
+                   tuning: RptTuning) -> tuple[Any, Any, Any]:
+    """Acceleration command (NED, m/s^2, clamped), the next integrator state (3,), and
+    the feedback part alone (command minus reference acceleration, clamped itself)."""
     k_p, k_d, k_i = tuning.gains
     p_r, v_r, a_r = extrapolated_reference(ref)
     pos_on = ref[11]
@@ -97,13 +106,9 @@ def rpt_outer_loop(position: Any, velocity: Any, integral: Any, ref: Any, dt: An
     # not wind the integrators up; the integrators are for small steady offsets.
     e_int = ca.fmin(ca.fmax(e_p, -1.0), 1.0)
     integral_next = ca.fmin(ca.fmax(integral + e_int * dt, -lim), lim)
-    a = a_r - k_p * e_p - k_d * e_v - k_i * integral_next * pos_on
-    # Clamp the horizontal command by its norm (keeps its direction), the vertical alone.
-    a_h = ca.sqrt(a[0] ** 2 + a[1] ** 2 + 1e-12)
-    scale = ca.fmin(1.0, tuning.accel_limit_horizontal_m_s2 / a_h)
-    lim_v = tuning.accel_limit_vertical_m_s2
-    a_cmd = ca.vertcat(a[0] * scale, a[1] * scale, ca.fmin(ca.fmax(a[2], -lim_v), lim_v))
-    return a_cmd, integral_next
+    feedback = -k_p * e_p - k_d * e_v - k_i * integral_next * pos_on
+    return (_clamp_accel(a_r + feedback, tuning), integral_next,
+            _clamp_accel(feedback, tuning))
 
 
 def yaw_rate_command(yaw: Any, ref: Any, gain_1_s: float) -> Any:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import select
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -89,12 +90,13 @@ def make_vehicle(name: str) -> SimVehicle:
     return make_helion()
 
 
-def plan_feed_forward(plan_path: str | None,
-                      vehicle: SimVehicle) -> Callable[[float], np.ndarray | None] | None:
-    """The plan's controls as a function of time since the setpoint stream began."""
+def plan_feed_forward(plan_path: str | None, vehicle: SimVehicle) -> Any:
+    """The plan's controls as feed-forward (sitl/feedforward.py), if the plan is for this
+    vehicle's model; None without a plan or for a plan of another model (a point mass)."""
     if plan_path is None:
         return None
     from planner.plan import PlanFileError, load_plan
+    from sitl.feedforward import PlanFeedForward
 
     try:
         plan = load_plan(plan_path)
@@ -102,15 +104,10 @@ def plan_feed_forward(plan_path: str | None,
         raise SitlConfigError(str(err)) from None
     names = tuple(vehicle.model.control_names)
     if plan.model != vehicle.model.name or tuple(plan.control_names) != names:
-        return None  # a plan for another model (or a point mass): nothing to feed forward
-    tf = plan.tf_s
-
-    def feed_forward(t_s: float) -> np.ndarray | None:
-        if t_s > tf:
-            return None
-        return np.asarray(plan.controls_at(max(t_s, 0.0))[0])
-
-    return feed_forward
+        print(f"sitl: the plan is for {plan.model!r}, not {vehicle.model.name!r}: no "
+              "feed-forward", file=sys.stderr)
+        return None
+    return PlanFeedForward(plan, vehicle.model)
 
 
 class Sitl:

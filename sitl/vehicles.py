@@ -1,7 +1,8 @@
 """Simulated vehicles: a model from planner/models, its controller, one generated step.
 
-Each vehicle compiles one CasADi function ``step(x, mem, ref, uff, ff_on, noise, wind,
-armed, dt) -> (x_next, mem_next, u)`` (controller at the start of the step, the control
+Each vehicle compiles one CasADi function ``step(x, mem, ref, uff, xff, ff_on, noise,
+wind, armed, dt) -> (x_next, mem_next, u)`` (``uff``, ``xff``: the plan's control and
+state now, used when ``ff_on``) (controller at the start of the step, the control
 held over ``substeps`` RK4 steps of the exact model, smoothing 0) and calls it through
 CasADi's buffer interface: about 2 us per call, so the Python loop around it sets the
 speed, not the maths.
@@ -33,7 +34,8 @@ from sitl.control import (
     yaw_rate_command,
 )
 
-ControllerExpr = Callable[[Any, Any, Any, Any, Any, Any, Any], tuple[Any, Any]]
+# controller(x, mem, ref, uff, xff, ff_on, noise, dt) -> (u, mem_next)
+ControllerExpr = Callable[[Any, Any, Any, Any, Any, Any, Any, Any], tuple[Any, Any]]
 
 
 @dataclass(frozen=True)
@@ -68,24 +70,28 @@ class SimVehicle:
         mem = ca.SX.sym("mem", nm)
         ref = ca.SX.sym("ref", REF_LEN)
         uff = ca.SX.sym("uff", nu)
+        xff = ca.SX.sym("xff", nx)
         ff_on = ca.SX.sym("ff_on")
         noise = ca.SX.sym("noise", NOISE_LEN)
         wind = ca.SX.sym("wind", 3)
         armed = ca.SX.sym("armed")
         dt = ca.SX.sym("dt")
-        u, mem_next = controller(x, mem, ref, uff, ff_on, noise, dt)
+        u, mem_next = controller(x, mem, ref, uff, xff, ff_on, noise, dt)
         u = u * armed
         h = dt / spec.substeps
         x_next = x
         for _ in range(spec.substeps):
             x_next = _rk4(lambda s: model.f(s, u, wind), x_next, h)
         self._function = ca.Function(
-            f"{spec.name}_step", [x, mem, ref, uff, ff_on, noise, wind, armed, dt],
+            f"{spec.name}_step", [x, mem, ref, uff, xff, ff_on, noise, wind, armed, dt],
             [x_next, mem_next, u])
         self.state = np.array(initial_state, dtype=float)
         self.memory = np.zeros(nm)
         self.ref = np.zeros(REF_LEN)
-        self.uff = np.array(trim_control, dtype=float)
+        self.trim_control = np.array(trim_control, dtype=float)
+        self.trim_state = np.array(initial_state, dtype=float)
+        self.uff = self.trim_control.copy()
+        self.xff = self.trim_state.copy()
         self.ff_on = np.zeros(1)
         self.noise = np.zeros(NOISE_LEN)
         self.wind = np.zeros(3)
@@ -95,8 +101,9 @@ class SimVehicle:
         self._mem_next = np.zeros(nm)
         self.control = np.zeros(nu)
         buf, self._eval = self._function.buffer()
-        for i, arr in enumerate((self.state, self.memory, self.ref, self.uff, self.ff_on,
-                                 self.noise, self.wind, self.armed, self._dt)):
+        inputs = (self.state, self.memory, self.ref, self.uff, self.xff, self.ff_on, self.noise,
+                  self.wind, self.armed, self._dt)
+        for i, arr in enumerate(inputs):
             buf.set_arg(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
         for i, arr in enumerate((self._x_next, self._mem_next, self.control)):
             buf.set_res(i, memoryview(arr))  # type: ignore[call-arg, arg-type]
@@ -168,11 +175,15 @@ class SimVehicle:
         self.set_reference(position_ned_m=np.array(position_ned_m, dtype=float),
                            velocity_ned_m_s=np.zeros(3), yaw_rad=yaw_rad)
 
-    def set_feed_forward(self, control: np.ndarray | None) -> None:
+    def set_feed_forward(self, control: np.ndarray | None,
+                         state: np.ndarray | None = None) -> None:
+        """The plan's control (and state) now; None switches feed-forward off."""
         if control is None:
             self.ff_on[0] = 0.0
         else:
             self.uff[:] = control
+            if state is not None:
+                self.xff[:] = state
             self.ff_on[0] = 1.0
 
     def teleport(self, offset_ned_m: Any) -> None:
@@ -223,13 +234,13 @@ def quadrotor_controller(params: QuadrotorParams, tuning: RptTuning) -> Controll
     inertia = ca.DM(np.diag([ixx, iyy, izz]))
     wn, zeta = params.attitude_wn_rad_s, params.attitude_zeta
 
-    def controller(x: Any, mem: Any, ref: Any, uff: Any, ff_on: Any, noise: Any,
+    def controller(x: Any, mem: Any, ref: Any, uff: Any, xff: Any, ff_on: Any, noise: Any,
                    dt: Any) -> tuple[Any, Any]:
         phi, theta, psi = x[6], x[7], x[8]
         rates = x[9:12]
         pos = x[0:3] + noise[0:3]
         vel = rotation_body_to_ned(phi, theta, psi) @ x[3:6] + noise[3:6]
-        a_cmd, integral = rpt_outer_loop(pos, vel, mem[0:3], ref, dt, tuning)
+        a_cmd, integral, _ = rpt_outer_loop(pos, vel, mem[0:3], ref, dt, tuning)
         roll_d, pitch_d, f_norm = attitude_from_acceleration(
             a_cmd, psi, params.gravity_m_s2, params.tilt_max_rad)
         r_d = yaw_rate_command(psi, ref, 2.0)

@@ -64,18 +64,14 @@ def test_setpoint_loss_switches_to_hold_within_loss_time_plus_0_1_s_and_holds_0_
         last_ms = _stream(gcs, 3.0, (2.0, 1.0, -5.0))
         loss_s = sim.autopilot.params["COM_OF_LOSS_T"]
         # Streaming stopped: watch the clock in telemetry until the heartbeat says HOLD.
-        seen_ms = last_ms
         failsafe_ms = None
         texts = []
         end = time.monotonic() + 10.0
         while failsafe_ms is None and time.monotonic() < end:
-            msg = gcs.recv_match(type=["ATTITUDE", "HEARTBEAT", "STATUSTEXT"], blocking=True,
-                                 timeout=0.5)
+            msg = gcs.recv_match(type=["HEARTBEAT", "STATUSTEXT"], blocking=True, timeout=0.5)
             if msg is None:
                 continue
-            if msg.get_type() == "ATTITUDE":
-                seen_ms = msg.time_boot_ms
-            elif msg.get_type() == "STATUSTEXT":
+            if msg.get_type() == "STATUSTEXT":
                 texts.append(msg.text)
             elif msg.custom_mode == PX4_HOLD:
                 # The first clock reading after the heartbeat: never earlier than the switch.
@@ -101,7 +97,7 @@ def test_setpoint_loss_switches_to_hold_within_loss_time_plus_0_1_s_and_holds_0_
 
 @pytest.mark.timeout(60)
 def test_velocity_setpoint_in_body_frame_moves_the_vehicle_along_its_heading() -> None:
-    with sitl_thread(speed=SPEED) as (sim, gcs):
+    with sitl_thread(speed=SPEED) as (_sim, gcs):
         _take_off(gcs, 3.0)
         mask = 0b0000_1101_1100_0111  # velocity + yaw: 3527
         # Turn east first (position + yaw), then 1 m/s forward in the body frame (8).
