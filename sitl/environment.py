@@ -91,9 +91,12 @@ class Environment:
 
     def _refill(self) -> None:
         self._gusts[:] = 0.0
-        # White noise of unit PSD, sampled: variance 1/dt per sample.
+        # The Dryden forms are written for spectra with integral over 0..inf of Phi(omega)
+        # = sigma^2; the white noise that drives them has, in that convention, a two-sided
+        # density of pi, i.e. variance pi / dt per sample (checked by a test: the gust RMS
+        # equals sigma).
         for axis, (b, a) in enumerate(self._filters):
-            white = self._rng.standard_normal(CHUNK) / math.sqrt(self.dt_s)
+            white = self._rng.standard_normal(CHUNK) * math.sqrt(math.pi / self.dt_s)
             self._gusts[:, axis], self._zi[axis] = signal.lfilter(b, a, white,
                                                                   zi=self._zi[axis])
         self._index = 0

@@ -1,0 +1,145 @@
+"""Tracking a paper-2 plan from setpoints: in lockstep (no link) and over real UDP."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.kinematics import straight_line_plan
+from planner.plan import load_plan
+from sitl.environment import EnvironmentConfig
+from sitl.helion_vehicle import make_helion
+from sitl.tracking import plan_reference, track_plan
+from sitl.vehicles import make_quadrotor
+from tests.sitl.helpers import command, latest, sitl_process, wait_for
+
+HELION_PLAN = Path(__file__).parent / "data" / "helion_paper2.json"
+
+
+def paper2_kinematics():  # type: ignore[no-untyped-def]
+    """Paper-2's limits on a 50 m straight line north at 5 m (the quadrotor's plan)."""
+    return straight_line_plan([0.0, 0.0, -5.0], [50.0, 0.0, -5.0], 3.8, 0.8, 0.85)
+
+
+def test_quadrotor_tracks_paper2_in_calm_air_within_5_cm_rms() -> None:
+    result = track_plan(make_quadrotor(), paper2_kinematics())
+    assert result.rms_m <= 0.05, result.rms_m
+    assert result.simulated_s > paper2_kinematics().tf_s
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_quadrotor_tracks_paper2_in_2_m_s_gusts(seed: int) -> None:
+    env = EnvironmentConfig(gust_m_s=2.0, seed=seed)
+    calm = track_plan(make_quadrotor(), paper2_kinematics())
+    gusty = track_plan(make_quadrotor(), paper2_kinematics(), env)
+    assert gusty.rms_m <= 0.15 and gusty.max_m <= 0.4, (gusty.rms_m, gusty.max_m)
+    assert gusty.rms_m > calm.rms_m  # the gusts do reach the vehicle
+
+
+def test_dryden_gusts_have_the_intensity_asked_for() -> None:
+    from sitl.environment import Environment
+
+    env = Environment(EnvironmentConfig(gust_m_s=2.0, seed=3), 0.01)
+    wind, noise = np.zeros(3), np.zeros(6)
+    samples = np.empty((60_000, 3))
+    for i in range(samples.shape[0]):  # 600 s: many correlation times (~8 s at 5 m/s)
+        env.fill(wind, noise)
+        samples[i] = wind
+    rms = samples.std(axis=0)
+    assert rms[0] == pytest.approx(2.0, rel=0.25) and rms[1] == pytest.approx(2.0, rel=0.25)
+    assert rms[2] == pytest.approx(1.0, rel=0.3)
+
+
+def test_helion_tracks_its_own_paper2_plan_with_feed_forward_within_10_cm_rms() -> None:
+    plan = load_plan(HELION_PLAN)
+    assert plan.model == "helion"
+    with_ff = track_plan(make_helion(), plan, feed_forward=True)
+    without = track_plan(make_helion(), plan, feed_forward=False)
+    assert with_ff.rms_m <= 0.10, with_ff.rms_m
+    assert without.rms_m <= 0.10, without.rms_m
+    assert with_ff.rms_m < without.rms_m  # the plan's controls do help
+
+
+def _stream_plan(gcs, plan, model, speed: float, rate_hz: float = 50.0):  # type: ignore[no-untyped-def]
+    """Stream the plan's setpoints on absolute deadlines of vehicle time (as gcs/ does).
+
+    Returns (vehicle time since the stream began (n,), LOCAL_POSITION_NED positions
+    (n, 3)). The start is the ATTITUDE clock read just before the first setpoint went out,
+    so it lags the true arrival by the link's latency: the caller fits that one offset.
+    """
+    period_s = 1.0 / rate_hz
+    t_plan = np.arange(0.0, plan.tf_s + 2.0, period_s)
+    pos, vel, acc, yaw, _ = plan_reference(plan, model, t_plan)
+    mask = 2048  # position, velocity, acceleration and yaw; yaw rate ignored
+    t0_ms = latest(gcs, "ATTITUDE").time_boot_ms
+    wall0 = time.monotonic()
+    times, positions = [], []
+    for k in range(len(t_plan)):
+        gcs.mav.set_position_target_local_ned_send(
+            0, 1, 1, 1, mask, *pos[k], *vel[k], *acc[k], float(yaw[k]), 0.0)
+        deadline = wall0 + (k + 1) * period_s / speed
+        while (left := deadline - time.monotonic()) > 0:
+            m = gcs.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=left)
+            if m is None:
+                continue
+            tau = (m.time_boot_ms - t0_ms) / 1000.0
+            if 0.0 <= tau <= plan.tf_s + 1.0:
+                times.append(tau)
+                positions.append((m.x, m.y, m.z))
+    return np.array(times), np.array(positions)
+
+
+def _rms_with_latency(plan, model, times, positions) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """(RMS error, latency s): the plan time is telemetry time minus one constant latency
+    in 0..0.1 s, the one that fits best (the stream's arrival is not observable)."""
+    best = (math.inf, 0.0)
+    for lag in np.arange(0.0, 0.1001, 0.005):
+        ref = plan_reference(plan, model, times - lag)[0]
+        rms = float(np.sqrt(np.mean(np.sum((positions - ref) ** 2, axis=1))))
+        best = min(best, (rms, float(lag)))
+    return best
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("vehicle", ["quadrotor", "helion"])
+def test_paper2_flown_over_udp_mavlink_tracks_like_lockstep(vehicle: str) -> None:
+    speed = 4.0
+    if vehicle == "quadrotor":
+        plan, extra = paper2_kinematics(), []
+        model = make_quadrotor().model
+    else:
+        plan, extra = load_plan(HELION_PLAN), ["--plan", str(HELION_PLAN)]
+        model = make_helion().model
+    args = ["--vehicle", vehicle, "--speed", str(speed), *extra]
+    with sitl_process(*args) as (proc, port):
+        from mavio.connection import open_connection
+
+        gcs = open_connection(f"udpin://127.0.0.1:{port}", 255, 190)
+        try:
+            wait_for(gcs, "HEARTBEAT", 10.0)
+            start = plan.position_ned_m(0.0)[0]
+            assert command(gcs, 400, 1.0) == 0
+            for _ in range(10):
+                gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, *start, 0, 0, 0,
+                                                           0, 0, 0, 0.0, 0.0)
+            assert command(gcs, 176, 1, 6, 0) == 0
+            settle_end = time.monotonic() + 12.0 / speed
+            while time.monotonic() < settle_end:  # climb to the start, settle there
+                gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, *start, 0, 0, 0,
+                                                           0, 0, 0, 0.0, 0.0)
+                time.sleep(0.05 / speed)
+            here = latest(gcs, "LOCAL_POSITION_NED")
+            assert math.dist((here.x, here.y, here.z), start) < 0.1
+            times, positions = _stream_plan(gcs, plan, model, speed)
+        finally:
+            gcs.close()
+        assert proc.poll() is None
+    assert times.size > 0.8 * 50 * plan.tf_s  # telemetry at 50 Hz all along
+    rms, lag = _rms_with_latency(plan, model, times, positions)
+    limit = 0.05 if vehicle == "quadrotor" else 0.10
+    assert rms <= limit, f"{vehicle} over UDP: RMS {rms:.3f} m with {lag:.3f} s latency"
+    assert lag < 0.1
