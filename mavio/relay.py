@@ -22,9 +22,12 @@ import selectors
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 _MAX_DATAGRAM = 65535
+# (direction, datagram, time.monotonic() of arrival), before any fault is applied.
+Tap = Callable[[str, bytes, float], None]
 
 
 @dataclass(frozen=True)
@@ -74,13 +77,18 @@ class FaultRelay:
     """Relay between a source (that sends to :attr:`port`) and a fixed ``target``.
 
     Use as a context manager, or call :meth:`start` and :meth:`stop`. Thread-safe:
-    faults can be changed and cuts made while it runs.
+    faults can be changed and cuts made while it runs. ``tap`` sees every datagram that
+    arrives, in either direction, before faults are applied (a test's wiretap: it runs on
+    the relay's thread, so keep it short).
     """
 
-    def __init__(self, target: tuple[str, int], to_target: Faults = Faults(),
-                 to_source: Faults = Faults(), seed: int = 0,
-                 listen_host: str = "127.0.0.1") -> None:
+    def __init__(self, target: tuple[str, int], to_target: Faults | None = None,
+                 to_source: Faults | None = None, seed: int = 0,
+                 listen_host: str = "127.0.0.1", tap: Tap | None = None) -> None:
         self.target = target
+        self._tap = tap
+        to_target = to_target or Faults()
+        to_source = to_source or Faults()
         self._faults = {"to_target": to_target, "to_source": to_source}
         self._rng = random.Random(seed)
         self._lock = threading.Lock()
@@ -149,6 +157,8 @@ class FaultRelay:
     def _admit(self, direction: str, data: bytes, now: float) -> None:
         stats = getattr(self.stats, direction)
         stats.received += 1
+        if self._tap is not None:
+            self._tap(direction, data, now)
         with self._lock:
             faults = self._faults[direction]
             if self.is_cut(now):

@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mavio.relay import FaultRelay, Faults
+from mavio.relay import FaultRelay, Faults, Tap
 from mintraj.supervise import Child, ChildError, free_udp_port, python_module_argv, supervised
 
 DEFAULT_SPEED = 4.0
@@ -162,8 +162,13 @@ def sitl_argv(cfg: FlightTestConfig, port: int, out: Path, plan_path: Path) -> l
 
 
 def run_flight_test(cfg: FlightTestConfig,
-                    on_progress: Callable[[Any], None] | None = None) -> FlightTestResult:
-    """Plan, fly in SITL, record, replay. Every process it starts, it stops."""
+                    on_progress: Callable[[Any], None] | None = None,
+                    relay_tap: Tap | None = None) -> FlightTestResult:
+    """Plan, fly in SITL, record, replay. Every process it starts, it stops.
+
+    ``on_progress`` gets the ground station's live progress; ``relay_tap`` sees every
+    datagram crossing the fault relay (only with ``cfg.link_faults``).
+    """
     from gcs.flight import FlightConfig, fly_plan
     from logs.replay import replay
 
@@ -188,7 +193,8 @@ def run_flight_test(cfg: FlightTestConfig,
         lf = cfg.link_faults
         # The SITL is the relay's source; the ground station its target.
         relay = FaultRelay(("127.0.0.1", gcs_port), to_target=lf.scaled(lf.to_gcs, cfg.speed),
-                           to_source=lf.scaled(lf.to_vehicle, cfg.speed), seed=lf.seed)
+                           to_source=lf.scaled(lf.to_vehicle, cfg.speed), seed=lf.seed,
+                           tap=relay_tap)
         vehicle_port = relay.port
     progress = _with_cut(cfg, relay, on_progress or (None if cfg.quiet else _progress_line))
     sitl = Child("sitl", sitl_argv(cfg, vehicle_port, out, plan_path),

@@ -1,0 +1,194 @@
+"""The chain under faults, on loopback: loss and jitter, a link cut, a killed ground station.
+
+Every figure here is measured outside the part under test: the relay's wiretap sees the
+datagrams before any fault is applied and decodes them with pymavlink; the vehicle's
+clock is read off its own LOCAL_POSITION_NED stamps.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+from mavio.relay import Faults
+from mintraj.flight_test import FlightTestConfig, LinkFaults, run_flight_test, summary
+from mintraj.supervise import Child, free_udp_port, python_module_argv, supervised
+from tests.e2e.conftest import ENV, mintraj
+
+PX4_OFFBOARD = 6 << 16
+PX4_HOLD = (4 << 16) | (3 << 24)  # AUTO.LOITER (reference/mavlink-notes.md)
+COM_OF_LOSS_T_S = 1.0  # the SITL's default, as PX4's
+
+
+class Wiretap:
+    """Decodes every datagram the relay sees, stamped with its monotonic arrival time."""
+
+    def __init__(self) -> None:
+        self._parsers = {d: mavlink2.MAVLink(None) for d in ("to_target", "to_source")}
+        for p in self._parsers.values():
+            p.robust_parsing = True
+        self.messages: list[tuple[str, float, object]] = []
+        self.lock = threading.Lock()
+
+    def __call__(self, direction: str, data: bytes, now: float) -> None:
+        try:
+            msgs = self._parsers[direction].parse_buffer(data) or []
+        except mavlink2.MAVError:
+            return
+        with self.lock:
+            self.messages += [(direction, now, m) for m in msgs]
+
+    def of(self, direction: str, kind: str) -> list[tuple[float, object]]:
+        with self.lock:
+            return [(t, m) for d, t, m in self.messages if d == direction and m.get_type() == kind]
+
+    def vehicle_clock(self) -> np.ndarray:
+        """Least-squares fit wall(monotonic) -> vehicle time from LOCAL_POSITION_NED stamps."""
+        pairs = np.array([(t, m.time_boot_ms / 1000.0)  # type: ignore[attr-defined]
+                          for t, m in self.of("to_target", "LOCAL_POSITION_NED")])
+        return np.polyfit(pairs[:, 0], pairs[:, 1], 1)
+
+
+def _flight(tmp: Path, plan_path: Path, faults: LinkFaults | None, seed: int,
+            speed: float = 4.0, **kw) -> tuple:
+    tap = Wiretap()
+    marks: dict[str, float] = {}
+
+    def progress(p) -> None:
+        if faults and faults.cut_at_s is not None and "cut" not in marks \
+                and p.t_s >= faults.cut_at_s:
+            marks["cut"] = time.monotonic()  # called right after the relay's cut()
+
+    cfg = FlightTestConfig(plan_path=plan_path, out_dir=tmp, seed=seed, speed=speed,
+                           link_faults=faults, quiet=True, **kw)
+    return run_flight_test(cfg, on_progress=progress, relay_tap=tap), tap, marks
+
+
+def test_twenty_percent_loss_with_jitter_still_flies_within_1_5x_of_clean(tmp_path,
+                                                                          paper2_plan_path):
+    clean, _, _ = _flight(tmp_path / "clean", paper2_plan_path, None, seed=3)
+    lossy = LinkFaults(to_vehicle=Faults(loss=0.2, jitter_s=0.05),
+                       to_gcs=Faults(loss=0.2, jitter_s=0.05), seed=3)
+    faulty, tap, _ = _flight(tmp_path / "lossy", paper2_plan_path, lossy, seed=3)
+    assert clean.passed and faulty.passed, (clean.reason, faulty.reason)
+    assert faulty.rms_position_error_m <= 1.5 * clean.rms_position_error_m, (
+        faulty.rms_position_error_m, clean.rms_position_error_m)
+    assert len(tap.of("to_source", "SET_POSITION_TARGET_LOCAL_NED")) > 900
+
+
+def test_a_three_second_cut_sends_the_vehicle_to_its_failsafe_and_the_gcs_stops(
+        tmp_path, paper2_plan_path):
+    cut = LinkFaults(cut_at_s=6.0, cut_duration_s=3.0)
+    res, tap, marks = _flight(tmp_path, paper2_plan_path, cut, seed=0, speed=2.0,
+                              gust_m_s=0.0)
+    assert "cut" in marks, "the stream never reached the cut"
+    clock = tap.vehicle_clock()
+
+    def vehicle_s(t: float) -> float:
+        return float(np.polyval(clock, t))
+
+    setpoints = [t for t, _ in tap.of("to_source", "SET_POSITION_TARGET_LOCAL_NED")
+                 if t < marks["cut"]]
+    last_setpoint_v = vehicle_s(max(setpoints))
+    beats = [(t, m) for t, m in tap.of("to_target", "HEARTBEAT")
+             if m.get_srcComponent() == 1 and t > marks["cut"]]  # type: ignore[attr-defined]
+    failsafe = next(t for t, m in beats if m.custom_mode != PX4_OFFBOARD)  # type: ignore
+    delay_s = vehicle_s(failsafe) - last_setpoint_v
+    assert 0.9 <= delay_s <= COM_OF_LOSS_T_S + 0.1, delay_s
+    assert all(m.custom_mode != PX4_OFFBOARD  # type: ignore[attr-defined]
+               for t, m in beats if t >= failsafe), "the vehicle went back to OFFBOARD"
+    # The ground station noticed and did not resume: it aborted, asked for nothing but
+    # hold after the cut, and says so.
+    assert res.aborted and not res.passed
+    cut_end = marks["cut"] + 3.0 / 2.0
+    for _, m in tap.of("to_source", "COMMAND_LONG"):
+        if m.command == mavutil.mavlink.MAV_CMD_DO_SET_MODE:  # type: ignore[attr-defined]
+            assert int(m.param2) != 6 or _ < marks["cut"], "OFFBOARD asked again after the cut"
+    late_setpoints = [m for t, m in tap.of("to_source", "SET_POSITION_TARGET_LOCAL_NED")
+                      if t > cut_end + 0.5]
+    text = summary(res)
+    assert "ABORTED" in text and res.reason in text
+    assert not late_setpoints or all(
+        np.hypot(m.vx, m.vy) < 1e-6 for m in late_setpoints)  # type: ignore[attr-defined]
+
+
+def test_killing_the_ground_station_leaves_the_vehicle_holding_and_the_log_replayable(
+        tmp_path, paper2_plan_path):
+    port = free_udp_port()
+    speed = 2.0
+    log = tmp_path / "flight.mcap"
+    sitl = Child("sitl", python_module_argv("sitl", "--mavlink", f"udpout://127.0.0.1:{port}",
+                                            "--speed", str(speed)), env=ENV)
+    with supervised(sitl):
+        sitl.wait_ready("sitl: ready", timeout_s=60)
+        gcs = subprocess.Popen(
+            [sys.executable, "-m", "mintraj", "upload", str(paper2_plan_path), "--connect",
+             f"udpin://127.0.0.1:{port}", "--speed", str(speed), "--log", str(log)],
+            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        streaming = threading.Event()
+
+        def read() -> None:
+            assert gcs.stderr is not None
+            for line in gcs.stderr:
+                if "OFFBOARD" in line and " t " in f" {line}":
+                    try:
+                        if float(line.split("t", 1)[1].split("/")[0]) >= 5.0:
+                            streaming.set()
+                    except ValueError:
+                        pass
+
+        threading.Thread(target=read, daemon=True).start()
+        try:
+            assert streaming.wait(120), "the ground station never streamed 5 s of the plan"
+            gcs.send_signal(signal.SIGKILL)
+            gcs.wait(10)
+        finally:
+            if gcs.poll() is None:
+                gcs.kill()
+        killed_at = time.monotonic()
+        # The vehicle keeps sending to the ground station's port: listen there ourselves.
+        watch = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=254)
+        try:
+            positions, modes = [], []
+            end = time.monotonic() + (COM_OF_LOSS_T_S + 6.0) / speed + 1.0
+            while time.monotonic() < end:
+                m = watch.recv_match(type=["HEARTBEAT", "LOCAL_POSITION_NED"], blocking=True,
+                                     timeout=0.5)
+                if m is None:
+                    continue
+                if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
+                    modes.append((time.monotonic(), m.custom_mode))
+                elif m.get_type() == "LOCAL_POSITION_NED":
+                    positions.append((m.time_boot_ms / 1000.0, m.x, m.y, m.z))
+        finally:
+            watch.close()
+    assert modes and modes[-1][1] == PX4_HOLD, modes[-3:]
+    first_hold = next(t for t, mode in modes if mode == PX4_HOLD)
+    assert (first_hold - killed_at) * speed <= COM_OF_LOSS_T_S + 0.5
+    pos = np.array(positions)
+    held = pos[pos[:, 0] >= pos[-1, 0] - 5.0]  # the last 5 s of vehicle time
+    assert pos[-1, 0] - pos[0, 0] >= 5.0
+    assert np.max(np.linalg.norm(held[:, 1:] - held[0, 1:], axis=1)) <= 0.5
+    replayed = mintraj("replay", str(log), "--plan", str(paper2_plan_path), "--out",
+                       str(tmp_path / "replay"), "--no-plots")
+    assert replayed.returncode == 0, replayed.stderr
+    metrics = json.loads((tmp_path / "replay" / "metrics.json").read_text())
+    assert metrics["compared_duration_s"] >= 3.0
+
+
+@pytest.mark.parametrize("vehicle", ["quadrotor"])
+def test_flight_test_runs_the_mavsdk_backend_too(tmp_path, paper2_plan_path, vehicle):
+    res, _, _ = _flight(tmp_path, paper2_plan_path, None, seed=2, backend="mavsdk",
+                        vehicle=vehicle)
+    assert res.passed, res.reason
+    assert res.rms_position_error_m is not None and res.rms_position_error_m < 0.3
