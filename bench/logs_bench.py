@@ -4,8 +4,9 @@
    rx, HEARTBEAT 1 Hz), real packed MAVLink 2, through ``FlightRecorder.mavlink``; peer:
    the very MCAP messages the recorder wrote (read back from its file) written again with
    ``mcap.writer.Writer`` alone, same chunk size and compression, in the same run. The
-   recorder's extra work is decoding, JSON encoding, base64 of the raw frame, the lock and
-   the flush policy. Best of three for each.
+   recorder does more (decoding, JSON encoding, base64 of the raw frame, the lock, the
+   flush policy) but writes through logs/mcap_file.py, whose message path is leaner than
+   mcap's. Best of five interleaved runs for each.
 2. Replay: a synthesized 10-minute 50 Hz flight recorded through the recorder, then
    ``logs.replay.replay`` in process (read, metrics, plots, report) with its phases timed,
    and ``mintraj replay`` as a fresh process (imports included) as the peer.
@@ -29,11 +30,12 @@ from logs.recorder import FlightRecorder
 from planner.kinematics import straight_line_plan
 
 CALLS = 30_000
+ROUNDS = 5
 FLIGHT_50HZ_MSG_S = 50 * 3 * 2 + 50  # setpoint, position, attitude: raw + decoded; pose
 
 
 def _flight_messages(count: int) -> list[synthetic.TimedMessage]:
-    plan = straight_line_plan(np.zeros(3), np.array([300.0, 100.0, -20.0]), 3.0, 1.0, 1.0)
+    plan = straight_line_plan(np.zeros(3), np.array([900.0, 300.0, -20.0]), 3.0, 1.0, 1.0)
     out = []
     for item in synthetic.messages(plan, synthetic.SyntheticFlight(rate_hz=50.0)):
         out.append(item)
@@ -77,17 +79,20 @@ def _time_plain_mcap(source: Path, path: Path) -> tuple[float, int]:
 
 def _recorder_section(tmp: Path) -> list[str]:
     items = _flight_messages(CALLS)
-    rec_runs = [_time_recorder(items, tmp / f"rec{k}.mcap") for k in range(3)]
+    # interleaved, so that both see the same load from whatever else runs on the machine
+    rec_runs, raw_runs = [], []
+    for k in range(ROUNDS):
+        rec_runs.append(_time_recorder(items, tmp / f"rec{k}.mcap"))
+        raw_runs.append(_time_plain_mcap(tmp / "rec0.mcap", tmp / f"raw{k}.mcap"))
     rec_s, rec_msgs = min(rec_runs)
-    raw_s, raw_msgs = min(_time_plain_mcap(tmp / "rec0.mcap", tmp / f"raw{k}.mcap")
-                          for k in range(3))
+    raw_s, raw_msgs = min(raw_runs)
     rec_rate, raw_rate = rec_msgs / rec_s, raw_msgs / raw_s
     calls_rate = len(items) / rec_s
     return [
         "### Recorder throughput",
         "",
         f"{len(items)} MAVLink messages of a 50 Hz flight -> {rec_msgs} MCAP messages "
-        "(raw frame + decoded topics), best of 3:",
+        f"(raw frame + decoded topics), best of {ROUNDS} interleaved runs:",
         "",
         "| writer | MCAP messages/s | MAVLink messages/s |",
         "|---|---|---|",

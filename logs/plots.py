@@ -23,7 +23,7 @@ from planner.plan import Plan
 
 FloatArray = NDArray[np.float64]
 AXIS_LABELS = ("north x", "east y", "down z")
-MAX_POINTS = 4000  # per line; more only slows Agg down, the eye sees no difference
+MAX_POINTS = 2500  # per line; more only slows Agg down, the eye sees no difference
 PLAN_STYLE = {"color": "0.1", "lw": 1.4, "ls": "--", "label": "plan", "zorder": 3}
 SETPOINT_STYLE = {"color": "tab:orange", "ms": 3.0, "ls": "none", "marker": "o",
                   "alpha": 0.45, "label": "setpoints sent", "zorder": 2}
@@ -71,7 +71,7 @@ def _horizontal(flight: FlightLog, plan: Plan, alignment: Alignment, path: Path)
     planned = alignment.planned_ned_m(plan, np.linspace(0.0, plan.tf_s, 1500))
     ax.plot(planned[:, 1], planned[:, 0], **PLAN_STYLE)  # type: ignore[arg-type]
     sp = flight.setpoints.position_ned_m
-    s = _thin(len(sp), 400)
+    s = _thin(len(sp), 300)
     if len(sp):
         ax.plot(sp[s, 1], sp[s, 0], **SETPOINT_STYLE)  # type: ignore[arg-type]
     p = flight.track.position_ned_m
@@ -85,7 +85,7 @@ def _horizontal(flight: FlightLog, plan: Plan, alignment: Alignment, path: Path)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=9)
     ax.set_title("Horizontal path (map view, north up)")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.11, right=0.97, top=0.93, bottom=0.09)
     return _save(fig, path)
 
 
@@ -95,7 +95,7 @@ def _series(flown: FloatArray, sent: FloatArray, planned: FloatArray, t_flown: F
     fig = Figure(figsize=(9.0, 7.5))
     axes = fig.subplots(3, 1, sharex=True)
     k = _thin(len(t_flown))
-    s = _thin(len(t_sent), 600)
+    s = _thin(len(t_sent), 300)
     for i, ax in enumerate(axes):
         ax.plot(t_plan, planned[:, i], **PLAN_STYLE)
         if len(t_sent):
@@ -106,7 +106,8 @@ def _series(flown: FloatArray, sent: FloatArray, planned: FloatArray, t_flown: F
     axes[0].legend(loc="best", fontsize=9)
     axes[0].set_title(title)
     axes[-1].set_xlabel("plan time (s)")
-    fig.tight_layout()
+    # fixed margins: tight_layout costs a quarter of the plotting time
+    fig.subplots_adjust(left=0.11, right=0.98, top=0.95, bottom=0.07, hspace=0.1)
     return _save(fig, path)
 
 
@@ -148,5 +149,5 @@ def _errors(comparison: Comparison, modes: Sequence[ModeChange], alignment: Alig
     ax_dist.set_xlabel("plan time (s)")
     ax_dist.grid(True, alpha=0.3)
     ax_dist.set_xlim(span)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.11, right=0.98, top=0.94, bottom=0.08, hspace=0.1)
     return _save(fig, path)

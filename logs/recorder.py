@@ -65,11 +65,11 @@ from types import TracebackType
 from typing import Any, Protocol
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from logs import topics as T
+from logs.mcap_file import McapFileWriter
 from planner.plan import Plan
 
 __all__ = ["FlightRecorder", "RecorderClosedError"]
@@ -102,6 +102,25 @@ def _n(value: Any) -> str:
     """A float as JSON: shortest repr, or null for NaN and infinities."""
     v = float(value)
     return repr(v) if v - v == 0.0 else "null"
+
+
+_SETPOINT_FIELDS = '"x":%r,"y":%r,"z":%r,"vx":%r,"vy":%r,"vz":%r,"afx":%r,"afy":%r,' \
+    '"afz":%r,"yaw":%r,"yaw_rate":%r'
+_LOCAL_FIELDS = '"position_ned_m":[%r,%r,%r],"velocity_ned_m_s":[%r,%r,%r]'
+_ATTITUDE_FIELDS = '"roll_rad":%r,"pitch_rad":%r,"yaw_rad":%r,"rollspeed_rad_s":%r,' \
+    '"pitchspeed_rad_s":%r,"yawspeed_rad_s":%r'
+
+
+def _floats_json(template: str, values: tuple[float, ...]) -> str:
+    """``template % values`` with NaN and infinities as null; values are Python floats.
+
+    One formatting call for the whole message; the per-value check runs only when the sum
+    says some value is not finite (float32 values cannot overflow a sum of a dozen).
+    """
+    total = sum(values)
+    if total - total == 0.0:
+        return template % values
+    return template.replace("%r", "%s") % tuple(_n(v) for v in values)
 
 
 def _v3(values: Sequence[float] | np.ndarray) -> str:
@@ -164,12 +183,11 @@ class FlightRecorder:
         if flush_interval_s <= 0:
             raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s}")
         self.path = Path(path)
-        self._lock = threading.RLock()
+        self._lock = threading.Lock()
         self._closed = False
         self._file = open(self.path, "wb")  # noqa: SIM115  (closed in close())
-        kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}[compression]
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=kind)
+        self._writer = McapFileWriter(self._file, chunk_size=chunk_size,
+                                      compression="" if compression == "none" else compression)
         self._writer.start(profile=T.PROFILE, library=LIBRARY)
         self._channels: dict[str, int] = {}
         for topic in T.ALL_TOPICS:
@@ -328,10 +346,11 @@ class FlightRecorder:
         buf = msg.get_msgbuf()
         if not buf and name != "BAD_DATA":
             buf = msg.pack(self._packer)  # type: ignore[attr-defined]
-        b64 = binascii.b2a_base64(bytes(buf), newline=False).decode("ascii")
+        b64 = binascii.b2a_base64(buf, newline=False).decode("ascii")
+        boot_ms = None if name in _SENDER_CLOCK else getattr(msg, "time_boot_ms", None)
+        msgid = msg.get_msgId()
         with self._lock:
             log_ns = self._log_time(log_time_ns)
-            boot_ms = None if name in _SENDER_CLOCK else getattr(msg, "time_boot_ms", None)
             if boot_ms is not None:
                 vehicle_ns = int(boot_ms) * 1_000_000
                 self._vehicle_anchor = (log_ns, vehicle_ns)
@@ -340,7 +359,7 @@ class FlightRecorder:
             stamp = _stamp(vehicle_ns)
             self._write(self._ch_raw, log_ns, vehicle_ns,
                         f'{{"timestamp":{stamp},"direction":"{direction}",'
-                        f'"msgid":{msg.get_msgId()},"name":"{name}","data_base64":"{b64}"}}')
+                        f'"msgid":{msgid},"name":"{name}","data_base64":"{b64}"}}')
             if name == "SET_POSITION_TARGET_LOCAL_NED":
                 self._setpoint(msg, log_ns, vehicle_ns, stamp, direction)
             elif name == "LOCAL_POSITION_NED":
@@ -356,9 +375,8 @@ class FlightRecorder:
     def _setpoint(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str,
                   direction: str) -> None:
         # The wire carries float32: record the values as sent, not the sender's float64.
-        x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate = (_n(v) for v in _F32X11.unpack(
-            _F32X11.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy, m.afz, m.yaw,
-                         m.yaw_rate)))
+        values = _F32X11.unpack(_F32X11.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy,
+                                             m.afz, m.yaw, m.yaw_rate))
         self._write(self._ch_setpoint, log_ns, vehicle_ns, (
             f'{{"timestamp":{stamp},"direction":"{direction}","sequence":{m.get_seq()},'
             f'"system_id":{m.get_srcSystem()},'
@@ -366,29 +384,27 @@ class FlightRecorder:
             f'"target_system":{int(m.target_system)},'
             f'"target_component":{int(m.target_component)},'
             f'"coordinate_frame":{int(m.coordinate_frame)},"type_mask":{int(m.type_mask)},'
-            f'"x":{x},"y":{y},"z":{z},"vx":{vx},"vy":{vy},"vz":{vz},'
-            f'"afx":{afx},"afy":{afy},"afz":{afz},"yaw":{yaw},"yaw_rate":{yaw_rate}}}'))
+            + _floats_json(_SETPOINT_FIELDS, values) + "}"))
 
     def _local_position(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
-        x, y, z, vx, vy, vz = (_n(v) for v in _F32X6.unpack(
-            _F32X6.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz)))  # as on the wire: float32
+        values = _F32X6.unpack(_F32X6.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz))  # float32
         self._write(self._ch_local, log_ns, vehicle_ns, (
             f'{{"timestamp":{stamp},"time_boot_ms":{int(m.time_boot_ms)},'
-            f'"position_ned_m":[{x},{y},{z}],"velocity_ned_m_s":[{vx},{vy},{vz}]}}'))
+            + _floats_json(_LOCAL_FIELDS, values) + "}"))
+        x, y, z = (v if v - v == 0.0 else 0.0 for v in values[:3])
         self._write(self._ch_pose, log_ns, vehicle_ns, (
             f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_NED}","pose":{{"position":'
-            f'{{"x":{x if x != "null" else 0.0},"y":{y if y != "null" else 0.0},'
-            f'"z":{z if z != "null" else 0.0}}},"orientation":{self._attitude_q}}}}}'))
+            f'{{"x":{x!r},"y":{y!r},"z":{z!r}}},"orientation":{self._attitude_q}}}}}'))
 
     def _attitude(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
-        r, p, y, wr, wp, wy = _F32X6.unpack(_F32X6.pack(
-            m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed))
-        if all(math.isfinite(a) for a in (r, p, y)):
+        values = _F32X6.unpack(_F32X6.pack(m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed,
+                                           m.yawspeed))
+        r, p, y = values[:3]
+        if math.isfinite(r + p + y):
             self._attitude_q = _q_json(_quaternion_xyzw(r, p, y))
         self._write(self._ch_att, log_ns, vehicle_ns, (
             f'{{"timestamp":{stamp},"time_boot_ms":{int(m.time_boot_ms)},'
-            f'"roll_rad":{_n(r)},"pitch_rad":{_n(p)},"yaw_rad":{_n(y)},'
-            f'"rollspeed_rad_s":{_n(wr)},"pitchspeed_rad_s":{_n(wp)},"yawspeed_rad_s":{_n(wy)}}}'))
+            + _floats_json(_ATTITUDE_FIELDS, values) + "}"))
 
     def _heartbeat(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
         if int(m.type) == _MAV_TYPE_GCS:
