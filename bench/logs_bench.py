@@ -116,8 +116,9 @@ def _replay_section(tmp: Path) -> list[str]:
         calls = synthetic.record(rec, plan, flight, host_start_ns=1_800_000_000_000_000_000)
     size_mb = path.stat().st_size / 1e6
 
-    from logs.replay import replay
     import matplotlib  # noqa: F401  (imports outside the timing)
+
+    from logs.replay import replay
 
     t0 = time.perf_counter()
     flight_log = read_flight(path)

@@ -61,5 +61,5 @@ def test_a_written_file_has_a_summary_the_mcap_reader_trusts(compression: str) -
     # footer CRC over the summary and the footer's leading fields (MCAP spec)
     footer = raw[-8 - 29:-8]
     opcode, length, summary_start, offset_start, crc = struct.unpack("<BQQQI", footer)
-    assert opcode == 0x02 and length == 20
+    assert opcode == 0x02 and length == 20 and summary_start < offset_start < len(raw)
     assert crc == zlib.crc32(raw[summary_start:len(raw) - 8 - 4])
