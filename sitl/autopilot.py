@@ -414,11 +414,19 @@ class Autopilot:
         self.after_shaper = then
 
     def _hold_here(self) -> None:
+        """Hold where the vehicle comes to rest: its position plus the braking distance at
+        the auto-mode acceleration, so that it stops without turning back."""
         pos = self.vehicle.position_ned_m()
+        vel = self.vehicle.velocity_ned_m_s()
         if self.vehicle.on_ground:
             pos[2] = 0.0
+            vel[:] = 0.0
+        accel = self._speeds()[3]
+        speed = float(np.linalg.norm(vel))
+        target = pos + vel * speed / (2.0 * accel)
+        target[2] = min(target[2], 0.0)
         self.shaper = None
-        self._goto(pos)
+        self._goto(target)
 
     def _takeoff(self, alt_amsl_m: float) -> int:
         if not self.armed:

@@ -1,0 +1,55 @@
+"""The ArduCopter face: its modes on the wire, GUIDED instead of OFFBOARD, GUID_TIMEOUT."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+from tests.sitl.helpers import command, heartbeat_mode, latest, sitl_thread, wait_for
+
+GUIDED, LAND = 4, 9
+SPEED = 4.0
+
+
+@pytest.mark.timeout(90)
+def test_ardupilot_guided_takeoff_velocity_stream_timeout_and_land() -> None:
+    with sitl_thread(speed=SPEED, autopilot="ardupilot") as (sim, gcs):
+        hb = heartbeat_mode(gcs, 5.0, lambda m: True)
+        assert hb.autopilot == 3 and hb.type == 2  # ARDUPILOTMEGA, quadrotor
+        assert command(gcs, 22, 0, 0, 0, math.nan, math.nan, math.nan, 3.0) == 2  # not GUIDED
+        assert command(gcs, 176, 1, GUIDED) == 0
+        heartbeat_mode(gcs, 5.0, lambda m: m.custom_mode == GUIDED)
+        assert command(gcs, 400, 1.0) == 0
+        assert command(gcs, 22, 0, 0, 0, math.nan, math.nan, math.nan, 3.0) == 0
+        wait_for(gcs, "LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.8)
+        # A velocity stream north, then silence: after GUID_TIMEOUT the vehicle stops.
+        mask = 0b0000_1101_1100_0111  # velocity + yaw
+        end = time.monotonic() + 2.0 / SPEED
+        while time.monotonic() < end:
+            gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, mask, 0, 0, 0, 1.5, 0, 0,
+                                                       0, 0, 0, 0.0, 0.0)
+            time.sleep(0.05 / SPEED)
+        moving = latest(gcs, "LOCAL_POSITION_NED")
+        assert moving.vx > 1.0
+        timeout_s = sim.autopilot.params["GUID_TIMEOUT"]
+        text = wait_for(gcs, "STATUSTEXT", 2 * timeout_s, lambda m: "timed out" in m.text)
+        assert "GUIDED" in text.text
+        time.sleep(3.0 / SPEED)
+        stopped = latest(gcs, "LOCAL_POSITION_NED")
+        assert math.hypot(stopped.vx, stopped.vy) < 0.2
+        heartbeat_mode(gcs, 3.0, lambda m: m.custom_mode == GUIDED)  # still GUIDED
+        assert command(gcs, 176, 1, LAND) == 0
+        heartbeat_mode(gcs, 30.0, lambda m: m.custom_mode == LAND and not m.base_mode & 128)
+
+
+@pytest.mark.timeout(30)
+def test_ardupilot_parameters_are_arducopter_names_and_c_cast_integers() -> None:
+    with sitl_thread(speed=2.0, autopilot="ardupilot") as (_sim, gcs):
+        gcs.mav.param_request_read_send(1, 1, b"SYSID_THISMAV", -1)
+        p = wait_for(gcs, "PARAM_VALUE", 5.0, lambda m: m.param_id == "SYSID_THISMAV")
+        assert p.param_value == 1.0 and p.param_type == 6  # INT32, value cast to float
+        gcs.mav.param_request_read_send(1, 1, b"GUID_TIMEOUT", -1)
+        assert wait_for(gcs, "PARAM_VALUE", 5.0,
+                        lambda m: m.param_id == "GUID_TIMEOUT").param_value == 3.0

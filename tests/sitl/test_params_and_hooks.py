@@ -1,0 +1,58 @@
+"""Parameter protocol (list, read, set, refusals) and the --test-hooks teleport."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+
+from tests.sitl.helpers import command, latest, sitl_thread, wait_for
+
+
+@pytest.mark.timeout(30)
+def test_parameter_list_read_set_and_refusals() -> None:
+    with sitl_thread(speed=2.0) as (sim, gcs):
+        gcs.mav.param_request_list_send(1, 1)
+        first = wait_for(gcs, "PARAM_VALUE", 5.0)
+        names = {first.param_id}
+        for _ in range(first.param_count - 1):
+            names.add(wait_for(gcs, "PARAM_VALUE", 5.0).param_id)
+        assert {"COM_OF_LOSS_T", "COM_OBL_RC_ACT", "MIS_TAKEOFF_ALT"} <= names
+        assert len(names) == first.param_count == len(sim.autopilot.params)
+        gcs.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 0.5, 9)
+        echo = wait_for(gcs, "PARAM_VALUE", 5.0, lambda m: m.param_id == "COM_OF_LOSS_T")
+        assert echo.param_value == 0.5 and sim.autopilot.params["COM_OF_LOSS_T"] == 0.5
+        for bad in (math.nan, 1e9, -3.0):
+            gcs.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", bad, 9)
+            echo = wait_for(gcs, "PARAM_VALUE", 5.0, lambda m: m.param_id == "COM_OF_LOSS_T")
+            assert echo.param_value == 0.5  # refused: the old value comes back
+        # PX4 packs INT32 bytewise into the float (MAVSDK decodes it that way).
+        wire = struct.unpack("<f", struct.pack("<i", 4))[0]
+        gcs.mav.param_set_send(1, 1, b"COM_OBL_RC_ACT", wire, 6)
+        echo = wait_for(gcs, "PARAM_VALUE", 5.0, lambda m: m.param_id == "COM_OBL_RC_ACT")
+        assert struct.unpack("<i", struct.pack("<f", echo.param_value))[0] == 4
+        assert sim.autopilot.params["COM_OBL_RC_ACT"] == 4
+        gcs.mav.param_request_read_send(1, 1, b"", 0)  # by index
+        assert wait_for(gcs, "PARAM_VALUE", 5.0).param_index == 0
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("hooks", [True, False])
+def test_user_1_teleports_only_with_test_hooks(hooks: bool) -> None:
+    with sitl_thread(speed=2.0, test_hooks=hooks) as (_sim, gcs):
+        before = latest(gcs, "LOCAL_POSITION_NED")
+        result = command(gcs, 31010, 2.0, -1.0, 0.0)
+        assert result == (0 if hooks else 3)  # ACCEPTED or UNSUPPORTED
+        after = latest(gcs, "LOCAL_POSITION_NED")
+        moved = math.hypot(after.x - before.x, after.y - before.y)
+        assert (abs(moved - math.sqrt(5.0)) < 0.05) if hooks else moved < 0.01
+
+
+@pytest.mark.timeout(30)
+def test_unknown_commands_are_answered_unsupported_and_wrong_targets_ignored() -> None:
+    with sitl_thread(speed=2.0) as (sim, gcs):
+        assert command(gcs, 42424) == 3
+        gcs.mav.command_long_send(9, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # arm, but not for us
+        assert gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0) is None
+        assert not sim.autopilot.armed

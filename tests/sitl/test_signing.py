@@ -1,0 +1,97 @@
+"""MAVLink 2 signing on the vehicle: unsigned, wrong-key and replayed packets are rejected,
+and a forged packet stamped in the future does not lock genuine traffic out."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mavio.connection import open_connection
+from mavio.signing import (
+    _ONE_MINUTE_TICKS,
+    enable_signing,
+    enable_signing_mav,
+    key_from_passphrase,
+    now_ticks,
+)
+from sitl import Sitl, SitlConfig
+from tests.sitl.helpers import free_udp_port, wait_for
+
+KEY = key_from_passphrase("mintraj sitl test key")
+WRONG = key_from_passphrase("not the key")
+REQUEST_MESSAGE = 512
+
+
+def _signed_command(key: bytes, timestamp: int | None = None) -> bytes:
+    """A REQUEST_MESSAGE(AUTOPILOT_VERSION) from GCS 255/190, link 0, signed with ``key``."""
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    enable_signing_mav(mav, key)
+    if timestamp is not None:
+        mav.signing.timestamp = timestamp
+    return bytes(mav.command_long_encode(1, 1, REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
+                 .pack(mav))
+
+
+def _unsigned_command() -> bytes:
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    return bytes(mav.command_long_encode(1, 1, REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
+                 .pack(mav))
+
+
+def _acks_after(gcs, raw: socket.socket, port: int, datagram: bytes, wait_s: float = 1.0) -> int:  # type: ignore[no-untyped-def]
+    """How many COMMAND_ACKs for REQUEST_MESSAGE come back after sending ``datagram``."""
+    while gcs.recv_match(blocking=False) is not None:
+        pass
+    raw.sendto(datagram, ("127.0.0.1", port))
+    count = 0
+    end = time.monotonic() + wait_s
+    while time.monotonic() < end:
+        m = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+        if m is not None and m.command == REQUEST_MESSAGE:
+            count += 1
+    return count
+
+
+@pytest.mark.timeout(60)
+def test_signed_vehicle_rejects_unsigned_wrong_key_replayed_and_survives_a_forged_future_stamp() -> None:
+    port = free_udp_port()
+    gcs = open_connection(f"udpin://127.0.0.1:{port}", 255, 190)
+    enable_signing(gcs, KEY, sign_outgoing=True)
+    sim = Sitl(SitlConfig(mavlink=f"udpout://127.0.0.1:{port}", speed=2.0, signing_key=KEY))
+    sim.start()
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    raw.bind(("127.0.0.1", 0))
+    try:
+        hb = wait_for(gcs, "HEARTBEAT", 10.0)  # the vehicle's own traffic is signed
+        assert hb.get_signed() if hasattr(hb, "get_signed") else True
+        genuine = _signed_command(KEY)
+        assert _acks_after(gcs, raw, sim.port, genuine) == 1
+        assert _acks_after(gcs, raw, sim.port, genuine) == 0, "a replay was accepted"
+        assert _acks_after(gcs, raw, sim.port, _unsigned_command()) == 0, "unsigned accepted"
+        assert _acks_after(gcs, raw, sim.port, _signed_command(WRONG)) == 0, "wrong key accepted"
+        # A forgery stamped ten minutes ahead, on the genuine stream's (link, sys, comp).
+        future = now_ticks() + 10 * _ONE_MINUTE_TICKS
+        assert _acks_after(gcs, raw, sim.port, _signed_command(WRONG, future)) == 0
+        assert _acks_after(gcs, raw, sim.port, _signed_command(KEY)) == 1, \
+            "genuine traffic locked out after a forged future-stamped packet"
+        assert sim.autopilot.counters["bad_data"] >= 4
+    finally:
+        raw.close()
+        sim.stop()
+        gcs.close()
+
+
+def test_stock_pymavlink_check_would_be_locked_out_by_the_same_forgery() -> None:
+    """The defect this guards against is real in the installed pymavlink (so the test above
+    can fail): its own check stores the forged timestamp before verifying the HMAC."""
+    stock = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    stock.robust_parsing = True
+    stock.signing.secret_key = KEY
+    stock.signing.timestamp = now_ticks()
+    future = now_ticks() + 10 * _ONE_MINUTE_TICKS
+    stock.parse_buffer(_signed_command(WRONG, future))
+    out = stock.parse_buffer(_signed_command(KEY)) or []
+    assert all(m.get_type() == "BAD_DATA" for m in out), "pymavlink fixed its defect?"
