@@ -18,7 +18,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 CHUNK = 4096
 GPS_POSITION_CORRELATION_S = 1.0   # ESTIMATE: slow wander of a GPS position fix
@@ -54,6 +53,8 @@ def wind_from(speed_m_s: float, from_deg: float) -> tuple[float, float, float]:
 
 def _dryden_filters(sigma: float, v: float, h: float, dt: float) -> list[tuple[np.ndarray,
                                                                               np.ndarray]]:
+    from scipy import signal  # imported here: it costs a second at start-up
+
     l_w = h
     l_uv = h / (0.177 + 0.000823 * h) ** 1.2
     filters = []
@@ -90,6 +91,8 @@ class Environment:
             config.gps_position_sigma_m > 0 or config.gps_velocity_sigma_m_s > 0
 
     def _refill(self) -> None:
+        from scipy import signal
+
         self._gusts[:] = 0.0
         # The Dryden forms are written for spectra with integral over 0..inf of Phi(omega)
         # = sigma^2; the white noise that drives them has, in that convention, a two-sided

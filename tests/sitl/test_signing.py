@@ -56,7 +56,7 @@ def _acks_after(gcs, raw: socket.socket, port: int, datagram: bytes, wait_s: flo
 
 
 @pytest.mark.timeout(60)
-def test_signed_vehicle_rejects_unsigned_wrong_key_replayed_and_survives_a_forged_future_stamp() -> None:
+def test_signed_vehicle_rejects_bad_packets_and_survives_a_forged_future_stamp() -> None:
     port = free_udp_port()
     gcs = open_connection(f"udpin://127.0.0.1:{port}", 255, 190)
     enable_signing(gcs, KEY, sign_outgoing=True)
