@@ -31,8 +31,8 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
     (["--plan", "/nonexistent/plan.json"], "cannot read plan file"),
     (["--gust-m-s", "-2"], "must be >= 0"),
 ])
-def test_bad_input_is_one_line_on_stderr_and_exit_code_2(args: list[str], expected: str,
-                                                         capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_input_is_one_line_on_stderr_and_exit_code_2(
+        args: list[str], expected: str, capsys: pytest.CaptureFixture[str]) -> None:
     from sitl.cli import main
 
     port = free_udp_port()
