@@ -2,9 +2,9 @@
 
 Alignment: plan time 0 is the start of the setpoint stream (the vehicle time of the first
 setpoint sent), unless the flight recorded ``/plan/reference`` samples, which say for each
-setpoint which plan time it carried (then t0 = median(vehicle time - plan time); this is
-exact also when a ground station streams hold setpoints before the plan starts), or the
-caller gives ``plan_start_s``.
+setpoint which plan time it carried (then t0 = median(vehicle time - plan time) over the
+samples strictly inside (0, tf); exact also when a ground station streams hold setpoints
+before and after the plan), or the caller gives ``plan_start_s``.
 
 Origin: a ground station flies the plan shifted so that it starts where the vehicle stands
 (vehicle local NED = plan NED + offset, gcs.setpoints.sample_plan). The offset is read off
@@ -102,7 +102,10 @@ def align(flight: FlightLog, plan: Plan, plan_start_s: float | None = None,
     """Plan start in vehicle time, and the origin offset (median of setpoint - plan)."""
     sp = flight.setpoints
     stream_start = float(sp.t_s[0]) if len(sp) else None
-    ok = np.isfinite(flight.reference_t_plan_s)
+    # Reference samples strictly inside the plan: a ground station holding the start
+    # before the plan (or the end after it) records t_plan = 0 (or tf) while time runs on.
+    ref = flight.reference_t_plan_s
+    ok = np.isfinite(ref) & (ref > 0.0) & (ref < plan.tf_s)
     if plan_start_s is not None:
         t0, source = float(plan_start_s), "given"
     elif np.any(ok):

@@ -127,35 +127,44 @@ def test_path_distance_matches_a_brute_force_nearest_point(flight_mcap: Path,
         math.sqrt(np.mean(nearest**2)), abs=5e-4)
 
 
-def test_reference_samples_align_the_plan_when_setpoints_start_early(
+def test_reference_samples_align_the_plan_when_the_stream_holds_before_and_after(
         plan: Plan, tmp_path: Path) -> None:
-    """A ground station that streams hold setpoints before the plan records reference."""
-    path = tmp_path / "preroll.mcap"
+    """A ground station streams hold setpoints before the plan (PX4 wants a stream before
+    OFFBOARD) and after it, recording t_plan = 0 and tf for them; the holds outlast the
+    plan, so a plain median over all reference samples would be pulled off."""
+    path = tmp_path / "holds.mcap"
     gcs = mavlink2.MAVLink(None, srcSystem=255)
     t_host = 1_800_000_000_000_000_000
-    flight = synthetic.SyntheticFlight(lag_s=0.0, boot_at_start_s=20.0)
+    flight = synthetic.SyntheticFlight(lag_s=0.0, boot_at_start_s=20.0, pre_roll_s=3.0,
+                                       post_roll_s=12.0)
+    start, end = plan.position_ned_m([0.0, plan.tf_s])
     with FlightRecorder(path) as rec:
         rec.attach_plan(plan)
         for item in synthetic.messages(plan, flight):
             log_ns = t_host + round(item.vehicle_time_s * 1e9)
-            if item.message.get_type() == "LOCAL_POSITION_NED" and \
-                    item.vehicle_time_s < flight.boot_at_start_s - 1e-9:
+            tp = item.vehicle_time_s - flight.boot_at_start_s
+            holding = tp < -1e-9 or tp > plan.tf_s + 1e-9
+            if item.message.get_type() == "LOCAL_POSITION_NED" and holding:
+                p = start if tp < 0 else end
                 hold = mavlink2.MAVLink_set_position_target_local_ned_message(
-                    0, 1, 1, 1, 2552, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+                    0, 1, 1, 1, 2552, *p, 0, 0, 0, 0, 0, 0, 0, 0)
                 hold.pack(gcs)
                 rec.mavlink(hold, "tx", log_time_ns=log_ns)
+                t_ref = 0.0 if tp < 0 else plan.tf_s
+                rec.reference(t_ref, p, [0, 0, 0], [0, 0, 0], 0.0, item.vehicle_time_s,
+                              log_time_ns=log_ns)
             rec.mavlink(item.message, item.direction, log_time_ns=log_ns)
             if item.message.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-                tp = item.vehicle_time_s - 20.0
                 rec.reference(tp, plan.position_ned_m(tp)[0], plan.position_ned_m(tp, 1)[0],
                               plan.position_ned_m(tp, 2)[0], 0.0, item.vehicle_time_s,
                               log_time_ns=log_ns)
-    metrics = replay(path, tmp_path / "o", plots=False).metrics
+    result = replay(path, tmp_path / "o", plots=False)
+    metrics = result.metrics
     assert metrics.alignment == "reference"
     assert metrics.plan_start_vehicle_s == pytest.approx(20.0, abs=1e-6)
-    assert replay(path, tmp_path / "p", plots=False, plan_start_s=None).alignment \
-        .setpoint_stream_start_s == pytest.approx(19.0, abs=1e-6)
+    assert result.alignment.setpoint_stream_start_s == pytest.approx(17.0, abs=1e-6)
     assert metrics.rms_position_error_m < 1e-5  # lag 0, no noise, no offset
+    assert metrics.origin_offset_ned_m == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
 
 
 def test_replay_writes_plots_and_a_report_that_shows_them(flight_mcap: Path,
