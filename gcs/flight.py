@@ -56,6 +56,7 @@ from gcs.telemetry import (
     LocalPosition,
     VehicleStatus,
     mode_name,
+    pilot_or_safety_mode,
     same_mode,
 )
 from planner.plan import Plan
@@ -112,6 +113,7 @@ class FlightConfig:
     progress: Callable[[Progress], None] | None = None
     progress_period_s: float = 0.5
     system_id: int = 255
+    realtime: bool = True  # stream thread at SCHED_RR when permitted (gcs.stream)
 
     def __post_init__(self) -> None:
         if self.backend not in ("pymavlink", "mavsdk"):
@@ -185,7 +187,8 @@ def fly_plan(plan: Plan, config: FlightConfig, recorder: Any | None = None) -> F
         owned = recorder = _open_recorder(config, plan)
     try:
         with Link(LinkConfig(config.connect, system_id=config.system_id,
-                             signing_key=config.signing_key, clock=config.clock())) as link:
+                             signing_key=config.signing_key, clock=config.clock(),
+                             realtime=config.realtime)) as link:
             if recorder is not None:
                 _wire_recorder(link, recorder, plan)
             return _Flight(plan, config, link, recorder).run()
@@ -345,7 +348,8 @@ class _Flight:
                     rec.reference(sp.t_s, sp.position_ned_m,
                                   (sp.north_m_s, sp.east_m_s, sp.down_m_s),
                                   (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2), sp.yaw_rad, None)
-        self.streamer = SetpointStreamer(self.link, self.config.rate_hz, on_sent)
+        self.streamer = SetpointStreamer(self.link, self.config.rate_hz, on_sent,
+                                         realtime=self.config.realtime)
         return self.streamer.start(first)
 
     def _fly(self, stream: Any, grounded: bool) -> FlightResult:
@@ -507,8 +511,9 @@ class _Flight:
         held = False
         try:
             status = self.status()
-            if any(same_mode(self.autopilot, status.custom_mode, m) for m in self._hold_mode()):
-                held = True  # the vehicle's own failsafe already holds
+            if pilot_or_safety_mode(self.autopilot, status.custom_mode):
+                held = True  # a pilot or the autopilot's own failsafe has it: do not fight
+                reason += f"; vehicle left in {status.mode}"
             else:
                 held = self._command_hold()
         except LinkError as err:

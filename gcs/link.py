@@ -14,6 +14,7 @@ with its raw bytes, for the flight recorder.
 from __future__ import annotations
 
 import contextlib
+import os
 import queue
 import threading
 import time
@@ -68,6 +69,10 @@ class LinkConfig:
     heartbeat_rate_hz: float = 1.0
     signing_key: bytes | None = None
     clock: Clock = field(default_factory=Clock)
+    #: Run the receive and heartbeat threads at a low real-time priority (SCHED_RR 5,
+    #: best effort), below a real-time setpoint stream: a thread preempted by CPU-bound
+    #: processes while it holds Python's GIL would otherwise stall the stream behind it.
+    realtime: bool = False
 
 
 @dataclass(frozen=True)
@@ -156,7 +161,13 @@ class Link:
             self.tx_count += 1
         self._notify(msg, "tx")
 
+    def _raise_priority(self) -> None:
+        if self.config.realtime:
+            with contextlib.suppress(AttributeError, OSError):  # pid 0: this thread
+                os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(5))
+
     def _heartbeat_loop(self) -> None:
+        self._raise_priority()
         period_s = 1.0 / self.config.heartbeat_rate_hz
         deadline = self.clock.now_s()
         while not self._stop.is_set():
@@ -168,10 +179,11 @@ class Link:
 
     # ---- receiving ----------------------------------------------------------------
     def _receive_loop(self) -> None:
+        self._raise_priority()
         conn = self._conn
         while not self._stop.is_set():
             try:
-                msg = conn.recv_match(blocking=True, timeout=0.05)
+                msg = conn.recv_match(blocking=True, timeout=0.2)
             except (OSError, ValueError):
                 if self._stop.is_set():
                     return

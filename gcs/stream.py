@@ -6,6 +6,12 @@ the scheduler's lateness, never accumulate, so over a flight the rate is exact; 
 ``sleep(dt)`` loop adds both every period and drifts. A tick missed by more than a whole
 period is skipped (counted in ``skipped``), not sent in a burst.
 
+Priority: with ``realtime=True`` the stream thread asks Linux for SCHED_RR at a low
+real-time priority (10 of 1..99), best effort: without the privilege (CAP_SYS_NICE) it
+stays an ordinary thread and ``realtime_active`` says so. A 50 Hz thread that works ~0.1
+ms per tick costs others nothing, but no longer waits behind CPU-bound processes for its
+wake-up (bench/stream_bench.py measures both).
+
 What it sends is switched by the flight procedure while it runs: ``hold(setpoint)``
 repeats one point (pre-stream, final hold, abort hold); ``play(stream)`` walks a
 ``SetpointStream`` sample by sample, one per tick, and then holds its final point.
@@ -13,6 +19,7 @@ repeats one point (pre-stream, final hold, abort hold); ``play(stream)`` walks a
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -33,7 +40,8 @@ class SetpointStreamer:
     """Sends setpoints to the link's vehicle at ``rate_hz`` until ``stop()``."""
 
     def __init__(self, link: Link, rate_hz: float,
-                 on_sent: Callable[[Setpoint, float], None] | None = None) -> None:
+                 on_sent: Callable[[Setpoint, float], None] | None = None,
+                 realtime: bool = False) -> None:
         if not rate_hz > 0:
             raise ValueError(f"stream rate must be positive, got {rate_hz} Hz")
         self.link = link
@@ -54,6 +62,8 @@ class SetpointStreamer:
         self.play_started_s: float | None = None
         self.error: Exception | None = None
         self.last_sent: Setpoint | None = None
+        self.realtime = realtime
+        self.realtime_active = False
 
     # ---- control ------------------------------------------------------------------
     def hold(self, setpoint: Setpoint) -> None:
@@ -128,7 +138,16 @@ class SetpointStreamer:
             self.played_samples = k + 1
             return stream[k]
 
+    def _raise_priority(self) -> None:
+        try:  # pid 0 is the calling thread on Linux
+            os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(10))
+            self.realtime_active = True
+        except (AttributeError, OSError):
+            self.realtime_active = False
+
     def _run(self) -> None:
+        if self.realtime:
+            self._raise_priority()
         clock, link = self.link.clock, self.link
         vehicle = link.target()
         tick = 0

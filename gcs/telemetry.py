@@ -129,3 +129,19 @@ class LocalPosition:
 # MAV_LANDED_STATE (MAVLink common): EXTENDED_SYS_STATE.landed_state.
 LANDED_ON_GROUND = 1
 LANDED_IN_AIR = 2
+
+
+_PX4_PILOT_MAINS = {1, 2, 3, 5, 7, 8}      # MANUAL ALTCTL POSCTL ACRO STABILIZED RATTITUDE
+_PX4_SAFE_AUTO_SUBS = {3, 5, 6, 7, 9}      # LOITER RTL LAND RTGS PRECLAND
+_ARDU_PILOT = {0, 1, 2, 11, 13, 16}        # STABILIZE ACRO ALT_HOLD DRIFT SPORT POSHOLD
+_ARDU_SAFE = {5, 6, 9, 17, 21}             # LOITER RTL LAND BRAKE SMART_RTL
+
+
+def pilot_or_safety_mode(autopilot: str, custom_mode: int) -> bool:
+    """A mode a ground station must not override after an abort: the pilot took over
+    (a manual mode), or the autopilot is already holding, landing or returning (its own
+    failsafe, or someone's deliberate choice)."""
+    if autopilot == Autopilot.PX4:
+        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+        return main in _PX4_PILOT_MAINS or (main == 4 and sub in _PX4_SAFE_AUTO_SUBS)
+    return custom_mode in _ARDU_PILOT or custom_mode in _ARDU_SAFE

@@ -137,3 +137,58 @@ def test_a_failure_while_in_offboard_leaves_the_vehicle_holding(paper2_line):
     last_sp = tap.arrivals(84)[-1][0]
     hold = [tt for tt, d in tap.to_vehicle_commands(176) if _decode(d).param2 == 4]
     assert hold and hold[-1] <= last_sp + 0.05
+
+
+def test_telemetry_lost_mid_flight_aborts_and_the_hold_still_reaches_the_vehicle(paper2_line):
+    from mavio.relay import FaultRelay, Faults
+
+    speed = 4.0
+    port = free_udp_port()
+    cut = []
+
+    def progress(p):
+        if p.t_s > 2.0 and not cut:
+            relay.set_faults(to_target=Faults(loss=1.0))  # vehicle -> ground station only
+            cut.append(time.monotonic())
+
+    with FaultRelay(("127.0.0.1", port)) as relay, SitlProcess(relay.port, speed=speed):
+        result = fly_plan(paper2_line, FlightConfig(
+            connect=f"udpin://127.0.0.1:{port}", speed=speed, progress=progress,
+            progress_period_s=0.1, command_timeout_s=0.5))
+        relay.set_faults(to_target=Faults())
+        with Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(speed))) as link:
+            link.wait_vehicle(5.0)
+            hb = link.wait_message(["HEARTBEAT"], "vehicle heartbeat", 5.0,
+                                   lambda m: m.autopilot == 12)
+    assert cut and result.aborted
+    assert result.reason.startswith("telemetry lost"), result.reason
+    detected = result.timings.abort_detected_s
+    assert detected is not None
+    assert VehicleStatus.from_heartbeat(hb).mode == "AUTO.LOITER"
+
+
+def test_vehicle_leaving_offboard_aborts_without_overriding_the_pilot(paper2_line):
+    speed = 4.0
+    port = free_udp_port()
+    asked = []
+    with SitlProcess(port, speed=speed) as sitl:
+        pilot = Link(LinkConfig(f"udpout://127.0.0.1:{sitl.port}", system_id=253,
+                                clock=Clock(speed))).open()
+
+        def take_over():
+            pilot.wait_vehicle(5.0)
+            pilot.command_long(176, (1, 3, 0), "POSCTL by the pilot")  # PX4 POSCTL
+
+        def progress(p):
+            if p.t_s > 2.0 and not asked:
+                asked.append(threading.Thread(target=take_over))
+                asked[0].start()
+
+        result = fly_plan(paper2_line, FlightConfig(
+            connect=f"udpin://127.0.0.1:{port}", speed=speed, progress=progress,
+            progress_period_s=0.1))
+        asked[0].join()
+        pilot.close()
+    assert result.aborted and "left OFFBOARD for POSCTL" in result.reason, result.reason
+    assert result.final_mode == "POSCTL"  # not forced into hold over the pilot
+    assert result.timings.hold_commanded_s is None
