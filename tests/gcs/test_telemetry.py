@@ -37,7 +37,7 @@ def test_armed_comes_from_the_safety_armed_bit(base_mode, armed):
 
 
 def test_unknown_autopilot_is_named():
-    with pytest.raises(ValueError, match="PX4 .12. or ArduPilot .3."):
+    with pytest.raises(ValueError, match=r"PX4 .12. or ArduPilot .3."):
         VehicleStatus.from_heartbeat(SimpleNamespace(autopilot=0, base_mode=0, custom_mode=0,
                                                      system_status=0))
 
