@@ -69,7 +69,8 @@ def _printer(stream: Any) -> Any:
     last = [-1e9]
 
     def show(p: Progress) -> None:
-        line = (f"t {p.t_s:6.2f} / {p.duration_s:.2f} s   tracking error {p.error_m:5.2f} m   "
+        of = f" / {p.duration_s:.2f}" if p.duration_s > 0 else ""
+        line = (f"t {p.t_s:6.2f}{of} s   tracking error {p.error_m:5.2f} m   "
                 f"NED ({p.position_ned_m[0]:7.2f}, {p.position_ned_m[1]:7.2f}, "
                 f"{p.position_ned_m[2]:7.2f})   {p.mode}")
         if tty:

@@ -170,7 +170,8 @@ class FlightResult:
     def summary(self) -> str:
         state = "aborted: " + self.reason if self.aborted else (
             "completed" if self.completed else self.reason)
-        return (f"{state}; {self.setpoints_sent} setpoints over {self.stream_duration_s:.2f} s, "
+        what = (f"{self.setpoints_sent} setpoints" if self.setpoints_sent else "mission")
+        return (f"{state}; {what} over {self.stream_duration_s:.2f} s, "
                 f"tracking error RMS {self.rms_error_m:.3f} m max {self.max_error_m:.3f} m; "
                 f"vehicle {self.autopilot} in {self.final_mode}")
 
@@ -502,12 +503,10 @@ class _Flight:
     def _abort(self, reason: str) -> FlightResult:
         self.t["abort_detected_s"] = self.clock.now_s()
         self._event("error", f"abort: {reason}")
-        assert self.streamer is not None
-        try:
-            here = self._here_hold()
-            self.streamer.hold(here)  # keep a stream alive until the hold is confirmed
-        except (AssertionError, LinkError):
-            pass
+        if self.streamer is not None:
+            with contextlib.suppress(AssertionError, LinkError):
+                # keep a stream alive (at where the vehicle is) until the hold is confirmed
+                self.streamer.hold(self._here_hold())
         held = False
         try:
             status = self.status()

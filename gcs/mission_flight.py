@@ -5,7 +5,10 @@ the same checks and mode handling as ``gcs.flight``. A vehicle on the ground get
 MAV_CMD_NAV_TAKEOFF item first. Start: PX4 AUTO.MISSION by DO_SET_MODE (what MAVSDK
 sends, reference/mavlink-notes.md); ArduPilot AUTO then MAV_CMD_MISSION_START.
 Progress: MISSION_ITEM_REACHED up to the last item; the tracking error shown is the
-distance to the planned path (a mission keeps the path, not the plan's timing).
+distance to the planned path (a mission keeps the path, not the plan's timing). It is
+reported, not a reason to abort: an autopilot flying waypoints climbs and turns in its own
+way (PX4 and ArduPilot blend altitude and corners), so the path promise of a stream does
+not hold; aborts come from the mode being left, telemetry stopping, or a timeout.
 """
 
 from __future__ import annotations
@@ -162,8 +165,6 @@ class _MissionFlight(_Flight):
                     err = float(np.min(np.linalg.norm(path - np.asarray(p.position_ned_m),
                                                       axis=1)))
                     self.errors.append(err)
-                    if err > cfg.abort_error_m and reached >= 1:
-                        return f"{err:.2f} m off the planned path (threshold {cfg.abort_error_m:g})"
                     if cfg.progress is not None and now >= next_progress:
                         next_progress = now + cfg.progress_period_s
                         cfg.progress(Progress(now - start_s, 0.0, err,

@@ -119,3 +119,19 @@ def test_upload_flies_logs_and_lands(capsys, plan_file, tmp_path):
     assert topics.get("/setpoint", 0) >= 0.99 * sent
     assert topics.get("/vehicle/local_position", 0) > 100
     assert attachments, "the plan is not attached"
+
+
+@pytest.mark.timeout(120)
+def test_upload_as_a_mission_flies_every_waypoint(capsys, tmp_path):
+    plan_path = tmp_path / "plan.json"
+    straight_line_plan((0, 0, -5), (30, 10, -8), 3.8, 0.8, 0.85).save(plan_path)
+    port = free_udp_port()
+    with Tap(port) as tap, SitlProcess(tap.port, speed=6.0):
+        code = main(["upload", str(plan_path), "--connect", f"udpin://127.0.0.1:{port}",
+                     "--speed", "6", "--mission", "--quiet"])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "completed" in out.out and "mission" in out.out, out.out
+    items = tap.arrivals(73)  # MISSION_ITEM_INT, answered requests
+    assert len(items) >= 4  # takeoff, start, speed change, end
+    assert not tap.arrivals(84), "a mission flight sends no setpoints"
