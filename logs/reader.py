@@ -144,7 +144,6 @@ class _Collector:
         self.count = 0
         self.plan_text: bytes | None = None
         self.complete = False  # the footer was read
-        self.position = 0
         self.metadata: dict[str, dict[str, str]] = {}
 
         self.by_channel: dict[int, list[tuple[int, int, bytes]]] = {}
@@ -168,19 +167,19 @@ class _Collector:
 
 _RECORD_HEAD = struct.Struct("<BQ")  # every record: opcode u8, body length u64
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # Message: channel_id, sequence, log_time, publish_time
+_INDEX_HEAD = struct.Struct("<HI")  # MessageIndex: channel_id, byte length of its array
 _OUTER_READERS: dict[int, Any] = {Opcode.CHUNK: Chunk.read, Opcode.CHANNEL: Channel.read,
                                   Opcode.ATTACHMENT: Attachment.read,
                                   Opcode.METADATA: Metadata.read, Opcode.FOOTER: Footer.read}
 
 
 def _scan(data: bytes | memoryview, col: _Collector, outer: bool) -> None:
-    """Walk the records of the file (``outer``) or of one decompressed chunk.
+    """Walk the records of one decompressed chunk (or of an unchunked file, ``outer``).
 
     MCAP spec: every record is opcode u8 + length u64 + body; a Message body starts with
     channel_id u16, sequence u32, log_time u64, publish_time u64, then the data. Messages
-    are parsed only on the channels replay reads, and index records are skipped unread:
-    making a record object for each (mcap's StreamReader) costs most of a replay. A record
-    that runs past the end raises EOFError: the file was cut there.
+    are parsed only on the channels replay reads. A record that runs past the end raises
+    EOFError: the data was cut there.
     """
     size = len(data)
     pos = len(MCAP_MAGIC) if outer else 0
@@ -202,11 +201,83 @@ def _scan(data: bytes | memoryview, col: _Collector, outer: bool) -> None:
                 rows = wanted.get(channel)
                 if rows is not None:
                     rows.append((log_time, publish_time, bytes(data[body + 22:end])))
+            elif opcode == Opcode.CHANNEL:
+                col.handle(Channel.read(ReadDataStream(io.BytesIO(data[body:end]))))
+            pos = end
+    finally:
+        col.count += count
+
+
+def _take_indexed(chunk: bytes, indexes: dict[int, tuple[int, int]],
+                  file_data: bytes | memoryview, col: _Collector) -> None:
+    """The wanted messages of a chunk, found through its MessageIndex records.
+
+    MessageIndex (spec): channel_id u16, then an array (u32 byte length) of (log_time u64,
+    offset u64), offset into the decompressed chunk. Jumping to the wanted messages skips
+    the loop over the raw-frame and pose messages, most of a flight. A chunk whose index
+    names a channel not seen yet (channels written inside chunks) is walked in full.
+    """
+    if not indexes or any(ch not in col.topics for ch in indexes):
+        _scan(chunk, col, outer=False)
+        return
+    head, msg_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    for channel, (start, n) in indexes.items():
+        col.count += n
+        rows = col.by_channel.get(channel)
+        if rows is None:
+            continue
+        entries = struct.unpack_from(f"<{2 * n}Q", file_data, start)
+        for offset in entries[1::2]:
+            opcode, length = head(chunk, offset)
+            ch, _, log_time, publish_time = msg_head(chunk, offset + 9)
+            if opcode != Opcode.MESSAGE or ch != channel:
+                raise ValueError(f"message index of channel {channel} points at byte "
+                                 f"{offset}, which holds no message of that channel")
+            rows.append((log_time, publish_time, chunk[offset + 31:offset + 9 + length]))
+
+
+def _scan_file(data: bytes | memoryview, col: _Collector) -> None:
+    """Walk the file's top-level records; chunks through their indexes where complete.
+
+    A chunk is read through its MessageIndex records only once the record after them has
+    been read whole (so the index run is complete); a chunk at the very end of a cut file
+    is walked in full instead.
+    """
+    size = len(data)
+    pos = len(MCAP_MAGIC)
+    head, msg_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    pending: bytes | None = None  # a decompressed chunk waiting for its message indexes
+    indexes: dict[int, tuple[int, int]] = {}
+    try:
+        while pos < size:
+            if pos + 9 > size:
+                raise EOFError(f"record header cut at byte {pos}")
+            opcode, length = head(data, pos)
+            body = pos + 9
+            end = body + length
+            if end > size:
+                raise EOFError(f"record at byte {pos} ({length} bytes) runs past the end")
+            if opcode == Opcode.MESSAGE_INDEX and pending is not None:
+                channel, array_bytes = _INDEX_HEAD.unpack_from(data, body)
+                if 6 + array_bytes > length or array_bytes % 16:
+                    raise ValueError(f"malformed message index at byte {pos}")
+                indexes[channel] = (body + 6, array_bytes // 16)
+                pos = end
+                continue
+            if pending is not None:
+                _take_indexed(pending, indexes, data, col)
+                pending = None
+            if opcode == Opcode.MESSAGE:
+                col.count += 1
+                channel, _, log_time, publish_time = msg_head(data, body)
+                rows = col.by_channel.get(channel)
+                if rows is not None:
+                    rows.append((log_time, publish_time, bytes(data[body + 22:end])))
             elif opcode in _OUTER_READERS:
                 record = _OUTER_READERS[opcode](ReadDataStream(io.BytesIO(data[body:end])))
                 if isinstance(record, Chunk):
                     stream, length = get_chunk_data_stream(record, validate_crc=True)
-                    _scan(stream.read(length), col, outer=False)
+                    pending, indexes = stream.read(length), {}
                 elif isinstance(record, Footer):
                     col.complete = True
                     return
@@ -214,15 +285,15 @@ def _scan(data: bytes | memoryview, col: _Collector, outer: bool) -> None:
                     col.handle(record)
             pos = end
     finally:
-        col.count += count
-        col.position = pos
+        if pending is not None:
+            _scan(pending, col, outer=False)
 
 
 def _read_mcap(path: Path, data: bytes) -> FlightLog:
     col = _Collector()
     failure = ""
     try:
-        _scan(memoryview(data), col, outer=True)
+        _scan_file(memoryview(data), col)
     except Exception as err:  # any unreadable record ends a cut file; say which, once
         failure = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
     complete = col.complete
@@ -275,17 +346,14 @@ def _before_first_stamp(rows: list[tuple[int, int, bytes]],
             for log, pub, data in rows]
 
 
-def _floats(values: list[Any]) -> list[float]:
-    return [np.nan if v is None else float(v) for v in values]
-
-
 def _track_from_json(rows: list[tuple[int, int, bytes]]) -> Track:
     if not rows:
         empty = np.zeros((0, 3))
         return Track(np.zeros(0), empty, empty.copy())
     t = np.array([stamp for _, stamp, _ in rows], dtype=float) / 1e9
-    pv = np.array([_floats(b["position_ned_m"] + b["velocity_ned_m_s"])
-                   for b in _loads_all(rows)], dtype=float).reshape(-1, 6)
+    # numpy reads JSON null (None) as NaN when the dtype is float
+    pv = np.array([b["position_ned_m"] + b["velocity_ned_m_s"] for b in _loads_all(rows)],
+                  dtype=float).reshape(-1, 6)
     return _sorted_track(t, pv[:, :3], pv[:, 3:])
 
 
@@ -306,9 +374,8 @@ def _sorted_track(t: FloatArray, p: FloatArray, v: FloatArray) -> Track:
 def _setpoints_from_json(rows: list[tuple[int, int, bytes]]) -> Setpoints:
     bodies = _loads_all(rows)
     t = np.array([stamp for _, stamp, _ in rows], dtype=float) / 1e9
-    vals = np.array([_floats([b["x"], b["y"], b["z"], b["vx"], b["vy"], b["vz"],
-                              b["afx"], b["afy"], b["afz"], b["yaw"]]) for b in bodies],
-                    dtype=float).reshape(-1, 10)
+    vals = np.array([[b["x"], b["y"], b["z"], b["vx"], b["vy"], b["vz"], b["afx"], b["afy"],
+                      b["afz"], b["yaw"]] for b in bodies], dtype=float).reshape(-1, 10)
     mask = np.array([b["type_mask"] for b in bodies], dtype=np.int64)
     seq = np.array([b["sequence"] for b in bodies], dtype=np.int64)
     return _make_setpoints(t, vals, mask, seq)
