@@ -226,3 +226,16 @@ def test_truth_from_a_mapping_keeps_numbers_and_leaves_out_text(tmp_path: Path) 
     assert body["extra"] == {"wind_ned_m_s_0": 1.0, "wind_ned_m_s_1": 0.0,
                              "wind_ned_m_s_2": 0.0, "control_0": 0.5, "control_1": 0.25,
                              "armed": 1.0}
+
+
+def test_bad_data_and_unpacked_messages_are_still_recorded_raw(tmp_path: Path) -> None:
+    path = tmp_path / "raw.mcap"
+    with FlightRecorder(path) as rec:
+        rec.mavlink(mavlink2.MAVLink_bad_data(bytearray(b"\xfd\x01garbage"), "bad crc"), "rx")
+        never_sent = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
+        rec.mavlink(never_sent, "tx")
+    raws = [_strict_json(m.data) for t, _, m in _file_order(path) if t == "/mavlink/raw"]
+    assert [(r["name"], r["msgid"]) for r in raws] == [("BAD_DATA", -1), ("HEARTBEAT", 0)]
+    assert base64.b64decode(raws[0]["data_base64"]) == b"\xfd\x01garbage"
+    frame = mavlink2.MAVLink(None).parse_char(base64.b64decode(raws[1]["data_base64"]))
+    assert frame is not None and frame.get_type() == "HEARTBEAT" and frame.type == 6

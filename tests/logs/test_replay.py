@@ -224,3 +224,31 @@ def test_cli_replay_prints_a_summary_and_writes_the_report(
     out = capsys.readouterr().out
     assert code == 0 and "RMS position error" in out
     assert (tmp_path / "r" / "metrics.json").exists() and (tmp_path / "r" / "report.md").exists()
+
+
+def test_a_file_written_by_the_mcap_library_itself_replays_the_same(
+        flight_mcap: Path, tmp_path: Path) -> None:
+    """Other writers put channels inside chunks and order records their own way."""
+    from mcap.writer import CompressionType, Writer
+
+    copy = tmp_path / "by_mcap.mcap"
+    with flight_mcap.open("rb") as f, copy.open("wb") as out:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        w = Writer(out, chunk_size=8 * 1024, compression=CompressionType.LZ4)
+        w.start()
+        ids = {s.id: w.register_schema(s.name, s.encoding, s.data)
+               for s in summary.schemas.values()}
+        channels = {c.id: w.register_channel(c.topic, c.message_encoding, ids[c.schema_id])
+                    for c in summary.channels.values()}
+        for a in reader.iter_attachments():
+            w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+        for _, _, m in reader.iter_messages(log_time_order=False):
+            w.add_message(channels[m.channel_id], m.log_time, m.data, m.publish_time)
+        w.finish()
+    a = json.loads(replay(flight_mcap, tmp_path / "a", plots=False).metrics_path.read_text())
+    b = json.loads(replay(copy, tmp_path / "b", plots=False).metrics_path.read_text())
+    for key in ("rms_position_error_m", "max_position_error_m", "lag_s", "setpoints",
+                "position_samples", "message_count", "plan_start_vehicle_s"):
+        assert a[key] == b[key], key
