@@ -9,7 +9,8 @@
    mcap's. Best of five interleaved runs for each.
 2. Replay: a synthesized 10-minute 50 Hz flight recorded through the recorder, then
    ``logs.replay.replay`` in process (read, metrics, plots, report) with its phases timed,
-   and ``mintraj replay`` as a fresh process (imports included) as the peer.
+   and ``mintraj replay`` as a fresh process (imports included) as the peer. Best of
+   three runs each (the machine is shared; the best run is the one least disturbed).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +33,7 @@ from planner.kinematics import straight_line_plan
 
 CALLS = 30_000
 ROUNDS = 5
+ROUNDS_REPLAY = 3
 FLIGHT_50HZ_MSG_S = 50 * 3 * 2 + 50  # setpoint, position, attitude: raw + decoded; pose
 
 
@@ -107,6 +110,21 @@ def _recorder_section(tmp: Path) -> list[str]:
     ]
 
 
+def _mcap_peer_read(path: Path) -> int:
+    import json
+
+    from mcap.reader import make_reader
+
+    topics = ["/vehicle/local_position", "/setpoint", "/vehicle/mode", "/events",
+              "/plan/reference", "/sitl/truth"]
+    count = 0
+    with path.open("rb") as f:
+        for _, _, msg in make_reader(f).iter_messages(topics=topics, log_time_order=False):
+            json.loads(msg.data)
+            count += 1
+    return count
+
+
 def _replay_section(tmp: Path) -> list[str]:
     plan = straight_line_plan(np.zeros(3), np.array([480.0, 320.0, -30.0]), 1.0, 0.5, 0.5)
     flight = synthetic.SyntheticFlight(rate_hz=50.0, lag_s=0.3, noise_m=0.02,
@@ -120,37 +138,50 @@ def _replay_section(tmp: Path) -> list[str]:
 
     from logs.replay import replay
 
-    t0 = time.perf_counter()
+    def best(step: Callable[[], object]) -> float:
+        times = []
+        for _ in range(ROUNDS_REPLAY):
+            start = time.perf_counter()
+            step()
+            times.append(time.perf_counter() - start)
+        return min(times)
+
     flight_log = read_flight(path)
-    t1 = time.perf_counter()
     alignment = align(flight_log, plan)
-    compare(flight_log, plan, alignment)
-    t2 = time.perf_counter()
+    read_s = best(lambda: read_flight(path))
+    peer_s = best(lambda: _mcap_peer_read(path))
+    metrics_s = best(lambda: compare(flight_log, plan, alignment))
     result = replay(path, tmp / "out_nofig", plots=False, warn=lambda _: None)
-    t3 = time.perf_counter()
-    replay(path, tmp / "out", warn=lambda _: None)
-    t4 = time.perf_counter()
-    start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "mintraj", "replay", str(path), "--out",
-                    str(tmp / "cli")], check=True, capture_output=True)
-    cli_s = time.perf_counter() - start
-    full_s = t4 - t3
+    nofig_s = best(lambda: replay(path, tmp / "out_nofig", plots=False, warn=lambda _: None))
+    full_s = best(lambda: replay(path, tmp / "out", warn=lambda _: None))
+    cli_runs = []
+    for _ in range(ROUNDS_REPLAY):
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "mintraj", "replay", str(path), "--out",
+                        str(tmp / "cli")], check=True, capture_output=True)
+        cli_runs.append(time.perf_counter() - start)
+    cli_s = min(cli_runs)
     duration = result.metrics.flight_duration_s
     return [
         "### Replay of a 10-minute 50 Hz flight",
         "",
         f"{duration:.0f} s of flight, {calls} MAVLink messages, "
-        f"{flight_log.message_count} MCAP messages, {size_mb:.1f} MB:",
+        f"{flight_log.message_count} MCAP messages, {size_mb:.1f} MB; best of "
+        f"{ROUNDS_REPLAY} runs each:",
         "",
         "| step | s |",
         "|---|---|",
-        f"| read the MCAP file (logs.reader) | {t1 - t0:.2f} |",
-        f"| align + metrics | {t2 - t1:.2f} |",
-        f"| replay without plots (read, metrics, metrics.json, report.md) | {t3 - t2:.2f} |",
+        f"| read the MCAP file (logs.reader) | {read_s:.2f} |",
+        f"| peer: `mcap.reader.make_reader`, the same topics, `json.loads` each "
+        f"| {peer_s:.2f} |",
+        f"| metrics | {metrics_s:.2f} |",
+        f"| replay without plots (read, metrics, metrics.json, report.md) | {nofig_s:.2f} |",
         f"| **replay with the four PNG plots** | **{full_s:.2f}** |",
         f"| `mintraj replay` as a new process (Python start-up and imports included) "
         f"| {cli_s:.2f} |",
         "",
+        f"- logs.reader / mcap reader: **{peer_s / read_s:.1f}x** faster (it jumps to the "
+        "wanted messages through the chunks' message indexes).",
         f"- Goal <= 2 s: {'met' if full_s <= 2.0 else 'not met'} in process "
         f"({full_s:.2f} s); the new process adds {cli_s - full_s:.2f} s of start-up.",
         "",
