@@ -44,7 +44,7 @@ class RptTuning:
     omega_n_rad_s: float = 1.0
     zeta: float = 1.0
     omega_i_rad_s: float = 0.35
-    epsilon: float = 0.4
+    epsilon: float = 0.5  # 0.4 tracks tighter but rings after a saturating step (bench)
     integral_limit_m_s: float = 0.5        # clamp of each integrator, m*s
     accel_limit_horizontal_m_s2: float = 6.0
     accel_limit_vertical_m_s2: float = 4.0

@@ -113,3 +113,25 @@ def latest(conn: Any, kind: str, timeout_s: float = 5.0) -> Any:
     if fresh is not None:
         return fresh
     return newest if newest is not None else wait_for(conn, kind, timeout_s)
+
+
+def vehicle_ms(conn: Any) -> int:
+    """The vehicle clock now, as far as the newest telemetry tells (ms)."""
+    return int(latest(conn, "ATTITUDE").time_boot_ms)
+
+
+def stream_for(conn: Any, vehicle_s: float, send: Callable[[], None], speed: float,
+               rate_hz: float = 20.0) -> None:
+    """Call ``send`` at ``rate_hz`` (vehicle time) for ``vehicle_s`` seconds of the
+    *vehicle's* clock, so that a loaded machine (a SITL behind its speed) changes nothing."""
+    end_ms = vehicle_ms(conn) + vehicle_s * 1000.0
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        send()
+        time.sleep(1.0 / rate_hz / speed)
+        newest = None
+        while (m := conn.recv_match(type="ATTITUDE", blocking=False)) is not None:
+            newest = m
+        if newest is not None and newest.time_boot_ms >= end_ms:
+            return
+    raise AssertionError(f"the vehicle clock did not advance {vehicle_s} s within 60 s")

@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
-from tests.sitl.helpers import command, heartbeat_mode, latest, sitl_thread, wait_for
+from tests.sitl.helpers import (
+    command,
+    heartbeat_mode,
+    latest,
+    sitl_thread,
+    stream_for,
+    vehicle_ms,
+    wait_for,
+)
 
 GUIDED, LAND = 4, 9
 SPEED = 4.0
@@ -26,18 +33,16 @@ def test_ardupilot_guided_takeoff_velocity_stream_timeout_and_land() -> None:
         wait_for(gcs, "LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.8)
         # A velocity stream north, then silence: after GUID_TIMEOUT the vehicle stops.
         mask = 0b0000_1101_1100_0111  # velocity + yaw
-        end = time.monotonic() + 2.0 / SPEED
-        while time.monotonic() < end:
-            gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, mask, 0, 0, 0, 1.5, 0, 0,
-                                                       0, 0, 0, 0.0, 0.0)
-            time.sleep(0.05 / SPEED)
+        stream_for(gcs, 2.0, lambda: gcs.mav.set_position_target_local_ned_send(
+            0, 1, 1, 1, mask, 0, 0, 0, 1.5, 0, 0, 0, 0, 0, 0.0, 0.0), SPEED)
         moving = latest(gcs, "LOCAL_POSITION_NED")
         assert moving.vx > 1.0
         timeout_s = sim.autopilot.params["GUID_TIMEOUT"]
         text = wait_for(gcs, "STATUSTEXT", 2 * timeout_s, lambda m: "timed out" in m.text)
         assert "GUIDED" in text.text
-        time.sleep(3.0 / SPEED)
-        stopped = latest(gcs, "LOCAL_POSITION_NED")
+        t_ms = vehicle_ms(gcs)
+        stopped = wait_for(gcs, "LOCAL_POSITION_NED", 20.0,
+                           lambda m: m.time_boot_ms >= t_ms + 3000)
         assert math.hypot(stopped.vx, stopped.vy) < 0.2
         heartbeat_mode(gcs, 3.0, lambda m: m.custom_mode == GUIDED)  # still GUIDED
         assert command(gcs, 176, 1, LAND) == 0

@@ -16,6 +16,7 @@ from tests.sitl.helpers import (
     heartbeat_mode,
     latest,
     sitl_thread,
+    stream_for,
     wait_for,
 )
 
@@ -117,19 +118,13 @@ def test_velocity_setpoint_in_body_frame_moves_the_vehicle_along_its_heading() -
 
 
 def _stream_position_yaw(gcs, duration_s: float) -> None:  # type: ignore[no-untyped-def]
-    end = time.monotonic() + duration_s / SPEED
-    while time.monotonic() < end:
-        gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, POSITION_ONLY_MASK, 0, 0, -3,
-                                                   0, 0, 0, 0, 0, 0, math.pi / 2, 0)
-        time.sleep(0.05 / SPEED)
+    stream_for(gcs, duration_s, lambda: gcs.mav.set_position_target_local_ned_send(
+        0, 1, 1, 1, POSITION_ONLY_MASK, 0, 0, -3, 0, 0, 0, 0, 0, 0, math.pi / 2, 0), SPEED)
 
 
 def _stream_frame8(gcs, duration_s: float, mask: int) -> None:  # type: ignore[no-untyped-def]
-    end = time.monotonic() + duration_s / SPEED
-    while time.monotonic() < end:
-        gcs.mav.set_position_target_local_ned_send(0, 1, 1, 8, mask, 0, 0, 0, 1.0, 0, 0, 0, 0,
-                                                   0, math.pi / 2, 0)
-        time.sleep(0.05 / SPEED)
+    stream_for(gcs, duration_s, lambda: gcs.mav.set_position_target_local_ned_send(
+        0, 1, 1, 8, mask, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, math.pi / 2, 0), SPEED)
 
 
 @pytest.mark.timeout(30)
