@@ -77,18 +77,23 @@ def _pose() -> dict[str, Any]:
     }
 
 
+# One JSON type per field, no type lists such as ["number", "null"]: Foxglove's JSON
+# Schema reader takes "type" as one of boolean, string, number, integer, object (with
+# "properties") or array (with "items" of one of those) and refuses the channel otherwise
+# (foxglove/studio packages/mcap-support/src/parseJsonSchema.ts). A number may still be
+# null in a message (NaN written as null); the descriptions say so.
 def _triple(unit: str, frame: str = "NED") -> dict[str, Any]:
     return {
         "type": "array",
-        "items": {"type": ["number", "null"]},
+        "items": {"type": "number"},
         "minItems": 3,
         "maxItems": 3,
-        "description": f"{frame}, {unit}",
+        "description": f"{frame}, {unit}; null where not a number",
     }
 
 
 def _num(description: str) -> dict[str, Any]:
-    return {"type": ["number", "null"], "description": description}
+    return {"type": "number", "description": f"{description}; null where not a number"}
 
 
 def _int(description: str) -> dict[str, Any]:
@@ -254,10 +259,11 @@ TRUTH = Topic("/sitl/truth", "mintraj.GroundTruth", _object(
         "position_ned_m": _triple("m"),
         "velocity_ned_m_s": _triple("m/s"),
         "attitude_rpy_rad": _triple("rad", "roll, pitch, yaw"),
-        "angular_rate_frd_rad_s": {"type": ["array", "null"], "items": {"type": ["number", "null"]},
-                                   "description": "body FRD, rad/s"},
-        "extra": {"type": "object", "additionalProperties": {"type": ["number", "null"]},
-                  "description": "further named values, SI units"},
+        "angular_rate_frd_rad_s": {"type": "array", "items": {"type": "number"},
+                                   "description": "body FRD, rad/s; null when not given"},
+        "extra": {"type": "object", "properties": {},
+                  "additionalProperties": {"type": "number"},
+                  "description": "further named values (numbers), SI units"},
     }))
 
 MAVLINK_RAW = Topic("/mavlink/raw", "mintraj.MavlinkFrame", _object(
@@ -268,7 +274,8 @@ MAVLINK_RAW = Topic("/mavlink/raw", "mintraj.MavlinkFrame", _object(
                       "description": "tx: sent by the recording side; rx: received"},
         "msgid": _int("MAVLink message id"),
         "name": {"type": "string", "description": "message name"},
-        "data_base64": {"type": "string", "description": "the frame's bytes, base64"},
+        "data_base64": {"type": "string", "contentEncoding": "base64",
+                        "description": "the frame's bytes, base64"},
     }))
 
 ALL_TOPICS: tuple[Topic, ...] = (

@@ -76,6 +76,40 @@ def test_recorded_flight_reads_back_with_mcap_alone(flight_mcap: Path, plan: Pla
     assert math.isclose(q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2, 1.0)
 
 
+def _foxglove_readable(schema: dict[str, Any], where: str) -> None:
+    """The JSON Schema subset Foxglove reads (foxglove/studio, packages/mcap-support/src/
+    parseJsonSchema.ts): an object's fields each have one "type" among boolean, string
+    (contentEncoding absent or base64), number, integer, object (with "properties") and
+    array (whose "items" has one of the first five), or a "oneOf" of numeric consts."""
+    assert schema.get("type") == "object", where
+    assert isinstance(schema.get("properties"), dict), where
+    for name, field in schema["properties"].items():
+        path = f"{where}.{name}"
+        if "oneOf" in field:
+            assert all(isinstance(alt.get("const"), int | float) for alt in field["oneOf"]), path
+            continue
+        kind = field.get("type")
+        assert kind in ("boolean", "string", "number", "integer", "object", "array"), path
+        if kind == "string":
+            assert field.get("contentEncoding") in (None, "base64"), path
+        elif kind == "object":
+            _foxglove_readable(field, path)
+        elif kind == "array":
+            item = field.get("items", {})
+            assert item.get("type") in ("boolean", "string", "number", "integer", "object"), path
+            if item["type"] == "object":
+                _foxglove_readable(item, path)
+
+
+def test_every_schema_is_one_foxglove_can_read(flight_mcap: Path) -> None:
+    with flight_mcap.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    for channel in summary.channels.values():
+        schema = summary.schemas[channel.schema_id]
+        _foxglove_readable(json.loads(schema.data), f"{channel.topic} ({schema.name})")
+
+
 def test_setpoints_are_recorded_exactly_as_on_the_wire(flight_mcap: Path) -> None:
     rows = _file_order(flight_mcap)
     parser = mavlink2.MAVLink(None)
