@@ -1,0 +1,149 @@
+"""SITL speed: real-time factor in lockstep (no link) and through UDP MAVLink, CPU per
+simulated second. Peers measured in the same run: the same step function called through
+CasADi's ordinary call interface (instead of its buffer interface), and the requested
+speed factor (for the UDP runs)."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+ROOT = Path(__file__).resolve().parent.parent
+PLAN = ROOT / "tests" / "sitl" / "data" / "helion_paper2.json"
+
+
+def _cpu_s(pid: int | None = None) -> float:
+    if pid is None:
+        t = os.times()
+        return t.user + t.system
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def lockstep(name: str) -> dict[str, float]:
+    from planner.kinematics import straight_line_plan
+    from planner.plan import load_plan
+    from sitl.helion_vehicle import make_helion
+    from sitl.tracking import track_plan
+    from sitl.vehicles import make_quadrotor
+
+    if name == "helion":
+        vehicle, plan = make_helion(), load_plan(PLAN)
+    else:
+        vehicle = make_quadrotor()
+        plan = straight_line_plan([0, 0, -5], [50, 0, -5], 3.8, 0.8, 0.85)
+    cpu0 = _cpu_s()
+    result = track_plan(vehicle, plan)
+    cpu = _cpu_s() - cpu0
+    # Peer: the very same generated step, called the ordinary way (DM in, DM out).
+    f = vehicle._function
+    args = [vehicle.state, vehicle.memory, vehicle.ref, vehicle.uff, vehicle.xff,
+            vehicle.ff_on, vehicle.noise, vehicle.wind, vehicle.armed, [vehicle.spec.dt_s]]
+    n = 2000
+    t0 = time.perf_counter()
+    for _ in range(n):
+        f(*args)
+    plain_step_s = (time.perf_counter() - t0) / n
+    t0 = time.perf_counter()
+    for _ in range(n):
+        vehicle._eval()
+    buffer_step_s = (time.perf_counter() - t0) / n
+    return {"factor": result.realtime_factor, "cpu_per_sim_s": cpu / result.simulated_s,
+            "rms_m": result.rms_m, "dt_s": vehicle.spec.dt_s,
+            "plain_us": plain_step_s * 1e6, "buffer_us": buffer_step_s * 1e6}
+
+
+def through_udp(vehicle: str, speed: float, wall_s: float = 6.0) -> dict[str, float]:
+    """A SITL process at ``--speed``; a pymavlink GCS streams position setpoints at 50 Hz of
+    vehicle time and reads all telemetry. Achieved factor from time_boot_ms."""
+    from mavio.connection import open_connection
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ, MAVLINK20="1", OMP_NUM_THREADS="1")
+    proc = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--mavlink",
+                             f"udpout://127.0.0.1:{port}", "--speed", str(speed)],
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    gcs = open_connection(f"udpin://127.0.0.1:{port}", 255, 190)
+    try:
+        assert proc.stderr is not None
+        proc.stderr.readline()
+        gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
+        gcs.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        first = None
+        cpu0 = _cpu_s(proc.pid)
+        t0 = time.monotonic()
+        sent = received = 0
+        period = 1.0 / 50.0 / speed
+        next_send = t0
+        last = None
+        while time.monotonic() - t0 < wall_s:
+            now = time.monotonic()
+            if now >= next_send:
+                gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, 0, 0, -5, 0, 0,
+                                                           0, 0, 0, 0, 0, 0)
+                sent += 1
+                next_send += period
+                if sent == 20:
+                    gcs.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+            m = gcs.recv_match(blocking=True, timeout=max(0.0, min(next_send - now, 0.01)))
+            if m is not None:
+                received += 1
+                if m.get_type() == "ATTITUDE":
+                    last = (time.monotonic(), m.time_boot_ms)
+                    if first is None:
+                        first = last
+        cpu = _cpu_s(proc.pid) - cpu0
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        gcs.close()
+    if first is None or last is None or last[0] <= first[0]:
+        return {"factor": math.nan, "cpu_per_sim_s": math.nan, "msgs_per_s": 0.0}
+    sim_s = (last[1] - first[1]) / 1000.0
+    return {"factor": sim_s / (last[0] - first[0]), "cpu_per_sim_s": cpu / sim_s,
+            "msgs_per_s": received / wall_s, "sent_per_s": sent / wall_s}
+
+
+def run() -> str:
+    lines = ["## SITL (bench/sitl_bench.py)", ""]
+    lines += ["Lockstep, no link: the paper-2 plan flown from 50 Hz setpoints in-process "
+              "(sitl/tracking.py), controller and physics in one generated CasADi step.", "",
+              "| vehicle | step | real-time factor | CPU per simulated s | tracking RMS | "
+              "step via buffer | step via plain call (peer) | ratio |",
+              "|---|---|---|---|---|---|---|---|"]
+    for name in ("helion", "quadrotor"):
+        r = lockstep(name)
+        lines.append(f"| {name} | {r['dt_s'] * 1000:.0f} ms | {r['factor']:.0f}x | "
+                     f"{r['cpu_per_sim_s'] * 1000:.1f} ms | {r['rms_m'] * 100:.1f} cm | "
+                     f"{r['buffer_us']:.1f} us | {r['plain_us']:.1f} us | "
+                     f"{r['plain_us'] / r['buffer_us']:.0f}x |")
+    lines += ["", "Through UDP MAVLink: a SITL process at `--speed F`, a pymavlink ground "
+              "station streaming setpoints at 50 Hz of vehicle time and reading all "
+              "telemetry (ATTITUDE and LOCAL_POSITION_NED at 50 Hz of vehicle time, ...). "
+              "Achieved factor from the vehicle's time_boot_ms against the wall clock; the "
+              "peer is the factor asked for.", "",
+              "| vehicle | asked | achieved | achieved/asked | SITL CPU per simulated s | "
+              "messages received per wall s |", "|---|---|---|---|---|---|"]
+    for vehicle, speed in (("helion", 20.0), ("helion", 50.0), ("quadrotor", 20.0),
+                           ("quadrotor", 50.0)):
+        r = through_udp(vehicle, speed)
+        lines.append(f"| {vehicle} | {speed:.0f}x | {r['factor']:.1f}x | "
+                     f"{r['factor'] / speed:.2f} | {r['cpu_per_sim_s'] * 1000:.1f} ms | "
+                     f"{r['msgs_per_s']:.0f} |")
+    lines += ["", "Two cores shared with the rest of the machine's work: figures vary by "
+              "run; the ratios within a run are the comparison."]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(run())
