@@ -1,6 +1,12 @@
+import os
+from pathlib import Path
+
 import pytest
 
 from planner.kinematics import straight_line_plan
+from planner.plan import load_plan
+
+DATA = Path(__file__).parent / "data"
 
 
 @pytest.fixture(scope="session")
@@ -8,6 +14,13 @@ def paper2_line():
     """paper-2's kinematics (50 m north, 3.8 m/s, 0.8 m/s^2, 0.85 m/s^3) as a point-mass
     plan: the stand-in for the planner's paper-2 until a solved plan is at hand."""
     return straight_line_plan((0.0, 0.0, -5.0), (50.0, 0.0, -5.0), 3.8, 0.8, 0.85)
+
+
+@pytest.fixture(scope="session")
+def paper2():
+    """The planner's paper-2 plan: MINTRAJ_PAPER2_PLAN if set (e.g. a fresh `mintraj plan
+    --example paper-2` output), else the snapshot in tests/gcs/data (see its README)."""
+    return load_plan(os.environ.get("MINTRAJ_PAPER2_PLAN", DATA / "paper2_snapshot.json"))
 
 
 def free_udp_port():

@@ -62,16 +62,22 @@ def test_pymavlink_flies_paper2_on_px4_and_the_rate_at_the_vehicle_is_within_1_p
     assert set_mode and (set_mode[0] - t[0]) * speed >= 1.0
 
 
-def test_mavsdk_backend_flies_paper2_on_px4(paper2_line):
-    result, tap, _ = _fly(paper2_line, 2.0, backend="mavsdk")
-    _check_flown(result, paper2_line)
+def test_pymavlink_flies_the_planners_paper2_on_px4(paper2):
+    result, _tap, _ = _fly(paper2, 4.0)
+    _check_flown(result, paper2)
+    assert result.final_mode == "AUTO.LOITER"
+
+
+def test_mavsdk_backend_flies_paper2_on_px4(paper2):
+    result, tap, _ = _fly(paper2, 2.0, backend="mavsdk")
+    _check_flown(result, paper2)
     assert result.backend == "mavsdk" and result.final_mode == "HOLD"
-    assert len(tap.arrivals(84)) >= paper2_line.tf_s * 50
+    assert len(tap.arrivals(84)) >= paper2.tf_s * 50
 
 
-def test_pymavlink_flies_paper2_on_the_ardupilot_face(paper2_line):
-    result, tap, _ = _fly(paper2_line, 4.0, autopilot="ardupilot")
-    _check_flown(result, paper2_line)
+def test_pymavlink_flies_paper2_on_the_ardupilot_face(paper2):
+    result, tap, _ = _fly(paper2, 4.0, autopilot="ardupilot")
+    _check_flown(result, paper2)
     assert result.autopilot == "ardupilot" and result.final_mode in ("LOITER", "BRAKE")
     takeoffs = tap.to_vehicle_commands(22)
     assert takeoffs, "ArduCopter needs MAV_CMD_NAV_TAKEOFF in GUIDED before position targets"
@@ -192,3 +198,15 @@ def test_vehicle_leaving_offboard_aborts_without_overriding_the_pilot(paper2_lin
     assert result.aborted and "left OFFBOARD for POSCTL" in result.reason, result.reason
     assert result.final_mode == "POSCTL"  # not forced into hold over the pilot
     assert result.timings.hold_commanded_s is None
+
+
+def test_signed_flight_signs_every_packet_it_sends(paper2_line, tmp_path):
+    from mavio.signing import load_key
+
+    key_file = tmp_path / "key.txt"
+    key_file.write_text("mintraj signing test\n")
+    result, tap, _ = _fly(paper2_line, 4.0, signing_key=load_key(key_file),
+                          sitl_extra=("--signing-key", str(key_file)))
+    _check_flown(result, paper2_line)
+    sent = [d for _, _, d in tap.to_vehicle]
+    assert sent and all(d[0] == 0xFD and d[2] & 0x01 for d in sent)  # MAVLINK_IFLAG_SIGNED

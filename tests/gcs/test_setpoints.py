@@ -51,6 +51,15 @@ def test_samples_equal_the_plan_polynomial_to_a_micrometre(paper2_line, rate_hz)
     assert np.max(np.abs(stream.position_ned_m - expected)) < 1e-6
 
 
+def test_a_solved_multi_segment_plan_samples_to_a_micrometre(paper2):
+    stream = sample_plan(paper2, 50.0)
+    assert len(paper2.segments) > 1
+    expected = _independent_position(paper2, stream.t_s)
+    assert np.max(np.abs(stream.position_ned_m - expected)) < 1e-6
+    yaw = paper2.states_at(stream.t_s, ("psi",))[:, 0]
+    assert np.allclose(stream.yaw_rad, yaw, atol=1e-12)
+
+
 def test_samples_between_nodes_are_not_linear_interpolation():
     plan = _curved_plan()
     stream = sample_plan(plan, 50.0)
