@@ -14,7 +14,8 @@ is compared in the vehicle's frame, shifted by it.
 Errors are vehicle minus plan, local NED, over the vehicle samples whose plan time lies in
 [0, tf]. Lag is the delay that maximises the cross-correlation of flown and planned
 velocity (all three axes, on a uniform grid at the median sample interval,
-refined by a parabola through the peak); positive means the vehicle is behind the plan.
+refined by a parabola through the peak, searched within +-2 s); positive means the
+vehicle is behind the plan.
 Path distance is the distance of each flown point to the planned path as a curve (the
 plan densely sampled as a polyline), independent of time.
 """
