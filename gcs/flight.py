@@ -358,9 +358,8 @@ class _Flight:
         start = stream.start_hold
         target_mode = self.offboard_mode()
         if self.autopilot == Autopilot.PX4:
-            streamer = self._start_streamer(start if not grounded else self._here_hold())
+            self._start_streamer(start)
             self.clock.sleep(cfg.prestream_s)
-            streamer.hold(start)
             if not self.status().armed:
                 self.arm()
             self.set_mode(target_mode)
@@ -376,7 +375,7 @@ class _Flight:
                                        cfg.command_timeout_s)
                 self._wait_until(lambda p: p.down_m <= start.down_m + cfg.start_tolerance_m,
                                  f"the take-off to {takeoff_alt:.1f} m", cfg.reach_start_timeout_s)
-            streamer = self._start_streamer(start)
+            self._start_streamer(start)
             self.clock.sleep(cfg.prestream_s)
             self.set_mode(target_mode)
         self.t["mode_confirmed_s"] = self.clock.now_s()

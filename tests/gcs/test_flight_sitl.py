@@ -210,3 +210,17 @@ def test_signed_flight_signs_every_packet_it_sends(paper2_line, tmp_path):
     _check_flown(result, paper2_line)
     sent = [d for _, _, d in tap.to_vehicle]
     assert sent and all(d[0] == 0xFD and d[2] & 0x01 for d in sent)  # MAVLINK_IFLAG_SIGNED
+
+
+def test_a_refused_mode_change_is_one_line_with_exit_code_2():
+    from gcs.link import CommandRefused
+
+    port = free_udp_port()
+    with SitlProcess(port, speed=4.0), \
+            Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(4.0))) as link:
+        link.wait_vehicle(5.0)
+        with pytest.raises(CommandRefused) as info:  # AUTO.MISSION with no mission
+            link.command_long(176, (1, 4, 4), "mode change to AUTO.MISSION")
+    assert info.value.exit_code == 2
+    assert str(info.value) == ("mode change to AUTO.MISSION refused by the vehicle: "
+                               "MAV_RESULT DENIED")
