@@ -143,3 +143,38 @@ def test_paper2_flown_over_udp_mavlink_tracks_like_lockstep(vehicle: str) -> Non
     limit = 0.05 if vehicle == "quadrotor" else 0.10
     assert rms <= limit, f"{vehicle} over UDP: RMS {rms:.3f} m with {lag:.3f} s latency"
     assert lag < 0.1
+
+
+def test_steady_wind_is_rejected_by_the_integrators_and_tilts_the_vehicle_into_it() -> None:
+    from sitl.environment import wind_from
+    from sitl.tracking import start_in_hover
+
+    vehicle = make_quadrotor()
+    env = EnvironmentConfig(wind_ned_m_s=wind_from(6.0, 90.0))  # from the east
+    from sitl.environment import Environment
+
+    air = Environment(env, vehicle.spec.dt_s)
+    start_in_hover(vehicle, np.array([0.0, 0.0, -5.0]), 0.0)
+    for _ in range(round(20.0 / vehicle.spec.dt_s)):
+        air.fill(vehicle.wind, vehicle.noise)
+        vehicle.step()
+    assert np.allclose(vehicle.wind, [0.0, -6.0, 0.0], atol=1e-9)
+    assert np.linalg.norm(vehicle.position_ned_m() - [0.0, 0.0, -5.0]) < 0.02
+    assert vehicle.euler_rad()[0] > 0.02  # rolled right, into the wind from the east
+
+
+def test_gps_noise_reaches_what_the_controller_sees_not_the_truth() -> None:
+    from sitl.environment import Environment
+
+    vehicle = make_quadrotor()
+    air = Environment(EnvironmentConfig(gps_position_sigma_m=0.3, seed=2), vehicle.spec.dt_s)
+    noise = np.empty((5000, 6))
+    for i in range(noise.shape[0]):
+        air.fill(vehicle.wind, vehicle.noise)
+        noise[i] = vehicle.noise
+    assert 0.15 < noise[:, 0:3].std() < 0.45
+    assert np.all(noise[:, 3:6] == 0.0) and np.all(vehicle.wind == 0.0)
+    noisy = track_plan(make_quadrotor(), paper2_kinematics(),
+                       EnvironmentConfig(gps_position_sigma_m=0.3, seed=2))
+    calm = track_plan(make_quadrotor(), paper2_kinematics())
+    assert noisy.rms_m > 2 * calm.rms_m  # the truth wanders because the fix does
