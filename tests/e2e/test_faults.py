@@ -192,3 +192,81 @@ def test_flight_test_runs_the_mavsdk_backend_too(tmp_path, paper2_plan_path, veh
                         vehicle=vehicle)
     assert res.passed, res.reason
     assert res.rms_position_error_m is not None and res.rms_position_error_m < 0.3
+
+
+def _attack(port: int, replay: list[bytes], stop: threading.Event) -> int:
+    """Unsigned, wrong-key and replayed commands and setpoints at the vehicle's own port."""
+    import socket
+
+    from mavio.signing import enable_signing, key_from_passphrase
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    plain = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                       source_component=190)
+    forged = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                        source_component=190)
+    enable_signing(forged, key_from_passphrase("not the key"))
+    sent = 0
+    try:
+        while not stop.is_set():
+            for conn in (plain, forged):
+                mav = conn.mav
+                mav.command_long_send(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)  # force disarm
+                mav.command_long_send(1, 1, 176, 0, 129, 4, 6, 0, 0, 0, 0)    # PX4 LAND
+                mav.set_position_target_local_ned_send(
+                    0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, 0b110111111000,
+                    -40.0, 0.0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0)
+                sent += 3
+            for data in replay:
+                sock.sendto(data, ("127.0.0.1", port))
+                sent += 1
+            time.sleep(0.02)
+    finally:
+        plain.close()
+        forged.close()
+        sock.close()
+    return sent
+
+
+def test_signed_flight_flies_and_an_attacker_on_the_port_achieves_nothing(tmp_path,
+                                                                         paper2_plan_path):
+    key_file = tmp_path / "key.txt"
+    key_file.write_text("mintraj e2e signing passphrase\n")
+    captured: list[bytes] = []
+    tap = Wiretap()
+
+    def capture(direction: str, data: bytes, now: float) -> None:
+        if direction == "to_source" and len(captured) < 200:
+            captured.append(bytes(data))  # the ground station's signed traffic, first 200
+        tap(direction, data, now)
+
+    stop = threading.Event()
+    attacks: list[int] = []
+    attack_window: list[float] = []
+
+    def progress(p) -> None:
+        if p.t_s >= 4.0 and not attack_window:
+            attack_window.append(time.monotonic())
+            text = (tmp_path / "sitl.log").read_text()
+            port = int(text.split("on udp 127.0.0.1:", 1)[1].split(",", 1)[0])
+            threading.Thread(target=lambda: attacks.append(_attack(port, captured, stop)),
+                             daemon=True).start()
+        if p.t_s >= 10.0 and len(attack_window) == 1:
+            attack_window.append(time.monotonic())
+            stop.set()
+
+    cfg = FlightTestConfig(plan_path=paper2_plan_path, out_dir=tmp_path, speed=2.0,
+                           gust_m_s=0.0, signing_key_path=key_file, link_faults=LinkFaults(),
+                           quiet=True)
+    res = run_flight_test(cfg, on_progress=progress, relay_tap=capture)
+    stop.set()
+    assert res.passed, res.reason
+    assert attacks and attacks[0] > 500, "the attacker sent too little to prove anything"
+    # Had one forged setpoint (40 m south, 1 m up) been taken, the error would show it.
+    assert res.max_position_error_m is not None and res.max_position_error_m < 1.0
+    start, end = attack_window
+    beats = [m for t, m in tap.of("to_target", "HEARTBEAT")
+             if start <= t <= end + 0.5 and m.get_srcComponent() == 1]  # type: ignore
+    assert beats and all(m.custom_mode == PX4_OFFBOARD and m.base_mode & 128  # type: ignore
+                         for m in beats)
+    assert "signed" in (tmp_path / "sitl.log").read_text()
