@@ -1,0 +1,140 @@
+"""`mintraj plan` and `mintraj validate`: thin shells over planner.solve and planner.validate."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from planner.plan import Plan, PlanFileError, load_plan
+
+
+class PlannerCliError(Exception):
+    def __init__(self, message: str, exit_code: int = 2) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+def register(sub: Any) -> None:
+    plan = sub.add_parser("plan", help="solve a minimum-time problem and write a plan file")
+    src = plan.add_mutually_exclusive_group(required=True)
+    src.add_argument("--example", help="a named example: paper-1, paper-2")
+    src.add_argument("--problem", help="a problem file (TOML or JSON, see README)")
+    plan.add_argument("--nodes", type=int,
+                      help="node budget N (the seed's polynomial order): segments of the "
+                           "chosen degree until N intervals are covered")
+    plan.add_argument("--segments", type=int, help="number of LGL elements (1 = the seed's "
+                                                   "global polynomial of degree --nodes)")
+    plan.add_argument("--degree", type=int, help="degree of each element (default 5)")
+    plan.add_argument("--transcription", choices=("galerkin", "collocation"))
+    plan.add_argument("--solver", choices=("ipopt", "sqp"))
+    plan.add_argument("--quiet", action="store_true", help="no solver iteration table")
+    plan.add_argument("--out", required=True, help="plan file to write (JSON)")
+    plan.set_defaults(handler=_plan)
+    val = sub.add_parser("validate", help="RK check and dense bound check of a plan file")
+    val.add_argument("plan", help="plan file")
+    val.add_argument("--json", action="store_true", help="print one JSON object")
+    val.set_defaults(handler=_validate)
+
+
+def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
+    from planner.problem import Mesh
+
+    degree = args.degree or method.mesh.degree
+    segments = args.segments
+    if args.nodes is not None:
+        if args.nodes < 2:
+            raise PlannerCliError(f"--nodes must be >= 2, got {args.nodes}")
+        if segments == 1:
+            degree = args.nodes
+        elif segments is None:
+            segments = max(1, math.ceil(args.nodes / degree))
+        else:
+            degree = max(2, math.ceil(args.nodes / segments))
+    segments = segments or method.mesh.segments
+    if segments < 1 or degree < 2:
+        raise PlannerCliError(f"--segments must be >= 1 and --degree >= 2, got "
+                              f"{segments} and {degree}")
+    changes: dict[str, Any] = {"mesh": Mesh(segments, degree), "verbose": not args.quiet}
+    if args.transcription:
+        changes["transcription"] = args.transcription
+    if args.solver:
+        changes["solver"] = args.solver
+    return replace(method, **changes)
+
+
+def summary(plan: Plan) -> str:
+    s, p, v = plan.solver, plan.problem, plan.validation
+    m = p.get("method", {})
+    lines = [f"{p.get('name', 'plan')}: t_f = {plan.tf_s:.4f} s"]
+    bound = s.get("kinematic_bound_s")
+    if bound:
+        lines[0] += f" (jerk-limited bound {bound:.4f} s, gap {100 * s['gap_to_bound']:+.3f} %)"
+    lines.append(f"  mesh {m.get('segments')} x degree {m.get('degree')} = {plan.node_count} "
+                 f"nodes, {m.get('transcription')}, {s.get('name')}: {s.get('status')} after "
+                 f"{s.get('iterations')} iterations, {s.get('wall_time_s', 0):.1f} s wall "
+                 f"({s.get('build_time_s', 0):.1f} s build)")
+    if v:
+        rk = v.get("rk_max_position_deviation_m")
+        dense = v.get("dense_excess", {})
+        worst = max(dense.items(), key=lambda kv: kv[1], default=("-", 0.0))
+        rk_txt = "n/a" if rk is None else f"{100 * rk:.2f} cm"
+        lines.append(f"  RK (exact model) max position deviation {rk_txt}; dense check "
+                     f"({v.get('dense_points_per_interval')} pts/interval): worst excess "
+                     f"{100 * worst[1]:.3f} % ({worst[0]}), "
+                     f"{sum(1 for x in dense.values() if x > 0)} of {len(dense)} bounds "
+                     f"exceeded anywhere")
+    return "\n".join(lines)
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from planner.problem import Method, PlanningInputError
+    from planner.solve import SolveError, solve
+    from planner.validate import validate_plan
+
+    try:
+        if args.example:
+            from planner.examples import example
+
+            ex = example(args.example)
+            problem, method = ex.build(), Method(mesh=ex.mesh)
+        else:
+            from planner.problem_file import load_problem
+
+            problem, method = load_problem(args.problem)
+        method = _method_from_args(args, method)
+        out = Path(args.out)
+        if out.exists() and out.is_dir():
+            raise PlannerCliError(f"--out {out} is a directory; expected a file name")
+        plan = solve(problem, method)
+    except PlanningInputError as err:
+        raise PlannerCliError(str(err), 2) from None
+    except SolveError as err:
+        raise PlannerCliError(str(err), 3) from None
+    plan = plan.replace(validation=validate_plan(plan))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    plan.save(out)
+    print(summary(plan))
+    print(f"  wrote {out}")
+    return 0
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from planner.validate import validate_plan
+
+    try:
+        plan = load_plan(args.plan)
+    except PlanFileError as err:
+        raise PlannerCliError(str(err), 2) from None
+    result = validate_plan(plan)
+    if args.json:
+        json.dump(result, sys.stdout, allow_nan=False,
+                  default=lambda o: None)
+        sys.stdout.write("\n")
+    else:
+        print(summary(plan.replace(validation=result)))
+    return 0

@@ -1,0 +1,61 @@
+"""The seed paper's two examples as named problems, and the mesh each is solved on.
+
+The seed does not give the flight direction; both examples fly **north** (+px in NED)
+at heading 0 (psi = 0, which Table 3 bounds to +-0.18 rad), at 10 m above the origin.
+Ends: HeLion hover trim (states and controls, Table 4) at both points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from planner.models.helion import HelionModel
+from planner.problem import Mesh, PlanningInputError, Problem, hover_to_hover
+
+ALTITUDE_M = 10.0
+
+
+@dataclass(frozen=True)
+class Example:
+    name: str
+    description: str
+    build: Callable[[], Problem]
+    mesh: Mesh               # what `mintraj plan --example` uses by default
+    paper_nodes: int         # the seed's polynomial order N
+
+
+def paper_1() -> Problem:
+    """Seed example 1: 70 m hover to hover, Table 3 bounds only (seed: N = 80)."""
+    return hover_to_hover(HelionModel(), (0.0, 0.0, -ALTITUDE_M), (70.0, 0.0, -ALTITUDE_M),
+                          name="paper-1",
+                          description="seed example 1: 70 m north, hover to hover, Table 3 "
+                                      "bounds only")
+
+
+def paper_2() -> Problem:
+    """Seed example 2: 50 m, plus control-rate, |V|, |a| and |J| limits (seed: N = 60)."""
+    return hover_to_hover(
+        HelionModel(), (0.0, 0.0, -ALTITUDE_M), (50.0, 0.0, -ALTITUDE_M),
+        # seed, example 2; "0.12 <= d(lat)/dt <= 0.12" read as +-0.12 (DESIGN.md errata)
+        control_rate_bounds={"delta_col": (-0.1, 0.1), "delta_lat": (-0.12, 0.12),
+                             "delta_lon": (-0.12, 0.12), "delta_ped": (-0.12, 0.12)},
+        speed_max_m_s=3.8, accel_max_m_s2=0.8, jerk_max_m_s3=0.85,
+        name="paper-2",
+        description="seed example 2: 50 m north, hover to hover, Table 3 bounds, control "
+                    "rates, |V| <= 3.8 m/s, |a| <= 0.8 m/s^2, |J| <= 0.85 m/s^3")
+
+
+EXAMPLES: dict[str, Example] = {
+    "paper-1": Example("paper-1", "70 m north, Table 3 bounds only", paper_1, Mesh(16, 5), 80),
+    "paper-2": Example("paper-2", "50 m north, rate/speed/accel/jerk limits", paper_2,
+                       Mesh(12, 5), 60),
+}
+
+
+def example(name: str) -> Example:
+    try:
+        return EXAMPLES[name]
+    except KeyError:
+        raise PlanningInputError(f"unknown example {name!r}; expected one of "
+                                 f"{', '.join(EXAMPLES)}") from None

@@ -1,0 +1,288 @@
+"""The minimum-time problem (what to solve) and the method (how), as separate frozen objects.
+
+Problem (rockit-like): a vehicle model, the boundary states (hover trims, pinned with
+their controls), box bounds on states and controls, control-rate bounds, the |V|, a and
+J limits of the seed's eq. (1) (a = d|V|/dt, J = da/dt, |V| = sqrt(u^2 + v^2 + w^2)),
+obstacles O(x) >= 0 and a free final time. Method: mesh (segments x degree), Galerkin
+or collocation, IPOPT or SQP, smoothing width of the model's stand-ins.
+
+Every inconsistency a user can cause raises :class:`PlanningInputError` (exit code 2)
+with one line naming what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from planner.models.base import FloatArray, VehicleModel
+
+Interval = tuple[float, float]
+
+
+class PlanningInputError(ValueError):
+    """A problem that cannot be posed as given (bad names, contradicting bounds, ...)."""
+
+    exit_code = 2
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """Keep-out ball: |p - centre| >= radius (NED, m)."""
+
+    centre_ned_m: tuple[float, float, float]
+    radius_m: float
+
+    def clearance_sq(self, p: Any) -> Any:
+        """|p - c|^2 - r^2 (>= 0 outside); ``p`` rows of (north, east, down) or symbols."""
+        c = self.centre_ned_m
+        return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 + (p[2] - c[2]) ** 2 - self.radius_m ** 2
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "sphere", "centre_ned_m": list(self.centre_ned_m),
+                "radius_m": self.radius_m}
+
+
+@dataclass(frozen=True)
+class VerticalCylinder:
+    """Keep-out vertical cylinder of infinite height around (north, east): a tower, a pole."""
+
+    centre_ne_m: tuple[float, float]
+    radius_m: float
+
+    def clearance_sq(self, p: Any) -> Any:
+        c = self.centre_ne_m
+        return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 - self.radius_m ** 2
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "vertical-cylinder", "centre_ne_m": list(self.centre_ne_m),
+                "radius_m": self.radius_m}
+
+
+Obstacle = Sphere | VerticalCylinder
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """``segments`` LGL elements of ``degree`` each (degree + 1 nodes, ends shared).
+
+    ``segments == 1`` is the seed's one global polynomial. Node count:
+    segments * degree + 1.
+    """
+
+    segments: int
+    degree: int
+
+    @property
+    def node_count(self) -> int:
+        return self.segments * self.degree + 1
+
+    def __post_init__(self) -> None:
+        if self.segments < 1 or self.degree < 2:
+            raise PlanningInputError(
+                f"mesh needs segments >= 1 and degree >= 2, got {self.segments} x {self.degree}")
+
+
+@dataclass(frozen=True)
+class Method:
+    """How to transcribe and solve. Defaults are what ``mintraj plan`` uses."""
+
+    mesh: Mesh = field(default_factory=lambda: Mesh(12, 5))
+    transcription: Literal["galerkin", "collocation"] = "galerkin"
+    solver: Literal["ipopt", "sqp"] = "ipopt"
+    smoothing_m_s: float = 0.02        # width of the model's smooth stand-ins
+    dense_points: int = 4              # extra bound-check points per node interval
+    moving_mesh: bool = True           # element durations are unknowns (joints find the
+    #                                    switches of a bang-bang jerk)
+    continuous_controls: bool | None = None  # None: continuous iff control rates bounded
+    max_iterations: int = 1000
+    tolerance: float = 1e-8
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        if self.transcription not in ("galerkin", "collocation"):
+            raise PlanningInputError(f"transcription must be galerkin or collocation, "
+                                     f"got {self.transcription!r}")
+        if self.solver not in ("ipopt", "sqp"):
+            raise PlanningInputError(f"solver must be ipopt or sqp, got {self.solver!r}")
+        if not (self.smoothing_m_s > 0 and math.isfinite(self.smoothing_m_s)):
+            raise PlanningInputError(f"smoothing must be > 0 m/s, got {self.smoothing_m_s}")
+        if self.dense_points < 0:
+            raise PlanningInputError(f"dense_points must be >= 0, got {self.dense_points}")
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """Minimum time from ``start_state`` to ``goal_state``; arrays in the model's name order.
+
+    ``start_control``/``goal_control`` pin the end controls (hover trim) when given.
+    Bounds are (lower, upper) per name, +-inf for one-sided; a missing name is free.
+    ``control_rate_bounds`` in units per second. The kinematic limits (None = none):
+    ``speed_max_m_s`` on |V|, ``accel_max_m_s2`` on |a|, ``jerk_max_m_s3`` on |J|.
+    """
+
+    model: VehicleModel
+    start_state: FloatArray
+    goal_state: FloatArray
+    start_control: FloatArray | None = None
+    goal_control: FloatArray | None = None
+    state_bounds: Mapping[str, Interval] = field(default_factory=dict)
+    control_bounds: Mapping[str, Interval] = field(default_factory=dict)
+    control_rate_bounds: Mapping[str, Interval] = field(default_factory=dict)
+    speed_max_m_s: float | None = None
+    accel_max_m_s2: float | None = None
+    jerk_max_m_s3: float | None = None
+    obstacles: tuple[Obstacle, ...] = ()
+    wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    tf_max_s: float = 600.0
+    name: str = "problem"
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        check_problem(self)
+
+    @property
+    def velocity_names(self) -> tuple[str, str, str]:
+        """The three velocity states whose norm is |V| (body u, v, w for HeLion)."""
+        names = getattr(self.model, "velocity_names", ("u", "v", "w"))
+        return (names[0], names[1], names[2])
+
+    @property
+    def distance_m(self) -> float:
+        return float(np.linalg.norm(self.goal_state[0:3] - self.start_state[0:3]))
+
+    def kinematic_bound_s(self) -> float | None:
+        """The jerk-limited rest-to-rest time over the straight distance (a lower bound on
+        t_f when all three limits are set and the ends are hovers), else None."""
+        from planner.kinematics import rest_to_rest_time_s
+
+        limits = (self.speed_max_m_s, self.accel_max_m_s2, self.jerk_max_m_s3)
+        if any(v is None for v in limits) or self.distance_m <= 0:
+            return None
+        v, a, j = (float(x) for x in limits)  # type: ignore[arg-type]
+        return rest_to_rest_time_s(self.distance_m, v, a, j)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Bounds and limits as solved (the plan file's ``"problem"``)."""
+        def opt(v: float | None) -> float | None:
+            return None if v is None else float(v)
+
+        return {
+            "name": self.name,
+            "description": self.description,
+            "model": self.model.name,
+            "start_state": np.asarray(self.start_state).tolist(),
+            "goal_state": np.asarray(self.goal_state).tolist(),
+            "start_control": None if self.start_control is None
+            else np.asarray(self.start_control).tolist(),
+            "goal_control": None if self.goal_control is None
+            else np.asarray(self.goal_control).tolist(),
+            "state_bounds": {k: list(v) for k, v in self.state_bounds.items()},
+            "control_bounds": {k: list(v) for k, v in self.control_bounds.items()},
+            "control_rate_bounds_per_s": {k: list(v) for k, v in
+                                          self.control_rate_bounds.items()},
+            "speed_max_m_s": opt(self.speed_max_m_s),
+            "accel_max_m_s2": opt(self.accel_max_m_s2),
+            "jerk_max_m_s3": opt(self.jerk_max_m_s3),
+            "obstacles": [o.to_dict() for o in self.obstacles],
+            "wind_ned_m_s": list(self.wind_ned_m_s),
+            "kinematic_bound_s": self.kinematic_bound_s(),
+        }
+
+
+def hover_to_hover(model: VehicleModel, start_ned_m: tuple[float, float, float],
+                   goal_ned_m: tuple[float, float, float], yaw_rad: float = 0.0,
+                   **kwargs: Any) -> Problem:
+    """Rest to rest between two hover trims (states and controls pinned), heading ``yaw_rad``.
+
+    Table 3 (the model's ``default_bounds``) applies unless ``state_bounds`` or
+    ``control_bounds`` are given.
+    """
+    t0 = model.hover_trim(start_ned_m, yaw_rad)
+    t1 = model.hover_trim(goal_ned_m, yaw_rad)
+    defaults = model.default_bounds()
+    kwargs.setdefault("state_bounds", dict(defaults.state))
+    kwargs.setdefault("control_bounds", dict(defaults.control))
+    # A model whose controls are not held at trim in a hover (the point mass: its control
+    # is the jerk, which a rest-to-rest optimum switches at t = 0) says so.
+    pin = getattr(model, "pin_trim_controls", True)
+    return Problem(model=model, start_state=t0.state, goal_state=t1.state,
+                   start_control=t0.control if pin else None,
+                   goal_control=t1.control if pin else None, **kwargs)
+
+
+def _check_interval(what: str, name: str, iv: Any) -> Interval:
+    try:
+        lo, hi = float(iv[0]), float(iv[1])
+    except (TypeError, ValueError, IndexError):
+        raise PlanningInputError(f"{what} {name!r}: expected [lower, upper], got {iv!r}") from None
+    if math.isnan(lo) or math.isnan(hi) or lo >= hi:
+        raise PlanningInputError(f"{what} {name!r}: expected lower < upper, got [{lo}, {hi}]")
+    return lo, hi
+
+
+def check_problem(p: Problem) -> None:
+    """Raise PlanningInputError naming the first inconsistency."""
+    m = p.model
+    nx, nu = len(m.state_names), len(m.control_names)
+    for label, arr, n in (("start_state", p.start_state, nx), ("goal_state", p.goal_state, nx),
+                          ("start_control", p.start_control, nu),
+                          ("goal_control", p.goal_control, nu)):
+        if arr is None:
+            continue
+        a = np.asarray(arr, dtype=float)
+        if a.shape != (n,) or not np.all(np.isfinite(a)):
+            raise PlanningInputError(f"{label}: expected {n} finite values, got shape {a.shape}")
+    for what, bounds, names in (("state bound", p.state_bounds, m.state_names),
+                                ("control bound", p.control_bounds, m.control_names),
+                                ("control-rate bound", p.control_rate_bounds, m.control_names)):
+        for name, iv in bounds.items():
+            if name not in names:
+                raise PlanningInputError(
+                    f"{what} for unknown name {name!r}; {m.name} has {', '.join(names)}")
+            _check_interval(what, name, iv)
+    for name, iv in p.control_rate_bounds.items():
+        if not iv[0] <= 0.0 <= iv[1]:
+            raise PlanningInputError(
+                f"control-rate bound {name!r} {list(iv)} excludes 0, but the ends are at rest")
+    for label, state in (("start", p.start_state), ("goal", p.goal_state)):
+        for i, name in enumerate(m.state_names):
+            if name in p.state_bounds:
+                lo, hi = p.state_bounds[name]
+                if not lo <= state[i] <= hi:
+                    raise PlanningInputError(
+                        f"{label} state {name} = {state[i]:.6g} lies outside its bound "
+                        f"[{lo}, {hi}]")
+    for label, ctrl in (("start", p.start_control), ("goal", p.goal_control)):
+        if ctrl is None:
+            continue
+        for i, name in enumerate(m.control_names):
+            if name in p.control_bounds:
+                lo, hi = p.control_bounds[name]
+                if not lo <= ctrl[i] <= hi:
+                    raise PlanningInputError(
+                        f"{label} control {name} = {ctrl[i]:.6g} lies outside its bound "
+                        f"[{lo}, {hi}]")
+    for label, value in (("speed_max_m_s", p.speed_max_m_s),
+                         ("accel_max_m_s2", p.accel_max_m_s2),
+                         ("jerk_max_m_s3", p.jerk_max_m_s3)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise PlanningInputError(f"{label} must be a positive number, got {value}")
+    vel = p.velocity_names
+    if any(n not in m.state_names for n in vel):
+        raise PlanningInputError(f"model {m.name} lacks the velocity states {vel}")
+    if p.distance_m <= 0:
+        raise PlanningInputError("start and goal positions coincide; nothing to plan")
+    for ob in p.obstacles:
+        if not (ob.radius_m > 0 and math.isfinite(ob.radius_m)):
+            raise PlanningInputError(f"obstacle radius must be > 0, got {ob.radius_m}")
+        for label, state in (("start", p.start_state), ("goal", p.goal_state)):
+            if float(ob.clearance_sq(state[0:3])) <= 0:
+                raise PlanningInputError(f"the {label} position lies inside obstacle "
+                                         f"{ob.to_dict()}")
+    if not (p.tf_max_s > 0 and math.isfinite(p.tf_max_s)):
+        raise PlanningInputError(f"tf_max_s must be > 0, got {p.tf_max_s}")

@@ -1,0 +1,159 @@
+"""User problems from a TOML or JSON file (documented in README.md, "Problem files").
+
+Every key is checked; anything unknown or malformed is a PlanningInputError (exit 2)
+naming the key and what was expected.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from planner.problem import (
+    Interval,
+    Mesh,
+    Method,
+    PlanningInputError,
+    Problem,
+    Sphere,
+    VerticalCylinder,
+    hover_to_hover,
+)
+
+TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_rad",
+            "speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3", "state_bounds",
+            "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method"}
+METHOD_KEYS = {"segments", "degree", "transcription", "solver", "smoothing_m_s",
+               "dense_points", "max_iterations", "tolerance"}
+
+
+def _model(name: Any) -> Any:
+    if name == "helion":
+        from planner.models.helion import HelionModel
+
+        return HelionModel()
+    if name == "point-mass":
+        from planner.models.point_mass import PointMassModel
+
+        return PointMassModel()
+    raise PlanningInputError(f"model: expected \"helion\" or \"point-mass\", got {name!r}")
+
+
+def _vector(key: str, value: Any, n: int) -> tuple[float, ...]:
+    try:
+        out = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        out = ()
+    if len(out) != n or not all(math.isfinite(v) for v in out):
+        raise PlanningInputError(f"{key}: expected {n} finite numbers, got {value!r}")
+    return out
+
+
+def _number(key: str, value: Any) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise PlanningInputError(f"{key}: expected a number, got {value!r}")
+    return float(value)
+
+
+def _intervals(key: str, table: Any) -> dict[str, Interval]:
+    if not isinstance(table, dict):
+        raise PlanningInputError(f"{key}: expected a table of name = [lower, upper]")
+    out = {}
+    for name, pair in table.items():
+        lo, hi = _vector(f"{key}.{name}", pair, 2)
+        out[str(name)] = (lo, hi)
+    return out
+
+
+def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
+    unknown = set(data) - TOP_KEYS
+    if unknown:
+        raise PlanningInputError(f"unknown key(s) {', '.join(sorted(unknown))}; expected "
+                                 f"some of {', '.join(sorted(TOP_KEYS))}")
+    model = _model(data.get("model", "helion"))
+    for key in ("start_ned_m", "goal_ned_m"):
+        if key not in data:
+            raise PlanningInputError(f"missing {key} = [north, east, down] (m)")
+    start = _vector("start_ned_m", data["start_ned_m"], 3)
+    goal = _vector("goal_ned_m", data["goal_ned_m"], 3)
+    defaults = model.default_bounds()
+    state_bounds = dict(defaults.state)
+    state_bounds.update(_intervals("state_bounds", data.get("state_bounds", {})))
+    control_bounds = dict(defaults.control)
+    control_bounds.update(_intervals("control_bounds", data.get("control_bounds", {})))
+    obstacles: list[Sphere | VerticalCylinder] = []
+    for i, ob in enumerate(data.get("obstacles", [])):
+        if not isinstance(ob, dict):
+            raise PlanningInputError(f"obstacles[{i}]: expected a table")
+        kind = ob.get("type")
+        radius = _number(f"obstacles[{i}].radius_m", ob.get("radius_m"))
+        if radius is None:
+            raise PlanningInputError(f"obstacles[{i}]: missing radius_m")
+        if kind == "sphere":
+            c3 = _vector(f"obstacles[{i}].centre_ned_m", ob.get("centre_ned_m"), 3)
+            obstacles.append(Sphere((c3[0], c3[1], c3[2]), radius))
+        elif kind == "vertical-cylinder":
+            c2 = _vector(f"obstacles[{i}].centre_ne_m", ob.get("centre_ne_m"), 2)
+            obstacles.append(VerticalCylinder((c2[0], c2[1]), radius))
+        else:
+            raise PlanningInputError(f"obstacles[{i}].type: expected \"sphere\" or "
+                                     f"\"vertical-cylinder\", got {kind!r}")
+    wind = _vector("wind_ned_m_s", data.get("wind_ned_m_s", [0.0, 0.0, 0.0]), 3)
+    yaw = _number("yaw_rad", data.get("yaw_rad", 0.0)) or 0.0
+    try:
+        problem = hover_to_hover(
+            model, (start[0], start[1], start[2]), (goal[0], goal[1], goal[2]), yaw,
+            state_bounds=state_bounds, control_bounds=control_bounds,
+            control_rate_bounds=_intervals("control_rate_bounds",
+                                           data.get("control_rate_bounds", {})),
+            speed_max_m_s=_number("speed_max_m_s", data.get("speed_max_m_s")),
+            accel_max_m_s2=_number("accel_max_m_s2", data.get("accel_max_m_s2")),
+            jerk_max_m_s3=_number("jerk_max_m_s3", data.get("jerk_max_m_s3")),
+            obstacles=tuple(obstacles), wind_ned_m_s=(wind[0], wind[1], wind[2]),
+            name=str(data.get("name", "problem")),
+            description=str(data.get("description", "")))
+    except RuntimeError as err:  # a trim that does not converge
+        raise PlanningInputError(f"cannot trim {model.name} at the ends: {err}") from None
+    method_data = data.get("method", {})
+    if not isinstance(method_data, dict):
+        raise PlanningInputError("method: expected a table")
+    unknown = set(method_data) - METHOD_KEYS
+    if unknown:
+        raise PlanningInputError(f"unknown method key(s) {', '.join(sorted(unknown))}; "
+                                 f"expected some of {', '.join(sorted(METHOD_KEYS))}")
+    kwargs: dict[str, Any] = {}
+    for key in ("transcription", "solver"):
+        if key in method_data:
+            kwargs[key] = str(method_data[key])
+    for key in ("smoothing_m_s", "tolerance"):
+        if key in method_data:
+            kwargs[key] = _number(f"method.{key}", method_data[key])
+    for key in ("dense_points", "max_iterations"):
+        if key in method_data:
+            kwargs[key] = int(_number(f"method.{key}", method_data[key]) or 0)
+    mesh = Mesh(int(method_data.get("segments", 12)), int(method_data.get("degree", 5)))
+    return problem, Method(mesh=mesh, **kwargs)
+
+
+def load_problem(path: str | Path) -> tuple[Problem, Method]:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as err:
+        raise PlanningInputError(f"cannot read problem file {p}: {err.strerror or err}") from None
+    try:
+        data = json.loads(text) if p.suffix.lower() == ".json" else tomllib.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
+        kind = "JSON" if p.suffix.lower() == ".json" else "TOML"
+        raise PlanningInputError(f"{p} is not valid {kind}: {err}") from None
+    if not isinstance(data, dict):
+        raise PlanningInputError(f"{p}: expected a table/object at the top level")
+    try:
+        return problem_from_dict(data)
+    except PlanningInputError as err:
+        raise PlanningInputError(f"{p}: {err}") from None

@@ -1,0 +1,151 @@
+"""Solve a Problem by a Method: IPOPT (exact Hessian) or CasADi's SQP, never a failed plan.
+
+``solve`` returns a :class:`planner.plan.Plan` only when the solver certified a local
+optimum; otherwise it raises :class:`SolveError` (exit code 3) carrying the solver's
+status. Progress (iteration, objective, constraint violation) is the solver's own
+iteration table, printed when ``method.verbose``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from planner.plan import Plan, Segment
+from planner.problem import Method, Problem
+from planner.transcription import Transcription
+
+
+class SolveError(RuntimeError):
+    """The solver stopped without a certified optimum (status in the message)."""
+
+    exit_code = 3
+
+    def __init__(self, message: str, stats: dict[str, Any] | None = None) -> None:
+        super().__init__(message)
+        self.stats = stats or {}
+
+
+def solver_options(method: Method) -> tuple[str, dict[str, Any]]:
+    """The nlpsol plugin and its options for ``method``."""
+    if method.solver == "ipopt":
+        return "ipopt", {
+            "expand": True,
+            "print_time": False,
+            "ipopt.print_level": 5 if method.verbose else 0,
+            "ipopt.sb": "yes",
+            "ipopt.tol": method.tolerance,
+            "ipopt.max_iter": method.max_iterations,
+            "ipopt.linear_solver": "mumps",
+            "ipopt.mu_strategy": "adaptive",
+        }
+    # SQP settings that converge on both examples (README, "SQP"): exact Hessian made
+    # convex by regularisation, a filter line search, and qpOASES in its sparse
+    # Schur-complement-free mode with enough working-set iterations.
+    return "sqpmethod", {
+        "expand": True,
+        "print_time": False,
+        "print_header": method.verbose,
+        "print_iteration": method.verbose,
+        "print_status": method.verbose,
+        "hessian_approximation": "exact",
+        "convexify_strategy": "regularize",
+        "convexify_margin": 1e-6,
+        "max_iter": method.max_iterations,
+        "tol_pr": method.tolerance,
+        "tol_du": 1e-6,
+        "qpsol": "qpoases",
+        "qpsol_options": {"printLevel": "none", "sparse": True, "error_on_fail": False,
+                          "nWSR": 100000},
+        "error_on_fail": False,
+    }
+
+
+def solve(problem: Problem, method: Method | None = None) -> Plan:
+    """Transcribe, solve and package as a Plan (validation not yet filled in)."""
+    method = method or Method()
+    t0 = time.perf_counter()
+    tr = Transcription(problem, method)
+    plugin, opts = solver_options(method)
+    solver = ca.nlpsol("mintraj", plugin, tr.nlp, opts)
+    t_build = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    sol = solver(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+    t_solve = time.perf_counter() - t1
+    stats = solver.stats()
+    status = str(stats.get("return_status", "unknown"))
+    iterations = int(stats.get("iter_count", -1))
+    wopt = np.asarray(sol["x"]).reshape(-1)
+    g = np.asarray(sol["g"]).reshape(-1)
+    violation = float(np.max(np.concatenate([[0.0], tr.lbg - g, g - tr.ubg,
+                                             tr.lbw - wopt, wopt - tr.ubw])))
+    success = bool(stats.get("success", False))
+    if not success:
+        raise SolveError(
+            f"{method.solver} did not converge on {problem.name}: {status} after "
+            f"{iterations} iterations (constraint violation {violation:.2e}); no plan written",
+            {"status": status, "iterations": iterations})
+    values = tr.decode(wopt)
+    solver_info = {
+        "name": method.solver,
+        "plugin": plugin,
+        "status": status,
+        "success": True,
+        "iterations": iterations,
+        "wall_time_s": t_build + t_solve,
+        "build_time_s": t_build,
+        "solve_time_s": t_solve,
+        "constraint_violation": violation,
+        "variables": int(tr.w.shape[0]),
+        "constraints": int(tr.lbg.size),
+    }
+    return package(problem, method, tr, values, solver_info)
+
+
+def package(problem: Problem, method: Method, tr: Transcription, values: dict[str, Any],
+            solver_info: dict[str, Any]) -> Plan:
+    from planner import lgl
+
+    mm = tr.mm
+    tf = values["tf_s"]
+    h = values["durations_s"]
+    starts = np.concatenate([[0.0], np.cumsum(h)[:-1]])
+    tau = lgl.nodes(method.mesh.degree)
+    segments: list[Segment] = []
+    nd = method.mesh.degree + 1
+    for k, idx in enumerate(mm.element_nodes):
+        t = starts[k] + (tau + 1.0) * h[k] / 2.0
+        t[0] = 0.0 if k == 0 else segments[-1].t_s[-1]
+        rows = values["control_rows"][:, k * nd:(k + 1) * nd]
+        segments.append(Segment(tau=tau.copy(), t_s=t, states=values["states"][:, idx].T.copy(),
+                                controls=rows.T.copy()))
+    bound = problem.kinematic_bound_s()
+    info = dict(solver_info)
+    info["tf_s"] = tf
+    if bound is not None:
+        info["kinematic_bound_s"] = bound
+        info["gap_to_bound"] = tf / bound - 1.0
+    problem_info = problem.to_dict()
+    problem_info["method"] = {
+        "transcription": method.transcription,
+        "segments": method.mesh.segments,
+        "degree": method.mesh.degree,
+        "nodes": method.mesh.node_count,
+        "dense_points": method.dense_points,
+        "continuous_controls": tr.continuous_controls,
+        "smoothing_m_s": method.smoothing_m_s,
+        "tolerance": method.tolerance,
+    }
+    return Plan(model=problem.model.name, state_names=tuple(problem.model.state_names),
+                control_names=tuple(problem.model.control_names),
+                segments=tuple(segments), problem=problem_info, solver=info)
+
+
+def with_mesh(method: Method, segments: int, degree: int) -> Method:
+    from planner.problem import Mesh
+
+    return replace(method, mesh=Mesh(segments, degree))

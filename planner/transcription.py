@@ -1,0 +1,501 @@
+"""From a Problem and a Method to a CasADi NLP on an hp mesh of LGL elements, and back.
+
+Unknowns (scaled to O(1) per name): node states X and controls U (segment ends shared,
+so states and controls are continuous), the models' algebraic unknowns Z (HeLion's
+induced velocities), the final time t_f, and, when |V|, a or J are bounded, the lifted
+kinematics: speed s >= 0 and a at every node, J at every element node (an element's
+end nodes carry their own J, so jerk may jump between elements, as a bang-bang jerk
+does). Element k spans the fraction ``frac_k`` of [0, t_f]; with tau in [-1, 1] its
+time is t = t_f (c_k + (tau + 1) frac_k / 2).
+
+Dynamics, multiplied through by t_f / 2 rather than divided (reference/planner-notes.md):
+
+* ``galerkin``: the continuous Galerkin form of the seed, eq. (2), assembled over the
+  elements: test functions are the continuous piecewise Lagrange basis, so on element
+  k the rows are sum_j w_i d_ij x_j = w_i (frac_k t_f / 2) f(x_i, u_i), and at a node
+  shared by two elements the two rows are added (the hat-shaped test function spans
+  both). By LGL quadrature (exact to degree 2N - 1) the seed's
+  D_ij = sum_k phi_i(t_k) phi_j'(t_k) w_k equals w_i d_ij.
+* ``collocation``: plain LGL collocation, sum_j d_ij x_j = (frac_k t_f / 2) f(x_i, u_i)
+  at every node of every element, both rows kept at shared nodes.
+
+On one element the two are the same equations row-scaled by w_i > 0 (same solutions,
+different multipliers and tolerance weighting); on several elements Galerkin imposes
+only the w-weighted sum of the two rows at a shared node, collocation both.
+
+Kinematics, as the seed's eq. (4) with d: s_i^2 = V_i . V_i (s pinned to 0 at the
+hover ends, where the square root is not differentiable: lifting it is what makes a
+hover-to-hover problem solvable at all); on every element (frac_k t_f / 2) a = d s and
+(frac_k t_f / 2) J = d a. Control rates likewise from d on each element.
+
+Between nodes: every box bound, the control rates, |V| (from the state polynomials, not
+only s), a, J and obstacles are also imposed at ``dense_points`` equally spaced points
+inside each node interval, through the (linear) interpolation matrices of the element.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from planner import kinematics, lgl
+from planner.models.base import FloatArray
+from planner.problem import Method, Problem
+
+GRAVITY_M_S2 = 9.781
+
+
+@dataclass(frozen=True, eq=False)
+class MeshMatrices:
+    """Constant matrices of an hp mesh. Nn nodes, R = K (n + 1) element rows."""
+
+    fractions: FloatArray            # (K,) element share of t_f
+    starts: FloatArray               # (K,) element start as a fraction of t_f
+    node_fraction: FloatArray        # (Nn,) node time / t_f
+    element_nodes: list[np.ndarray]  # K arrays of node indices
+    galerkin: FloatArray             # (Nn, Nn) assembled w_i d_ij
+    mass: FloatArray                 # (Nn,) assembled w_i frac_k / 2
+    colloc: FloatArray               # (R, Nn) d of each element, scattered
+    row_node: np.ndarray             # (R,) node of each element row
+    row_half_frac: FloatArray        # (R,) frac_k / 2 of each element row
+    dense: FloatArray                # (P, Nn) interpolation at the dense points
+    dense_deriv: FloatArray          # (P, Nn) d/dtau at the dense points
+    dense_half_frac: FloatArray      # (P,)
+    dense_elem_rows: FloatArray      # (P, R) interpolation of element-row values (J)
+    dense_fraction: FloatArray       # (P,) dense point time / t_f
+    row_elem: np.ndarray             # (R,) element of each element row
+    dense_elem: np.ndarray           # (P,) element of each dense point
+    node_mass: FloatArray            # (Nn, K) w_i / 2 of node i in element k (summed)
+    row_scatter_w: FloatArray        # (Nn, R) w_i at (node of row, row)
+    block_d: FloatArray              # (R, R) block-diagonal d
+    dense_elem_rows_d: FloatArray    # (P, R) d/dtau of element-row values at dense points
+
+
+def mesh_matrices(segments: int, degree: int, dense_points: int,
+                  fractions: FloatArray | None = None) -> MeshMatrices:
+    L = lgl.LGL.of_degree(degree)
+    K, n = segments, degree
+    frac = np.full(K, 1.0 / K) if fractions is None else np.asarray(fractions, float)
+    frac = frac / frac.sum()
+    starts = np.concatenate([[0.0], np.cumsum(frac)[:-1]])
+    nn = K * n + 1
+    elem = [np.arange(k * n, k * n + n + 1) for k in range(K)]
+    gal = np.zeros((nn, nn))
+    mass = np.zeros(nn)
+    coll = np.zeros((K * (n + 1), nn))
+    node_frac = np.zeros(nn)
+    for k, idx in enumerate(elem):
+        gal[np.ix_(idx, idx)] += L.w[:, None] * L.d
+        mass[idx] += L.w * frac[k] / 2.0
+        coll[k * (n + 1):(k + 1) * (n + 1), idx] = L.d
+        node_frac[idx] = starts[k] + (L.tau + 1.0) * frac[k] / 2.0
+    row_node = np.concatenate(elem)
+    row_half = np.repeat(frac / 2.0, n + 1)
+    # dense points: dense_points equally spaced strictly inside each node interval
+    m = dense_points
+    per = n * m
+    dense = np.zeros((K * per, nn))
+    dderiv = np.zeros((K * per, nn))
+    delem = np.zeros((K * per, K * (n + 1)))
+    dfrac = np.zeros(K * per)
+    if m:
+        s = np.arange(1, m + 1) / (m + 1)
+        at = (L.tau[:-1, None] + s[None, :] * np.diff(L.tau)[:, None]).reshape(-1)
+        interp = lgl.interpolation_matrix(L.tau, at)
+        for k, idx in enumerate(elem):
+            rows = slice(k * per, (k + 1) * per)
+            dense[rows, idx] = interp
+            dderiv[rows, idx] = interp @ L.d
+            delem[rows, k * (n + 1):(k + 1) * (n + 1)] = interp
+            dfrac[rows] = starts[k] + (at + 1.0) * frac[k] / 2.0
+    dhalf = np.repeat(frac / 2.0, per)
+    node_mass = np.zeros((nn, K))
+    for k, idx in enumerate(elem):
+        node_mass[idx, k] += L.w / 2.0
+    nr = K * (n + 1)
+    scatter = np.zeros((nn, nr))
+    scatter[row_node, np.arange(nr)] = np.tile(L.w, K)
+    block = np.asarray(np.kron(np.eye(K), L.d), dtype=float)
+    delem_d = np.zeros((K * per, nr))
+    if m:
+        for k in range(K):
+            delem_d[k * per:(k + 1) * per, k * (n + 1):(k + 1) * (n + 1)] = interp @ L.d
+    return MeshMatrices(frac, starts, node_frac, elem, gal, mass, coll, row_node, row_half,
+                        dense, dderiv, dhalf, delem, dfrac, np.repeat(np.arange(K), n + 1),
+                        np.repeat(np.arange(K), per), node_mass,
+                        scatter, block, delem_d)
+
+
+@dataclass(frozen=True)
+class Guess:
+    """Initial guess: X (nx, Nn) at the nodes, U (nu, R) at the element rows, tf, s/a
+    (Nn,), J (R,)."""
+
+    tf_s: float
+    states: FloatArray
+    controls: FloatArray
+    speed: FloatArray
+    accel: FloatArray
+    jerk_rows: FloatArray
+
+
+def guess_profile(problem: Problem) -> kinematics.JerkLimitedProfile:
+    """The jerk-limited rest-to-rest profile the guess follows along the straight line.
+
+    Limits slightly inside the problem's (98 %), so the guess itself is feasible for the
+    kinematic bounds; where the problem sets none, ones the model's bounds allow.
+    """
+    p0, p1 = problem.start_state[0:3], problem.goal_state[0:3]
+    dist = float(np.linalg.norm(p1 - p0))
+    v_lim = problem.speed_max_m_s
+    if v_lim is None:
+        his = [problem.state_bounds.get(n, (-math.inf, math.inf))[1]
+               for n in problem.velocity_names]
+        v_lim = min([h for h in his if math.isfinite(h)], default=5.0)
+    tilt = min([problem.state_bounds[n][1] for n in ("phi", "theta")
+                if n in problem.state_bounds], default=0.3)
+    a_lim = problem.accel_max_m_s2 or 0.6 * GRAVITY_M_S2 * math.tan(tilt)
+    j_lim = problem.jerk_max_m_s3 or a_lim
+    return kinematics.jerk_limited_profile(dist, 0.98 * v_lim, 0.98 * a_lim, 0.98 * j_lim)
+
+
+def phase_fractions(profile: kinematics.JerkLimitedProfile, segments: int) -> FloatArray:
+    """Initial element durations (fractions of t_f) with joints at the guess's jerk switches.
+
+    Each phase gets one element, the rest go one by one to the phase whose elements are
+    longest; with fewer elements than phases, equal elements.
+    """
+    edges = profile.phase_boundaries_s()
+    lengths = np.diff(edges)
+    if segments < lengths.size:
+        return np.full(segments, 1.0 / segments)
+    count = np.ones(lengths.size, dtype=int)
+    for _ in range(segments - lengths.size):
+        count[int(np.argmax(lengths / count))] += 1
+    frac = np.concatenate([np.full(c, d / c) for c, d in zip(count, lengths, strict=True)])
+    return np.asarray(frac / frac.sum())
+
+
+def kinematic_guess(problem: Problem, mm: MeshMatrices,
+                    prof: kinematics.JerkLimitedProfile) -> Guess:
+    """The profile at the nodes, attitude from its acceleration (pitch -atan(a/g))."""
+    m = problem.model
+    names = m.state_names
+    p0, p1 = problem.start_state[0:3], problem.goal_state[0:3]
+    dist = float(np.linalg.norm(p1 - p0))
+    direction = (p1 - p0) / dist
+    tf = prof.duration_s
+    t = mm.node_fraction * tf
+    s, v, a, _ = prof.sample(t)
+    # jerk per element row, sampled just inside its element
+    row_t = mm.node_fraction[mm.row_node] * tf
+    lo = np.repeat(mm.starts, len(mm.element_nodes[0])) * tf
+    hi = lo + 2.0 * mm.row_half_frac * tf
+    _, _, _, j_rows = prof.sample(np.clip(row_t, lo + 1e-9, hi - 1e-9))
+    _, _, _, j = prof.sample(np.clip(t, 1e-9, tf - 1e-9))
+
+    nn = t.size
+    w = (mm.node_fraction)[None, :]
+    X = (1.0 - w) * problem.start_state[:, None] + w * problem.goal_state[:, None]
+    X[0:3] = p0[:, None] + s[None, :] * direction[:, None]
+    psi = float(problem.start_state[names.index("psi")]) if "psi" in names else 0.0
+    c, sn = math.cos(psi), math.sin(psi)
+    yaw_t = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])  # NED -> heading frame
+    vel_ned = v[None, :] * direction[:, None]
+    acc_h = yaw_t @ (a[None, :] * direction[:, None])
+    jerk_h = yaw_t @ (j[None, :] * direction[:, None])
+    vn = problem.velocity_names
+    vel_b = yaw_t @ vel_ned if vn == ("u", "v", "w") else vel_ned
+    for i, name in enumerate(vn):
+        X[names.index(name)] = vel_b[i]
+    for i, name in enumerate(("ax", "ay", "az")):
+        if name in names:
+            X[names.index(name)] = a * direction[i]
+    g = GRAVITY_M_S2
+    if "theta" in names:
+        X[names.index("theta")] += -np.arctan(acc_h[0] / g)
+    if "phi" in names:
+        X[names.index("phi")] += np.arctan(acc_h[1] / g)
+    if "q" in names:
+        X[names.index("q")] = -jerk_h[0] / g
+    if "p" in names:
+        X[names.index("p")] = jerk_h[1] / g
+    nu = len(m.control_names)
+    if problem.start_control is not None and problem.goal_control is not None:
+        U = (1.0 - w) * problem.start_control[:, None] + w * problem.goal_control[:, None]
+    else:
+        U = np.zeros((nu, nn))
+    if m.control_names == ("jx", "jy", "jz"):
+        U = j[None, :] * direction[:, None]
+    X[:, 0], X[:, -1] = problem.start_state, problem.goal_state
+    U_rows = U[:, mm.row_node].copy()
+    if m.control_names == ("jx", "jy", "jz"):
+        U_rows = j_rows[None, :] * direction[:, None]
+    if problem.start_control is not None:
+        U_rows[:, 0] = problem.start_control
+    if problem.goal_control is not None:
+        U_rows[:, -1] = problem.goal_control
+    return Guess(tf, X, U_rows, v, a, j_rows)
+
+
+def _scales(lohi: list[tuple[float, float]], guess: FloatArray, floor: float) -> FloatArray:
+    out = []
+    for (lo, hi), row in zip(lohi, guess, strict=True):
+        scale = float(np.max(np.abs(row))) if row.size else 0.0
+        if math.isfinite(lo) and math.isfinite(hi):
+            scale = max(scale, 0.5 * (hi - lo), max(abs(lo), abs(hi)) * 0.25)
+        out.append(max(scale, floor))
+    return np.array(out)
+
+
+class Transcription:
+    """The NLP of one problem on one mesh. ``nlp``, bounds and ``w0`` feed ``ca.nlpsol``."""
+
+    def __init__(self, problem: Problem, method: Method,
+                 fractions: FloatArray | None = None) -> None:
+        self.problem, self.method = problem, method
+        model = problem.model
+        mesh = method.mesh
+        profile = guess_profile(problem)
+        if fractions is None:
+            fractions = phase_fractions(profile, mesh.segments)
+        self.mm = mm = mesh_matrices(mesh.segments, mesh.degree, method.dense_points,
+                                     fractions)
+        nx, nu = len(model.state_names), len(model.control_names)
+        nn = mm.node_fraction.size
+        nr = mm.row_node.size
+        implicit = hasattr(model, "f_implicit")
+        nz = len(getattr(model, "algebraic_names", ())) if implicit else 0
+        kin = any(v is not None for v in (problem.speed_max_m_s, problem.accel_max_m_s2,
+                                           problem.jerk_max_m_s3))
+        self.kinematic = kin
+        guess = kinematic_guess(problem, mm, profile)
+        self.guess = guess
+        eps = method.smoothing_m_s
+        wind = ca.DM(list(problem.wind_ned_m_s))
+
+        # ---- dynamics function at one node (SX), mapped over the nodes
+        xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+        if nz:
+            zs = ca.SX.sym("z", nz)
+            fdot, res = model.f_implicit(xs, us, zs, wind, eps)  # type: ignore[attr-defined]
+            node_fun = ca.Function("node", [xs, us, zs], [fdot, res])
+            z_guess = np.column_stack([
+                np.asarray(model.inflow(guess.states[:, mm.row_node[r]],  # type: ignore[attr-defined]
+                                        guess.controls[:, r], wind, eps)).reshape(-1)
+                for r in range(nr)])
+        else:
+            zs = ca.SX.sym("z", 0)
+            node_fun = ca.Function("node", [xs, us, zs], [model.f(xs, us, wind, eps),
+                                                          ca.SX(0, 1)])
+            z_guess = np.zeros((0, nr))
+
+        # ---- scales and bounds per name
+        sb, cb = problem.state_bounds, problem.control_bounds
+        inf = math.inf
+        x_lohi = [(float(sb.get(n, (-inf, inf))[0]), float(sb.get(n, (-inf, inf))[1]))
+                  for n in model.state_names]
+        u_lohi = [(float(cb.get(n, (-inf, inf))[0]), float(cb.get(n, (-inf, inf))[1]))
+                  for n in model.control_names]
+        sx = _scales(x_lohi, guess.states, 1e-2)
+        su = _scales(u_lohi, guess.controls, 1e-2)
+        sz = np.maximum(np.max(np.abs(z_guess), axis=1), 1.0) if nz else np.zeros(0)
+        st = max(guess.tf_s, 1.0)
+        self.sx, self.su, self.sz, self.st = sx, su, sz, st
+        vs = problem.speed_max_m_s or float(np.max(guess.speed)) or 1.0
+        a_sc = problem.accel_max_m_s2 or float(np.max(np.abs(guess.accel))) or 1.0
+        j_sc = problem.jerk_max_m_s3 or float(np.max(np.abs(guess.jerk_rows))) or 1.0
+        self.kin_scales = (vs, a_sc, j_sc)
+
+        # ---- decision variables (scaled)
+        Xi = ca.MX.sym("X", nx, nn)
+        Ui = ca.MX.sym("U", nu, nr)  # per element row: an element's own end values
+        Zi = ca.MX.sym("Z", nz, nr)
+        K = mesh.segments
+        Hi = ca.MX.sym("h", K)  # element durations, scaled by st / K
+        parts = [ca.vec(Xi), ca.vec(Ui), ca.vec(Zi), Hi]
+        X = ca.diag(ca.DM(sx)) @ Xi
+        U = ca.diag(ca.DM(su)) @ Ui
+        Z = ca.diag(ca.DM(sz)) @ Zi if nz else Zi
+        hk = (st / K) * Hi
+        tf = ca.sum1(hk)
+
+        def halves(elem_of: np.ndarray) -> Any:
+            """Row vector of h_k / 2 for the element of each entry."""
+            sel = np.zeros((elem_of.size, K))
+            sel[np.arange(elem_of.size), elem_of] = 0.5
+            return (ca.DM(sel) @ hk).T
+        lbx, ubx = self._box(x_lohi, sx, nn, problem.start_state, problem.goal_state)
+        lbu, ubu = self._box(u_lohi, su, nr, problem.start_control, problem.goal_control)
+        h_guess = guess.tf_s * mm.fractions
+        lbw = [lbx.ravel(order="F"), lbu.ravel(order="F"), np.full(nz * nr, -inf),
+               (0.25 if method.moving_mesh else 1.0) * h_guess * K / st]
+        ubw = [ubx.ravel(order="F"), ubu.ravel(order="F"), np.full(nz * nr, inf),
+               np.minimum((4.0 if method.moving_mesh else 1.0) * h_guess, problem.tf_max_s)
+               * K / st]
+        w0 = [(guess.states / sx[:, None]).ravel(order="F"),
+              (guess.controls / su[:, None]).ravel(order="F"),
+              (z_guess / sz[:, None]).ravel(order="F") if nz else np.zeros(0),
+              h_guess * K / st]
+        if kin:
+            Si, Ai, Ji = ca.MX.sym("s", nn), ca.MX.sym("a", nn), ca.MX.sym("J", nr)
+            parts += [Si, Ai, Ji]
+            S, A, J = vs * Si, a_sc * Ai, j_sc * Ji
+            s_lo, s_hi = np.zeros(nn), np.full(nn, (problem.speed_max_m_s or inf) / vs)
+            s_hi[[0, -1]] = 0.0  # hover ends: |V| = 0
+            amax = problem.accel_max_m_s2 or inf
+            jmax = problem.jerk_max_m_s3 or inf
+            lbw += [s_lo, np.full(nn, -amax / a_sc), np.full(nr, -jmax / j_sc)]
+            ubw += [s_hi, np.full(nn, amax / a_sc), np.full(nr, jmax / j_sc)]
+            w0 += [guess.speed / vs, guess.accel / a_sc, guess.jerk_rows / j_sc]
+        w = ca.vertcat(*parts)
+
+        g: list[Any] = []
+        lbg: list[FloatArray] = []
+        ubg: list[FloatArray] = []
+
+        def add(expr: Any, lo: Any, hi: Any) -> None:
+            e = ca.vec(expr)
+            n_e = e.shape[0]
+            g.append(e)
+            for store, b in ((lbg, lo), (ubg, hi)):
+                arr = np.asarray(b, float)
+                arr = arr.ravel(order="F") if arr.ndim > 1 else arr  # as ca.vec orders
+                store.append(np.broadcast_to(arr, (n_e,)).copy())
+
+        colloc = ca.DM(mm.colloc)
+        half = halves(mm.row_elem)
+        fmap = node_fun.map(nr)
+        F, R = fmap(X[:, list(mm.row_node)], U, Z)
+        inv_sx = ca.DM(1.0 / sx)
+        if method.transcription == "galerkin":
+            # sum over the rows of each node of w_i (h_k / 2) f(x_i, u_i^k)
+            dyn = Xi @ ca.DM(mm.galerkin).T - ((F * ca.repmat(half, nx, 1))
+                                                @ ca.DM(mm.row_scatter_w).T) \
+                * ca.repmat(inv_sx, 1, nn)
+        else:
+            dyn = Xi @ ca.DM(mm.colloc).T - (F * ca.repmat(half, nx, 1)) \
+                * ca.repmat(inv_sx, 1, nr)
+        add(dyn, 0.0, 0.0)
+        if method.transcription == "galerkin" and mesh.segments > 1:
+            # velocity derivative continuous across element joints (see module doc)
+            c1 = [model.state_names.index(n) for n in problem.velocity_names]
+            nd = len(mm.element_nodes[0])
+            left = [k * nd + nd - 1 for k in range(mesh.segments - 1)]
+            right = [(k + 1) * nd for k in range(mesh.segments - 1)]
+            dx = Xi[c1, :] @ colloc.T
+            hl = half[left]
+            hr = half[right]
+            add(dx[:, left] / ca.repmat(hl, len(c1), 1) - dx[:, right] / ca.repmat(hr, len(c1), 1),
+                0.0, 0.0)
+        if nz:
+            add(R, 0.0, 0.0)
+        nd = mesh.degree + 1
+        ends = [k * nd + nd - 1 for k in range(mesh.segments - 1)]
+        begins = [(k + 1) * nd for k in range(mesh.segments - 1)]
+        continuous = (method.continuous_controls if method.continuous_controls is not None
+                      else bool(problem.control_rate_bounds))
+        self.continuous_controls = continuous
+        if continuous and ends:
+            add(Ui[:, ends] - Ui[:, begins], 0.0, 0.0)
+
+        vel_idx = [model.state_names.index(n) for n in problem.velocity_names]
+        if kin:
+            V = X[vel_idx, :]
+            interior = list(range(1, nn - 1))
+            add((S[interior].T ** 2 - ca.sum1(V[:, interior] ** 2)) / vs ** 2, 0.0, 0.0)
+            add((S.T @ colloc.T - half * A[list(mm.row_node)].T) / vs, 0.0, 0.0)
+            add((A.T @ colloc.T - half * J.T) / a_sc, 0.0, 0.0)
+
+        rate_names = [n for n in model.control_names if n in problem.control_rate_bounds]
+        if rate_names:
+            ridx = [model.control_names.index(n) for n in rate_names]
+            r_lo = np.array([problem.control_rate_bounds[n][0] for n in rate_names])[:, None]
+            r_hi = np.array([problem.control_rate_bounds[n][1] for n in rate_names])[:, None]
+            rate = (U[ridx, :] @ ca.DM(mm.block_d).T) / ca.repmat(half, len(ridx), 1)
+            add(rate, np.repeat(r_lo, nr, 1), np.repeat(r_hi, nr, 1))
+
+        # ---- between the nodes
+        if method.dense_points:
+            E = ca.DM(mm.dense)
+            npts = mm.dense.shape[0]
+            xb = [i for i, (lo_, hi_) in enumerate(x_lohi)
+                  if math.isfinite(lo_) or math.isfinite(hi_)]
+            if xb:
+                lo = np.array([x_lohi[i][0] for i in xb]) / sx[xb]
+                hi = np.array([x_lohi[i][1] for i in xb]) / sx[xb]
+                add(Xi[xb, :] @ E.T, np.repeat(lo[:, None], npts, 1),
+                    np.repeat(hi[:, None], npts, 1))
+            ub_ = [i for i, (lo_, hi_) in enumerate(u_lohi)
+                   if math.isfinite(lo_) or math.isfinite(hi_)]
+            if ub_:
+                lo = np.array([u_lohi[i][0] for i in ub_]) / su[ub_]
+                hi = np.array([u_lohi[i][1] for i in ub_]) / su[ub_]
+                add(Ui[ub_, :] @ ca.DM(mm.dense_elem_rows).T, np.repeat(lo[:, None], npts, 1),
+                    np.repeat(hi[:, None], npts, 1))
+            if rate_names:
+                dh = halves(mm.dense_elem)
+                rate = (U[ridx, :] @ ca.DM(mm.dense_elem_rows_d).T) / ca.repmat(dh, len(ridx), 1)
+                add(rate, np.repeat(r_lo, npts, 1), np.repeat(r_hi, npts, 1))
+            if kin:
+                if problem.speed_max_m_s is not None:
+                    Vd = X[vel_idx, :] @ E.T
+                    add(ca.sum1(Vd ** 2) / vs ** 2, -inf, (problem.speed_max_m_s / vs) ** 2)
+                    add(Si.T @ E.T, 0.0, problem.speed_max_m_s / vs)
+                if problem.accel_max_m_s2 is not None:
+                    amax = problem.accel_max_m_s2 / a_sc
+                    add(Ai.T @ E.T, -amax, amax)
+                if problem.jerk_max_m_s3 is not None:
+                    jmax = problem.jerk_max_m_s3 / j_sc
+                    add(Ji.T @ ca.DM(mm.dense_elem_rows).T, -jmax, jmax)
+        if problem.obstacles:
+            P = X[0:3, :]
+            if method.dense_points:
+                P = ca.horzcat(P, X[0:3, :] @ ca.DM(mm.dense).T)
+            for ob in problem.obstacles:
+                add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]]) / ob.radius_m ** 2, 0.0, inf)
+
+        self.w = w
+        self.nlp = {"x": w, "f": tf / st, "g": ca.vertcat(*g)}
+        self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
+        self.w0 = np.clip(np.concatenate(w0), self.lbw, self.ubw)
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self.sizes = (nx, nu, nz, nn, nr)
+
+    @staticmethod
+    def _box(lohi: list[tuple[float, float]], scale: FloatArray, nn: int,
+             start: FloatArray | None, goal: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+        lo = np.repeat(np.array([b[0] for b in lohi])[:, None], nn, 1) / scale[:, None]
+        hi = np.repeat(np.array([b[1] for b in lohi])[:, None], nn, 1) / scale[:, None]
+        if start is not None:
+            lo[:, 0] = hi[:, 0] = np.asarray(start) / scale
+        if goal is not None:
+            lo[:, -1] = hi[:, -1] = np.asarray(goal) / scale
+        return lo, hi
+
+    def decode(self, wopt: Any) -> dict[str, Any]:
+        """Node values (unscaled) from a solution vector."""
+        nx, nu, nz, nn, nr = self.sizes
+        v = np.asarray(wopt, dtype=float).reshape(-1)
+        o = 0
+        X = v[o:o + nx * nn].reshape((nx, nn), order="F") * self.sx[:, None]
+        o += nx * nn
+        U = v[o:o + nu * nr].reshape((nu, nr), order="F") * self.su[:, None]
+        o += nu * nr
+        Z = v[o:o + nz * nr].reshape((nz, nr), order="F") * (self.sz[:, None] if nz else 1)
+        o += nz * nr
+        K = self.method.mesh.segments
+        h = v[o:o + K] * self.st / K
+        o += K
+        out: dict[str, Any] = {"states": X, "control_rows": U, "algebraic": Z,
+                               "tf_s": float(np.sum(h)), "durations_s": h}
+        if self.kinematic:
+            vs, a_sc, j_sc = self.kin_scales
+            out["speed"] = v[o:o + nn] * vs
+            out["accel"] = v[o + nn:o + 2 * nn] * a_sc
+            out["jerk_rows"] = v[o + 2 * nn:o + 2 * nn + nr] * j_sc
+        return out

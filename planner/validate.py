@@ -1,0 +1,195 @@
+"""Check a plan against the exact model and against its bounds between the nodes.
+
+Two checks, as the seed paper's section 4 plus what it left out:
+
+* RK: integrate the *exact* model (``smoothing = 0``: fabs, fmax, the fin stall switch)
+  with scipy ``solve_ivp`` (DOP853, rtol = atol = 1e-10) from the plan's start state,
+  open loop, under cubic-spline interpolated node controls, and report the largest
+  distance between the integrated and the planned position.
+* Dense: evaluate the plan's polynomials at ``points_per_interval`` (>= 20) points in
+  every node interval and report, per bound, the largest relative excess
+  (0.0 when the bound holds everywhere): box bounds of states and controls, control
+  rates (derivatives of the control polynomials), |V|, a = d|V|/dt and J = d^2|V|/dt^2
+  computed from the velocity polynomials themselves (not from the optimizer's lifted
+  variables), and obstacle clearances. The excess is divided by the magnitude of the
+  violated bound (by 1 in its unit when that bound is 0, e.g. pz <= 0 m; by the radius
+  for obstacles).
+
+The dict :func:`validate_plan` returns is what ``mintraj validate --json`` prints and
+what a plan file's ``"validation"`` holds.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicSpline
+
+from planner import lgl
+from planner.models.base import FloatArray
+from planner.plan import Plan
+
+POINTS_PER_INTERVAL = 20
+
+
+def model_for(name: str) -> Any:
+    """The vehicle model a plan names, or None when mintraj has no such model."""
+    if name == "helion":
+        from planner.models.helion import HelionModel
+
+        return HelionModel()
+    if name == "point-mass":
+        from planner.models.point_mass import PointMassModel
+
+        return PointMassModel()
+    return None
+
+
+def rk_deviation(plan: Plan, model: Any, rtol: float = 1e-10,
+                 atol: float = 1e-10) -> dict[str, float]:
+    """Open-loop integration of the exact model under spline-interpolated node controls."""
+    spline = control_spline(plan)
+    wind = np.asarray(plan.problem.get("wind_ned_m_s") or [0.0, 0.0, 0.0], dtype=float)
+    if hasattr(model, "f_numeric"):
+        def rhs(t: float, x: FloatArray) -> FloatArray:
+            return np.asarray(model.f_numeric(x, spline(t), wind))
+    else:
+        import casadi as ca
+
+        xs = ca.SX.sym("x", len(plan.state_names))
+        us = ca.SX.sym("u", len(plan.control_names))
+        fun = ca.Function("f", [xs, us], [model.f(xs, us, ca.DM(wind), 0.0)])
+
+        def rhs(t: float, x: FloatArray) -> FloatArray:
+            return np.asarray(fun(x, spline(t))).reshape(-1)
+    t_eval = dense_times(plan)
+    sol = solve_ivp(rhs, (0.0, plan.tf_s), plan.start_state, method="DOP853", t_eval=t_eval,
+                    rtol=rtol, atol=atol)
+    if not sol.success:
+        return {"rk_max_position_deviation_m": math.inf, "rk_status": sol.message}
+    planned = plan.states_at(t_eval, ("px", "py", "pz"))
+    dev = np.linalg.norm(sol.y[0:3].T - planned, axis=1)
+    return {"rk_max_position_deviation_m": float(np.max(dev)),
+            "rk_final_position_deviation_m": float(dev[-1])}
+
+
+def control_spline(plan: Plan) -> Any:
+    """Cubic spline through the node controls: one across the plan where the controls are
+    continuous at the segment joints, else one per segment (the joints are then jumps)."""
+    segs = plan.segments
+    jumps = [float(np.max(np.abs(a.controls[-1] - b.controls[0])))
+             for a, b in itertools.pairwise(segs)]
+    if not jumps or max(jumps) <= 1e-9:
+        t_nodes = plan.node_times_s()
+        u_nodes = np.vstack([segs[0].controls] + [s.controls[1:] for s in segs[1:]])
+        return CubicSpline(t_nodes, u_nodes, axis=0)
+    pieces = [CubicSpline(s.t_s, s.controls, axis=0) for s in segs]
+    starts = np.array([s.t0_s for s in segs])
+
+    def piecewise(t: float) -> FloatArray:
+        k = int(np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(segs) - 1))
+        return np.asarray(pieces[k](t))
+    return piecewise
+
+
+def dense_times(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL) -> FloatArray:
+    t = plan.node_times_s()
+    s = np.linspace(0.0, 1.0, points_per_interval + 1)[:-1]
+    inner = (t[:-1, None] + s[None, :] * np.diff(t)[:, None]).reshape(-1)
+    return np.concatenate([inner, [t[-1]]])
+
+
+def _excess(values: FloatArray, lo: float | None, hi: float | None) -> float:
+    out = 0.0
+    for bound, over in ((hi, values - (hi if hi is not None else 0.0)),
+                        (lo, (lo if lo is not None else 0.0) - values)):
+        if bound is None or not math.isfinite(bound):
+            continue
+        scale = abs(bound) if bound != 0.0 else 1.0
+        out = max(out, float(np.max(over)) / scale)
+    return max(out, 0.0)
+
+
+def _bound(pair: Any) -> tuple[float | None, float | None]:
+    lo, hi = pair
+    return (None if lo is None else float(lo)), (None if hi is None else float(hi))
+
+
+def dense_check(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL,
+                velocity_names: tuple[str, ...] | None = None) -> dict[str, float]:
+    """Largest relative excess per bound on a grid of >= 20 points per node interval."""
+    prob: Mapping[str, Any] = plan.problem
+    out: dict[str, float] = {}
+    per_seg = []
+    s = np.linspace(0.0, 1.0, points_per_interval + 1)
+    for seg in plan.segments:
+        tau = np.unique((seg.tau[:-1, None] + s[None, :] * np.diff(seg.tau)[:, None]).ravel())
+        scale = 2.0 / (seg.t1_s - seg.t0_s)
+        x = [lgl.evaluate(seg.tau, seg.states, tau, k) * scale ** k for k in range(3)]
+        u = [lgl.evaluate(seg.tau, seg.controls, tau, k) * scale ** k for k in range(2)]
+        per_seg.append((x, u))
+    X = [np.vstack([p[0][k] for p in per_seg]) for k in range(3)]
+    U = [np.vstack([p[1][k] for p in per_seg]) for k in range(2)]
+    for name, pair in (prob.get("state_bounds") or {}).items():
+        if name in plan.state_names:
+            lo, hi = _bound(pair)
+            out[name] = _excess(X[0][:, plan.state_names.index(name)], lo, hi)
+    for name, pair in (prob.get("control_bounds") or {}).items():
+        if name in plan.control_names:
+            lo, hi = _bound(pair)
+            out[name] = _excess(U[0][:, plan.control_names.index(name)], lo, hi)
+    for name, pair in (prob.get("control_rate_bounds_per_s") or {}).items():
+        if name in plan.control_names:
+            lo, hi = _bound(pair)
+            out[f"d({name})/dt"] = _excess(U[1][:, plan.control_names.index(name)], lo, hi)
+    if velocity_names is None:
+        model = model_for(plan.model)
+        velocity_names = getattr(model, "velocity_names", ("u", "v", "w"))
+    if all(n in plan.state_names for n in velocity_names):
+        idx = [plan.state_names.index(n) for n in velocity_names]
+        V, dV, ddV = X[0][:, idx], X[1][:, idx], X[2][:, idx]
+        speed = np.linalg.norm(V, axis=1)
+        moving = speed > 1e-6
+        vd = np.sum(V * dV, axis=1)
+        accel = np.where(moving, vd / np.where(moving, speed, 1.0), 0.0)
+        jerk = np.where(moving, (np.sum(dV * dV, axis=1) + np.sum(V * ddV, axis=1)
+                                 - accel ** 2) / np.where(moving, speed, 1.0), 0.0)
+        for key, values, limit in (("speed", speed, prob.get("speed_max_m_s")),
+                                   ("a", accel, prob.get("accel_max_m_s2")),
+                                   ("J", jerk, prob.get("jerk_max_m_s3"))):
+            if limit is not None:
+                out[key] = _excess(values, -float(limit), float(limit))
+    pos = X[0][:, [plan.state_names.index(n) for n in ("px", "py", "pz")]]
+    for k, ob in enumerate(prob.get("obstacles") or []):
+        r = float(ob["radius_m"])
+        if ob.get("type") == "sphere":
+            d = np.linalg.norm(pos - np.asarray(ob["centre_ned_m"]), axis=1)
+        else:
+            d = np.linalg.norm(pos[:, 0:2] - np.asarray(ob["centre_ne_m"]), axis=1)
+        out[f"obstacle_{k}"] = max(0.0, float(np.max(r - d)) / r)
+    return out
+
+
+def validate_plan(plan: Plan, model: Any = None,
+                  points_per_interval: int = POINTS_PER_INTERVAL) -> dict[str, Any]:
+    """Both checks; the dict a plan file's ``"validation"`` holds."""
+    if points_per_interval < 20:
+        raise ValueError("the dense check needs >= 20 points per node interval")
+    model = model if model is not None else model_for(plan.model)
+    result: dict[str, Any] = {}
+    if model is not None:
+        result.update(rk_deviation(plan, model))
+    else:
+        result["rk_max_position_deviation_m"] = None
+        result["rk_status"] = f"no model {plan.model!r} in mintraj to integrate"
+    dense = dense_check(plan, points_per_interval,
+                        getattr(model, "velocity_names", None) if model is not None else None)
+    result["dense_excess"] = dense
+    result["dense_max_excess"] = max(dense.values(), default=0.0)
+    result["dense_points_per_interval"] = points_per_interval
+    return result
