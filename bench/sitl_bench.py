@@ -114,6 +114,71 @@ def through_udp(vehicle: str, speed: float, wall_s: float = 6.0) -> dict[str, fl
             "msgs_per_s": received / wall_s, "sent_per_s": sent / wall_s}
 
 
+def lockstep_udp(vehicle_name: str) -> dict[str, float]:
+    """--speed 0 over UDP: a pymavlink GCS stamps each 50 Hz setpoint of paper-2 with the
+    vehicle clock and sends the next when ATTITUDE shows the vehicle got there."""
+    from mavio.connection import open_connection
+    from planner.kinematics import straight_line_plan
+    from planner.plan import load_plan
+    from sitl import Sitl, SitlConfig
+    from sitl.tracking import plan_reference
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    gcs = open_connection(f"udpin://127.0.0.1:{port}", 255, 190)
+    sim = Sitl(SitlConfig(vehicle=vehicle_name, mavlink=f"udpout://127.0.0.1:{port}",
+                          speed=0.0))
+    plan = load_plan(PLAN) if vehicle_name == "helion" else \
+        straight_line_plan([0, 0, -5], [50, 0, -5], 3.8, 0.8, 0.85)
+    sim.start()
+    try:
+        def clock() -> int:
+            m = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=5)
+            assert m is not None
+            return int(m.time_boot_ms)
+
+        def step_to(stamp: int) -> None:
+            while True:
+                m = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=5)
+                assert m is not None, "lockstep stalled"
+                if m.time_boot_ms >= stamp - 1:
+                    return
+
+        def send(stamp: int, p, v, a) -> None:  # type: ignore[no-untyped-def]
+            gcs.mav.set_position_target_local_ned_send(stamp, 1, 1, 1, 2048, *p, *v, *a, 0, 0)
+
+        gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=10)
+        gcs.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        start = plan.position_ned_m(0.0)[0]
+        zero = (0.0, 0.0, 0.0)
+        send(clock() + 20, start, zero, zero)
+        gcs.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+        time.sleep(1.5)
+        while gcs.recv_match(blocking=False) is not None:
+            pass
+        t = clock() + 20
+        for _ in range(500):
+            send(t, start, zero, zero)
+            step_to(t)
+            t += 20
+        pos, vel, acc, _, _ = plan_reference(plan, sim.vehicle.model,
+                                             np.arange(0.0, plan.tf_s, 0.02))
+        cpu0 = _cpu_s()
+        wall0 = time.perf_counter()
+        for k in range(len(pos)):
+            send(t, pos[k], vel[k], acc[k])
+            step_to(t)
+            t += 20
+        wall = time.perf_counter() - wall0
+        cpu = _cpu_s() - cpu0
+    finally:
+        sim.stop()
+        gcs.close()
+    sim_s = len(pos) * 0.02
+    return {"factor": sim_s / wall, "cpu_per_sim_s": cpu / sim_s}
+
+
 def run() -> str:
     lines = ["## SITL (bench/sitl_bench.py)", ""]
     lines += ["Lockstep, no link: the paper-2 plan flown from 50 Hz setpoints in-process "
@@ -140,6 +205,15 @@ def run() -> str:
         lines.append(f"| {vehicle} | {speed:.0f}x | {r['factor']:.1f}x | "
                      f"{r['factor'] / speed:.2f} | {r['cpu_per_sim_s'] * 1000:.1f} ms | "
                      f"{r['msgs_per_s']:.0f} |")
+    lines += ["", "Lockstep through UDP (`--speed 0`, SITL thread and pymavlink GCS in one "
+              "process, so the CPU figure is both ends): the ground station stamps each "
+              "50 Hz setpoint with the vehicle clock and sends the next when ATTITUDE shows "
+              "the vehicle got there.", "",
+              "| vehicle | real-time factor | CPU per simulated s (both ends) |",
+              "|---|---|---|"]
+    for vehicle in ("helion", "quadrotor"):
+        r = lockstep_udp(vehicle)
+        lines.append(f"| {vehicle} | {r['factor']:.0f}x | {r['cpu_per_sim_s'] * 1000:.1f} ms |")
     lines += ["", "Two cores shared with the rest of the machine's work: figures vary by "
               "run; the ratios within a run are the comparison."]
     return "\n".join(lines)

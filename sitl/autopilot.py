@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import struct
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -134,6 +135,10 @@ class Autopilot:
         self.rtl_phase = 0
         self.cruise_m_s: float | None = None
         self.failsafe_at_s = math.nan  # vehicle time of the last offboard-loss failsafe
+        # For the runner's lockstep: the newest accepted setpoint's own time_boot_ms, and
+        # when (wall clock, monotonic) it came.
+        self.newest_setpoint_ms = 0
+        self.newest_setpoint_wall_s = -math.inf
         self.rates_hz = dict(DEFAULT_RATES_HZ)
         self._next_due = dict.fromkeys(self.rates_hz, 0.0)
         self._last_text: dict[str, float] = {}
@@ -162,7 +167,7 @@ class Autopilot:
 
     @property
     def time_boot_ms(self) -> int:
-        return int(self.vehicle.time_s * 1000.0) & 0xFFFFFFFF
+        return round(self.vehicle.time_s * 1000.0) & 0xFFFFFFFF
 
     # ---- input ------------------------------------------------------------------------
     def handle_datagram(self, data: bytes) -> None:
@@ -558,6 +563,8 @@ class Autopilot:
         sp = Setpoint(p if use_p else None, v if use_v else None, a if use_a else None, yaw,
                       rate, self.vehicle.time_s)
         self.setpoint = sp
+        self.newest_setpoint_ms = int(msg.time_boot_ms)
+        self.newest_setpoint_wall_s = time.monotonic()
         if self.mode == Mode.OFFBOARD:
             self.guided_stopped = False
             self._apply_setpoint(sp)

@@ -33,7 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "udpin://HOST:PORT (listen); default udpout://127.0.0.1:14540")
     p.add_argument("--autopilot", choices=AUTOPILOTS, default="px4")
     p.add_argument("--speed", type=float, default=1.0,
-                   help="vehicle clock / wall clock (physics, timers, telemetry rates)")
+                   help="vehicle clock / wall clock (physics, timers, telemetry rates); 0: "
+                        "lockstep, as fast as the setpoints' time_boot_ms allow")
     p.add_argument("--wind-m-s", type=float, default=0.0, help="steady wind speed, m/s")
     p.add_argument("--wind-from-deg", type=float, default=0.0,
                    help="direction the steady wind blows from, deg (0 = north)")
@@ -95,6 +96,7 @@ def handle(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, stop)
     print(f"sitl: ready {config.vehicle} ({config.autopilot}, sysid {config.system_id}) on "
           f"udp 127.0.0.1:{sim.port}, sending to {config.mavlink}, speed {config.speed:g}"
+          f"{' (lockstep)' if config.speed == 0 else ''}"
           f"{', signed' if config.signing_key else ''}", file=sys.stderr, flush=True)
     try:
         sim.run()

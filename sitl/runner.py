@@ -6,7 +6,16 @@
     # leaving the block stops it
 
 Clock: the vehicle's clock (time_boot_ms, every timer, every telemetry rate) is the
-simulated time; it runs ``speed`` times faster than the wall clock. The physics is the same
+simulated time; it runs ``speed`` times faster than the wall clock.
+
+Lockstep (``speed == 0``): while setpoints arrive, the vehicle clock runs as fast as the
+machine allows up to the ``time_boot_ms`` of the newest setpoint (so a ground station
+that stamps its setpoints with the vehicle's clock, read from its telemetry, and sends
+the next one when the telemetry shows the vehicle got there, drives the simulation at
+full speed; at most ``LOCKSTEP_LEAD_S`` beyond the vehicle time at its arrival, so a
+setpoint stamped on another clock cannot run the vehicle away). When no setpoint came
+for ``LOCKSTEP_IDLE_S`` of wall time (connecting, arming, after the stream), it runs in
+real time, so timers (the offboard-loss failsafe too) keep working. The physics is the same
 at every speed: a fixed step (sitl/vehicles.py) per ``spec.dt_s`` of vehicle time. If the
 machine cannot keep up, the vehicle clock falls behind (``Sitl.stats`` says by how much);
 it never takes bigger steps.
@@ -32,6 +41,8 @@ from sitl.link import UdpLink
 from sitl.vehicles import SimVehicle, make_quadrotor
 
 VEHICLES = ("quadrotor", "helion")
+LOCKSTEP_IDLE_S = 1.0
+LOCKSTEP_LEAD_S = 1.0
 AUTOPILOTS = ("px4", "ardupilot")
 
 
@@ -61,8 +72,10 @@ class SitlConfig:
         if self.autopilot not in AUTOPILOTS:
             raise SitlConfigError(f"unknown autopilot {self.autopilot!r}: expected "
                                   f"{' or '.join(AUTOPILOTS)}")
-        if not (math.isfinite(self.speed) and 0.01 <= self.speed <= 10000):
-            raise SitlConfigError(f"speed must be a factor in 0.01..10000, got {self.speed}")
+        if not (math.isfinite(self.speed) and (0.01 <= self.speed <= 10000
+                                               or self.speed == 0)):
+            raise SitlConfigError(f"speed must be a factor in 0.01..10000 (or 0: lockstep), "
+                                  f"got {self.speed}")
         if not 1 <= self.system_id <= 255:
             raise SitlConfigError(f"system id must be 1..255, got {self.system_id}")
 
@@ -188,7 +201,10 @@ class Sitl:
         v, ap, env, link = self.vehicle, self.autopilot, self.environment, self.link
         dt = v.spec.dt_s
         steps_per_tick = max(1, round(TICK_S / dt))
-        speed = self.config.speed
+        lockstep = self.config.speed == 0
+        speed = 1.0 if lockstep else self.config.speed
+        arrival_s = -math.inf  # vehicle time when the newest setpoint came (lockstep)
+        seen_wall = -math.inf
         ap.tick()
         self.ready.set()
         wall0 = time.monotonic()
@@ -199,6 +215,12 @@ class Sitl:
                 ap.handle_datagram(data)
             now = time.monotonic()
             target = sim0 + (now - wall0) * speed
+            if lockstep and now - ap.newest_setpoint_wall_s < LOCKSTEP_IDLE_S:
+                if ap.newest_setpoint_wall_s != seen_wall:
+                    seen_wall, arrival_s = ap.newest_setpoint_wall_s, v.time_s
+                target = max(v.time_s, min(ap.newest_setpoint_ms / 1000.0,
+                                           arrival_s + LOCKSTEP_LEAD_S))
+                wall0, sim0 = now, target  # real time resumes from here when idle
             deadline = now + 0.005
             while v.time_s + dt <= target + 1e-9:
                 if env.active:
@@ -211,11 +233,13 @@ class Sitl:
                         self._emit()
                 if time.monotonic() > deadline:
                     break
-            if target - v.time_s > 0.5:  # cannot keep up: let the vehicle clock slip
+            if not lockstep and target - v.time_s > 0.5:  # cannot keep up: the clock slips
                 self.stats["lag_resets"] += 1
                 wall0 = time.monotonic()
                 sim0 = v.time_s
             wait_s = (v.time_s + dt - target) / speed
+            if lockstep and v.time_s + dt > target:
+                wait_s = 0.02  # wait for the next setpoint (or for real time to go on)
             if wait_s > 0:
                 select.select([link.sock], [], [], min(wait_s, 0.02))
         self.stats["steps"] = k

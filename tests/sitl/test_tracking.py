@@ -178,3 +178,70 @@ def test_gps_noise_reaches_what_the_controller_sees_not_the_truth() -> None:
                        EnvironmentConfig(gps_position_sigma_m=0.3, seed=2))
     calm = track_plan(make_quadrotor(), paper2_kinematics())
     assert noisy.rms_m > 2 * calm.rms_m  # the truth wanders because the fix does
+
+
+@pytest.mark.timeout(120)
+def test_lockstep_over_udp_runs_as_fast_as_the_stamped_stream_and_tracks_exactly() -> None:
+    """--speed 0: the vehicle clock follows the setpoints' time_boot_ms. The ground station
+    stamps each setpoint with the vehicle clock and sends the next one when the telemetry
+    shows the vehicle got there."""
+    plan = paper2_kinematics()
+    model = make_quadrotor().model
+    from tests.sitl.helpers import sitl_thread
+
+    with sitl_thread(speed=0.0) as (_sim, gcs):
+        start = plan.position_ned_m(0.0)[0]
+        assert command(gcs, 400, 1.0) == 0
+        t_ms = latest(gcs, "ATTITUDE").time_boot_ms
+
+        def send(stamp_ms: int, p, v, a) -> None:  # type: ignore[no-untyped-def]
+            gcs.mav.set_position_target_local_ned_send(stamp_ms, 1, 1, 1, 2048, *p, *v, *a,
+                                                       0.0, 0.0)
+
+        samples: list[tuple[int, float, float, float]] = []
+
+        def step_to(stamp_ms: int) -> None:
+            """Read telemetry until the vehicle clock reached ``stamp_ms``."""
+            end = time.monotonic() + 10.0
+            while time.monotonic() < end:
+                m = gcs.recv_match(type=["ATTITUDE", "LOCAL_POSITION_NED"], blocking=True,
+                                   timeout=0.5)
+                if m is None:
+                    continue
+                if m.get_type() == "LOCAL_POSITION_NED":
+                    samples.append((m.time_boot_ms, m.x, m.y, m.z))
+                elif m.time_boot_ms >= stamp_ms - 1:
+                    return
+            raise AssertionError(f"the vehicle clock did not reach {stamp_ms} ms in 10 s")
+
+        zero = (0.0, 0.0, 0.0)
+        send(t_ms + 20, start, zero, zero)
+        assert command(gcs, 176, 1, 6, 0) == 0
+        # Without a stream for a second the vehicle ran in real time: read its clock again.
+        t_ms = latest(gcs, "ATTITUDE").time_boot_ms + 20
+        send(t_ms, start, zero, zero)
+        for _ in range(600):  # 12 s of vehicle time: climb to the start and settle
+            step_to(t_ms)
+            t_ms += 20
+            send(t_ms, start, zero, zero)
+        pos, vel, acc, _, _ = plan_reference(plan, model, np.arange(0.0, plan.tf_s, 0.02))
+        # Setpoint k (plan time 20k ms) reaches a vehicle stopped at t_start_ms + 20k and
+        # lets it run 20 ms further: plan time = vehicle time - t_start_ms.
+        t_start_ms = t_ms
+        samples.clear()
+        wall0 = time.monotonic()
+        for k in range(len(pos)):
+            step_to(t_ms)
+            t_ms += 20
+            send(t_ms, pos[k], vel[k], acc[k])
+        step_to(t_ms)
+        wall = time.monotonic() - wall0
+    data = np.array(samples, dtype=float)
+    tau = (data[:, 0] - t_start_ms) / 1000.0
+    keep = (tau >= 0.0) & (tau <= plan.tf_s)
+    ref = plan_reference(plan, model, tau[keep])[0]
+    errors = np.linalg.norm(data[keep, 1:4] - ref, axis=1)
+    assert keep.sum() > 0.9 * 50 * plan.tf_s  # every 20 ms sample of the flight
+    rms = float(np.sqrt(np.mean(errors**2)))
+    assert rms <= 0.05, rms
+    assert plan.tf_s / wall > 1.0  # faster than real time on any machine that runs this
