@@ -20,10 +20,11 @@ from typing import Any
 import numpy as np
 
 from mavio.signing import enable_signing_mav
-from sitl.guidance import GotoShaper, global_to_ned, ned_to_global
+from sitl.guidance import GotoShaper, global_to_ned
 from sitl.mission import GLOBAL_FRAMES, LOCAL_FRAMES, RELATIVE_FRAMES, MissionProtocol
-from sitl.modes import Mode, custom_mode, requested_mode
+from sitl.modes import Mode, requested_mode
 from sitl.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamStore
+from sitl.telemetry import Telemetry
 from sitl.vehicles import SimVehicle
 
 TICK_S = 0.02
@@ -33,10 +34,6 @@ MAX_ACCEL_M_S2 = 50.0
 
 # MAVLink enums used below (common.xml).
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
-MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_ARDUPILOTMEGA = 12, 3
-CUSTOM_MODE_ENABLED, SAFETY_ARMED = 1, 128
-MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
-LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4
 SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
 CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_RTL = 16, 19, 20
 CMD_NAV_LAND, CMD_NAV_TAKEOFF, CMD_DO_SET_MODE = 21, 22, 176
@@ -45,10 +42,6 @@ CMD_MISSION_START, CMD_ARM_DISARM, CMD_GET_HOME = 300, 400, 410
 CMD_SET_MESSAGE_INTERVAL, CMD_REQUEST_MESSAGE, CMD_REQUEST_CAPABILITIES = 511, 512, 520
 CMD_USER_1 = 31010
 FORCE_MAGIC = 21196
-# Sensors reported present, enabled and healthy in SYS_STATUS: gyro, accel, mag, baro,
-# GPS, motor outputs, geofence (MAVProxy reports a breach without it), AHRS,
-# pre-arm checks passed.
-SENSORS = 1 | 2 | 4 | 8 | 32 | (1 << 15) | (1 << 20) | (1 << 21) | (1 << 28)
 # SET_POSITION_TARGET type_mask bits (POSITION_TARGET_TYPEMASK): 1 = ignore.
 TM_X, TM_Y, TM_Z, TM_VX, TM_VY, TM_VZ = 1, 2, 4, 8, 16, 32
 TM_AX, TM_AY, TM_AZ, TM_FORCE, TM_YAW, TM_YAW_RATE = 64, 128, 256, 512, 1024, 2048
@@ -99,7 +92,7 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-class Autopilot:
+class Autopilot(Telemetry):
     def __init__(self, vehicle: SimVehicle, send_bytes: Callable[[bytes], None],
                  config: AutopilotConfig,
                  feed_forward: Any = None) -> None:
@@ -164,10 +157,6 @@ class Autopilot:
                 return
             self._last_text[key] = now
         self.send(self.mav.statustext_encode(severity, message[:50].encode()))
-
-    @property
-    def time_boot_ms(self) -> int:
-        return round(self.vehicle.time_s * 1000.0) & 0xFFFFFFFF
 
     # ---- input ------------------------------------------------------------------------
     def handle_datagram(self, data: bytes) -> None:
@@ -873,118 +862,6 @@ class Autopilot:
 
     def _build(self, name: str) -> Any:
         return getattr(self, "_" + name.lower())()
-
-    def _heartbeat(self) -> Any:
-        base = CUSTOM_MODE_ENABLED | (SAFETY_ARMED if self.armed else 0)
-        if self.config.ardupilot:
-            base |= 4 | 8 | 16  # auto, guided, stabilize enabled (ArduCopter sets these)
-        return self.mav.heartbeat_encode(
-            self.vehicle.spec.mav_type,
-            MAV_AUTOPILOT_ARDUPILOTMEGA if self.config.ardupilot else MAV_AUTOPILOT_PX4,
-            base, custom_mode(self.mode, self.config.ardupilot),
-            MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY, 3)
-
-    def _sys_status(self) -> Any:
-        return self.mav.sys_status_encode(SENSORS, SENSORS, SENSORS, 200, 16000, -1, 95, 0, 0,
-                                          0, 0, 0, 0)
-
-    def _attitude(self) -> Any:
-        phi, theta, psi = self.vehicle.euler_rad()
-        p, q, r = self.vehicle.body_rates_rad_s()
-        return self.mav.attitude_encode(self.time_boot_ms, phi, theta, psi, p, q, r)
-
-    def _attitude_quaternion(self) -> Any:
-        phi, theta, psi = self.vehicle.euler_rad()
-        p, q, r = self.vehicle.body_rates_rad_s()
-        cr, sr = math.cos(phi / 2), math.sin(phi / 2)
-        cp, sp = math.cos(theta / 2), math.sin(theta / 2)
-        cy, sy = math.cos(psi / 2), math.sin(psi / 2)
-        return self.mav.attitude_quaternion_encode(
-            self.time_boot_ms, cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, p, q, r)
-
-    def _measured(self) -> tuple[np.ndarray, np.ndarray]:
-        noise = self.vehicle.noise
-        return (self.vehicle.position_ned_m() + noise[0:3],
-                self.vehicle.velocity_ned_m_s() + noise[3:6])
-
-    def _local_position_ned(self) -> Any:
-        pos, vel = self._measured()
-        return self.mav.local_position_ned_encode(self.time_boot_ms, *pos, *vel)
-
-    def _global(self) -> tuple[float, float, float]:
-        pos, _ = self._measured()
-        c = self.config
-        return ned_to_global(pos[0], pos[1], pos[2], c.home_lat_deg, c.home_lon_deg,
-                             c.home_alt_m)
-
-    def _global_position_int(self) -> Any:
-        lat, lon, alt = self._global()
-        _, vel = self._measured()
-        heading = math.degrees(self.vehicle.euler_rad()[2]) % 360.0
-        rel = -(self._measured()[0][2] - self.home_ned[2])
-        return self.mav.global_position_int_encode(
-            self.time_boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
-            round(rel * 1000), *(int(np.clip(round(x * 100), -32000, 32000)) for x in vel),
-            round(heading * 100) % 36000)
-
-    def _gps_raw_int(self) -> Any:
-        lat, lon, alt = self._global()
-        _, vel = self._measured()
-        speed = math.hypot(vel[0], vel[1])
-        course = math.degrees(math.atan2(vel[1], vel[0])) % 360.0
-        return self.mav.gps_raw_int_encode(
-            int(self.vehicle.time_s * 1e6), 3, round(lat * 1e7), round(lon * 1e7),
-            round(alt * 1000), 80, 120, min(int(speed * 100), 65534),
-            round(course * 100) % 36000, 11)  # the flight test saw 11 satellites (seed)
-
-    def _extended_sys_state(self) -> Any:
-        if not self.armed or self.idle_on_ground:
-            landed = LANDED_ON_GROUND
-        elif self.mode == Mode.TAKEOFF:
-            landed = LANDED_TAKEOFF
-        elif self.mode == Mode.LAND or (self.mode in (Mode.RTL, Mode.MISSION)
-                                        and self.shaper is None):
-            landed = LANDED_LANDING
-        else:
-            landed = LANDED_IN_AIR
-        return self.mav.extended_sys_state_encode(0, landed)
-
-    def _home_position(self) -> Any:
-        c = self.config
-        h = self.home_ned
-        lat, lon, alt = ned_to_global(float(h[0]), float(h[1]), float(h[2]), c.home_lat_deg,
-                                      c.home_lon_deg, c.home_alt_m)
-        return self.mav.home_position_encode(
-            round(lat * 1e7), round(lon * 1e7), round(alt * 1000), *self.home_ned,
-            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(self.vehicle.time_s * 1e6))
-
-    def _vfr_hud(self) -> Any:
-        vel = self.vehicle.velocity_ned_m_s()
-        speed = float(math.hypot(vel[0], vel[1]))
-        heading = round(math.degrees(self.vehicle.euler_rad()[2])) % 360
-        throttle = int(np.clip(np.mean(self.vehicle.control) * 100, 0, 100))
-        return self.mav.vfr_hud_encode(speed, speed, heading, throttle,
-                                       -self.vehicle.state[2], -vel[2])
-
-    def _mission_current(self) -> Any:
-        n = len(self.mission.items)
-        state = 5 if self.mission_done else (3 if self.mode == Mode.MISSION else
-                                             (2 if n else 1))
-        return self.mav.mission_current_encode(min(self.mission_seq, max(n - 1, 0)), n, state,
-                                               0)
-
-    def _autopilot_version(self) -> Any:
-        # MAV_PROTOCOL_CAPABILITY: MISSION_INT 4, COMMAND_INT 8, SET_POSITION_TARGET_LOCAL
-        # _NED 128, MAVLINK2 8192, MISSION_INT upload 1024? (bit 10 is "MISSION_INT"),
-        # PARAM_ENCODE_BYTEWISE 2048 (PX4) or PARAM_ENCODE_C_CAST 1 << 17 (ArduPilot).
-        caps = 4 | 8 | 128 | 8192 | (1 << 10)
-        caps |= (1 << 17) if self.config.ardupilot else 2048
-        if self.config.signing_key is not None:
-            caps |= 1 << 14  # MAV_PROTOCOL_CAPABILITY_MAVLINK2_SIGNING? (informative)
-        return self.mav.autopilot_version_encode(
-            caps, 0x01080000, 0, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8, 0, 0,
-            self.config.system_id, b"\0" * 18)
 
     def _ftp_nak(self, msg: Any, src: tuple[int, int]) -> None:
         """Answer MAVLink FTP with NAK "unknown command": we keep no files. MAVProxy then
