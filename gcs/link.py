@@ -205,9 +205,13 @@ class Link:
                 if kind == "HEARTBEAT" and _is_autopilot(msg) and self._first_autopilot is None:
                     self._first_autopilot = msg
                 subscribers = list(self._subscribers)
-            for kinds, q in subscribers:
-                if kinds is None or kind in kinds:
-                    q.put((now, msg))
+            # Answers addressed to another ground station on the same vehicle (an ACK,
+            # a MISSION_REQUEST_INT) are not ours; 0 is broadcast.
+            target = getattr(msg, "target_system", 0)
+            if target in (0, self.config.system_id):
+                for kinds, q in subscribers:
+                    if kinds is None or kind in kinds:
+                        q.put((now, msg))
             self._notify(msg, "rx")
 
     def _notify(self, msg: Any, direction: str) -> None:
