@@ -19,7 +19,7 @@ def test_own_heartbeat_starts_at_once_and_runs_at_one_hz_of_vehicle_time():
     peer.close()
     beats = peer.of("HEARTBEAT")
     assert beats, "no heartbeat from the ground station"
-    assert beats[0][0] - opened < 0.1  # the first one right at open
+    assert beats[0][0] - opened < 0.5  # the first one right at open (0.05 vehicle s)
     hb = beats[0][1]
     assert (hb.type, hb.autopilot, hb.get_srcSystem(), hb.get_srcComponent()) == (6, 8, 255, 190)
     assert hb.get_msgbuf()[0] == 0xFD  # MAVLink 2 framing

@@ -59,14 +59,18 @@ def test_stream_rate_is_exact_over_the_run_at_the_receiver():
         peer = Peer(f"udpout://127.0.0.1:{port}")
         peer.heartbeat()
         link.wait_vehicle(2.0)
-        streamer = SetpointStreamer(link, 50.0)
+        streamer = SetpointStreamer(link, 50.0, realtime=True)
         streamer.start(sample_plan(_short_plan(), 50.0).start_hold)
         peer.pump(3.0)
-        streamer.stop()
+        stats = streamer.stop()
         peer.close()
     t = np.array([t for t, _ in peer.of("SET_POSITION_TARGET_LOCAL_NED")])
     assert len(t) > 100
     # least-squares rate from arrival times: a drift would show as a slower rate
-    k = np.arange(len(t))
+    # each arrival's tick: the nearest point of a 50 Hz grid (a tick the machine stalled
+    # through is skipped, and counted, rather than sent late in a burst)
+    k = np.round((t - t[0]) * 50.0)
+    assert len(np.unique(k)) == len(k), "two setpoints in one tick: a burst"
+    assert k[-1] - (len(t) - 1) <= stats.skipped
     slope = np.polyfit(k, t, 1)[0]
     assert abs(1.0 / slope - 50.0) < 0.5  # within 1 %
