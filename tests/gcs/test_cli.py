@@ -135,3 +135,45 @@ def test_upload_as_a_mission_flies_every_waypoint(capsys, tmp_path):
     items = tap.arrivals(73)  # MISSION_ITEM_INT, answered requests
     assert len(items) >= 4  # takeoff, start, speed change, end
     assert not tap.arrivals(84), "a mission flight sends no setpoints"
+
+
+@pytest.mark.timeout(120)
+def test_ctrl_c_mid_flight_leaves_the_vehicle_holding(plan_file):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from gcs.clock import Clock
+    from gcs.link import Link, LinkConfig
+    from gcs.telemetry import VehicleStatus
+    from tests.gcs.rig import ROOT
+
+    port = free_udp_port()
+    with Tap(port) as tap, SitlProcess(tap.port, speed=2.0):
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "mintraj", "upload", str(plan_file), "--connect",
+             f"udpin://127.0.0.1:{port}", "--speed", "2", "--quiet"], cwd=ROOT,
+            env=dict(os.environ, MAVLINK20="1"), stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # wait until the plan itself is streaming
+            # type_mask: payload offset 48 (after time_boot_ms and 11 floats), 0 = the plan
+            if sum(1 for _, d in tap.arrivals(84)[-50:] if d[58:60] == b"\x00\x00") > 20:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        interrupted_at = time.monotonic()
+        with Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(2.0))) as link:
+            link.wait_vehicle(5.0)
+            hb = link.wait_message(["HEARTBEAT"], "vehicle heartbeat", 5.0,
+                                   lambda m: m.autopilot == 12)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    assert VehicleStatus.from_heartbeat(hb).mode == "AUTO.LOITER"
+    hold = [t for t, d in tap.to_vehicle_commands(176)]
+    last_sp = tap.arrivals(84)
+    assert hold and last_sp[-1][0] >= hold[-1] - 0.05  # streamed until the hold was sent
+    assert interrupted_at - hold[-1] < 30
