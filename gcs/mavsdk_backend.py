@@ -12,6 +12,13 @@ check is the heartbeat's word, as in the pymavlink backend. MAVSDK flies PX4 off
 for ArduPilot use the pymavlink backend.
 
 MAVSDK keeps its own timeouts in wall time; ours are vehicle time on ``config.clock()``.
+
+Recording: MAVSDK does not hand out the bytes it sends and receives, so a flight log of
+this backend is fed with MAVLink messages *re-encoded* by pymavlink from what MAVSDK
+reports (LOCAL_POSITION_NED from position_velocity_ned, HEARTBEAT-free) and from the
+setpoints we hand to MAVSDK (SET_POSITION_TARGET_LOCAL_NED, type_mask as we asked, which
+need not be MAVSDK's own): enough for replay, but not a wire capture; an event at the
+start of the log says so. The pymavlink backend records the real bytes.
 """
 
 from __future__ import annotations
@@ -32,7 +39,13 @@ from gcs.flight import (
     Progress,
 )
 from gcs.link import LinkError, LinkTimeout
-from gcs.setpoints import Setpoint, SetpointStream, origin_offset_ned_m, sample_plan
+from gcs.setpoints import (
+    Setpoint,
+    SetpointStream,
+    origin_offset_ned_m,
+    sample_plan,
+    set_position_target_args,
+)
 from mavio.connection import parse_connection
 from planner.plan import Plan
 
@@ -75,6 +88,12 @@ class _MavsdkFlight:
         self.max_lateness_s = 0.0
         self.offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.t: dict[str, float] = {}
+        from pymavlink.dialects.v20 import common  # re-encoding for the flight log only
+        self._mav_rx = common.MAVLink(None, srcSystem=1, srcComponent=1)
+        self._mav_tx = common.MAVLink(None, srcSystem=255, srcComponent=190)
+        if recorder is not None:
+            self._event("warning", "mavsdk backend: MAVLink in this log is re-encoded from "
+                        "MAVSDK's telemetry and our setpoints, not captured from the wire")
 
     def _event(self, level: str, text: str) -> None:
         if self.recorder is not None:
@@ -93,10 +112,22 @@ class _MavsdkFlight:
             name = getattr(result, "result", result)
             raise MavsdkFlightError(f"MAVSDK {what} failed: {name or err}") from None
 
+    def _record(self, msg: Any, direction: str) -> None:
+        if self.recorder is None:
+            return
+        with contextlib.suppress(Exception):
+            msg.pack(self._mav_rx if direction == "rx" else self._mav_tx)
+            self.recorder.mavlink(msg, direction)
+
     async def _watch(self, tel: Any) -> list[asyncio.Task[None]]:
         async def positions() -> None:
             async for pv in tel.subscribe_position_velocity_ned():
                 self.latest.position, self.latest.position_s = pv, self.clock.now_s()
+                if self.recorder is not None:
+                    p, v = pv.position, pv.velocity
+                    self._record(self._mav_rx.local_position_ned_encode(
+                        int(self.clock.now_s() * 1000) & 0xFFFFFFFF, p.north_m, p.east_m,
+                        p.down_m, v.north_m_s, v.east_m_s, v.down_m_s), "rx")
 
         async def modes() -> None:
             async for m in tel.subscribe_flight_mode():
@@ -202,6 +233,8 @@ class _MavsdkFlight:
                 AccelerationNed(sp.north_m_s2, sp.east_m_s2, sp.down_m_s2))
             self.sent += 1
             if self.recorder is not None:
+                self._record(self._mav_tx.set_position_target_local_ned_encode(
+                    *set_position_target_args(sp, int(self.clock.now_s() * 1000), 1, 1)), "tx")
                 with contextlib.suppress(Exception):
                     self.recorder.reference(sp.t_s, sp.position_ned_m,
                                             (sp.north_m_s, sp.east_m_s, sp.down_m_s),

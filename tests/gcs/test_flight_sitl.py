@@ -68,11 +68,18 @@ def test_pymavlink_flies_the_planners_paper2_on_px4(paper2):
     assert result.final_mode == "AUTO.LOITER"
 
 
-def test_mavsdk_backend_flies_paper2_on_px4(paper2):
-    result, tap, _ = _fly(paper2, 2.0, backend="mavsdk")
+def test_mavsdk_backend_flies_paper2_on_px4(paper2, tmp_path):
+    from mcap.reader import make_reader
+
+    log = tmp_path / "mavsdk.mcap"
+    result, tap, _ = _fly(paper2, 2.0, backend="mavsdk", log_path=str(log))
     _check_flown(result, paper2)
     assert result.backend == "mavsdk" and result.final_mode == "HOLD"
     assert len(tap.arrivals(84)) >= paper2.tf_s * 50
+    with log.open("rb") as f:  # enough for replay, though re-encoded (see the backend)
+        topics = [c.topic for _, c, _ in make_reader(f).iter_messages()]
+    assert topics.count("/setpoint") == result.setpoints_sent
+    assert topics.count("/vehicle/local_position") > 100
 
 
 def test_pymavlink_flies_paper2_on_the_ardupilot_face(paper2):
