@@ -4,7 +4,8 @@ A ``SetpointStreamer`` runs one thread that sends a setpoint every period. Tick 
 at ``t0 + k / rate_hz`` (vehicle time, ``gcs.clock``): the time the loop body takes, and
 the scheduler's lateness, never accumulate, so over a flight the rate is exact; a
 ``sleep(dt)`` loop adds both every period and drifts. A tick missed by more than a whole
-period is skipped (counted in ``skipped``), not sent in a burst.
+period (or 4 ms of wall time, if longer) is skipped (counted in ``skipped``), not sent in
+a burst.
 
 Priority: with ``realtime=True`` the stream thread asks Linux for SCHED_RR at a low
 real-time priority (10 of 1..99), best effort: without the privilege (CAP_SYS_NICE) it
@@ -26,6 +27,8 @@ from dataclasses import dataclass
 
 from gcs.link import Link, LinkError
 from gcs.setpoints import Setpoint, SetpointStream, set_position_target_args
+
+SKIP_AFTER_WALL_S = 0.004
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,11 @@ class SetpointStreamer:
         self.last_sent: Setpoint | None = None
         self.realtime = realtime
         self.realtime_active = False
+        # A tick is skipped once it is a whole period late, or SKIP_AFTER_WALL_S of wall
+        # time if that is longer: below a few wall milliseconds the lateness is the OS's
+        # wake-up granularity (it matters with a SITL at --speed 10, where one 50 Hz
+        # period is 2 ms of wall time), and the tick is sent late instead.
+        self._skip_after_s = max(self.period_s, link.clock.speed * SKIP_AFTER_WALL_S)
 
     # ---- control ------------------------------------------------------------------
     def hold(self, setpoint: Setpoint) -> None:
@@ -154,7 +162,7 @@ class SetpointStreamer:
         while not self._stop.is_set():
             deadline = self._t0 + tick * self.period_s
             lateness = clock.sleep_until(deadline)
-            if lateness > self.period_s:  # overslept whole periods: skip, do not burst
+            if lateness > self._skip_after_s:  # overslept whole periods: skip, not burst
                 missed = int(lateness / self.period_s)
                 self.skipped += missed
                 tick += missed
