@@ -127,6 +127,7 @@ class Autopilot(Telemetry):
         self.mission_wait_until: float | None = None
         self.rtl_phase = 0
         self.cruise_m_s: float | None = None
+        self._after_ack: list[Any] = []
         self.failsafe_at_s = math.nan  # vehicle time of the last offboard-loss failsafe
         # For the runner's lockstep: the newest accepted setpoint's own time_boot_ms, and
         # when (wall clock, monotonic) it came.
@@ -198,7 +199,9 @@ class Autopilot(Telemetry):
             return
         if kind == "TIMESYNC":
             if msg.tc1 == 0:
-                self.send(self.mav.timesync_encode(int(self.vehicle.time_s * 1e9), msg.ts1))
+                # tc1 = 0 would read as a request: at boot (t = 0) answer 1 ns instead.
+                now_ns = max(1, int(self.vehicle.time_s * 1e9))
+                self.send(self.mav.timesync_encode(now_ns, msg.ts1))
             return
         if hasattr(msg, "target_system") and not self._for_us(msg):
             return
@@ -237,8 +240,11 @@ class Autopilot(Telemetry):
                 p += [float(msg.x), float(msg.y), float(msg.z)]
         else:
             p += [float(msg.param5), float(msg.param6), float(msg.param7)]
+        self._after_ack = []
         result = self._run_command(cmd, p)
         self._ack(cmd, result, src)
+        for reply in self._after_ack:  # requested messages follow their ACK, as in PX4
+            self.send(reply)
 
     def _run_command(self, cmd: int, p: list[float]) -> int:
         if cmd == CMD_ARM_DISARM:
@@ -293,10 +299,10 @@ class Autopilot(Telemetry):
         if cmd == CMD_REQUEST_MESSAGE:
             return self._request_message(p[0], p[1])
         if cmd == CMD_REQUEST_CAPABILITIES:
-            self.send(self._autopilot_version())
+            self._after_ack.append(self._autopilot_version())
             return ACCEPTED
         if cmd == CMD_GET_HOME:
-            self.send(self._home_position())
+            self._after_ack.append(self._home_position())
             return ACCEPTED
         if cmd == CMD_USER_1:
             if not self.config.test_hooks:
@@ -841,12 +847,12 @@ class Autopilot(Telemetry):
             return DENIED
         mid = int(msg_id)
         if mid == 22 and _finite(param2) and 0 <= param2 < len(self.params):  # PARAM_VALUE
-            self.send(self._param_value(self.params.specs[int(param2)].name))
+            self._after_ack.append(self._param_value(self.params.specs[int(param2)].name))
             return ACCEPTED
         name = NAMES_BY_ID.get(mid)
         if name is None:
             return UNSUPPORTED
-        self.send(self._build(name))
+        self._after_ack.append(self._build(name))
         return ACCEPTED
 
     def _telemetry(self, now: float) -> None:

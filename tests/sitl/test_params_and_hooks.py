@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import struct
 
+import numpy as np
 import pytest
 
 from tests.sitl.helpers import command, latest, sitl_thread, wait_for
@@ -56,3 +57,22 @@ def test_unknown_commands_are_answered_unsupported_and_wrong_targets_ignored() -
         gcs.mav.command_long_send(9, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # arm, but not for us
         assert gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0) is None
         assert not sim.autopilot.armed
+
+
+@pytest.mark.timeout(30)
+def test_timesync_is_answered_and_message_intervals_are_honoured() -> None:
+    with sitl_thread(speed=2.0) as (sim, gcs):
+        gcs.mav.timesync_send(0, 123456789)
+        reply = wait_for(gcs, "TIMESYNC", 5.0, lambda m: m.ts1 == 123456789)
+        assert reply.tc1 > 0 and abs(reply.tc1 / 1e9 - sim.vehicle.time_s) < 1.0
+        # ATTITUDE from 50 Hz down to 5 Hz (interval 200 ms), counted on the vehicle clock.
+        assert command(gcs, 511, 30, 200_000) == 0
+        first = latest(gcs, "ATTITUDE")
+        stamps = [first.time_boot_ms]
+        while stamps[-1] - stamps[0] < 2000:
+            stamps.append(wait_for(gcs, "ATTITUDE", 5.0).time_boot_ms)
+        gaps = np.diff(stamps[1:])
+        assert np.all(np.abs(gaps - 200) <= 20), gaps
+        assert command(gcs, 512, 148) == 0  # REQUEST_MESSAGE AUTOPILOT_VERSION
+        version = wait_for(gcs, "AUTOPILOT_VERSION", 5.0)
+        assert version.capabilities & 8192 and version.capabilities & 16  # MAVLink 2, bytewise

@@ -15,7 +15,7 @@ from sitl.environment import EnvironmentConfig
 from sitl.helion_vehicle import make_helion
 from sitl.tracking import plan_reference, track_plan
 from sitl.vehicles import make_quadrotor
-from tests.sitl.helpers import command, latest, sitl_process, wait_for
+from tests.sitl.helpers import command, latest, sitl_process, stream_for, wait_for
 
 HELION_PLAN = Path(__file__).parent / "data" / "helion_paper2.json"
 
@@ -107,7 +107,7 @@ def _rms_with_latency(plan, model, times, positions) -> tuple[float, float]:  # 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("vehicle", ["quadrotor", "helion"])
 def test_paper2_flown_over_udp_mavlink_tracks_like_lockstep(vehicle: str) -> None:
-    speed = 4.0
+    speed = 3.0  # the stream is paced on the wall clock: leave the SITL headroom
     if vehicle == "quadrotor":
         plan, extra = paper2_kinematics(), []
         model = make_quadrotor().model
@@ -127,11 +127,9 @@ def test_paper2_flown_over_udp_mavlink_tracks_like_lockstep(vehicle: str) -> Non
                 gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, *start, 0, 0, 0,
                                                            0, 0, 0, 0.0, 0.0)
             assert command(gcs, 176, 1, 6, 0) == 0
-            settle_end = time.monotonic() + 12.0 / speed
-            while time.monotonic() < settle_end:  # climb to the start, settle there
-                gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, *start, 0, 0, 0,
-                                                           0, 0, 0, 0.0, 0.0)
-                time.sleep(0.05 / speed)
+            # Climb to the start and settle there: 12 s on the vehicle's clock.
+            stream_for(gcs, 12.0, lambda: gcs.mav.set_position_target_local_ned_send(
+                0, 1, 1, 1, 2552, *start, 0, 0, 0, 0, 0, 0, 0.0, 0.0), speed)
             here = latest(gcs, "LOCAL_POSITION_NED")
             assert math.dist((here.x, here.y, here.z), start) < 0.1
             times, positions = _stream_plan(gcs, plan, model, speed)
