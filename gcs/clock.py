@@ -12,6 +12,11 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+# A silence shorter than this much *wall* time is not taken as a lost link: faster than
+# real time, one vehicle second can be a quarter of a wall second, which a loaded machine
+# can spend descheduled (seen at x4 with both cores busy: a false "telemetry lost").
+MIN_WALL_SILENCE_S = 0.5
+
 
 @dataclass(frozen=True)
 class Clock:
@@ -31,6 +36,14 @@ class Clock:
     def wall_s(self, vehicle_s: float) -> float:
         """A vehicle-time duration in wall seconds."""
         return vehicle_s / self.speed
+
+    def silent_too_long(self, silence_s: float, timeout_s: float) -> bool:
+        """Has a silence of ``silence_s`` vehicle seconds passed ``timeout_s``?
+
+        True only when it also lasted MIN_WALL_SILENCE_S of wall time; at speed 1 with a
+        timeout of 1 s that floor never matters.
+        """
+        return silence_s > timeout_s and silence_s / self.speed > MIN_WALL_SILENCE_S
 
     def sleep(self, vehicle_s: float) -> None:
         if vehicle_s > 0:

@@ -410,7 +410,8 @@ class _Flight:
         """A reason to abort, or ''."""
         now = self.clock.now_s()
         pos = self.position()
-        if pos is None or now - pos[0] > self.config.telemetry_timeout_s:
+        if pos is None or self.clock.silent_too_long(now - pos[0],
+                                                     self.config.telemetry_timeout_s):
             return (f"telemetry lost: no LOCAL_POSITION_NED for "
                     f"{self.config.telemetry_timeout_s:g} s")
         hb = self.link.latest("HEARTBEAT")

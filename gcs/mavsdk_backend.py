@@ -331,7 +331,8 @@ class _MavsdkFlight:
 
     def _abort_reason(self) -> str:
         now = self.clock.now_s()
-        if now - self.latest.position_s > self.config.telemetry_timeout_s:
+        if self.clock.silent_too_long(now - self.latest.position_s,
+                                      self.config.telemetry_timeout_s):
             return f"telemetry lost: no position for {self.config.telemetry_timeout_s:g} s"
         if self.latest.mode != self.FlightMode.OFFBOARD and "mode_confirmed_s" in self.t:
             return f"vehicle left OFFBOARD for {getattr(self.latest.mode, 'name', '?')}"
