@@ -133,11 +133,14 @@ class Autopilot(Telemetry):
         # when (wall clock, monotonic) it came.
         self.newest_setpoint_ms = 0
         self.newest_setpoint_wall_s = -math.inf
+        # Per sender, the time_boot_ms of the newest setpoint taken: an older one that
+        # arrives after it (a link that reorders) is dropped, not flown.
+        self._setpoint_stamp_ms: dict[tuple[int, int], int] = {}
         self.rates_hz = dict(DEFAULT_RATES_HZ)
         self._next_due = dict.fromkeys(self.rates_hz, 0.0)
         self._last_text: dict[str, float] = {}
         self.counters = {"datagrams": 0, "messages": 0, "bad_data": 0, "rejected_setpoints": 0,
-                         "handler_errors": 0, "ignored_target": 0,
+                         "handler_errors": 0, "ignored_target": 0, "stale_setpoints": 0,
                          "telemetry_errors": 0}
         self._hold_here()
 
@@ -208,7 +211,8 @@ class Autopilot(Telemetry):
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._command(msg, src)
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
-            self._setpoint(msg)
+            if not self._stale_setpoint(msg, src):
+                self._setpoint(msg)
         elif kind.startswith("PARAM_"):
             self._param(msg, src)
         elif kind.startswith("MISSION_"):
@@ -509,6 +513,22 @@ class Autopilot(Telemetry):
             self._start_land()
 
     # ---- offboard setpoints -----------------------------------------------------------
+    def _stale_setpoint(self, msg: Any, src: tuple[int, int]) -> bool:
+        """Is this setpoint older than one already taken from the same sender?
+
+        A deliberate difference from PX4, which flies whatever arrived last: over a link
+        with 50 ms of jitter a reordered setpoint is ~40 ms stale, 15 cm at 3.8 m/s. The
+        sender's own time_boot_ms orders them; a stamp more than 10 s older is a sender
+        that restarted (or wrapped), and starts the order afresh.
+        """
+        stamp = int(msg.time_boot_ms)
+        last = self._setpoint_stamp_ms.get(src)
+        if last is not None and last - 10_000 < stamp < last:
+            self.counters["stale_setpoints"] += 1
+            return True
+        self._setpoint_stamp_ms[src] = stamp
+        return False
+
     def _setpoint(self, msg: Any) -> None:
         mask = int(msg.type_mask)
         frame = int(msg.coordinate_frame)

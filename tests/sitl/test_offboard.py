@@ -138,3 +138,28 @@ def test_non_finite_setpoints_are_rejected_and_said_so() -> None:
         assert sim.autopilot.setpoint is None
         assert sim.autopilot.counters["rejected_setpoints"] == 1
         assert np.all(np.isfinite(sim.vehicle.ref)) and before.shape == sim.vehicle.ref.shape
+
+
+@pytest.mark.timeout(30)
+def test_a_setpoint_older_than_one_already_taken_is_dropped_not_flown() -> None:
+    with sitl_thread(speed=SPEED) as (sim, gcs):
+        send = gcs.mav.set_position_target_local_ned_send
+        send(2000, 1, 1, 1, POSITION_ONLY_MASK, 3.0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
+        send(1980, 1, 1, 1, POSITION_ONLY_MASK, -7.0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)  # reordered
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and (
+                sim.autopilot.counters["stale_setpoints"] < 1 or sim.autopilot.setpoint is None):
+            time.sleep(0.01)
+        assert sim.autopilot.counters["stale_setpoints"] == 1
+        assert sim.autopilot.setpoint is not None
+        assert sim.autopilot.setpoint.position_ned_m is not None
+        assert sim.autopilot.setpoint.position_ned_m[0] == 3.0
+        # A sender that restarted (its clock far behind) is taken afresh.
+        send(500, 1, 1, 1, POSITION_ONLY_MASK, 4.0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
+        send(30000, 1, 1, 1, POSITION_ONLY_MASK, 5.0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
+        send(15000, 1, 1, 1, POSITION_ONLY_MASK, 6.0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and sim.autopilot.setpoint.position_ned_m[0] != 6.0:
+            time.sleep(0.01)
+        assert sim.autopilot.setpoint.position_ned_m[0] == 6.0
+        assert sim.autopilot.counters["stale_setpoints"] == 2  # the 500 after the 2000
