@@ -205,7 +205,7 @@ def _open_recorder(config: FlightConfig, plan: Plan) -> Any:
     rec = FlightRecorder(config.log_path, metadata={"setup": {
         "tool": "mintraj upload", "backend": config.backend, "connect": config.connect,
         "rate_hz": config.rate_hz, "speed": config.speed,
-        "abort_error_m": config.abort_error_m}})
+        "abort_error_m": config.abort_error_m}}, vehicle_clock_rate=config.speed)
     rec.attach_plan(plan)
     return rec
 

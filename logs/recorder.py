@@ -39,8 +39,11 @@ advanced by the monotonic clock, so it never runs backwards); a caller may pass
 than the last one written is raised to it, so log_time never decreases. publish_time and
 each message's ``timestamp`` are the vehicle's time: ``time_boot_ms`` of the message where
 it carries one (except setpoint messages, whose ``time_boot_ms`` is the sender's clock);
-otherwise the vehicle clock estimated as the last vehicle stamp seen (such a
-``time_boot_ms``, or ``truth()``'s ``vehicle_time_s``) plus the host time elapsed since.
+otherwise the vehicle clock estimated from the stamps seen (such ``time_boot_ms``, or
+``truth()``'s ``vehicle_time_s``) by logs/vehicle_clock.py: the least-delayed stamp of
+the last second, advanced at the vehicle clock's measured rate (``vehicle_clock_rate``,
+the SITL's speed factor, until measured; 1 for a real vehicle), so link delay and jitter
+do not bias it.
 Until the first vehicle stamp arrives, the estimate is the host time elapsed since the
 recorder was opened. Methods taking ``vehicle_time_s`` use it as given.
 
@@ -70,6 +73,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from logs import topics as T
 from logs.mcap_file import McapFileWriter
+from logs.vehicle_clock import VehicleClock
 from planner.plan import Plan
 
 __all__ = ["FlightRecorder", "RecorderClosedError"]
@@ -177,7 +181,7 @@ class FlightRecorder:
 
     def __init__(self, path: str | Path, metadata: Mapping[str, Mapping[str, Any]] | None = None,
                  *, chunk_size: int = 32 * 1024, flush_interval_s: float = 0.25,
-                 compression: str = "zstd") -> None:
+                 compression: str = "zstd", vehicle_clock_rate: float = 1.0) -> None:
         if compression not in ("zstd", "lz4", "none"):
             raise ValueError(f"compression must be zstd, lz4 or none, got {compression!r}")
         if flush_interval_s <= 0:
@@ -209,7 +213,8 @@ class FlightRecorder:
         self._last_log_ns = 0
         self._last_flush_mono_ns = self._mono0_ns
         self._dirty = False
-        self._vehicle_anchor: tuple[int, int] | None = None  # (host log ns, vehicle ns)
+        # Vehicle seconds per host second: the SITL speed factor (1 for a real vehicle).
+        self._vehicle_clock = VehicleClock(vehicle_clock_rate)
         self._attitude_q = _IDENTITY_Q
         self._modes: dict[int, tuple[int, int]] = {}
         self._packer = mavlink2.MAVLink(None, srcSystem=0, srcComponent=0)
@@ -256,10 +261,9 @@ class FlightRecorder:
         return now
 
     def _vehicle_now(self, log_ns: int) -> int:
-        anchor = self._vehicle_anchor
-        if anchor is None:
+        if not self._vehicle_clock.known:
             return max(0, log_ns - self._wall0_ns)
-        return max(0, anchor[1] + (log_ns - anchor[0]))
+        return self._vehicle_clock.now(log_ns)
 
     # ---- writing -------------------------------------------------------------------
     def _write(self, channel: int, log_ns: int, vehicle_ns: int, data: str) -> None:
@@ -353,7 +357,7 @@ class FlightRecorder:
             log_ns = self._log_time(log_time_ns)
             if boot_ms is not None:
                 vehicle_ns = int(boot_ms) * 1_000_000
-                self._vehicle_anchor = (log_ns, vehicle_ns)
+                self._vehicle_clock.observe(log_ns, vehicle_ns)
             else:
                 vehicle_ns = self._vehicle_now(log_ns)
             stamp = _stamp(vehicle_ns)
@@ -491,7 +495,7 @@ class FlightRecorder:
         with self._lock:
             log_ns = self._log_time(log_time_ns)
             vns = self._vehicle_ns(vehicle_time_s, log_ns)
-            self._vehicle_anchor = (log_ns, vns)
+            self._vehicle_clock.observe(log_ns, vns)
             self._write(self._channels[T.TRUTH.name], log_ns, vns, (
                 f'{{"timestamp":{_stamp(vns)},"position_ned_m":{_v3(position_ned_m)},'
                 f'"velocity_ned_m_s":{_v3(velocity_ned_m_s)},'

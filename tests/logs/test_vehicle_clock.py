@@ -1,0 +1,35 @@
+"""The vehicle-clock estimate is not biased by link delay, jitter or a fast vehicle clock."""
+
+import numpy as np
+import pytest
+
+from logs.vehicle_clock import VehicleClock
+
+
+@pytest.mark.parametrize("rate", [1.0, 4.0])
+def test_estimate_tracks_the_least_delayed_arrival_under_jitter(rate):
+    rng = np.random.default_rng(0)
+    clock = VehicleClock(rate)
+    offset_ns = 123_456_789
+    errors = []
+    for k in range(2000):  # a stamp every 10 ms of vehicle time
+        vehicle_ns = k * 10_000_000
+        sent_host_ns = (vehicle_ns - offset_ns) / rate
+        delay_ns = rng.uniform(0, 50e6) / rate  # 0-50 ms of vehicle time, as wall
+        host_ns = int(sent_host_ns + delay_ns)
+        clock.observe(host_ns, vehicle_ns)
+        truth_now = offset_ns + rate * host_ns
+        errors.append(truth_now - clock.now(host_ns))
+    late = np.array(errors[200:]) / 1e6  # ms, after the window filled
+    assert np.mean(late) < 3.0 and np.max(late) < 10.0  # a naive estimate: 25 ms mean
+    assert np.min(late) > -0.5  # ahead of the vehicle only by the rate estimate's noise
+
+
+def test_a_vehicle_clock_that_falls_behind_its_speed_factor_is_followed():
+    clock = VehicleClock(4.0)
+    for k in range(600):  # asked for x4, the vehicle really runs at x3.6
+        host_ns = k * 10_000_000
+        clock.observe(host_ns, int(3.6 * host_ns))
+    assert clock.rate == pytest.approx(3.6, rel=1e-6)
+    host_ns = 600 * 10_000_000
+    assert abs(clock.now(host_ns) - 3.6 * host_ns) / 1e6 < 1.0  # ms
