@@ -26,6 +26,8 @@ _HOST_PORT = re.compile(r"^(?P<host>[^:/\s]*):(?P<port>\d{1,5})$")
 class ConnectionStringError(ValueError):
     """A connection string that does not follow the grammar."""
 
+    exit_code = 2
+
 
 @dataclass(frozen=True)
 class ConnectionSpec:

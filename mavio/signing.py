@@ -30,6 +30,8 @@ _UNPACK_TS = struct.Struct("<IH")
 class SigningKeyError(ValueError):
     """A key file that cannot be read or holds no usable key."""
 
+    exit_code = 2
+
 
 def key_from_passphrase(passphrase: str) -> bytes:
     return hashlib.sha256(passphrase.encode()).digest()

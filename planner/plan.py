@@ -35,6 +35,8 @@ YAW_NAME = "psi"
 class PlanFileError(ValueError):
     """A plan file that cannot be read or does not follow ``mintraj-plan/1``."""
 
+    exit_code = 2
+
 
 @dataclass(frozen=True, eq=False)
 class Segment:
