@@ -101,7 +101,7 @@ def _plan(args: argparse.Namespace) -> int:
             from planner.examples import example
 
             ex = example(args.example)
-            problem, method = ex.build(), Method(mesh=ex.mesh)
+            problem, method = ex.build(), Method(mesh=ex.mesh, **ex.method)
         else:
             from planner.problem_file import load_problem
 

@@ -8,7 +8,8 @@ Ends: HeLion hover trim (states and controls, Table 4) at both points.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 from planner.models.helion import HelionModel
 from planner.problem import Mesh, PlanningInputError, Problem, hover_to_hover
@@ -23,6 +24,7 @@ class Example:
     build: Callable[[], Problem]
     mesh: Mesh               # what `mintraj plan --example` uses by default
     paper_nodes: int         # the seed's polynomial order N
+    method: dict[str, Any] = field(default_factory=dict)  # Method overrides
 
 
 def paper_1() -> Problem:
@@ -47,7 +49,11 @@ def paper_2() -> Problem:
 
 
 EXAMPLES: dict[str, Example] = {
-    "paper-1": Example("paper-1", "70 m north, Table 3 bounds only", paper_1, Mesh(16, 5), 80),
+    # paper-1's controls are bang-bang: its moving-joint solve does not converge; fixed
+    # equal elements with continuous controls do (README, Planner)
+    "paper-1": Example("paper-1", "70 m north, Table 3 bounds only", paper_1, Mesh(16, 5), 80,
+                       {"moving_mesh": False, "continuous_controls": True,
+                        "align_joints": False}),
     "paper-2": Example("paper-2", "50 m north, rate/speed/accel/jerk limits", paper_2,
                        Mesh(12, 5), 60),
 }

@@ -98,6 +98,7 @@ class Method:
     dense_points: int = 4              # extra bound-check points per node interval
     moving_mesh: bool = True           # element durations are unknowns (joints find the
     #                                    switches of a bang-bang jerk)
+    align_joints: bool = True          # start the joints at the guess's jerk switches
     continuous_controls: bool | None = None  # None: continuous iff control rates bounded
     max_iterations: int = 1000
     tolerance: float = 1e-8

@@ -66,7 +66,13 @@ def solver_options(method: Method) -> tuple[str, dict[str, Any]]:
 
 
 def solve(problem: Problem, method: Method | None = None) -> Plan:
-    """Transcribe, solve and package as a Plan (validation not yet filled in)."""
+    """Transcribe, solve and package as a Plan (validation not yet filled in).
+
+    With ``method.moving_mesh`` the element durations are unknowns; if that solve does not
+    converge, the same NLP is solved again with the durations held at the guess's
+    phase-aligned split (more robust, a little slower plan). Only a certified optimum
+    becomes a plan; ``solver.stages`` records what ran.
+    """
     method = method or Method()
     t0 = time.perf_counter()
     tr = Transcription(problem, method)
@@ -74,36 +80,59 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
     solver = ca.nlpsol("mintraj", plugin, tr.nlp, opts)
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
-    sol = solver(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+    stages = []
+    best = None
+    if method.moving_mesh:
+        sol = solver(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+        stages.append(_stage_report(solver, sol, tr, tr.lbw, tr.ubw, "moving joints"))
+        if stages[-1]["success"]:
+            best = sol
+    if best is None:
+        lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
+        lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
+        sol = solver(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
+        stages.append(_stage_report(solver, sol, tr, tr.lbw, tr.ubw, "fixed joints"))
+        if not stages[-1]["success"]:
+            st = stages[-1]
+            raise SolveError(
+                f"{method.solver} did not converge on {problem.name}: {st['status']} after "
+                f"{sum(x['iterations'] for x in stages)} iterations (constraint violation "
+                f"{st['violation']:.2e}); no plan written",
+                {"status": st["status"], "iterations": st["iterations"]})
+        best = sol
     t_solve = time.perf_counter() - t1
-    stats = solver.stats()
-    status = str(stats.get("return_status", "unknown"))
-    iterations = int(stats.get("iter_count", -1))
-    wopt = np.asarray(sol["x"]).reshape(-1)
-    g = np.asarray(sol["g"]).reshape(-1)
-    violation = float(np.max(np.concatenate([[0.0], tr.lbg - g, g - tr.ubg,
-                                             tr.lbw - wopt, wopt - tr.ubw])))
-    success = bool(stats.get("success", False))
-    if not success:
-        raise SolveError(
-            f"{method.solver} did not converge on {problem.name}: {status} after "
-            f"{iterations} iterations (constraint violation {violation:.2e}); no plan written",
-            {"status": status, "iterations": iterations})
-    values = tr.decode(wopt)
+    chosen = next(s for s in reversed(stages)
+                  if s["success"] and np.isclose(s["objective"], float(best["f"])))
+    values = tr.decode(np.asarray(best["x"]).reshape(-1))
     solver_info = {
         "name": method.solver,
         "plugin": plugin,
-        "status": status,
+        "status": chosen["status"],
         "success": True,
-        "iterations": iterations,
+        "iterations": int(sum(s["iterations"] for s in stages)),
         "wall_time_s": t_build + t_solve,
         "build_time_s": t_build,
         "solve_time_s": t_solve,
-        "constraint_violation": violation,
+        "constraint_violation": chosen["violation"],
         "variables": int(tr.w.shape[0]),
         "constraints": int(tr.lbg.size),
+        "stages": stages,
+        "plan_from_stage": chosen["stage"],
     }
     return package(problem, method, tr, values, solver_info)
+
+
+def _stage_report(solver: Any, sol: Any, tr: Transcription, lbw: Any, ubw: Any,
+                  stage: str) -> dict[str, Any]:
+    stats = solver.stats()
+    w = np.asarray(sol["x"]).reshape(-1)
+    g = np.asarray(sol["g"]).reshape(-1)
+    violation = float(np.max(np.concatenate([[0.0], tr.lbg - g, g - tr.ubg, lbw - w, w - ubw])))
+    return {"stage": stage, "status": str(stats.get("return_status", "unknown")),
+            "success": bool(stats.get("success", False)),
+            "iterations": int(stats.get("iter_count", -1)),
+            "objective": float(sol["f"]), "violation": violation,
+            "tf_s": float(sol["f"]) * tr.st}
 
 
 def package(problem: Problem, method: Method, tr: Transcription, values: dict[str, Any],

@@ -261,7 +261,7 @@ class Transcription:
         model = problem.model
         mesh = method.mesh
         profile = guess_profile(problem)
-        if fractions is None:
+        if fractions is None and method.align_joints:
             fractions = phase_fractions(profile, mesh.segments)
         self.mm = mm = mesh_matrices(mesh.segments, mesh.degree, method.dense_points,
                                      fractions)
@@ -332,10 +332,12 @@ class Transcription:
         lbx, ubx = self._box(x_lohi, sx, nn, problem.start_state, problem.goal_state)
         lbu, ubu = self._box(u_lohi, su, nr, problem.start_control, problem.goal_control)
         h_guess = guess.tf_s * mm.fractions
+        h_start = nx * nn + nu * nr + nz * nr
+        self.h_slice = slice(h_start, h_start + K)
         lbw = [lbx.ravel(order="F"), lbu.ravel(order="F"), np.full(nz * nr, -inf),
-               (0.25 if method.moving_mesh else 1.0) * h_guess * K / st]
+               0.25 * h_guess * K / st]
         ubw = [ubx.ravel(order="F"), ubu.ravel(order="F"), np.full(nz * nr, inf),
-               np.minimum((4.0 if method.moving_mesh else 1.0) * h_guess, problem.tf_max_s)
+               np.minimum(4.0 * h_guess, problem.tf_max_s)
                * K / st]
         w0 = [(guess.states / sx[:, None]).ravel(order="F"),
               (guess.controls / su[:, None]).ravel(order="F"),
@@ -394,6 +396,10 @@ class Transcription:
                 0.0, 0.0)
         if nz:
             add(R, 0.0, 0.0)
+        # fixed-joint mode: h_k = frac_k t_f (rows made equalities by the solve's bounds)
+        g_start = sum(int(e.shape[0]) for e in g)
+        add(Hi - ca.DM(K * mm.fractions) * ca.sum1(Hi) / K, -inf, inf)
+        self.fix_slice = slice(g_start, g_start + K)
         nd = mesh.degree + 1
         ends = [k * nd + nd - 1 for k in range(mesh.segments - 1)]
         begins = [(k + 1) * nd for k in range(mesh.segments - 1)]

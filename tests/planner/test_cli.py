@@ -1,0 +1,80 @@
+"""`mintraj plan` / `mintraj validate` through the real dispatcher, on small problems."""
+
+import json
+
+import pytest
+
+from mintraj.cli import main
+
+POINT_MASS_TOML = """
+model = "point-mass"
+name = "hop"
+start_ned_m = [0.0, 0.0, -5.0]
+goal_ned_m = [20.0, 0.0, -5.0]
+speed_max_m_s = 3.0
+accel_max_m_s2 = 1.0
+jerk_max_m_s3 = 1.0
+
+[[obstacles]]
+type = "sphere"
+centre_ned_m = [10.0, 0.3, -5.0]
+radius_m = 1.0
+
+[method]
+segments = 8
+degree = 5
+"""
+
+
+def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation(
+        tmp_path, capsys):
+    problem = tmp_path / "hop.toml"
+    problem.write_text(POINT_MASS_TOML)
+    out = tmp_path / "plan.json"
+    assert main(["plan", "--problem", str(problem), "--quiet", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "t_f =" in printed and "RK" in printed and "dense check" in printed
+    stored = json.loads(out.read_text())
+    assert stored["format"] == "mintraj-plan/1" and stored["solver"]["success"] is True
+    assert main(["validate", str(out), "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == stored["validation"]
+    assert set(printed) >= {"rk_max_position_deviation_m", "dense_excess"}
+    assert printed["dense_excess"]["obstacle_0"] < 1e-3
+
+
+@pytest.mark.parametrize("argv_tail, message", [
+    (["--example", "paper-9"], "unknown example"),
+    (["--problem", "{dir}/missing.toml"], "cannot read problem file"),
+    (["--problem", "{dir}/bad.toml"], "not valid TOML"),
+    (["--problem", "{dir}/contradicting.toml"], "outside its bound"),
+    (["--problem", "{dir}/unknown_key.toml"], "unknown key"),
+])
+def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, message):
+    (tmp_path / "bad.toml").write_text("model = [")
+    (tmp_path / "contradicting.toml").write_text(POINT_MASS_TOML.replace(
+        "[[obstacles]]", "[state_bounds]\npz = [-1.0, 0.0]\n\n[[obstacles]]", 1))
+    (tmp_path / "unknown_key.toml").write_text(POINT_MASS_TOML.replace("name =", "nmae ="))
+    out = tmp_path / "plan.json"
+    argv = ["plan", *[a.format(dir=tmp_path) for a in argv_tail], "--quiet", "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_a_solve_that_does_not_converge_exits_3_and_writes_nothing(tmp_path, capsys):
+    problem = tmp_path / "hop.toml"
+    problem.write_text(POINT_MASS_TOML.replace("[method]", "[method]\nmax_iterations = 2"))
+    out = tmp_path / "plan.json"
+    assert main(["plan", "--problem", str(problem), "--quiet", "--out", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "did not converge" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_validate_rejects_a_file_that_is_not_a_plan(tmp_path, capsys):
+    bad = tmp_path / "p.json"
+    bad.write_text("{}")
+    assert main(["validate", str(bad)]) == 2
+    assert "format" in capsys.readouterr().err

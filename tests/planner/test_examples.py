@@ -1,0 +1,102 @@
+"""The seed's two examples on HeLion, each solved once per session (the suite's budget)."""
+
+import numpy as np
+import pytest
+
+from planner.examples import EXAMPLES, example
+from planner.models.helion import HelionModel
+from planner.plan import plan_from_dict
+from planner.problem import Method, PlanningInputError
+from planner.solve import solve
+from planner.validate import validate_plan
+
+PAPER_2_BOUND_S = 18.8490712  # jerk-limited rest-to-rest, tests/planner/test_transcription.py
+
+
+def _solve(name):
+    ex = EXAMPLES[name]
+    plan = solve(ex.build(), Method(mesh=ex.mesh, **ex.method))
+    return plan.replace(validation=validate_plan(plan))
+
+
+@pytest.fixture(scope="session")
+def paper_2():
+    return _solve("paper-2")
+
+
+@pytest.fixture(scope="session")
+def paper_1():
+    return _solve("paper-1")
+
+
+def test_unknown_example_is_a_bad_input():
+    with pytest.raises(PlanningInputError, match="paper-1, paper-2"):
+        example("paper-3")
+
+
+def test_examples_fly_north_hover_to_hover():
+    for name in ("paper-1", "paper-2"):
+        p = EXAMPLES[name].build()
+        d = p.goal_state[:3] - p.start_state[:3]
+        assert d[0] > 0 and d[1] == 0 and d[2] == 0
+    assert EXAMPLES["paper-1"].build().distance_m == 70.0
+    assert EXAMPLES["paper-2"].build().distance_m == 50.0
+
+
+def test_paper_2_converges_to_no_less_than_the_bound(paper_2):
+    assert paper_2.converged
+    assert paper_2.tf_s >= PAPER_2_BOUND_S * (1 - 1e-7)
+    assert paper_2.tf_s <= PAPER_2_BOUND_S * 1.005  # within 0.5 %
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: 12 x 5 reaches 0.2 % above the bound "
+                   "(10 x 8 reaches 0.05 %, at three times the solve time)")
+def test_paper_2_is_within_a_tenth_of_a_percent_of_the_bound(paper_2):
+    assert paper_2.tf_s <= PAPER_2_BOUND_S * 1.001
+
+
+def test_paper_2_ends_at_the_table_4_trim(paper_2):
+    trim0 = HelionModel().hover_trim((0.0, 0.0, -10.0))
+    trim1 = HelionModel().hover_trim((50.0, 0.0, -10.0))
+    np.testing.assert_allclose(paper_2.start_state, trim0.state, atol=1e-9)
+    np.testing.assert_allclose(paper_2.final_state, trim1.state, atol=1e-9)
+    np.testing.assert_allclose(paper_2.segments[0].controls[0], trim0.control, atol=1e-9)
+    np.testing.assert_allclose(paper_2.segments[-1].controls[-1], trim1.control, atol=1e-9)
+
+
+def test_paper_2_holds_its_control_rate_and_speed_bounds_within_a_few_percent(paper_2):
+    dense = paper_2.validation["dense_excess"]
+    for name in ("speed", "d(delta_col)/dt", "d(delta_lat)/dt", "d(delta_lon)/dt",
+                 "d(delta_ped)/dt", "delta_col", "delta_lat", "delta_lon", "delta_ped",
+                 "phi", "theta", "u", "v", "w", "p", "q", "r"):
+        assert dense[name] < 0.05, name
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: near hover the tangential J of the "
+                   "velocity polynomials exceeds its bound (lifted speed is |V| at the nodes "
+                   "only), and the open-loop RK deviation is decimetres, not 5 cm")
+def test_paper_2_meets_the_dense_and_rk_targets(paper_2):
+    assert max(paper_2.validation["dense_excess"].values()) <= 0.01
+    assert paper_2.validation["rk_max_position_deviation_m"] <= 0.05
+
+
+def test_paper_2_plan_file_round_trips_with_its_validation(paper_2):
+    back = plan_from_dict(paper_2.to_dict())
+    assert back.validation == paper_2.to_dict()["validation"]
+    assert back.problem["kinematic_bound_s"] == pytest.approx(PAPER_2_BOUND_S, abs=1e-6)
+    assert back.solver["name"] == "ipopt" and back.solver["success"]
+
+
+def test_paper_1_converges(paper_1):
+    assert paper_1.converged
+    assert 15.0 < paper_1.tf_s < 30.0
+
+
+def test_paper_1_holds_every_bound_between_the_nodes_within_one_percent(paper_1):
+    assert max(paper_1.validation["dense_excess"].values()) <= 0.01
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: paper-1's open-loop RK deviation is "
+                   "decimetres, not the seed's 1 cm")
+def test_paper_1_meets_the_rk_target(paper_1):
+    assert paper_1.validation["rk_max_position_deviation_m"] <= 0.01

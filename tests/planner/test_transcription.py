@@ -1,0 +1,163 @@
+"""Transcriptions on the point mass, whose minimum time is known in closed form."""
+
+import numpy as np
+import pytest
+import ruckig
+
+from planner import kinematics, lgl
+from planner.models.point_mass import PointMassModel
+from planner.problem import (
+    Mesh,
+    Method,
+    PlanningInputError,
+    Sphere,
+    VerticalCylinder,
+    hover_to_hover,
+)
+from planner.solve import SolveError, solve
+from planner.transcription import mesh_matrices
+from planner.validate import validate_plan
+
+V_MAX, A_MAX, J_MAX = 3.8, 0.8, 0.85
+
+
+def point_mass_problem(distance_m=50.0, **kwargs):
+    args = dict(speed_max_m_s=V_MAX, accel_max_m_s2=A_MAX, jerk_max_m_s3=J_MAX,
+                state_bounds={}, control_bounds={})
+    args.update(kwargs)
+    return hover_to_hover(PointMassModel(), (0.0, 0.0, -10.0), (distance_m, 0.0, -10.0),
+                          **args)
+
+
+def ruckig_rest_to_rest_s(distance_m, v, a, j):
+    """The bound derived independently: ruckig's time-optimal 1-DoF rest-to-rest motion."""
+    otg = ruckig.Ruckig(1)
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
+    inp.target_position, inp.target_velocity, inp.target_acceleration = [distance_m], [0.0], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+    traj = ruckig.Trajectory(1)
+    assert otg.calculate(inp, traj) == ruckig.Result.Working
+    return traj.duration
+
+
+def test_paper_2_bound_agrees_with_ruckig():
+    ours = kinematics.rest_to_rest_time_s(50.0, V_MAX, A_MAX, J_MAX)
+    theirs = ruckig_rest_to_rest_s(50.0, V_MAX, A_MAX, J_MAX)
+    assert ours == pytest.approx(theirs, abs=1e-6)
+    assert ours == pytest.approx(18.8490712, abs=1e-6)
+    assert point_mass_problem().kinematic_bound_s() == pytest.approx(theirs, abs=1e-6)
+
+
+@pytest.mark.parametrize("degree", [4, 8, 16])
+def test_galerkin_matrix_is_the_weighted_collocation_matrix(degree):
+    """D_ij = sum_k phi_i(t_k) phi_j'(t_k) w_k computed by brute force equals w_i d_ij."""
+    L = lgl.LGL.of_degree(degree)
+    phi = np.eye(degree + 1)            # phi_i(t_k) = delta_ik at the nodes
+    dphi = L.d.T                        # dphi[j, k] = phi_j'(t_k)
+    brute = np.einsum("ik,jk,k->ij", phi, dphi, L.w)
+    np.testing.assert_allclose(brute, L.w[:, None] * L.d, atol=1e-12)
+    np.testing.assert_allclose(L.galerkin_matrix(), brute, atol=1e-12)
+    # summation by parts: W d + d^T W = diag(-1, 0, ..., 0, 1)
+    sbp = L.galerkin_matrix() + L.galerkin_matrix().T
+    expected = np.zeros_like(sbp)
+    expected[0, 0], expected[-1, -1] = -1.0, 1.0
+    np.testing.assert_allclose(sbp, expected, atol=1e-11)
+
+
+def test_assembled_galerkin_row_at_a_joint_is_the_weighted_sum_of_collocation_rows():
+    mm = mesh_matrices(3, 5, 0)
+    w = lgl.weights(5)
+    joint = 5  # last node of element 0, first of element 1
+    left, right = mm.colloc[5], mm.colloc[6]
+    np.testing.assert_allclose(mm.galerkin[joint], w[-1] * left + w[0] * right, atol=1e-13)
+    interior = 2
+    np.testing.assert_allclose(mm.galerkin[interior], w[2] * mm.colloc[2], atol=1e-13)
+
+
+@pytest.fixture(scope="module")
+def galerkin_and_collocation_one_segment():
+    problem = point_mass_problem()
+    mesh = Mesh(1, 20)
+    gal = solve(problem, Method(mesh=mesh, transcription="galerkin", moving_mesh=False))
+    col = solve(problem, Method(mesh=mesh, transcription="collocation", moving_mesh=False))
+    return gal, col
+
+
+def test_on_one_segment_galerkin_and_collocation_find_the_same_optimum(
+        galerkin_and_collocation_one_segment):
+    gal, col = galerkin_and_collocation_one_segment
+    assert gal.tf_s == pytest.approx(col.tf_s, rel=1e-6)
+    # the minimum is flat in some directions (time-optimal, not unique): compare paths
+    np.testing.assert_allclose(gal.segments[0].states[:, :3], col.segments[0].states[:, :3],
+                               atol=0.05)
+    # a global polynomial cannot follow the bang-bang jerk: it is above the bound
+    assert gal.tf_s > kinematics.rest_to_rest_time_s(50.0, V_MAX, A_MAX, J_MAX)
+
+
+@pytest.fixture(scope="module")
+def point_mass_plan():
+    return solve(point_mass_problem(), Method(mesh=Mesh(12, 5)))
+
+
+def test_moving_joints_reach_the_jerk_limited_bound_without_excess(point_mass_plan):
+    bound = ruckig_rest_to_rest_s(50.0, V_MAX, A_MAX, J_MAX)
+    assert point_mass_plan.tf_s >= bound * (1 - 1e-7)
+    assert point_mass_plan.tf_s <= bound * (1 + 1e-4)  # within 0.01 %
+    v = validate_plan(point_mass_plan)
+    assert v["rk_max_position_deviation_m"] < 1e-3
+    assert max(v["dense_excess"].values()) < 1e-4
+
+
+def test_sqp_path_runs_and_never_returns_its_failed_solve_as_a_plan():
+    """CasADi's sqpmethod (qpOASES) on the point mass: the QPs of this NLP are rank
+    deficient (LGL d has rank N, both ends pinned), so it stops without a certified
+    optimum; the planner must report that, not return a plan (README, Planner, SQP)."""
+    with pytest.raises(SolveError) as err:
+        solve(point_mass_problem(), Method(mesh=Mesh(6, 5), solver="sqp", max_iterations=15))
+    assert err.value.exit_code == 3 and "sqp did not converge" in str(err.value)
+
+
+@pytest.mark.parametrize("obstacle", [Sphere((12.0, 0.5, -10.0), 2.0),
+                                      VerticalCylinder((12.0, -0.5), 2.0)])
+def test_plans_go_around_obstacles_everywhere(obstacle):
+    problem = point_mass_problem(distance_m=24.0, obstacles=(obstacle,))
+    plan = solve(problem, Method(mesh=Mesh(10, 5)))
+    t = np.linspace(0.0, plan.tf_s, 4001)
+    p = plan.position_ned_m(t)
+    if isinstance(obstacle, Sphere):
+        d = np.linalg.norm(p - np.array(obstacle.centre_ned_m), axis=1)
+    else:
+        d = np.linalg.norm(p[:, :2] - np.array(obstacle.centre_ne_m), axis=1)
+    assert np.min(d) >= obstacle.radius_m * (1 - 1e-3)
+    assert validate_plan(plan)["dense_excess"]["obstacle_0"] < 1e-3
+
+
+@pytest.mark.xfail(strict=True, reason="known defect: on a curved path the lifted speed "
+                   "s (|V| at the nodes only) lets the solver beat the jerk-limited bound; "
+                   "the dense check shows the excess (README, Planner, limitations)")
+def test_a_detour_cannot_beat_the_straight_line_bound():
+    obstacle = VerticalCylinder((12.0, -0.5), 2.0)
+    plan = solve(point_mass_problem(distance_m=24.0, obstacles=(obstacle,)),
+                 Method(mesh=Mesh(10, 5)))
+    assert plan.tf_s >= kinematics.rest_to_rest_time_s(24.0, V_MAX, A_MAX, J_MAX)
+
+
+def test_a_solve_that_cannot_converge_raises_instead_of_returning_a_plan():
+    with pytest.raises(SolveError) as err:
+        solve(point_mass_problem(), Method(mesh=Mesh(12, 5), max_iterations=3))
+    assert err.value.exit_code == 3
+    assert "Maximum_Iterations_Exceeded" in str(err.value)
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(control_rate_bounds={"jx": (0.1, 0.2)}), "excludes 0"),
+    (dict(state_bounds={"pz": (-20.0, -15.0)}), "outside its bound"),
+    (dict(state_bounds={"nope": (0.0, 1.0)}), "unknown name"),
+    (dict(obstacles=(Sphere((0.0, 0.0, -10.0), 1.0),)), "inside obstacle"),
+    (dict(speed_max_m_s=-1.0), "positive"),
+])
+def test_contradicting_inputs_are_one_line_errors(change, message):
+    with pytest.raises(PlanningInputError, match=message) as err:
+        point_mass_problem(**change)
+    assert err.value.exit_code == 2 and "\n" not in str(err.value)
