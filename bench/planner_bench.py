@@ -23,11 +23,11 @@ from planner.validate import validate_plan
 
 NODE_BUDGETS = (20, 40, 60, 80, 120)
 DEGREE = 5
-CAP_S = 60.0
+CAP_S = 40.0
 
 
 def _capped(method: Method) -> Method:
-    return replace(method, max_iterations=400)
+    return replace(method, max_iterations=400, max_wall_time_s=CAP_S)
 
 
 def _mintraj_row(name: str, nodes: int) -> list[str]:
@@ -105,7 +105,8 @@ def run() -> str:
              "bounds; paper-2 adds the control-rate, |V|, a and J limits. Mesh: "
              f"ceil(N/{DEGREE}) LGL elements of degree {DEGREE} (N intervals, N + 1 nodes), "
              "Galerkin, IPOPT (MUMPS), moving joints with the fixed-joint fallback, "
-             "400 iterations at most. Wall time includes building the NLP. RK: open-loop "
+             f"400 iterations or {CAP_S:.0f} s of IPOPT per stage at most. Wall time "
+             "includes building the NLP. RK: open-loop "
              "exact-model integration under spline-interpolated node controls; dense: "
              "worst relative excess over all bounds at 20 points per node interval.", "",
              "### Convergence in the node budget", "",

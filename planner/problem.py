@@ -101,6 +101,7 @@ class Method:
     align_joints: bool = True          # start the joints at the guess's jerk switches
     continuous_controls: bool | None = None  # None: continuous iff control rates bounded
     max_iterations: int = 1000
+    max_wall_time_s: float | None = None  # IPOPT stops (not converged) after this
     tolerance: float = 1e-8
     verbose: bool = False
 

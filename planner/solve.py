@@ -33,7 +33,10 @@ class SolveError(RuntimeError):
 def solver_options(method: Method) -> tuple[str, dict[str, Any]]:
     """The nlpsol plugin and its options for ``method``."""
     if method.solver == "ipopt":
+        extra = ({"ipopt.max_wall_time": float(method.max_wall_time_s)}
+                 if method.max_wall_time_s else {})
         return "ipopt", {
+            **extra,
             "expand": True,
             "print_time": False,
             "ipopt.print_level": 5 if method.verbose else 0,
