@@ -415,8 +415,12 @@ class _Flight:
             return (f"telemetry lost: no LOCAL_POSITION_NED for "
                     f"{self.config.telemetry_timeout_s:g} s")
         hb = self.link.latest("HEARTBEAT")
-        if hb is None or now - hb[0] > max(3.0, 3 * self.config.telemetry_timeout_s):
-            return "telemetry lost: no HEARTBEAT for 3 s"
+        # Positions at 30-50 Hz already prove the link; the 1 Hz heartbeat only keeps the
+        # mode current. Five missed in a row: 20 % loss does that once in ~3000 windows,
+        # three in a row (what this was) once in 125, which aborted lossy flights.
+        heartbeat_timeout_s = max(5.0, 5 * self.config.telemetry_timeout_s)
+        if hb is None or self.clock.silent_too_long(now - hb[0], heartbeat_timeout_s):
+            return f"telemetry lost: no HEARTBEAT for {heartbeat_timeout_s:g} s"
         status = VehicleStatus.from_heartbeat(hb[1])
         if not same_mode(self.autopilot, status.custom_mode, target_mode):
             return f"vehicle left {mode_name(self.autopilot, target_mode)} for {status.mode}"

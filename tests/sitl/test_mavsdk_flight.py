@@ -17,7 +17,12 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw  # noq
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 
 MAVSDK_LOG: list[str] = []
-mavsdk.log_subscribe(lambda level, msg, file, line: (MAVSDK_LOG.append(msg), True)[1])
+
+
+def _keep_mavsdk_log() -> None:
+    # The log hook is process-wide and the last subscriber wins (gcs' MAVSDK backend sets
+    # its own), so subscribe when the test starts, not when the module is imported.
+    mavsdk.log_subscribe(lambda level, msg, file, line: (MAVSDK_LOG.append(msg), True)[1])
 
 
 async def _until(what: str, timeout_s: float, probe) -> object:  # type: ignore[no-untyped-def]
@@ -79,6 +84,7 @@ async def fly_to_10_5_5(connection: str) -> dict[str, float]:
 
 @pytest.mark.timeout(120)
 def test_mavsdk_arms_takes_off_flies_offboard_to_10_5_minus5_lands_and_disarms() -> None:
+    _keep_mavsdk_log()
     with sitl_process() as (proc, port):
         result = asyncio.run(asyncio.wait_for(fly_to_10_5_5(f"udpin://127.0.0.1:{port}"), 100))
         assert proc.poll() is None, "the SITL died during the flight"
