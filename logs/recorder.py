@@ -75,6 +75,7 @@ from logs import topics as T
 from logs.mcap_file import McapFileWriter
 from logs.vehicle_clock import VehicleClock
 from planner.plan import Plan
+from planner.plan import json_safe as _json_safe
 
 __all__ = ["FlightRecorder", "RecorderClosedError"]
 
@@ -158,22 +159,6 @@ def _metadata_strings(values: Mapping[str, Any]) -> dict[str, str]:
         out[str(key)] = value if isinstance(value, str) else json.dumps(
             _json_safe(value), sort_keys=True)
     return out
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _json_safe(value.tolist())
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if value is None or isinstance(value, bool | int | float | str):
-        return value
-    return str(value)
 
 
 class FlightRecorder:

@@ -180,9 +180,9 @@ class Plan:
                 }
                 for s in self.segments
             ],
-            "problem": _json_safe(self.problem),
-            "solver": _json_safe(self.solver),
-            "validation": _json_safe(self.validation),
+            "problem": json_safe(self.problem),
+            "solver": json_safe(self.solver),
+            "validation": json_safe(self.validation),
         }
 
     def to_json(self) -> str:
@@ -201,19 +201,22 @@ class Plan:
         return dataclasses.replace(self, **changes)
 
 
-def _json_safe(value: Any) -> Any:
-    """NaN and infinities become null (JSON has neither); arrays become lists."""
+def json_safe(value: Any) -> Any:
+    """A value JSON can hold: NaN and infinities become null (JSON has neither), arrays
+    and tuples lists, NumPy scalars Python ones, anything else its ``str``."""
     if isinstance(value, Mapping):
-        return {str(k): _json_safe(v) for k, v in value.items()}
+        return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
+        return [json_safe(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _json_safe(value.tolist())
+        return json_safe(value.tolist())
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
         return None
-    return value
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return str(value)
 
 
 def _check_structure(plan: Plan) -> None:
