@@ -76,10 +76,12 @@ def _flight(tmp: Path, plan_path: Path, faults: LinkFaults | None, seed: int,
 
 def test_twenty_percent_loss_with_jitter_still_flies_within_1_5x_of_clean(tmp_path,
                                                                           paper2_plan_path):
-    clean, _, _ = _flight(tmp_path / "clean", paper2_plan_path, None, seed=3)
+    # x2, not the default x4: at x4 a machine busy with other work let the SITL fall
+    # behind the stream's clock, which aborted the lossy flight on tracking error.
+    clean, _, _ = _flight(tmp_path / "clean", paper2_plan_path, None, seed=3, speed=2.0)
     lossy = LinkFaults(to_vehicle=Faults(loss=0.2, jitter_s=0.05),
                        to_gcs=Faults(loss=0.2, jitter_s=0.05), seed=3)
-    faulty, tap, _ = _flight(tmp_path / "lossy", paper2_plan_path, lossy, seed=3)
+    faulty, tap, _ = _flight(tmp_path / "lossy", paper2_plan_path, lossy, seed=3, speed=2.0)
     assert clean.passed and faulty.passed, (clean.reason, faulty.reason)
     assert faulty.rms_position_error_m <= 1.5 * clean.rms_position_error_m, (
         faulty.rms_position_error_m, clean.rms_position_error_m)
