@@ -63,7 +63,9 @@ def test_pymavlink_flies_paper2_on_px4_and_the_rate_at_the_vehicle_is_within_1_p
 
 
 def test_pymavlink_flies_the_planners_paper2_on_px4(paper2):
-    result, _tap, _ = _fly(paper2, 4.0)
+    # x2: the live error includes telemetry latency times the speed factor; at x4 a busy
+    # CI machine pushed its maximum past 1 m on a flight that tracked fine.
+    result, _tap, _ = _fly(paper2, 2.0)
     _check_flown(result, paper2)
     assert result.final_mode == "AUTO.LOITER"
 
@@ -83,7 +85,7 @@ def test_mavsdk_backend_flies_paper2_on_px4(paper2, tmp_path):
 
 
 def test_pymavlink_flies_paper2_on_the_ardupilot_face(paper2):
-    result, tap, _ = _fly(paper2, 4.0, autopilot="ardupilot")
+    result, tap, _ = _fly(paper2, 2.0, autopilot="ardupilot")
     _check_flown(result, paper2)
     assert result.autopilot == "ardupilot" and result.final_mode in ("LOITER", "BRAKE")
     takeoffs = tap.to_vehicle_commands(22)
