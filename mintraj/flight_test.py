@@ -145,6 +145,9 @@ def make_plan(cfg: FlightTestConfig, out: Path) -> Any:
     plan = solve(ex.build(), Method(mesh=ex.mesh))
     plan = plan.replace(validation=validate_plan(plan))
     plan.save(target)
+    from planner.cli import summary as plan_summary
+
+    _say(cfg, plan_summary(plan))
     return plan
 
 
