@@ -183,6 +183,14 @@ def fly_plan(plan: Plan, config: FlightConfig, recorder: Any | None = None) -> F
     if config.backend == "mavsdk":
         from gcs.mavsdk_backend import fly_plan_mavsdk
         return fly_plan_mavsdk(plan, config, recorder)
+    return run_on_link(plan, config, recorder, lambda link, rec: _Flight(
+        plan, config, link, rec).run())
+
+
+def run_on_link(plan: Plan, config: FlightConfig, recorder: Any | None,
+                procedure: Callable[[Link, Any], FlightResult]) -> FlightResult:
+    """Open the link (and the recorder, if ``config.log_path`` asks for one we were not
+    given), wire them together, run ``procedure(link, recorder)``, close both."""
     owned = None
     if recorder is None and config.log_path:
         owned = recorder = _open_recorder(config, plan)
@@ -192,7 +200,7 @@ def fly_plan(plan: Plan, config: FlightConfig, recorder: Any | None = None) -> F
                              realtime=config.realtime)) as link:
             if recorder is not None:
                 _wire_recorder(link, recorder, plan)
-            return _Flight(plan, config, link, recorder).run()
+            return procedure(link, recorder)
     finally:
         if owned is not None:
             owned.close()

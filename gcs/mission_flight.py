@@ -25,10 +25,9 @@ from gcs.flight import (
     FlightResult,
     Progress,
     _Flight,
-    _open_recorder,
-    _wire_recorder,
+    run_on_link,
 )
-from gcs.link import Link, LinkConfig, LinkError, LinkTimeout
+from gcs.link import LinkError, LinkTimeout
 from gcs.mission import (
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     GeoOrigin,
@@ -58,18 +57,8 @@ MAVLINK_MSG_ID_HOME_POSITION = 242
 def fly_mission(plan: Plan, config: FlightConfig, recorder: object | None = None
                 ) -> FlightResult:
     check_plan(plan, config.fence)
-    owned = None
-    if recorder is None and config.log_path:
-        owned = recorder = _open_recorder(config, plan)
-    try:
-        with Link(LinkConfig(config.connect, system_id=config.system_id,
-                             signing_key=config.signing_key, clock=config.clock())) as link:
-            if recorder is not None:
-                _wire_recorder(link, recorder, plan)
-            return _MissionFlight(plan, config, link, recorder).fly()
-    finally:
-        if owned is not None:
-            owned.close()
+    return run_on_link(plan, config, recorder, lambda link, rec: _MissionFlight(
+        plan, config, link, rec).fly())
 
 
 class _MissionFlight(_Flight):
