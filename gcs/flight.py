@@ -59,6 +59,7 @@ from gcs.telemetry import (
     pilot_or_safety_mode,
     same_mode,
 )
+from mavio.vehicle_clock import VehicleClock
 from planner.plan import Plan
 
 # MAVLink common MAV_CMD values.
@@ -462,14 +463,22 @@ class _Flight:
         end_s = start_s + stream.duration_s + cfg.final_hold_s
         next_progress = start_s
         mode = mode_name(self.autopilot, target_mode)
+        # Each position is judged against the plan at the moment it was measured: its
+        # time_boot_ms, mapped to this clock through the least-delayed arrival. The time
+        # it is dequeued is late by the link delay, its jitter and any time this thread
+        # spent descheduled (under load a 0.3 s stall at x2 read as a 2.3 m error).
+        stamps = VehicleClock(rate=1.0)  # self.clock already runs at the vehicle's speed
         with self.link.subscribe(["LOCAL_POSITION_NED"]) as q:
             while True:
                 now = self.clock.now_s()
                 if now >= end_s:
                     return ""
-                msg = self.link.next_message(q, min(end_s, now + 0.05 * cfg.telemetry_timeout_s))
-                if msg is not None:
-                    t_plan = self.clock.now_s() - start_s
+                entry = self.link.next_entry(q, min(end_s, now + 0.05 * cfg.telemetry_timeout_s))
+                if entry is not None:
+                    received_s, msg = entry
+                    stamp_ns = int(msg.time_boot_ms) * 1_000_000
+                    stamps.observe(round(received_s * 1e9), stamp_ns)
+                    t_plan = stamps.host_at(stamp_ns) / 1e9 - start_s
                     if t_plan >= 0:
                         expected = plan.position_ned_m(t_plan)[0] + offset
                         p = LocalPosition.from_message(msg)
@@ -480,7 +489,7 @@ class _Flight:
                         self.errors.append(err)
                         if self.recorder is not None:
                             with contextlib.suppress(Exception):
-                                self.recorder.tracking_error(None, err_ned)
+                                self.recorder.tracking_error(stamp_ns / 1e9, err_ned)
                         if err > cfg.abort_error_m:
                             return (f"tracking error {err:.2f} m over the {cfg.abort_error_m:g} m "
                                     f"threshold at t = {t_plan:.2f} s")

@@ -243,14 +243,19 @@ class Link:
 
     def next_message(self, q: queue.Queue[Any], deadline_s: float) -> Any | None:
         """The next message from ``q`` before the vehicle-time ``deadline_s``, or None."""
+        entry = self.next_entry(q, deadline_s)
+        return None if entry is None else entry[1]
+
+    def next_entry(self, q: queue.Queue[Any], deadline_s: float) -> tuple[float, Any] | None:
+        """(receipt time, message): the next from ``q`` before ``deadline_s``, or None."""
         remaining = deadline_s - self.clock.now_s()
         if remaining <= 0:
             try:
-                return q.get_nowait()[1]
+                return q.get_nowait()  # type: ignore[no-any-return]
             except queue.Empty:
                 return None
         try:
-            return q.get(timeout=self.clock.wall_s(remaining))[1]
+            return q.get(timeout=self.clock.wall_s(remaining))  # type: ignore[no-any-return]
         except queue.Empty:
             return None
 

@@ -40,7 +40,7 @@ than the last one written is raised to it, so log_time never decreases. publish_
 each message's ``timestamp`` are the vehicle's time: ``time_boot_ms`` of the message where
 it carries one (except setpoint messages, whose ``time_boot_ms`` is the sender's clock);
 otherwise the vehicle clock estimated from the stamps seen (such ``time_boot_ms``, or
-``truth()``'s ``vehicle_time_s``) by logs/vehicle_clock.py: the least-delayed stamp of
+``truth()``'s ``vehicle_time_s``) by mavio/vehicle_clock.py: the least-delayed stamp of
 the last second, advanced at the vehicle clock's measured rate (``vehicle_clock_rate``,
 the SITL's speed factor, until measured; 1 for a real vehicle), so link delay and jitter
 do not bias it.
@@ -73,7 +73,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from logs import topics as T
 from logs.mcap_file import McapFileWriter
-from logs.vehicle_clock import VehicleClock
+from mavio.vehicle_clock import VehicleClock
 from planner.plan import Plan
 from planner.plan import json_safe as _json_safe
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from logs.vehicle_clock import VehicleClock
+from mavio.vehicle_clock import VehicleClock
 
 
 @pytest.mark.parametrize("rate", [1.0, 4.0])
@@ -33,3 +33,19 @@ def test_a_vehicle_clock_that_falls_behind_its_speed_factor_is_followed():
     assert clock.rate == pytest.approx(3.6, rel=1e-6)
     host_ns = 600 * 10_000_000
     assert abs(clock.now(host_ns) - 3.6 * host_ns) / 1e6 < 1.0  # ms
+
+
+def test_host_at_is_the_inverse_of_now_and_removes_the_link_delay():
+    rng = np.random.default_rng(1)
+    clock = VehicleClock(2.0)
+    offset_ns = 5_000_000_000
+    worst_ms = 0.0
+    for k in range(1000):
+        vehicle_ns = offset_ns + k * 20_000_000
+        sent_host_ns = (vehicle_ns - offset_ns) / 2.0
+        host_ns = int(sent_host_ns + rng.uniform(0, 50e6))  # up to 50 ms of wall delay
+        clock.observe(host_ns, vehicle_ns)
+        if k > 100:
+            worst_ms = max(worst_ms, abs(clock.host_at(vehicle_ns) - sent_host_ns) / 1e6)
+            assert clock.now(clock.host_at(vehicle_ns)) == pytest.approx(vehicle_ns, abs=2)
+    assert worst_ms < 5.0  # the raw arrival time is up to 50 ms late

@@ -1,4 +1,8 @@
-"""An estimate of the vehicle's clock on the recording host, from the stamps it receives.
+"""An estimate of the vehicle's clock on a receiving host, from the stamps it receives.
+
+Used by logs/ (the vehicle time of messages that carry none) and by gcs/ (the host time
+at which a stamped position was measured, so that a tracking error is judged against the
+plan at the moment of measurement, not at the moment the message is dequeued).
 
 Each received ``time_boot_ms`` says the vehicle clock read at least that much when the
 message arrived (it was sent before). Taking the *latest* stamp plus the host time since
@@ -62,3 +66,9 @@ class VehicleClock:
         """The vehicle clock at ``host_ns`` (ns); call only when ``known``."""
         best_host, best_vehicle, _ = self._best[0]
         return max(0, round(best_vehicle + self.rate * (host_ns - best_host)))
+
+    def host_at(self, vehicle_ns: int) -> int:
+        """The host time (ns) at which the vehicle clock read ``vehicle_ns``: the inverse of
+        ``now``, through the least-delayed arrival. Call only when ``known``."""
+        best_host, best_vehicle, _ = self._best[0]
+        return round(best_host + (vehicle_ns - best_vehicle) / self.rate)
