@@ -251,11 +251,11 @@ class Link:
         remaining = deadline_s - self.clock.now_s()
         if remaining <= 0:
             try:
-                return q.get_nowait()  # type: ignore[no-any-return]
+                return q.get_nowait()
             except queue.Empty:
                 return None
         try:
-            return q.get(timeout=self.clock.wall_s(remaining))  # type: ignore[no-any-return]
+            return q.get(timeout=self.clock.wall_s(remaining))
         except queue.Empty:
             return None
 
