@@ -95,7 +95,8 @@ class Method:
     transcription: Literal["galerkin", "collocation"] = "galerkin"
     solver: Literal["ipopt", "sqp"] = "ipopt"
     smoothing_m_s: float = 0.02        # width of the model's smooth stand-ins
-    dense_points: int = 4              # extra bound-check points per node interval
+    dense_points: int = 5              # extra bound-check points per node interval (odd:
+    #                                    one at the midpoint; 4 let rates overshoot 3 %)
     moving_mesh: bool = True           # element durations are unknowns (joints find the
     #                                    switches of a bang-bang jerk)
     align_joints: bool = True          # start the joints at the guess's jerk switches

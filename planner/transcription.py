@@ -29,8 +29,10 @@ hover-to-hover problem solvable at all); on every element (frac_k t_f / 2) a = d
 (frac_k t_f / 2) J = d a. Control rates likewise from d on each element.
 
 Between nodes: every box bound, the control rates, |V| (from the state polynomials, not
-only s), a, J and obstacles are also imposed at ``dense_points`` equally spaced points
+only s), a, J (the lifted ones and the true d|V|/dt, d2|V|/dt2 of the velocity
+polynomials) and obstacles are also imposed at ``dense_points`` equally spaced points
 inside each node interval, through the (linear) interpolation matrices of the element.
+At the hover ends, where |V| = 0, J is |V''|, bounded there.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ from planner.models.base import FloatArray
 from planner.problem import Method, Problem
 
 GRAVITY_M_S2 = 9.781
+OBSTACLE_POINTS = 15  # obstacle clearance check points per node interval
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +67,7 @@ class MeshMatrices:
     row_half_frac: FloatArray        # (R,) frac_k / 2 of each element row
     dense: FloatArray                # (P, Nn) interpolation at the dense points
     dense_deriv: FloatArray          # (P, Nn) d/dtau at the dense points
+    dense_deriv2: FloatArray         # (P, Nn) d2/dtau2 at the dense points
     dense_half_frac: FloatArray      # (P,)
     dense_elem_rows: FloatArray      # (P, R) interpolation of element-row values (J)
     dense_fraction: FloatArray       # (P,) dense point time / t_f
@@ -100,6 +104,7 @@ def mesh_matrices(segments: int, degree: int, dense_points: int,
     per = n * m
     dense = np.zeros((K * per, nn))
     dderiv = np.zeros((K * per, nn))
+    dderiv2 = np.zeros((K * per, nn))
     delem = np.zeros((K * per, K * (n + 1)))
     dfrac = np.zeros(K * per)
     if m:
@@ -110,6 +115,7 @@ def mesh_matrices(segments: int, degree: int, dense_points: int,
             rows = slice(k * per, (k + 1) * per)
             dense[rows, idx] = interp
             dderiv[rows, idx] = interp @ L.d
+            dderiv2[rows, idx] = interp @ L.d @ L.d
             delem[rows, k * (n + 1):(k + 1) * (n + 1)] = interp
             dfrac[rows] = starts[k] + (at + 1.0) * frac[k] / 2.0
     dhalf = np.repeat(frac / 2.0, per)
@@ -125,9 +131,22 @@ def mesh_matrices(segments: int, degree: int, dense_points: int,
         for k in range(K):
             delem_d[k * per:(k + 1) * per, k * (n + 1):(k + 1) * (n + 1)] = interp @ L.d
     return MeshMatrices(frac, starts, node_frac, elem, gal, mass, coll, row_node, row_half,
-                        dense, dderiv, dhalf, delem, dfrac, np.repeat(np.arange(K), n + 1),
+                        dense, dderiv, dderiv2, dhalf, delem, dfrac, np.repeat(np.arange(K), n + 1),
                         np.repeat(np.arange(K), per), node_mass,
                         scatter, block, delem_d)
+
+
+def interior_interpolation(mm: MeshMatrices, degree: int, points: int) -> FloatArray:
+    """(K n points, Nn): interpolation at ``points`` equally spaced points strictly inside
+    every node interval of every element."""
+    L = lgl.LGL.of_degree(degree)
+    s = np.arange(1, points + 1) / (points + 1)
+    at = (L.tau[:-1, None] + s[None, :] * np.diff(L.tau)[:, None]).reshape(-1)
+    interp = lgl.interpolation_matrix(L.tau, at)
+    out = np.zeros((len(mm.element_nodes) * at.size, mm.node_fraction.size))
+    for k, idx in enumerate(mm.element_nodes):
+        out[k * at.size:(k + 1) * at.size, idx] = interp
+    return out
 
 
 @dataclass(frozen=True)
@@ -416,6 +435,17 @@ class Transcription:
             add((S[interior].T ** 2 - ca.sum1(V[:, interior] ** 2)) / vs ** 2, 0.0, 0.0)
             add((S.T @ colloc.T - half * A[list(mm.row_node)].T) / vs, 0.0, 0.0)
             add((A.T @ colloc.T - half * J.T) / a_sc, 0.0, 0.0)
+            if problem.jerk_max_m_s3 is not None:
+                # A bounded jerk keeps the acceleration continuous, so it is zero where
+                # the hover before the start and after the goal leaves it. The Galerkin
+                # and collocation forms impose V' = f(trim) = 0 there with their end
+                # rows, so J at a hover end is |V''| (the limit of d2|V|/dt2 as |V| -> 0
+                # with V' = 0), which the dense points cannot see: bounded here.
+                ends = [0, nr - 1]
+                dV = (X[vel_idx, :] @ colloc.T) / ca.repmat(half, 3, 1)
+                ddV = (dV @ ca.DM(mm.block_d).T) / ca.repmat(half, 3, 1)
+                add(ca.sum1(ddV[:, ends] ** 2) / j_sc ** 2, 0.0,
+                    (problem.jerk_max_m_s3 / j_sc) ** 2)
 
         rate_names = [n for n in model.control_names if n in problem.control_rate_bounds]
         if rate_names:
@@ -452,16 +482,48 @@ class Transcription:
                     Vd = X[vel_idx, :] @ E.T
                     add(ca.sum1(Vd ** 2) / vs ** 2, -inf, (problem.speed_max_m_s / vs) ** 2)
                     add(Si.T @ E.T, 0.0, problem.speed_max_m_s / vs)
+                # The speed's true derivatives between nodes, from the velocity
+                # polynomials, with the division by |V| multiplied out (smooth, and
+                # defined at hover). In units of the scales (Vn = V / vs, An = V' / a_sc,
+                # Jn = V'' / j_sc): qn = Vn.Vn, pn = Vn.An, a = a_sc pn / sqrt(qn), and
+                # J = j_sc (c (An.An) qn + (Vn.Jn) qn - c pn^2) / qn^(3/2), c = a_sc^2 /
+                # (vs j_sc). Both are imposed with the division multiplied out
+                # (|pn| <= amax sqrt(qn), |num| <= jmax qn^(3/2): no 0/0 near hover),
+                # each divided by the guess's qn at its point so that it stays O(1)
+                # where the speed is small near hover. The
+                # lifted s, a, J equal |V| and its derivatives only at the nodes; without
+                # this the jerk of the velocity polynomials broke its bound by 48 %.
+                Vt = X[vel_idx, :]
+                dh = halves(mm.dense_elem)
+                Vn = Vt @ E.T / vs
+                An = (Vt @ ca.DM(mm.dense_deriv).T) / ca.repmat(dh, 3, 1) / a_sc
+                qn = ca.sum1(Vn ** 2)
+                speed_g = profile.sample(mm.dense_fraction * profile.duration_s)[1]
+                qg = ca.DM(np.maximum(np.abs(speed_g) / vs, 1e-3) ** 2).T
+                pn = ca.sum1(Vn * An)
                 if problem.accel_max_m_s2 is not None:
                     amax = problem.accel_max_m_s2 / a_sc
                     add(Ai.T @ E.T, -amax, amax)
+                    root_q = ca.sqrt(qn)
+                    add((pn - amax * root_q) / ca.sqrt(qg), -inf, 0.0)
+                    add((pn + amax * root_q) / ca.sqrt(qg), 0.0, inf)
                 if problem.jerk_max_m_s3 is not None:
                     jmax = problem.jerk_max_m_s3 / j_sc
                     add(Ji.T @ ca.DM(mm.dense_elem_rows).T, -jmax, jmax)
+                    Jn = (Vt @ ca.DM(mm.dense_deriv2).T) / ca.repmat(dh ** 2, 3, 1) / j_sc
+                    c = a_sc ** 2 / (vs * j_sc)
+                    num = (c * ca.sum1(An ** 2) + ca.sum1(Vn * Jn)) * qn - c * pn ** 2
+                    q32 = qn * ca.sqrt(qn)
+                    add((num - jmax * q32) / qg ** 1.5, -inf, 0.0)
+                    add((num + jmax * q32) / qg ** 1.5, 0.0, inf)
         if problem.obstacles:
             P = X[0:3, :]
             if method.dense_points:
-                P = ca.horzcat(P, X[0:3, :] @ ca.DM(mm.dense).T)
+                # a curved path cuts the chord between check points: obstacles get
+                # OBSTACLE_POINTS per interval (one row each; 5 let a path 1.4 % inside)
+                grid = interior_interpolation(mm, mesh.degree,
+                                              max(method.dense_points, OBSTACLE_POINTS))
+                P = ca.horzcat(P, X[0:3, :] @ ca.DM(grid).T)
             for ob in problem.obstacles:
                 add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]]) / ob.radius_m ** 2, 0.0, inf)
 

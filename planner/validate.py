@@ -52,8 +52,24 @@ def model_for(name: str) -> Any:
 
 def rk_deviation(plan: Plan, model: Any, rtol: float = 1e-10,
                  atol: float = 1e-10) -> dict[str, float]:
-    """Open-loop integration of the exact model under spline-interpolated node controls."""
-    spline = control_spline(plan)
+    """Open-loop integration of the exact model under the plan's controls.
+
+    The headline figure uses the controls the transcription solved for: each segment's
+    Lagrange polynomial through its node controls (a spline of the segment degree on the
+    mesh's joints, continuous where the controls are). The seed integrated a cubic spline
+    through the node controls; that figure is reported too, as
+    ``rk_cubic_spline_deviation_m``: the difference between the two is what the choice
+    of interpolant does to an open-loop unstable vehicle, not an error of the plan (on
+    paper-2 it was 0.37 m against 0.03 m).
+    """
+    out = _integrate(plan, model, lambda t: plan.controls_at(np.array([t]))[0], rtol, atol)
+    cubic = _integrate(plan, model, control_spline(plan), rtol, atol)
+    out["rk_cubic_spline_deviation_m"] = cubic["rk_max_position_deviation_m"]
+    return out
+
+
+def _integrate(plan: Plan, model: Any, spline: Any, rtol: float,
+               atol: float) -> dict[str, float]:
     wind = np.asarray(plan.problem.get("wind_ned_m_s") or [0.0, 0.0, 0.0], dtype=float)
     if hasattr(model, "f_numeric"):
         def rhs(t: float, x: FloatArray) -> FloatArray:

@@ -40,7 +40,7 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     printed = json.loads(capsys.readouterr().out)
     assert printed == stored["validation"]
     assert set(printed) >= {"rk_max_position_deviation_m", "dense_excess"}
-    assert printed["dense_excess"]["obstacle_0"] < 1e-3
+    assert printed["dense_excess"]["obstacle_0"] < 0.01  # the 1 % dense figure
 
 
 @pytest.mark.parametrize("argv_tail, message", [

@@ -49,8 +49,8 @@ def test_paper_2_converges_to_no_less_than_the_bound(paper_2):
     assert paper_2.tf_s <= PAPER_2_BOUND_S * 1.005  # within 0.5 %
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 12 x 5 reaches 0.2 % above the bound "
-                   "(10 x 8 reaches 0.05 %, at three times the solve time)")
+@pytest.mark.xfail(strict=True, reason="known gap: 12 x 5 reaches 0.24 % above the bound "
+                   "with every bound held between nodes")
 def test_paper_2_is_within_a_tenth_of_a_percent_of_the_bound(paper_2):
     assert paper_2.tf_s <= PAPER_2_BOUND_S * 1.001
 
@@ -72,9 +72,13 @@ def test_paper_2_holds_its_control_rate_and_speed_bounds_within_a_few_percent(pa
         assert dense[name] < 0.05, name
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: near hover the tangential J of the "
-                   "velocity polynomials exceeds its bound (lifted speed is |V| at the nodes "
-                   "only), and the open-loop RK deviation is decimetres, not 5 cm")
+def test_paper_2_holds_speed_a_and_j_between_the_nodes_within_one_percent(paper_2):
+    # Before the true a and J of the velocity polynomials were bounded between the
+    # nodes (and J = |V''| at the hover ends), J broke its bound by 48 % near hover.
+    dense = paper_2.validation["dense_excess"]
+    assert max(dense["speed"], dense["a"], dense["J"]) <= 0.01, dense
+
+
 def test_paper_2_meets_the_dense_and_rk_targets(paper_2):
     assert max(paper_2.validation["dense_excess"].values()) <= 0.01
     assert paper_2.validation["rk_max_position_deviation_m"] <= 0.05
@@ -97,6 +101,15 @@ def test_paper_1_holds_every_bound_between_the_nodes_within_one_percent(paper_1)
 
 
 @pytest.mark.xfail(strict=True, reason="known gap: paper-1's open-loop RK deviation is "
-                   "decimetres, not the seed's 1 cm")
+                   "~12 cm under the plan's own control polynomials, not the seed's 1 cm")
 def test_paper_1_meets_the_rk_target(paper_1):
     assert paper_1.validation["rk_max_position_deviation_m"] <= 0.01
+
+
+def test_paper_2_rk_deviation_under_its_own_controls_is_decimetres_at_most(paper_2):
+    # Under the element polynomials the transcription solved for; the seed's cubic
+    # spline through the node controls is reported beside it and is what an open-loop
+    # unstable vehicle does with a different control, so it is only required to exist.
+    v = paper_2.validation
+    assert v["rk_max_position_deviation_m"] <= 0.25
+    assert v["rk_cubic_spline_deviation_m"] > 0.0
