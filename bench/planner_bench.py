@@ -23,11 +23,11 @@ from planner.validate import validate_plan
 
 NODE_BUDGETS = (20, 40, 60, 80, 120)
 DEGREE = 5
-CAP_S = 40.0
+CAP_S = 120.0
 
 
 def _capped(method: Method) -> Method:
-    return replace(method, max_iterations=400, max_wall_time_s=CAP_S)
+    return replace(method, max_iterations=1000, max_wall_time_s=CAP_S)
 
 
 def _mintraj_row(name: str, nodes: int) -> list[str]:
@@ -39,12 +39,13 @@ def _mintraj_row(name: str, nodes: int) -> list[str]:
     except SolveError as err:
         wall = time.perf_counter() - t0
         return [name, str(nodes), "-", f"{wall:.1f}", str(err.stats.get("iterations", "?")),
-                "-", "-", f"not converged ({err.stats.get('status', '?')})"]
+                "-", "-", "-", f"not converged ({err.stats.get('status', '?')})"]
     wall = time.perf_counter() - t0
     v = validate_plan(plan)
     worst = max(v["dense_excess"].items(), key=lambda kv: kv[1])
     return [name, str(plan.node_count - 1), f"{plan.tf_s:.4f}", f"{wall:.1f}",
             str(plan.solver["iterations"]), f"{100 * v['rk_max_position_deviation_m']:.1f}",
+            f"{100 * v['rk_cubic_spline_deviation_m']:.1f}",
             f"{100 * worst[1]:.2f} ({worst[0]})", str(plan.solver.get("plan_from_stage"))]
 
 
@@ -105,14 +106,16 @@ def run() -> str:
              "bounds; paper-2 adds the control-rate, |V|, a and J limits. Mesh: "
              f"ceil(N/{DEGREE}) LGL elements of degree {DEGREE} (N intervals, N + 1 nodes), "
              "Galerkin, IPOPT (MUMPS), moving joints with the fixed-joint fallback, "
-             f"400 iterations or {CAP_S:.0f} s of IPOPT per stage at most. Wall time "
+             f"1000 iterations or {CAP_S:.0f} s of IPOPT per stage at most. Wall time "
              "includes building the NLP. RK: open-loop "
-             "exact-model integration under spline-interpolated node controls; dense: "
+             "exact-model integration under the plan's own control polynomials (RK "
+             "cubic: under a cubic spline through the node controls, the seed's choice); "
+             "dense: "
              "worst relative excess over all bounds at 20 points per node interval.", "",
              "### Convergence in the node budget", "",
-             "| example | N | t_f (s) | wall (s) | iterations | RK dev (cm) | dense excess (%) "
-             "| joints |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| example | N | t_f (s) | wall (s) | iterations | RK dev (cm) | RK cubic (cm) "
+             "| dense excess (%) | joints |",
+             "|---|---|---|---|---|---|---|---|---|"]
     bound = EXAMPLES["paper-2"].build().kinematic_bound_s()
     for name in ("paper-2", "paper-1"):
         for nodes in NODE_BUDGETS:

@@ -100,6 +100,9 @@ class FlightConfig:
     takeoff_altitude_m: float = 5.0
     prestream_s: float = 1.0
     start_tolerance_m: float = 0.5
+    # ... and slower than this: streaming from a vehicle still climbing to the start
+    # carried its overshoot into the plan (calm air: 0.18 m down error over 3 s)
+    start_settle_m_s: float = 0.1
     final_hold_s: float = 1.0
     telemetry_timeout_s: float = 1.0
     connect_timeout_s: float = 15.0
@@ -391,7 +394,11 @@ class _Flight:
         self._event("info", f"{mode_name(self.autopilot, target_mode)} confirmed; going to the "
                     "plan's start")
         self._wait_until(lambda p: _dist(p.position_ned_m, start.position_ned_m)
-                         <= cfg.start_tolerance_m, "the vehicle at the plan's start",
+                         <= cfg.start_tolerance_m
+                         and math.hypot(p.north_m_s, p.east_m_s, p.down_m_s)
+                         <= cfg.start_settle_m_s,
+                         f"the vehicle settled at the plan's start (within "
+                         f"{cfg.start_tolerance_m:g} m, below {cfg.start_settle_m_s:g} m/s)",
                          cfg.reach_start_timeout_s, watch_mode=target_mode)
         self.t["at_start_s"] = self.clock.now_s()
         reason = self._stream(stream, target_mode)

@@ -155,6 +155,10 @@ class _MavsdkFlight:
         p = self.latest.position.position
         return (float(p.north_m), float(p.east_m), float(p.down_m))
 
+    def _speed_m_s(self) -> float:
+        v = self.latest.position.velocity
+        return math.hypot(float(v.north_m_s), float(v.east_m_s), float(v.down_m_s))
+
     async def run(self) -> FlightResult:
         import mavsdk
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
@@ -259,9 +263,11 @@ class _MavsdkFlight:
                              lambda: self.latest.mode == self.FlightMode.OFFBOARD,
                              cfg.mode_timeout_s)
             self.t["mode_confirmed_s"] = self.clock.now_s()
-            await self._wait("the vehicle at the plan's start",
-                             lambda: _dist(self._pos(), start.position_ned_m)
-                             <= cfg.start_tolerance_m or self._abort_reason() != "",
+            await self._wait("the vehicle settled at the plan's start",
+                             lambda: (_dist(self._pos(), start.position_ned_m)
+                                      <= cfg.start_tolerance_m
+                                      and self._speed_m_s() <= cfg.start_settle_m_s)
+                             or self._abort_reason() != "",
                              cfg.reach_start_timeout_s)
             if self._abort_reason():
                 raise FlightError(f"while going to the start: {self._abort_reason()}")

@@ -142,7 +142,7 @@ def make_plan(cfg: FlightTestConfig, out: Path) -> Any:
 
     ex = example(cfg.example)
     _say(cfg, f"flight-test: planning {cfg.example} ({ex.description}) ...")
-    plan = solve(ex.build(), Method(mesh=ex.mesh))
+    plan = solve(ex.build(), Method(mesh=ex.mesh, **ex.method))
     plan = plan.replace(validation=validate_plan(plan))
     plan.save(target)
     from planner.cli import summary as plan_summary

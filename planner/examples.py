@@ -54,8 +54,11 @@ EXAMPLES: dict[str, Example] = {
     "paper-1": Example("paper-1", "70 m north, Table 3 bounds only", paper_1, Mesh(16, 5), 80,
                        {"moving_mesh": False, "continuous_controls": True,
                         "align_joints": False}),
+    # paper-2 prices the joints' position-derivative jumps (README, Planner): 0.007 % of
+    # t_f for a path that does not zig-zag; on paper-1's bang-bang controls IPOPT did not
+    # converge with it
     "paper-2": Example("paper-2", "50 m north, rate/speed/accel/jerk limits", paper_2,
-                       Mesh(12, 5), 60),
+                       Mesh(12, 5), 60, {"kink_weight": 1e-3}),
 }
 
 

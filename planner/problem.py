@@ -101,6 +101,8 @@ class Method:
     #                                    switches of a bang-bang jerk)
     align_joints: bool = True          # start the joints at the guess's jerk switches
     continuous_controls: bool | None = None  # None: continuous iff control rates bounded
+    kink_weight: float = 0.0           # objective price per (m/s)^2 of position-derivative
+    #                                    jump at element joints (Galerkin; see README)
     max_iterations: int = 1000
     max_wall_time_s: float | None = None  # IPOPT stops (not converged) after this
     tolerance: float = 1e-8

@@ -27,7 +27,7 @@ TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_ra
             "speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3", "state_bounds",
             "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method"}
 METHOD_KEYS = {"segments", "degree", "transcription", "solver", "smoothing_m_s",
-               "dense_points", "max_iterations", "tolerance"}
+               "dense_points", "max_iterations", "tolerance", "kink_weight"}
 
 
 def _model(name: Any) -> Any:
@@ -130,7 +130,7 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     for key in ("transcription", "solver"):
         if key in method_data:
             kwargs[key] = str(method_data[key])
-    for key in ("smoothing_m_s", "tolerance"):
+    for key in ("smoothing_m_s", "tolerance", "kink_weight"):
         if key in method_data:
             kwargs[key] = _number(f"method.{key}", method_data[key])
     for key in ("dense_points", "max_iterations"):

@@ -413,6 +413,18 @@ class Transcription:
             hr = half[right]
             add(dx[:, left] / ca.repmat(hl, len(c1), 1) - dx[:, right] / ca.repmat(hr, len(c1), 1),
                 0.0, 0.0)
+        kink = ca.DM(0.0)
+        if method.transcription == "galerkin" and mesh.segments > 1 and method.kink_weight > 0:
+            # The assembled Galerkin rows leave position derivatives free to jump at the
+            # joints (README, Planner): a small quadratic price on the jumps (m/s)
+            # picks, among nearly-equal-time plans, the one whose path does not zig-zag.
+            nd = len(mm.element_nodes[0])
+            left = [k * nd + nd - 1 for k in range(mesh.segments - 1)]
+            right = [(k + 1) * nd for k in range(mesh.segments - 1)]
+            dp = X[0:3, :] @ colloc.T
+            jump = dp[:, left] / ca.repmat(half[left], 3, 1) \
+                - dp[:, right] / ca.repmat(half[right], 3, 1)
+            kink = method.kink_weight * ca.sum2(ca.sum1(jump ** 2))
         if nz:
             add(R, 0.0, 0.0)
         # fixed-joint mode: h_k = frac_k t_f (rows made equalities by the solve's bounds)
@@ -528,7 +540,7 @@ class Transcription:
                 add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]]) / ob.radius_m ** 2, 0.0, inf)
 
         self.w = w
-        self.nlp = {"x": w, "f": tf / st, "g": ca.vertcat(*g)}
+        self.nlp = {"x": w, "f": tf / st + kink, "g": ca.vertcat(*g)}
         self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
         self.w0 = np.clip(np.concatenate(w0), self.lbw, self.ubw)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
