@@ -34,7 +34,7 @@ def _fly(plan_path: Path, out: Path, **kw: object) -> tuple[float, float, bool, 
 def run() -> str:
     root = Path(tempfile.mkdtemp(prefix="mintraj-e2e-bench-"))
     ex = example("paper-2")
-    plan = solve(ex.build(), Method(mesh=ex.mesh))
+    plan = solve(ex.build(), Method(mesh=ex.mesh, **ex.method))
     plan_path = plan.save(root / "paper-2.json")
     rows = []
     gusty = []

@@ -60,7 +60,7 @@ def rk_deviation(plan: Plan, model: Any, rtol: float = 1e-10,
     through the node controls; that figure is reported too, as
     ``rk_cubic_spline_deviation_m``: the difference between the two is what the choice
     of interpolant does to an open-loop unstable vehicle, not an error of the plan (on
-    paper-2 it was 0.37 m against 0.03 m).
+    paper-2 it was 2.2 m against 1.2 cm).
     """
     out = _integrate(plan, model, lambda t: plan.controls_at(np.array([t]))[0], rtol, atol)
     cubic = _integrate(plan, model, control_spline(plan), rtol, atol)

@@ -49,7 +49,7 @@ def test_paper_2_converges_to_no_less_than_the_bound(paper_2):
     assert paper_2.tf_s <= PAPER_2_BOUND_S * 1.005  # within 0.5 %
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 12 x 5 reaches 0.24 % above the bound "
+@pytest.mark.xfail(strict=True, reason="known gap: 12 x 5 reaches 0.25 % above the bound "
                    "with every bound held between nodes")
 def test_paper_2_is_within_a_tenth_of_a_percent_of_the_bound(paper_2):
     assert paper_2.tf_s <= PAPER_2_BOUND_S * 1.001
@@ -101,7 +101,7 @@ def test_paper_1_holds_every_bound_between_the_nodes_within_one_percent(paper_1)
 
 
 @pytest.mark.xfail(strict=True, reason="known gap: paper-1's open-loop RK deviation is "
-                   "~12 cm under the plan's own control polynomials, not the seed's 1 cm")
+                   "decimetres under the plan's own control polynomials, not the seed's 1 cm")
 def test_paper_1_meets_the_rk_target(paper_1):
     assert paper_1.validation["rk_max_position_deviation_m"] <= 0.01
 
