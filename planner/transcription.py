@@ -402,43 +402,37 @@ class Transcription:
             dyn = Xi @ ca.DM(mm.colloc).T - (F * ca.repmat(half, nx, 1)) \
                 * ca.repmat(inv_sx, 1, nr)
         add(dyn, 0.0, 0.0)
+        nd = mesh.degree + 1
+        left = [k * nd + nd - 1 for k in range(mesh.segments - 1)]  # element rows at joints
+        right = [(k + 1) * nd for k in range(mesh.segments - 1)]
+
+        def joint_jumps(Y: Any) -> Any:
+            """d/dt of the rows of Y (node values) at each joint: left minus right."""
+            dY = Y @ colloc.T
+            return dY[:, left] / ca.repmat(half[left], Y.shape[0], 1) \
+                - dY[:, right] / ca.repmat(half[right], Y.shape[0], 1)
+        kink = ca.DM(0.0)
         if method.transcription == "galerkin" and mesh.segments > 1:
             # velocity derivative continuous across element joints (see module doc)
             c1 = [model.state_names.index(n) for n in problem.velocity_names]
-            nd = len(mm.element_nodes[0])
-            left = [k * nd + nd - 1 for k in range(mesh.segments - 1)]
-            right = [(k + 1) * nd for k in range(mesh.segments - 1)]
-            dx = Xi[c1, :] @ colloc.T
-            hl = half[left]
-            hr = half[right]
-            add(dx[:, left] / ca.repmat(hl, len(c1), 1) - dx[:, right] / ca.repmat(hr, len(c1), 1),
-                0.0, 0.0)
-        kink = ca.DM(0.0)
-        if method.transcription == "galerkin" and mesh.segments > 1 and method.kink_weight > 0:
-            # The assembled Galerkin rows leave position derivatives free to jump at the
-            # joints (README, Planner): a small quadratic price on the jumps (m/s)
-            # picks, among nearly-equal-time plans, the one whose path does not zig-zag.
-            nd = len(mm.element_nodes[0])
-            left = [k * nd + nd - 1 for k in range(mesh.segments - 1)]
-            right = [(k + 1) * nd for k in range(mesh.segments - 1)]
-            dp = X[0:3, :] @ colloc.T
-            jump = dp[:, left] / ca.repmat(half[left], 3, 1) \
-                - dp[:, right] / ca.repmat(half[right], 3, 1)
-            kink = method.kink_weight * ca.sum2(ca.sum1(jump ** 2))
+            add(joint_jumps(Xi[c1, :]), 0.0, 0.0)
+            if method.kink_weight > 0:
+                # The assembled Galerkin rows leave position derivatives free to jump at
+                # the joints (README, Planner): a small quadratic price on the jumps
+                # (m/s) picks, among nearly-equal-time plans, the one that does not
+                # zig-zag.
+                kink = method.kink_weight * ca.sum2(ca.sum1(joint_jumps(X[0:3, :]) ** 2))
         if nz:
             add(R, 0.0, 0.0)
         # fixed-joint mode: h_k = frac_k t_f (rows made equalities by the solve's bounds)
         g_start = sum(int(e.shape[0]) for e in g)
         add(Hi - ca.DM(K * mm.fractions) * ca.sum1(Hi) / K, -inf, inf)
         self.fix_slice = slice(g_start, g_start + K)
-        nd = mesh.degree + 1
-        ends = [k * nd + nd - 1 for k in range(mesh.segments - 1)]
-        begins = [(k + 1) * nd for k in range(mesh.segments - 1)]
         continuous = (method.continuous_controls if method.continuous_controls is not None
                       else bool(problem.control_rate_bounds))
         self.continuous_controls = continuous
-        if continuous and ends:
-            add(Ui[:, ends] - Ui[:, begins], 0.0, 0.0)
+        if continuous and left:
+            add(Ui[:, left] - Ui[:, right], 0.0, 0.0)
 
         vel_idx = [model.state_names.index(n) for n in problem.velocity_names]
         if kin:
