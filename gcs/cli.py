@@ -9,6 +9,7 @@ from typing import Any
 
 from gcs.checks import check_plan, parse_fence
 from gcs.flight import FlightConfig, FlightError, FlightResult, Progress, fly_plan
+from gcs.latency import MAX_LEAD_S
 from mavio.connection import ConnectionStringError, parse_connection
 from mavio.signing import SigningKeyError, load_key
 from planner.plan import PlanFileError, load_plan
@@ -48,8 +49,25 @@ def register(subparsers: Any) -> None:
     p.add_argument("--connect-timeout-s", type=float, default=15.0,
                    help="how long to wait for the vehicle's heartbeat (default 15 s)")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file")
+    p.add_argument("--lead-s", default="auto", metavar="auto|S",
+                   help="send each setpoint this early, to arrive current; 'auto' (default) "
+                        "measures the one-way link delay by TIMESYNC (pymavlink backend)")
     p.add_argument("--quiet", action="store_true", help="no live progress")
     p.set_defaults(handler=run)
+
+
+def parse_lead(text: str) -> float | None:
+    """``--lead-s``: "auto" (None: measure the link delay by TIMESYNC) or seconds >= 0."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0.0 <= value <= MAX_LEAD_S):
+        raise UsageError(f"--lead-s {text!r}: expected 'auto' or seconds in [0, "
+                         f"{MAX_LEAD_S:g}]")
+    return value
 
 
 def _offset(text: str | None) -> tuple[float, float, float] | None:
@@ -110,7 +128,7 @@ def _run(args: argparse.Namespace) -> int:
         abort_error_m=args.abort_error_m, land=args.land, speed=args.speed,
         origin_offset_ned_m=_offset(args.origin), takeoff_altitude_m=args.takeoff_altitude_m,
         signing_key=key, fence=fence, log_path=args.log,
-        connect_timeout_s=args.connect_timeout_s,
+        connect_timeout_s=args.connect_timeout_s, lead_s=parse_lead(args.lead_s),
         progress=None if args.quiet else _printer(sys.stderr))
     if args.mission:
         if args.backend != "pymavlink":

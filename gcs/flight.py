@@ -40,6 +40,7 @@ import numpy as np
 
 from gcs.checks import Fence, check_plan
 from gcs.clock import Clock
+from gcs.latency import MAX_LEAD_S, LatencyProbe
 from gcs.link import Link, LinkConfig, LinkError, LinkTimeout
 from gcs.setpoints import Setpoint, hold_at, origin_offset_ned_m, sample_plan
 from gcs.stream import SetpointStreamer
@@ -103,6 +104,9 @@ class FlightConfig:
     # ... and slower than this: streaming from a vehicle still climbing to the start
     # carried its overshoot into the plan (calm air: 0.18 m down error over 3 s)
     start_settle_m_s: float = 0.1
+    # Setpoints leave this much early to arrive current; None: the measured one-way link
+    # delay (gcs.latency, TIMESYNC), 0: each at its own time, as MAVSDK's offboard does.
+    lead_s: float | None = None
     final_hold_s: float = 1.0
     telemetry_timeout_s: float = 1.0
     connect_timeout_s: float = 15.0
@@ -126,6 +130,10 @@ class FlightConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise FlightError(f"{name} must be a positive number, got {value}")
+        if self.lead_s is not None and not (math.isfinite(self.lead_s)
+                                            and 0.0 <= self.lead_s <= MAX_LEAD_S):
+            raise FlightError(f"lead_s must be in [0, {MAX_LEAD_S:g}] s or None (measure "
+                              f"it), got {self.lead_s}")
         if self.prestream_s < 1.0:
             raise FlightError(f"prestream_s must be >= 1 s (PX4 needs setpoints before "
                               f"OFFBOARD), got {self.prestream_s}")
@@ -170,6 +178,7 @@ class FlightResult:
     final_position_ned_m: tuple[float, float, float] | None
     final_mode: str
     timings: FlightTimings = field(default_factory=FlightTimings)
+    lead_s: float = 0.0  # how early each setpoint left (the link delay it made up for)
 
     def summary(self) -> str:
         state = "aborted: " + self.reason if self.aborted else (
@@ -237,6 +246,8 @@ class _Flight:
         self.t: dict[str, float | None] = {}
         self.errors: list[float] = []
         self.offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.lead_s = 0.0
+        self.probe: LatencyProbe | None = None
 
     # ---- helpers ------------------------------------------------------------------
     def _event(self, level: str, text: str) -> None:
@@ -325,12 +336,16 @@ class _Flight:
             self.offset = origin_offset_ned_m(self.plan, (start_pos.north_m, start_pos.east_m,
                                                           anchor_down))
         stream = sample_plan(self.plan, cfg.rate_hz, self.offset)
+        if cfg.lead_s is None:  # round trips timed from here to the stream's start
+            self.probe = LatencyProbe(link).start()
         try:
             return self._fly(stream, grounded)
         except BaseException:
             self._leave_safe()
             raise
         finally:
+            if self.probe is not None:
+                self.probe.stop()
             if self.streamer is not None:
                 self.streamer.stop()
 
@@ -360,7 +375,8 @@ class _Flight:
                 with contextlib.suppress(Exception):
                     rec.reference(sp.t_s, sp.position_ned_m,
                                   (sp.north_m_s, sp.east_m_s, sp.down_m_s),
-                                  (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2), sp.yaw_rad, None)
+                                  (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2), sp.yaw_rad, None,
+                                  ahead_s=self.lead_s)
         self.streamer = SetpointStreamer(self.link, self.config.rate_hz, on_sent,
                                          realtime=self.config.realtime)
         return self.streamer.start(first)
@@ -401,12 +417,34 @@ class _Flight:
                          f"{cfg.start_tolerance_m:g} m, below {cfg.start_settle_m_s:g} m/s)",
                          cfg.reach_start_timeout_s, watch_mode=target_mode)
         self.t["at_start_s"] = self.clock.now_s()
+        stream = self._lead(stream)
         reason = self._stream(stream, target_mode)
         if reason:
             return self._abort(reason)
         self.t["stream_end_s"] = self.clock.now_s()
         self._finish()
         return self._result(completed=True, aborted=False, reason="completed")
+
+    def _lead(self, stream: Any) -> Any:
+        """The stream resampled to leave early by the link delay (config, or measured)."""
+        cfg = self.config
+        if cfg.lead_s is not None:
+            self.lead_s = cfg.lead_s
+            how = "as configured"
+        else:
+            assert self.probe is not None
+            self.probe.stop()
+            estimate = self.probe.estimate()
+            self.probe = None
+            if estimate is None:
+                self._event("warning", "no TIMESYNC answer from the vehicle: setpoints are "
+                            "not led by the link delay")
+                return stream
+            self.lead_s, how = estimate.one_way_s, "measured: " + estimate.describe()
+        if self.lead_s <= 0.0:
+            return stream
+        self._event("info", f"setpoints lead the plan by {1000 * self.lead_s:.1f} ms ({how})")
+        return sample_plan(self.plan, cfg.rate_hz, self.offset, self.lead_s)
 
     def _home_down(self) -> float:
         home = self.link.latest("HOME_POSITION")
@@ -599,7 +637,7 @@ class _Flight:
             rms_error_m=float(np.sqrt(np.mean(errors**2))) if errors.size else 0.0,
             max_lateness_s=stats.max_lateness_s if stats else 0.0,
             final_position_ned_m=pos[1].position_ned_m if pos else None,
-            final_mode=final_mode,
+            final_mode=final_mode, lead_s=self.lead_s,
             timings=FlightTimings(**{k: v for k, v in self.t.items()
                                      if k in FlightTimings.__dataclass_fields__}))
 

@@ -81,6 +81,7 @@ class _MavsdkFlight:
     def __init__(self, plan: Plan, config: FlightConfig, recorder: Any) -> None:
         self.plan, self.config, self.recorder = plan, config, recorder
         self.clock = config.clock()
+        self.lead_s = 0.0
         self.latest = _Latest()
         self.errors: list[float] = []
         self.sent = 0
@@ -243,7 +244,7 @@ class _MavsdkFlight:
                     self.recorder.reference(sp.t_s, sp.position_ned_m,
                                             (sp.north_m_s, sp.east_m_s, sp.down_m_s),
                                             (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2),
-                                            sp.yaw_rad, None)
+                                            sp.yaw_rad, None, ahead_s=self.lead_s)
 
         self.hold_sp: Setpoint = start
         self.stream_obj: SetpointStream | None = None
@@ -272,6 +273,11 @@ class _MavsdkFlight:
             if self._abort_reason():
                 raise FlightError(f"while going to the start: {self._abort_reason()}")
             self.t["at_start_s"] = self.clock.now_s()
+            # MAVSDK answers the vehicle's TIMESYNC itself and exposes no round trip, so
+            # this backend leads only by a configured lead_s (None: 0), see gcs.latency.
+            self.lead_s = cfg.lead_s or 0.0
+            if self.lead_s > 0.0:
+                stream = sample_plan(self.plan, cfg.rate_hz, self.offset, self.lead_s)
             reason = await self._stream(stream)
             if reason:
                 return await self._abort(action, reason)
@@ -407,7 +413,7 @@ class _MavsdkFlight:
             max_error_m=float(errors.max()) if errors.size else 0.0,
             rms_error_m=float(np.sqrt(np.mean(errors**2))) if errors.size else 0.0,
             max_lateness_s=self.max_lateness_s, final_position_ned_m=pos,
-            final_mode=getattr(self.latest.mode, "name", "unknown"),
+            final_mode=getattr(self.latest.mode, "name", "unknown"), lead_s=self.lead_s,
             timings=FlightTimings(**{k: v for k, v in self.t.items()
                                      if k in FlightTimings.__dataclass_fields__}))
 

@@ -107,11 +107,13 @@ def hold_at(north_m: float, east_m: float, down_m: float, yaw_rad: float,
 class SetpointStream:
     """A plan sampled at ``rate_hz``, already mapped into the vehicle's local frame.
 
-    Arrays (n = number of samples): ``t_s`` (n,) plan time; ``position_ned_m``,
-    ``velocity_ned_m_s``, ``acceleration_ned_m_s2`` (n, 3); ``yaw_rad``,
-    ``yaw_rate_rad_s`` (n,). Sample k is sent at stream time ``t_s[k]``; the last sample
-    is the plan's end (t = tf) even when tf is not a multiple of the period, and after it
-    the stream holds ``final_hold``.
+    Arrays (n = number of samples): ``t_s`` (n,) plan time of each sample's content;
+    ``position_ned_m``, ``velocity_ned_m_s``, ``acceleration_ned_m_s2`` (n, 3);
+    ``yaw_rad``, ``yaw_rate_rad_s`` (n,). Sample k is sent at stream time
+    ``t_s[k] - lead_s``: with a lead it leaves early by the link's one-way delay and is
+    current when it arrives. The last sample is the plan's end (t = tf) even when tf is
+    not a multiple of the period, and after it the stream holds ``final_hold``. Before
+    it, ``start_hold`` holds the plan's start (t = 0).
     """
 
     rate_hz: float
@@ -122,6 +124,8 @@ class SetpointStream:
     acceleration_ned_m_s2: FloatArray
     yaw_rad: FloatArray
     yaw_rate_rad_s: FloatArray
+    lead_s: float = 0.0
+    start: Setpoint | None = None  # the plan at t = 0; None: sample 0 (no lead)
 
     def __len__(self) -> int:
         return int(self.t_s.size)
@@ -132,7 +136,8 @@ class SetpointStream:
 
     @property
     def duration_s(self) -> float:
-        return float(self.t_s[-1])
+        """Stream time from the first sample sent to the last (tf - lead)."""
+        return float(self.t_s[-1]) - self.lead_s
 
     def __getitem__(self, k: int) -> Setpoint:
         p, v, a = self.position_ned_m[k], self.velocity_ned_m_s[k], self.acceleration_ned_m_s2[k]
@@ -145,7 +150,7 @@ class SetpointStream:
 
     @property
     def start_hold(self) -> Setpoint:
-        return self[0].holding()
+        return (self.start if self.start is not None else self[0]).holding()
 
     @property
     def final_hold(self) -> Setpoint:
@@ -156,7 +161,7 @@ class SetpointStream:
         end, the final hold."""
         if t_s >= self.duration_s:
             return self.final_hold
-        k = int(np.searchsorted(self.t_s, t_s, side="right")) - 1
+        k = int(np.searchsorted(self.t_s - self.lead_s, t_s, side="right")) - 1
         return self[max(k, 0)]
 
 
@@ -178,12 +183,21 @@ def plan_start_ned_m(plan: Plan) -> FloatArray:
 
 
 def sample_plan(plan: Plan, rate_hz: float = 50.0,
-                offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SetpointStream:
-    """Sample ``plan`` at ``rate_hz``; vehicle local NED = plan NED + ``offset_ned_m``."""
-    t = sample_times_s(plan.tf_s, rate_hz)
+                offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                lead_s: float = 0.0) -> SetpointStream:
+    """Sample ``plan`` at ``rate_hz``; vehicle local NED = plan NED + ``offset_ned_m``.
+
+    With ``lead_s`` > 0 the sample sent at stream time t holds the plan at t + lead_s, so
+    that it is current when it reaches a vehicle ``lead_s`` away (gcs.latency); the
+    stream is then ``lead_s`` shorter and still ends on the plan's end point.
+    """
+    if not (math.isfinite(lead_s) and 0.0 <= lead_s < plan.tf_s):
+        raise ValueError(f"setpoint lead must be in [0, tf = {plan.tf_s:g}) s, got {lead_s}")
     offset = np.asarray(offset_ned_m, dtype=float).reshape(3)
     if not np.all(np.isfinite(offset)):
         raise ValueError(f"origin offset must be finite, got {offset_ned_m}")
+    t = sample_times_s(plan.tf_s - lead_s, rate_hz) + lead_s
+    t[-1] = plan.tf_s
     position = plan.position_ned_m(t, 0) + offset[None, :]
     velocity = plan.position_ned_m(t, 1)
     acceleration = plan.position_ned_m(t, 2)
@@ -191,8 +205,13 @@ def sample_plan(plan: Plan, rate_hz: float = 50.0,
     yaw_rate = plan.yaw_rad(t, 1)
     # The plan ends at rest: its last setpoint is its end point, with the end's own
     # derivatives (zero for a hover-to-hover plan), evaluated from the plan as well.
-    return SetpointStream(float(rate_hz), (float(offset[0]), float(offset[1]), float(offset[2])),
-                          t, position, velocity, acceleration, yaw, yaw_rate)
+    off = (float(offset[0]), float(offset[1]), float(offset[2]))
+    start = None
+    if lead_s > 0.0:
+        p0 = plan.position_ned_m(0.0, 0)[0] + offset
+        start = hold_at(float(p0[0]), float(p0[1]), float(p0[2]), float(plan.yaw_rad(0.0, 0)[0]))
+    return SetpointStream(float(rate_hz), off, t, position, velocity, acceleration, yaw,
+                          yaw_rate, float(lead_s), start)
 
 
 def origin_offset_ned_m(plan: Plan, anchor_ned_m: tuple[float, float, float]

@@ -48,7 +48,7 @@ class Alignment:
     source: str  # "setpoints", "reference" or "given"
     setpoint_stream_start_s: float | None
     origin_offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    offset_source: str = "none"  # "setpoints", "given" or "none"
+    offset_source: str = "none"  # "reference", "setpoints", "given" or "none"
 
     def planned_ned_m(self, plan: Plan, t_plan_s: FloatArray, derivative: int = 0) -> FloatArray:
         """The plan in the vehicle's local frame (position shifted by the origin offset)."""
@@ -120,6 +120,16 @@ def align(flight: FlightLog, plan: Plan, plan_start_s: float | None = None,
     if origin_offset_ned_m is not None:
         offset = tuple(float(v) for v in origin_offset_ned_m)
         return Alignment(t0, source, stream_start, (offset[0], offset[1], offset[2]), "given")
+    # The offset from the ground station's own plan samples where the log has them: a
+    # setpoint compared with the plan at its send time is off by v * lead when the
+    # ground station led its stream by the link delay (gcs.latency), 8 cm at 3.8 m/s.
+    ref_pos = flight.reference_position_ned_m
+    if len(ref_pos) == len(ref):
+        use_ref = ok & np.all(np.isfinite(ref_pos), axis=1)
+        if np.any(use_ref):
+            d = np.median(ref_pos[use_ref] - plan.position_ned_m(ref[use_ref]), axis=0)
+            return Alignment(t0, source, stream_start, (float(d[0]), float(d[1]), float(d[2])),
+                             "reference")
     t = sp.t_s - t0
     use = (t >= 0.0) & (t <= plan.tf_s) & np.all(np.isfinite(sp.position_ned_m), axis=1)
     if not np.any(use):

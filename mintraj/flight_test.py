@@ -79,6 +79,7 @@ class FlightTestConfig:
     sitl_extra_args: tuple[str, ...] = ()
     link_faults: LinkFaults | None = None
     start_tolerance_m: float = 0.15
+    lead_s: float | None = None  # setpoint lead (gcs.latency); None: measured by TIMESYNC
     quiet: bool = False
 
     def __post_init__(self) -> None:
@@ -111,6 +112,7 @@ class FlightTestResult:
     max_position_error_m: float | None
     wall_time_s: float
     notes: tuple[str, ...] = field(default_factory=tuple)
+    lead_s: float = 0.0  # how early the ground station sent each setpoint
 
     @property
     def passed(self) -> bool:
@@ -217,7 +219,7 @@ def run_flight_test(cfg: FlightTestConfig,
                 connect=f"udpin://127.0.0.1:{gcs_port}", backend=cfg.backend,
                 rate_hz=cfg.rate_hz, abort_error_m=cfg.abort_error_m, land=cfg.land,
                 speed=cfg.speed, signing_key=key, log_path=str(flight_log),
-                progress=progress, start_tolerance_m=cfg.start_tolerance_m)
+                progress=progress, start_tolerance_m=cfg.start_tolerance_m, lead_s=cfg.lead_s)
             result = fly_plan(plan, flight_cfg)
             if not sitl.alive:
                 notes.append(f"the SITL died during the flight: {sitl.last_lines(3)}")
@@ -244,7 +246,7 @@ def run_flight_test(cfg: FlightTestConfig,
         report_path=report_path, tf_s=plan.tf_s, completed=result.completed,
         aborted=result.aborted, reason=result.reason, rms_position_error_m=rms,
         max_position_error_m=max_err, wall_time_s=time.monotonic() - started,
-        notes=tuple(notes))
+        notes=tuple(notes), lead_s=result.lead_s)
     (out / "flight-test.json").write_text(json.dumps(
         {"config": _jsonable(asdict(cfg)), "result": _jsonable(asdict(res)),
          "flight": _jsonable(asdict(result))}, indent=1, allow_nan=False) + "\n")
@@ -316,6 +318,7 @@ def summary(res: FlightTestResult) -> str:
         f"flight test {state}",
         f"  plan        t_f {res.tf_s:.4f} s  ({res.plan_path})",
         f"  tracking    RMS {f(res.rms_position_error_m)}  max {f(res.max_position_error_m)}",
+        f"  setpoints   sent {1000 * res.lead_s:.1f} ms ahead (the link delay they made up for)",
         f"  flight log  {res.flight_log}",
     ]
     if res.truth_log:
@@ -351,6 +354,8 @@ def register(sub: Any) -> None:
     p.add_argument("--abort-error-m", type=float, default=2.0)
     p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
     p.add_argument("--no-land", action="store_true", help="hold at the end instead of landing")
+    p.add_argument("--lead-s", default="auto", metavar="auto|S",
+                   help="send setpoints this early; 'auto' (default): the measured link delay")
     faults = p.add_argument_group("link faults (a relay between vehicle and ground station)")
     faults.add_argument("--link-loss", type=float, default=0.0, metavar="P",
                         help="probability a datagram is lost, each way")
@@ -375,6 +380,15 @@ def _link_faults(args: argparse.Namespace) -> LinkFaults | None:
                       cut_duration_s=args.link_cut_s, seed=args.seed)
 
 
+def _lead(text: str) -> float | None:
+    from gcs.cli import UsageError, parse_lead
+
+    try:
+        return parse_lead(text)
+    except UsageError as err:
+        raise FlightTestError(str(err)) from None
+
+
 def _handle(args: argparse.Namespace) -> int:
     cfg = FlightTestConfig(
         example=args.example, plan_path=args.plan, vehicle=args.vehicle,
@@ -382,7 +396,7 @@ def _handle(args: argparse.Namespace) -> int:
         gust_m_s=args.gust_m_s, seed=args.seed, speed=args.speed, out_dir=args.out,
         max_rms_m=args.max_rms_m, abort_error_m=args.abort_error_m,
         signing_key_path=args.signing_key, land=not args.no_land, quiet=args.quiet,
-        link_faults=_link_faults(args))
+        link_faults=_link_faults(args), lead_s=_lead(args.lead_s))
     try:
         res = run_flight_test(cfg)
     except ChildError as err:

@@ -74,8 +74,8 @@ def _flight(tmp: Path, plan_path: Path, faults: LinkFaults | None, seed: int,
     return run_flight_test(cfg, on_progress=progress, relay_tap=tap), tap, marks
 
 
-def test_twenty_percent_loss_with_jitter_still_flies_within_2x_of_clean(tmp_path,
-                                                                          paper2_plan_path):
+def test_twenty_percent_loss_with_jitter_still_flies_within_1_5x_of_clean(tmp_path,
+                                                                            paper2_plan_path):
     # x2, not the default x4: at x4 a machine busy with other work let the SITL fall
     # behind the stream's clock, which aborted the lossy flight on tracking error.
     clean, _, _ = _flight(tmp_path / "clean", paper2_plan_path, None, seed=3, speed=2.0)
@@ -83,11 +83,12 @@ def test_twenty_percent_loss_with_jitter_still_flies_within_2x_of_clean(tmp_path
                        to_gcs=Faults(loss=0.2, jitter_s=0.05), seed=3)
     faulty, tap, _ = _flight(tmp_path / "lossy", paper2_plan_path, lossy, seed=3, speed=2.0)
     assert clean.passed and faulty.passed, (clean.reason, faulty.reason)
-    # Issue 6 asks for 1.5x; not met since the plan improved: the clean flight fell to
-    # 0.059 m RMS while the lossy one stays near 0.09 m (seen: 1.56x), a floor set by
-    # setpoints that arrive up to 50 ms late and are flown as if current (as PX4 does).
-    # This guards the present figure; README "Known gaps" and issue 6 say the rest.
-    assert faulty.rms_position_error_m <= 2.0 * clean.rms_position_error_m, (
+    # The ground station measured the uplink's mean delay (jitter uniform in [0, 50) ms:
+    # 25 ms) by TIMESYNC and sent each setpoint that much early; without it the lossy
+    # flight lagged 9 cm behind the plan along track, 1.56x the clean RMS.
+    assert 0.015 <= faulty.lead_s <= 0.035, faulty.lead_s
+    assert clean.lead_s < 0.005, clean.lead_s
+    assert faulty.rms_position_error_m <= 1.5 * clean.rms_position_error_m, (
         faulty.rms_position_error_m, clean.rms_position_error_m)
     assert len(tap.of("to_source", "SET_POSITION_TARGET_LOCAL_NED")) > 900
 

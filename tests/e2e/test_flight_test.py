@@ -84,6 +84,7 @@ def test_ctrl_c_mid_flight_stops_the_sitl_and_leaves_a_readable_log(tmp_path, pa
     (["--speed", "0"], "--speed must be a positive number"),
     (["--gust-m-s", "-1"], "--gust-m-s must be >= 0"),
     (["--link-loss", "2"], "probability"),
+    (["--lead-s", "soon"], "expected 'auto' or seconds"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, bad, message):
     done = mintraj("flight-test", "--out", str(tmp_path), *bad)

@@ -5,8 +5,11 @@ from __future__ import annotations
 import json
 import socket
 
+import numpy as np
 import pytest
 
+from gcs.setpoints import MASK_TRAJECTORY
+from logs.reader import read_flight
 from mintraj.cli import main
 from planner.kinematics import straight_line_plan
 from tests.gcs.rig import SitlProcess, Tap, free_udp_port
@@ -84,6 +87,11 @@ def test_malformed_fence_and_numbers(capsys, listener, plan_file):
     _bad(capsys, listener, [str(plan_file), "--origin", "1,2"], "N,E,D")
 
 
+@pytest.mark.parametrize("lead", ["soon", "-0.1", "2"])
+def test_a_bad_setpoint_lead(capsys, listener, plan_file, lead):
+    _bad(capsys, listener, [str(plan_file), "--lead-s", lead], "expected 'auto' or seconds")
+
+
 def test_malformed_connection_string(capsys, plan_file):
     code, err = _run(capsys, [str(plan_file), "--connect", "udp://1.2.3.4"])
     assert code == 2 and len(err) == 1 and "expected udpin://" in err[0]
@@ -119,6 +127,15 @@ def test_upload_flies_logs_and_lands(capsys, plan_file, tmp_path):
     assert topics.get("/setpoint", 0) >= 0.99 * sent
     assert topics.get("/vehicle/local_position", 0) > 100
     assert attachments, "the plan is not attached"
+    # It took off from the ground and began the plan only once settled at its start:
+    # the last positions before the first trajectory setpoint are slower than 0.1 m/s
+    # (FlightConfig.start_settle_m_s). Streaming on arrival (within 0.5 m) began while
+    # still climbing at 1.2-1.4 m/s, and carried the overshoot into the plan.
+    flight = read_flight(log)
+    first = flight.setpoints.t_s[flight.setpoints.type_mask == int(MASK_TRAJECTORY)][0]
+    before = flight.track.t_s < first
+    speed = np.linalg.norm(flight.track.velocity_ned_m_s[before][-5:], axis=1)
+    assert speed.min() <= 0.1 and speed.max() < 0.2, speed
 
 
 @pytest.mark.timeout(120)

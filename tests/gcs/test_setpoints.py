@@ -176,3 +176,30 @@ def test_straight_line_mid_stream_moves_at_the_planned_speed():
     plan = straight_line_plan((0, 0, -5), (50, 0, -5), 3.8, 0.8, 0.85)
     stream = sample_plan(plan, 50.0)
     assert np.max(stream.velocity_ned_m_s[:, 0]) == pytest.approx(3.8, abs=1e-6)
+
+
+# ---- a stream led by the link delay (gcs.latency) ----------------------------------------
+
+def test_a_led_stream_sends_each_sample_early_and_still_starts_and_ends_on_the_plan(paper2_line):
+    lead_s, tf = 0.045, paper2_line.tf_s
+    plain, led = sample_plan(paper2_line, 50.0), sample_plan(paper2_line, 50.0, lead_s=lead_s)
+    # sample k leaves at stream time k / 50 s and holds the plan lead_s later
+    sent_s = led.t_s[:-1] - lead_s
+    assert np.allclose(sent_s, np.arange(len(led) - 1) / 50.0, atol=1e-12)
+    assert np.allclose(led.position_ned_m, _independent_position(paper2_line, led.t_s),
+                       atol=1e-6)
+    assert np.allclose(led.velocity_ned_m_s[:-1], paper2_line.position_ned_m(led.t_s[:-1], 1))
+    assert led.at(5.0).t_s == pytest.approx(5.0 + lead_s, abs=1e-9)
+    # the stream is lead_s shorter, ends on the plan's end, and holds the plan's start
+    assert led.duration_s == pytest.approx(tf - lead_s)
+    assert led.t_s[-1] == tf
+    assert np.allclose(led.final_hold.position_ned_m, plain.final_hold.position_ned_m)
+    assert led.start_hold == plain.start_hold
+    assert led.start_hold.type_mask == int(MASK_POSITION_YAW)
+    assert led.lead_s == lead_s and plain.lead_s == 0.0
+
+
+@pytest.mark.parametrize("lead_s", [-0.01, float("nan"), 1e9])
+def test_a_lead_outside_the_plan_is_refused(paper2_line, lead_s):
+    with pytest.raises(ValueError, match="lead"):
+        sample_plan(paper2_line, 50.0, lead_s=lead_s)

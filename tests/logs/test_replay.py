@@ -252,3 +252,36 @@ def test_a_file_written_by_the_mcap_library_itself_replays_the_same(
     for key in ("rms_position_error_m", "max_position_error_m", "lag_s", "setpoints",
                 "position_samples", "message_count", "plan_start_vehicle_s"):
         assert a[key] == b[key], key
+
+
+def test_a_stream_led_by_the_link_delay_replays_without_a_false_offset(
+        plan: Plan, tmp_path: Path) -> None:
+    """A ground station that leads its setpoints by the link delay (gcs.latency) sends,
+    at vehicle time t, the plan at t + lead, and logs the sample as due at t + lead. The
+    vehicle here flies the plan exactly; a replay that took the origin offset from the
+    setpoints at their send time would read v * lead (8 cm at 3.8 m/s) of error."""
+    lead_s, origin = 0.04, (3.0, -2.0, -1.0)
+    path = tmp_path / "led.mcap"
+    gcs = mavlink2.MAVLink(None, srcSystem=255)
+    t_host = 1_800_000_000_000_000_000
+    flight = synthetic.SyntheticFlight(lag_s=0.0, boot_at_start_s=20.0, origin_ned_m=origin)
+    with FlightRecorder(path) as rec:
+        rec.attach_plan(plan)
+        for item in synthetic.messages(plan, flight):
+            log_ns = t_host + round(item.vehicle_time_s * 1e9)
+            msg = item.message
+            if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                tp = min(item.vehicle_time_s - flight.boot_at_start_s + lead_s, plan.tf_s)
+                p = plan.position_ned_m(tp)[0] + np.asarray(origin)
+                v, a = plan.position_ned_m(tp, 1)[0], plan.position_ned_m(tp, 2)[0]
+                msg = mavlink2.MAVLink_set_position_target_local_ned_message(
+                    msg.time_boot_ms, 1, 1, 1, 0, *p, *v, *a, 0.0, 0.0)
+                msg.pack(gcs)
+                rec.reference(tp, p, v, a, 0.0, item.vehicle_time_s, log_time_ns=log_ns,
+                              ahead_s=lead_s)
+            rec.mavlink(msg, item.direction, log_time_ns=log_ns)
+    result = replay(path, tmp_path / "o", plots=False)
+    assert result.alignment.offset_source == "reference"
+    assert result.metrics.origin_offset_ned_m == pytest.approx(origin, abs=1e-6)
+    assert result.metrics.plan_start_vehicle_s == pytest.approx(20.0, abs=1e-3)
+    assert result.metrics.rms_position_error_m < 2e-3  # the last lead_s holds tf
