@@ -14,21 +14,61 @@ import tempfile
 import time
 from pathlib import Path
 
-from mintraj.flight_test import DEFAULT_SPEED, FlightTestConfig, run_flight_test
+from mavio.relay import Faults
+from mintraj.flight_test import DEFAULT_SPEED, FlightTestConfig, LinkFaults, run_flight_test
 from planner.examples import example
 from planner.problem import Method
 from planner.solve import solve
 
 SEEDS = (1, 2, 3, 4, 5)
+LOSSY_SEEDS = (1, 2, 3)
 
 
 def _fly(plan_path: Path, out: Path, **kw: object) -> tuple[float, float, bool, float]:
+    return _fly_lead(plan_path, out, **kw)[:4]
+
+
+def _fly_lead(plan_path: Path, out: Path, **kw: object
+              ) -> tuple[float, float, bool, float, float]:
     t0 = time.perf_counter()
     res = run_flight_test(FlightTestConfig(plan_path=plan_path, out_dir=out, quiet=True,
                                            **kw))  # type: ignore[arg-type]
     rms = res.rms_position_error_m if res.rms_position_error_m is not None else float("nan")
     mx = res.max_position_error_m if res.max_position_error_m is not None else float("nan")
-    return rms, mx, res.passed, time.perf_counter() - t0
+    return rms, mx, res.passed, time.perf_counter() - t0, res.lead_s
+
+
+def _lossy(plan_path: Path, root: Path) -> list[str]:
+    """20 % loss and 50 ms jitter each way against the clean link, same seed, 2 m/s gusts;
+    and once with the setpoint lead off, to show what it is worth."""
+    each_way = Faults(loss=0.2, jitter_s=0.05)
+    rows, ratios = [], []
+    for seed in LOSSY_SEEDS:
+        faults = LinkFaults(to_vehicle=each_way, to_gcs=each_way, seed=seed)
+        clean = _fly_lead(plan_path, root / f"clean-{seed}", seed=seed)
+        lossy = _fly_lead(plan_path, root / f"lossy-{seed}", seed=seed, link_faults=faults)
+        ratios.append(lossy[0] / clean[0])
+        rows.append(f"| {seed} | measured, {1000 * lossy[4]:.1f} ms | {clean[0]:.3f} | "
+                    f"{lossy[0]:.3f} | {lossy[1]:.3f} | {ratios[-1]:.2f} |")
+        if seed == LOSSY_SEEDS[0]:
+            off = _fly_lead(plan_path, root / f"lossy-nolead-{seed}", seed=seed,
+                            link_faults=faults, lead_s=0.0)
+            rows.append(f"| {seed} | off | {clean[0]:.3f} | {off[0]:.3f} | {off[1]:.3f} | "
+                        f"{off[0] / clean[0]:.2f} |")
+    return [
+        "",
+        "### Lossy link: 20 % loss and 50 ms jitter each way (fault relay), 2 m/s gusts",
+        "",
+        f"Each seed flown clean and lossy at x{DEFAULT_SPEED:g}; the ground station leads its",
+        "setpoints by the TIMESYNC-measured one-way delay (`lead`; README, Setpoint lead).",
+        "",
+        "| seed | setpoint lead | clean RMS (m) | lossy RMS (m) | lossy max (m) | lossy / clean |",
+        "|---|---|---|---|---|---|",
+        *rows,
+        "",
+        f"- Lossy / clean RMS with the measured lead, seeds {', '.join(map(str, LOSSY_SEEDS))}: "
+        f"worst {max(ratios):.2f} (goal <= 1.5).",
+    ]
 
 
 def run() -> str:
@@ -72,5 +112,6 @@ def run() -> str:
         f"{heli[0]:.3f} m (goal <= 0.10).",
         f"- Speed factor: calm RMS at x{DEFAULT_SPEED:g} / real time = "
         f"{calm[0] / real[0]:.3f} (the figures should not depend on it beyond noise).",
+        *_lossy(plan_path, root),
     ]
     return "\n".join(lines)
