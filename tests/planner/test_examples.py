@@ -113,3 +113,26 @@ def test_paper_2_rk_deviation_under_its_own_controls_is_decimetres_at_most(paper
     v = paper_2.validation
     assert v["rk_max_position_deviation_m"] <= 0.25
     assert v["rk_cubic_spline_deviation_m"] > 0.0
+
+
+def _position_rate_jumps_m_s(plan):
+    """|d(position)/dt left - right| at each element joint, from the plan file's node
+    values (the derivative of each segment's own polynomial, at its own end)."""
+    from planner import lgl
+
+    ends = []
+    for seg in plan.segments:
+        d = lgl.differentiation_matrix(seg.tau) * 2.0 / (seg.t_s[-1] - seg.t_s[0])
+        rates = d @ seg.states[:, :3]
+        ends.append((rates[0], rates[-1]))
+    return np.array([np.linalg.norm(ends[k][1] - ends[k + 1][0])
+                     for k in range(len(ends) - 1)])
+
+
+def test_paper_2_position_does_not_kink_at_the_joints(paper_2):
+    # The assembled Galerkin form leaves position derivatives free to jump at element
+    # joints; unpriced (kink_weight 0), paper-2's jump up to 1.44 m/s (a lateral zig-zag
+    # a quadrotor flew). The example's kink_weight (1e-3) brings them to ~0.06 m/s.
+    jumps = _position_rate_jumps_m_s(paper_2)
+    assert len(jumps) == len(paper_2.segments) - 1 > 0
+    assert jumps.max() <= 0.2, jumps
