@@ -12,13 +12,11 @@ import time
 from dataclasses import replace
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from planner.examples import EXAMPLES
 from planner.problem import Mesh, Method, Problem
 from planner.solve import SolveError, solve
-from planner.transcription import guess_profile, kinematic_guess, mesh_matrices
 from planner.validate import validate_plan
 
 NODE_BUDGETS = (20, 40, 60, 80, 120)
@@ -50,54 +48,12 @@ def _mintraj_row(name: str, nodes: int) -> list[str]:
 
 
 def rockit_solve(problem: Problem, intervals: int, smoothing: float) -> dict[str, Any]:
-    """The same HeLion problem in rockit: multiple shooting, RK4, same bounds, same guess.
+    """The same HeLion problem in rockit (bench/rockit_peer.py): multiple shooting, RK4,
+    the same dynamics, pinned ends, boxes, control rates, |V|, a and J limits, guess and
+    IPOPT options; tf_s, wall_s, status, iterations and the dense validation."""
+    from bench.rockit_peer import rockit_solve as peer_solve
 
-    Only the Table 3 box bounds and the pinned hover ends (paper-1): rockit's controls are
-    piecewise constant, so the control-rate, a and J limits of paper-2 have no direct
-    counterpart there.
-    """
-    from rockit import FreeTime, MultipleShooting, Ocp
-
-    t0 = time.perf_counter()
-    m = problem.model
-    prof = guess_profile(problem)
-    mm = mesh_matrices(intervals // 2, 2, 0)
-    g = kinematic_guess(problem, mm, prof)
-    ocp = Ocp(T=FreeTime(g.tf_s))
-    x = ocp.state(len(m.state_names))
-    u = ocp.control(len(m.control_names))
-    ocp.set_der(x, m.f(x, u, None, smoothing))
-    ocp.subject_to(ocp.at_t0(x) == problem.start_state)
-    ocp.subject_to(ocp.at_tf(x) == problem.goal_state)
-    if problem.start_control is not None:
-        ocp.subject_to(ocp.at_t0(u) == problem.start_control)
-    for i, n in enumerate(m.state_names):
-        lo, hi = problem.state_bounds.get(n, (-math.inf, math.inf))
-        if math.isfinite(lo):
-            ocp.subject_to(lo <= x[i])
-        if math.isfinite(hi):
-            ocp.subject_to(x[i] <= hi)
-    for i, n in enumerate(m.control_names):
-        lo, hi = problem.control_bounds[n]
-        ocp.subject_to(lo <= (u[i] <= hi))
-    ocp.add_objective(ocp.T)
-    tg = mm.node_fraction * g.tf_s
-    ocp.set_initial(x, ca.vertcat(*[ca.interpolant(f"g{i}", "linear", [tg], g.states[i])(ocp.t)
-                                    for i in range(len(m.state_names))]))
-    if problem.start_control is not None:
-        ocp.set_initial(u, ca.DM(problem.start_control))
-    ocp.solver("ipopt", {"expand": True, "print_time": False, "ipopt.print_level": 0,
-                         "ipopt.sb": "yes", "ipopt.max_iter": 400,
-                         "ipopt.max_wall_time": CAP_S})
-    ocp.method(MultipleShooting(N=intervals, M=1, intg="rk"))
-    try:
-        sol = ocp.solve()
-        tf, status = float(sol.value(ocp.T)), "Solve_Succeeded"
-    except RuntimeError as err:
-        tf = math.nan
-        status = str(err).split("return_status is")[-1].strip(" '.") if "return_status" in \
-            str(err) else "failed"
-    return {"tf_s": tf, "wall_s": time.perf_counter() - t0, "status": status}
+    return peer_solve(problem, intervals, smoothing, max_wall_time_s=CAP_S)
 
 
 def run() -> str:
@@ -122,25 +78,25 @@ def run() -> str:
             lines.append("| " + " | ".join(_mintraj_row(name, nodes)) + " |")
     lines += ["", f"paper-2 lower bound (jerk-limited rest-to-rest, 50 m, 3.8/0.8/0.85): "
               f"{bound:.4f} s.", "",
-              "### mintraj against rockit (same model, bounds, guess and node budget)", ""]
-    problem = EXAMPLES["paper-1"].build()
-    t0 = time.perf_counter()
-    try:
-        ours = solve(problem, _capped(Method(mesh=Mesh(16, 5), **EXAMPLES["paper-1"].method)))
-        ours_txt = (f"{ours.tf_s:.4f} s, {time.perf_counter() - t0:.1f} s wall, "
-                    f"{ours.solver['status']}")
-        ours_wall = time.perf_counter() - t0
-    except SolveError as err:
-        ours_wall = time.perf_counter() - t0
-        ours_txt = f"not converged ({err.stats.get('status')}), {ours_wall:.1f} s wall"
-    theirs = rockit_solve(problem, 80, Method().smoothing_m_s)
-    lines += ["| tool | paper-1, 80 intervals | ", "|---|---|",
-              f"| mintraj (16 x 5 Galerkin) | {ours_txt} |",
-              f"| rockit (multiple shooting, RK4) | {theirs['tf_s']:.4f} s, "
-              f"{theirs['wall_s']:.1f} s wall, {theirs['status']} |", "",
-              f"Wall-time ratio mintraj / rockit: {ours_wall / theirs['wall_s']:.2f} "
-              "(goal <= 0.5 for a t_f as good; a ratio means little where either did not "
-              "converge)."]
+              "### mintraj against rockit (same problem, guess, node budget and IPOPT "
+              "options)", ""]
+    from bench.rockit_peer import comparison, comparison_lines
+
+    lines += ["rockit (bench/rockit_peer.py): multiple shooting, one RK4 step per interval, "
+              "the same smoothed HeLion f, pinned hover ends, Table 3 boxes; controls "
+              "piecewise linear (rockit states driven by piecewise-constant rates) as "
+              "mintraj's are continuous on both examples; paper-2's rate bounds on the "
+              "rates, |V|, a = d|V|/dt and J = da/dt (division by |V| multiplied out) at "
+              "the shooting nodes, J = |V''| at the hover ends; mintraj's guess, scales, "
+              "IPOPT options, 1000 iterations and "
+              f"{CAP_S:.0f} s. Wall times include building. rockit's dense excess: every "
+              "interval re-integrated from rockit's node state under its own controls "
+              "(20 RK4 substeps), worst relative excess over all bounds at the substep "
+              "points; at nodes: the same at the shooting nodes only (what rockit "
+              "imposes). mintraj's: planner.validate, 20 points per node interval.", ""]
+    lines += comparison_lines(comparison(("paper-1", "paper-2"), CAP_S))
+    lines += ["", "Goal: ratio <= 0.5 for a t_f as good; a ratio means little where either "
+              "side did not converge."]
     return "\n".join(lines)
 
 
