@@ -184,7 +184,8 @@ class FlightResult:
         state = "aborted: " + self.reason if self.aborted else (
             "completed" if self.completed else self.reason)
         what = (f"{self.setpoints_sent} setpoints" if self.setpoints_sent else "mission")
-        return (f"{state}; {what} over {self.stream_duration_s:.2f} s, "
+        lead = f" (led by {1000 * self.lead_s:.1f} ms)" if self.lead_s > 0 else ""
+        return (f"{state}; {what}{lead} over {self.stream_duration_s:.2f} s, "
                 f"tracking error RMS {self.rms_error_m:.3f} m max {self.max_error_m:.3f} m; "
                 f"vehicle {self.autopilot} in {self.final_mode}")
 
@@ -441,6 +442,8 @@ class _Flight:
                             "not led by the link delay")
                 return stream
             self.lead_s, how = estimate.one_way_s, "measured: " + estimate.describe()
+        if self.lead_s > 0.5 * self.plan.tf_s:  # a plan shorter than its link delay
+            self.lead_s, how = 0.5 * self.plan.tf_s, how + "; capped at half the plan"
         if self.lead_s <= 0.0:
             return stream
         self._event("info", f"setpoints lead the plan by {1000 * self.lead_s:.1f} ms ({how})")

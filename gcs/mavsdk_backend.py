@@ -275,7 +275,7 @@ class _MavsdkFlight:
             self.t["at_start_s"] = self.clock.now_s()
             # MAVSDK answers the vehicle's TIMESYNC itself and exposes no round trip, so
             # this backend leads only by a configured lead_s (None: 0), see gcs.latency.
-            self.lead_s = cfg.lead_s or 0.0
+            self.lead_s = min(cfg.lead_s or 0.0, 0.5 * self.plan.tf_s)
             if self.lead_s > 0.0:
                 stream = sample_plan(self.plan, cfg.rate_hz, self.offset, self.lead_s)
             reason = await self._stream(stream)

@@ -136,6 +136,10 @@ def test_upload_flies_logs_and_lands(capsys, plan_file, tmp_path):
     before = flight.track.t_s < first
     speed = np.linalg.norm(flight.track.velocity_ned_m_s[before][-5:], axis=1)
     assert speed.min() <= 0.1 and speed.max() < 0.2, speed
+    # the setpoint lead was measured (TIMESYNC, sub-millisecond on loopback) and logged
+    assert "led by" in out.out, out.out
+    assert any("setpoints lead the plan by" in e.text and "TIMESYNC" in e.text
+               for e in flight.events), [e.text for e in flight.events]
 
 
 @pytest.mark.timeout(120)
