@@ -49,6 +49,7 @@ class Alignment:
     setpoint_stream_start_s: float | None
     origin_offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     offset_source: str = "none"  # "reference", "setpoints", "given" or "none"
+    setpoint_lead_s: float = 0.0  # setpoints were sent this early (plan references say)
 
     def planned_ned_m(self, plan: Plan, t_plan_s: FloatArray, derivative: int = 0) -> FloatArray:
         """The plan in the vehicle's local frame (position shifted by the origin offset)."""
@@ -100,7 +101,8 @@ class Metrics:
 
 def align(flight: FlightLog, plan: Plan, plan_start_s: float | None = None,
           origin_offset_ned_m: tuple[float, float, float] | None = None) -> Alignment:
-    """Plan start in vehicle time, and the origin offset (median of setpoint - plan)."""
+    """Plan start in vehicle time, and the origin offset (median of reference - plan, or of
+    setpoint - plan where the log has no plan references)."""
     sp = flight.setpoints
     stream_start = float(sp.t_s[0]) if len(sp) else None
     # Reference samples strictly inside the plan: a ground station holding the start
@@ -117,19 +119,22 @@ def align(flight: FlightLog, plan: Plan, plan_start_s: float | None = None,
     else:
         raise LogReadError(f"{flight.source.name}: no setpoints (SET_POSITION_TARGET_LOCAL_NED "
                            "sent) to align the plan with; pass --plan-start VEHICLE_TIME_S")
-    if origin_offset_ned_m is not None:
-        offset = tuple(float(v) for v in origin_offset_ned_m)
-        return Alignment(t0, source, stream_start, (offset[0], offset[1], offset[2]), "given")
     # The offset from the ground station's own plan samples where the log has them: a
     # setpoint compared with the plan at its send time is off by v * lead when the
     # ground station led its stream by the link delay (gcs.latency), 8 cm at 3.8 m/s.
     ref_pos = flight.reference_position_ned_m
+    ref_lead = flight.reference_lead_s
+    lead_s = float(np.median(ref_lead[ok])) if len(ref_lead) == len(ref) and np.any(ok) else 0.0
+    if origin_offset_ned_m is not None:
+        offset = tuple(float(v) for v in origin_offset_ned_m)
+        return Alignment(t0, source, stream_start, (offset[0], offset[1], offset[2]), "given",
+                         lead_s)
     if len(ref_pos) == len(ref):
         use_ref = ok & np.all(np.isfinite(ref_pos), axis=1)
         if np.any(use_ref):
             d = np.median(ref_pos[use_ref] - plan.position_ned_m(ref[use_ref]), axis=0)
             return Alignment(t0, source, stream_start, (float(d[0]), float(d[1]), float(d[2])),
-                             "reference")
+                             "reference", lead_s)
     t = sp.t_s - t0
     use = (t >= 0.0) & (t <= plan.tf_s) & np.all(np.isfinite(sp.position_ned_m), axis=1)
     if not np.any(use):
@@ -270,11 +275,13 @@ def path_distance_m(plan: Plan, points_ned_m: FloatArray, spacing_m: float = 0.0
 
 
 def _setpoint_deviation(flight: FlightLog, plan: Plan, alignment: Alignment) -> float | None:
-    """Largest distance between a sent position setpoint and the plan at its time."""
+    """Largest distance between a sent position setpoint and the plan at the time it was
+    due (its send time plus the ground station's lead)."""
     sp = flight.setpoints
     t = sp.t_s - alignment.plan_start_vehicle_s
     ok = (t >= 0.0) & (t <= plan.tf_s) & np.all(np.isfinite(sp.position_ned_m), axis=1)
     if not np.any(ok):
         return None
-    d = np.linalg.norm(sp.position_ned_m[ok] - alignment.planned_ned_m(plan, t[ok]), axis=1)
+    due = np.minimum(t[ok] + alignment.setpoint_lead_s, plan.tf_s)
+    d = np.linalg.norm(sp.position_ned_m[ok] - alignment.planned_ned_m(plan, due), axis=1)
     return float(np.max(d))

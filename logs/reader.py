@@ -117,6 +117,9 @@ class FlightLog:
     # (n, 3) local NED of each /plan/reference sample: the plan at its plan time plus the
     # origin offset the ground station flew it with
     reference_position_ned_m: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    # (n,) how early the setpoint carrying each reference sample was sent (0 in logs
+    # written before the ground station led its stream)
+    reference_lead_s: FloatArray = field(default_factory=lambda: np.zeros(0))
 
 
 def read_flight(path: str | Path) -> FlightLog:
@@ -324,6 +327,7 @@ def _read_mcap(path: Path, data: bytes) -> FlightLog:
     ref = [json.loads(d) for _, _, d in col.rows[T.PLAN_REFERENCE.name]]
     ref_t = np.array([t for _, t, _ in col.rows[T.PLAN_REFERENCE.name]], dtype=float) / 1e9
     ref_plan = np.array([np.nan if r["t_plan_s"] is None else r["t_plan_s"] for r in ref], float)
+    ref_lead = np.array([r.get("lead_s") or 0.0 for r in ref], float)
     ref_pos = np.array([[np.nan if v is None else v for v in r["position_ned_m"]] for r in ref],
                        float).reshape(-1, 3)
     modes = tuple(ModeChange(t / 1e9, b["mode"], bool(b["armed"])) for t, b in
@@ -335,7 +339,7 @@ def _read_mcap(path: Path, data: bytes) -> FlightLog:
                      modes=modes, events=events, reference_t_s=ref_t,
                      reference_t_plan_s=ref_plan, plan=plan, message_count=col.count,
                      metadata=col.metadata, warnings=tuple(warnings),
-                     reference_position_ned_m=ref_pos)
+                     reference_position_ned_m=ref_pos, reference_lead_s=ref_lead)
 
 
 def _before_first_stamp(rows: list[tuple[int, int, bytes]],

@@ -444,7 +444,8 @@ class FlightRecorder:
                 f'{{"timestamp":{_stamp(vns)},"t_plan_s":{_n(t_plan_s)},'
                 f'"position_ned_m":{_v3(position_ned_m)},'
                 f'"velocity_ned_m_s":{_v3(velocity_ned_m_s)},'
-                f'"accel_ned_m_s2":{_v3(accel_ned_m_s2)},"yaw_rad":{_n(yaw_rad)}}}'))
+                f'"accel_ned_m_s2":{_v3(accel_ned_m_s2)},"yaw_rad":{_n(yaw_rad)},'
+                f'"lead_s":{_n(ahead_s)}}}'))
             self._maybe_flush()
 
     def tracking_error(self, vehicle_time_s: float | None, error_ned_m: Sequence[float],

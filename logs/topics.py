@@ -193,6 +193,8 @@ PLAN_REFERENCE = Topic("/plan/reference", "mintraj.PlanReference", _object(
         "velocity_ned_m_s": _triple("m/s"),
         "accel_ned_m_s2": _triple("m/s^2"),
         "yaw_rad": _num("heading, rad, 0 = north"),
+        "lead_s": _num("how early the setpoint carrying this sample was sent, s; the "
+                       "record's timestamp is when it is due (gcs.latency)"),
     }))
 
 SETPOINT = Topic("/setpoint", "mintraj.SetPositionTargetLocalNed", _object(

@@ -285,3 +285,6 @@ def test_a_stream_led_by_the_link_delay_replays_without_a_false_offset(
     assert result.metrics.origin_offset_ned_m == pytest.approx(origin, abs=1e-6)
     assert result.metrics.plan_start_vehicle_s == pytest.approx(20.0, abs=1e-3)
     assert result.metrics.rms_position_error_m < 2e-3  # the last lead_s holds tf
+    # each setpoint matches the plan at the time it was due, not at its send time
+    assert result.alignment.setpoint_lead_s == pytest.approx(lead_s)
+    assert result.metrics.max_setpoint_deviation_m < 1e-6
