@@ -46,9 +46,29 @@ def solver_options(method: Method) -> tuple[str, dict[str, Any]]:
             "ipopt.linear_solver": "mumps",
             "ipopt.mu_strategy": "adaptive",
         }
-    # SQP settings that converge on both examples (README, "SQP"): exact Hessian made
-    # convex by regularisation, a filter line search, and qpOASES in its sparse
-    # Schur-complement-free mode with enough working-set iterations.
+    # CasADi's sqpmethod (exact Hessian, qpOASES sparse). It does NOT converge on this
+    # NLP (README, Planner, "Solvers"); the path exists so that the failure is reported
+    # (SolveError, exit 3), never returned as a plan. Measured on the point mass
+    # (Mesh(12, 5)), why:
+    # * the exact Lagrangian Hessian is indefinite (the lifted speed rows s^2 = |V|^2 are
+    #   saddles, the h_k f products bilinear): eigenvalues down to -1.4e4 at IPOPT's
+    #   optimum, -2e2 after 10 iterations. "regularize" shifts it by its Gershgorin
+    #   bound (-1.4e4 at the optimum), so every QP step is a short gradient step (||d||
+    #   ~5e-5, about inf_du / 2e2): t_f creeps down 1.5e-5 per iteration with inf_du
+    #   stuck at 1e-2 (100 iterations, 250 s, no optimum). Without convexification the
+    #   QP is unbounded and the line search takes a 1e16 step. eigen-clip crashed in
+    #   CasADi; limited-memory makes the QP dense.
+    # * the optimum is degenerate: the equality Jacobian has rank 833 of 846 (2 rows
+    #   from psi, whose dynamics are zero with both ends pinned; 11 where s = |vx| on
+    #   the straight line makes the s, a rows repeat the velocity rows), 1415 strongly
+    #   active rows and bounds have rank 906 (dense-point bounds all active on a
+    #   bang-bang arc), and the reduced Hessian is ~0 (|eig| < 1e-5) on the 126-dim null
+    #   space: no LICQ, no second-order sufficiency, which active-set QPs (qpOASES,
+    #   blocksqp's qpOASES/LDL: "Initialisation failed") do not survive.
+    # Also tried (none converges): qpsol piqp (multipliers diverge to 1e42), an IPOPT QP
+    # via qpsol "nlpsol" (same creep; on paper-2 multipliers diverge, 40 s/iteration),
+    # feasiblesqpmethod (CasADi assertion lb <= ub). On paper-2 qpOASES does not finish
+    # the first QP in 290 s.
     return "sqpmethod", {
         "expand": True,
         "print_time": False,

@@ -113,9 +113,11 @@ def test_moving_joints_reach_the_jerk_limited_bound_without_excess(point_mass_pl
 
 
 def test_sqp_path_runs_and_never_returns_its_failed_solve_as_a_plan():
-    """CasADi's sqpmethod (qpOASES) on the point mass: the QPs of this NLP are rank
-    deficient (LGL d has rank N, both ends pinned), so it stops without a certified
-    optimum; the planner must report that, not return a plan (README, Planner, SQP)."""
+    """CasADi's sqpmethod (qpOASES) on the point mass stops without a certified optimum:
+    the exact Hessian is indefinite, its Gershgorin regularisation turns the steps into
+    short gradient steps, and the optimum is degenerate (rank-deficient active
+    constraints, a flat reduced Hessian; solve.solver_options). The planner must report
+    that, not return a plan (README, Planner, SQP)."""
     with pytest.raises(SolveError) as err:
         solve(point_mass_problem(), Method(mesh=Mesh(6, 5), solver="sqp", max_iterations=15))
     assert err.value.exit_code == 3 and "sqp did not converge" in str(err.value)
