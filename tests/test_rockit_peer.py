@@ -4,8 +4,6 @@ satisfies the peer's own constraint rows, and one that is not a solution does no
 import numpy as np
 import pytest
 
-pytest.importorskip("rockit")
-
 from bench.rockit_peer import evaluate_constraints, rockit_problem, validate_rockit
 from planner.models.helion import HelionModel
 from planner.problem import Mesh, Method, hover_to_hover
