@@ -52,7 +52,13 @@ import numpy as np
 
 from planner.problem import Method, Problem
 from planner.solve import solver_options
-from planner.transcription import _scales, guess_profile, kinematic_guess, mesh_matrices
+from planner.transcription import (
+    box_per_name,
+    guess_profile,
+    kinematic_guess,
+    mesh_matrices,
+    variable_scales,
+)
 
 CAP_S = 120.0          # IPOPT wall-time cap per solve, as planner_bench gives mintraj
 MAX_ITERATIONS = 1000  # as planner_bench gives mintraj
@@ -126,14 +132,11 @@ def rockit_problem(problem: Problem, intervals: int, smoothing: float,
     u_guess = g.controls[:, first_row]                   # one value per node
     u_guess[:, -1] = g.controls[:, -1]
 
-    sb, cb = problem.state_bounds, problem.control_bounds
     inf = math.inf
-    x_lohi = [(float(sb.get(n, (-inf, inf))[0]), float(sb.get(n, (-inf, inf))[1]))
-              for n in m.state_names]
-    u_lohi = [(float(cb.get(n, (-inf, inf))[0]), float(cb.get(n, (-inf, inf))[1]))
-              for n in m.control_names]
-    sx = _scales(x_lohi, x_guess, 1e-2)       # mintraj's per-name scales
-    su = _scales(u_lohi, u_guess, 1e-2)
+    x_lohi = box_per_name(problem.state_bounds, m.state_names)
+    u_lohi = box_per_name(problem.control_bounds, m.control_names)
+    sx = variable_scales(x_lohi, x_guess, 1e-2)       # mintraj's per-name scales
+    su = variable_scales(u_lohi, u_guess, 1e-2)
 
     ocp = Ocp(T=FreeTime(g.tf_s))
     x = ocp.state(nx, scale=ca.DM(sx))

@@ -38,6 +38,7 @@ At the hover ends, where |V| = 0, J is |V''|, bounded there.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -261,7 +262,17 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
     return Guess(tf, X, U_rows, v, a, j_rows)
 
 
-def _scales(lohi: list[tuple[float, float]], guess: FloatArray, floor: float) -> FloatArray:
+def box_per_name(bounds: Mapping[str, tuple[float, float]], names: Sequence[str]
+                 ) -> list[tuple[float, float]]:
+    """(lower, upper) for each of ``names`` in order; -inf/+inf where a name is free."""
+    inf = math.inf
+    return [(float(bounds.get(n, (-inf, inf))[0]), float(bounds.get(n, (-inf, inf))[1]))
+            for n in names]
+
+
+def variable_scales(lohi: list[tuple[float, float]], guess: FloatArray,
+                    floor: float) -> FloatArray:
+    """Per-name scale: the guess's largest magnitude, widened by a finite box."""
     out = []
     for (lo, hi), row in zip(lohi, guess, strict=True):
         scale = float(np.max(np.abs(row))) if row.size else 0.0
@@ -314,14 +325,11 @@ class Transcription:
             z_guess = np.zeros((0, nr))
 
         # ---- scales and bounds per name
-        sb, cb = problem.state_bounds, problem.control_bounds
         inf = math.inf
-        x_lohi = [(float(sb.get(n, (-inf, inf))[0]), float(sb.get(n, (-inf, inf))[1]))
-                  for n in model.state_names]
-        u_lohi = [(float(cb.get(n, (-inf, inf))[0]), float(cb.get(n, (-inf, inf))[1]))
-                  for n in model.control_names]
-        sx = _scales(x_lohi, guess.states, 1e-2)
-        su = _scales(u_lohi, guess.controls, 1e-2)
+        x_lohi = box_per_name(problem.state_bounds, model.state_names)
+        u_lohi = box_per_name(problem.control_bounds, model.control_names)
+        sx = variable_scales(x_lohi, guess.states, 1e-2)
+        su = variable_scales(u_lohi, guess.controls, 1e-2)
         sz = np.maximum(np.max(np.abs(z_guess), axis=1), 1.0) if nz else np.zeros(0)
         st = max(guess.tf_s, 1.0)
         self.sx, self.su, self.sz, self.st = sx, su, sz, st
