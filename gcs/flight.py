@@ -377,7 +377,7 @@ class _Flight:
                     rec.reference(sp.t_s, sp.position_ned_m,
                                   (sp.north_m_s, sp.east_m_s, sp.down_m_s),
                                   (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2), sp.yaw_rad, None,
-                                  ahead_s=self.lead_s)
+                                  lead_s=self.lead_s)
         self.streamer = SetpointStreamer(self.link, self.config.rate_hz, on_sent,
                                          realtime=self.config.realtime)
         return self.streamer.start(first)

@@ -244,7 +244,7 @@ class _MavsdkFlight:
                     self.recorder.reference(sp.t_s, sp.position_ned_m,
                                             (sp.north_m_s, sp.east_m_s, sp.down_m_s),
                                             (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2),
-                                            sp.yaw_rad, None, ahead_s=self.lead_s)
+                                            sp.yaw_rad, None, lead_s=self.lead_s)
 
         self.hold_sp: Setpoint = start
         self.stream_obj: SetpointStream | None = None

@@ -430,22 +430,22 @@ class FlightRecorder:
     def reference(self, t_plan_s: float, position_ned_m: Sequence[float],
                   velocity_ned_m_s: Sequence[float], accel_ned_m_s2: Sequence[float],
                   yaw_rad: float, vehicle_time_s: float | None,
-                  log_time_ns: int | None = None, ahead_s: float = 0.0) -> None:
+                  log_time_ns: int | None = None, lead_s: float = 0.0) -> None:
         """A plan sample as the ground station used it at ``vehicle_time_s`` (None: now).
 
-        ``ahead_s``: the sample is due that long after it: a ground station that leads
+        ``lead_s``: the sample is due that long after it: a ground station that leads
         its setpoints by the link delay sends each one early, and the log stamps it with
         the vehicle time it is meant for, so that replays align on the plan as flown.
         """
         with self._lock:
             log_ns = self._log_time(log_time_ns)
-            vns = self._vehicle_ns(vehicle_time_s, log_ns) + round(ahead_s * 1e9)
+            vns = self._vehicle_ns(vehicle_time_s, log_ns) + round(lead_s * 1e9)
             self._write(self._channels[T.PLAN_REFERENCE.name], log_ns, vns, (
                 f'{{"timestamp":{_stamp(vns)},"t_plan_s":{_n(t_plan_s)},'
                 f'"position_ned_m":{_v3(position_ned_m)},'
                 f'"velocity_ned_m_s":{_v3(velocity_ned_m_s)},'
                 f'"accel_ned_m_s2":{_v3(accel_ned_m_s2)},"yaw_rad":{_n(yaw_rad)},'
-                f'"lead_s":{_n(ahead_s)}}}'))
+                f'"lead_s":{_n(lead_s)}}}'))
             self._maybe_flush()
 
     def tracking_error(self, vehicle_time_s: float | None, error_ned_m: Sequence[float],

@@ -278,7 +278,7 @@ def test_a_stream_led_by_the_link_delay_replays_without_a_false_offset(
                     msg.time_boot_ms, 1, 1, 1, 0, *p, *v, *a, 0.0, 0.0)
                 msg.pack(gcs)
                 rec.reference(tp, p, v, a, 0.0, item.vehicle_time_s, log_time_ns=log_ns,
-                              ahead_s=lead_s)
+                              lead_s=lead_s)
             rec.mavlink(msg, item.direction, log_time_ns=log_ns)
     result = replay(path, tmp_path / "o", plots=False)
     assert result.alignment.offset_source == "reference"
