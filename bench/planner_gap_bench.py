@@ -14,10 +14,8 @@ from __future__ import annotations
 import dataclasses
 import time
 
-import numpy as np
-
 from planner.examples import example
-from planner.kinematics import jerk_limited_profile
+from planner.kinematics import jerk_limited_profile, lag_behind_profile_s
 from planner.models.point_mass import PointMassModel
 from planner.plan import Plan
 from planner.problem import Method, Problem, hover_to_hover
@@ -28,11 +26,8 @@ DISTANCE_M, V_M_S, A_M_S2, J_M_S3 = 50.0, 3.8, 0.8, 0.85  # paper-2's limits
 
 
 def _lag_s(plan: Plan, s_m: float) -> float:
-    bound = jerk_limited_profile(DISTANCE_M, V_M_S, A_M_S2, J_M_S3)
-    t = np.linspace(0.0, plan.tf_s, 20001)
-    north = plan.position_ned_m(t)[:, 0] - plan.position_ned_m(0.0)[0, 0]
-    tb = np.linspace(0.0, bound.duration_s, 20001)
-    return float(np.interp(s_m, north, t) - np.interp(s_m, bound.sample(tb)[0], tb))
+    return lag_behind_profile_s(plan, jerk_limited_profile(DISTANCE_M, V_M_S, A_M_S2, J_M_S3),
+                                s_m)
 
 
 def _variants() -> list[tuple[str, Problem]]:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -161,3 +162,15 @@ def straight_line_plan(start_ned_m: ArrayLike, goal_ned_m: ArrayLike, v_max_m_s:
         solver={"name": "closed-form", "status": "exact", "success": True,
                 "iterations": 0, "wall_time_s": 0.0},
     )
+
+
+def lag_behind_profile_s(plan: Any, profile: JerkLimitedProfile, distance_m: float,
+                         samples: int = 20001) -> float:
+    """How much later than ``profile`` a straight-north ``plan`` (planner.plan.Plan) first
+    reaches ``distance_m`` north of its start, s (negative: earlier). Along-track time
+    lost against the bound, phase by phase, as the planner benchmark splits it."""
+    t = np.linspace(0.0, plan.tf_s, samples)
+    north = plan.position_ned_m(t)[:, 0] - plan.position_ned_m(0.0)[0, 0]
+    t_bound = np.linspace(0.0, profile.duration_s, samples)
+    s_bound = profile.sample(t_bound)[0]
+    return float(np.interp(distance_m, north, t) - np.interp(distance_m, s_bound, t_bound))

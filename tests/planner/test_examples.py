@@ -62,18 +62,10 @@ def test_paper_2_loses_its_time_over_the_bound_at_the_hovers_not_in_between(pape
     # cost; the rest is the arrival into the exact hover trim. Both ends are where the
     # point mass switches jerk instantly and HeLion's jerk (about g times the pitch
     # rate) must build up through flapping and the rate-limited cyclic.
-    from planner.kinematics import jerk_limited_profile
+    from planner.kinematics import jerk_limited_profile, lag_behind_profile_s
 
     bound = jerk_limited_profile(50.0, 3.8, 0.8, 0.85)
-    t = np.linspace(0.0, paper_2.tf_s, 20001)
-    north = paper_2.position_ned_m(t)[:, 0] - paper_2.position_ned_m(0.0)[0, 0]
-    t_bound = np.linspace(0.0, bound.duration_s, 20001)
-    s_bound = bound.sample(t_bound)[0]
-
-    def lag_s(s_m):
-        return float(np.interp(s_m, north, t) - np.interp(s_m, s_bound, t_bound))
-
-    lags = [lag_s(s) for s in (10.0, 20.0, 30.0, 40.0)]
+    lags = [lag_behind_profile_s(paper_2, bound, s) for s in (10.0, 20.0, 30.0, 40.0)]
     assert max(lags) - min(lags) < 0.002, lags
     start_cost = lags[0]
     end_cost = (paper_2.tf_s - bound.duration_s) - lags[-1]
