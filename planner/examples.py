@@ -15,6 +15,9 @@ from planner.models.helion import HelionModel
 from planner.problem import Mesh, PlanningInputError, Problem, hover_to_hover
 
 ALTITUDE_M = 10.0
+# HeLion's rigid-body states other than the velocities (whose derivative is always
+# continuous at joints); the flapping and the yaw gyro's integrator stay C0
+RIGID_BODY_C1 = ("px", "py", "pz", "phi", "theta", "psi", "p", "q", "r")
 
 
 @dataclass(frozen=True)
@@ -51,9 +54,13 @@ def paper_2() -> Problem:
 EXAMPLES: dict[str, Example] = {
     # paper-1's controls are bang-bang: its moving-joint solve does not converge; fixed
     # equal elements with continuous controls do (README, Planner)
+    # and its position, attitude and body-rate derivatives are continuous at the joints
+    # (c1_states): with only the velocities' so, IPOPT bought time with kinks there
+    # (r' jumping 8 rad/s^2, pz' 1.5 m/s) that the exact model does not fly: 3.5 cm of
+    # RK deviation on 20 x 5, 20 cm on 16 x 5 (README, Planner)
     "paper-1": Example("paper-1", "70 m north, Table 3 bounds only", paper_1, Mesh(16, 5), 80,
                        {"moving_mesh": False, "continuous_controls": True,
-                        "align_joints": False}),
+                        "align_joints": False, "c1_states": RIGID_BODY_C1}),
     # paper-2 prices the joints' position-derivative jumps (README, Planner): 0.007 % of
     # t_f for a path that does not zig-zag; on paper-1's bang-bang controls IPOPT did not
     # converge with it

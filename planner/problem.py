@@ -103,6 +103,10 @@ class Method:
     continuous_controls: bool | None = None  # None: continuous iff control rates bounded
     kink_weight: float = 0.0           # objective price per (m/s)^2 of position-derivative
     #                                    jump at element joints (Galerkin; see README)
+    c1_states: tuple[str, ...] = ()    # Galerkin: states whose time derivative is also
+    #                                    continuous at element joints (the velocities'
+    #                                    always is); solved warm from the plan without
+    #                                    (README, Planner)
     max_iterations: int = 1000
     max_wall_time_s: float | None = None  # IPOPT stops (not converged) after this
     tolerance: float = 1e-8
@@ -116,6 +120,10 @@ class Method:
             raise PlanningInputError(f"solver must be ipopt or sqp, got {self.solver!r}")
         if not (self.smoothing_m_s > 0 and math.isfinite(self.smoothing_m_s)):
             raise PlanningInputError(f"smoothing must be > 0 m/s, got {self.smoothing_m_s}")
+        if not (isinstance(self.c1_states, tuple)
+                and all(isinstance(n, str) for n in self.c1_states)):
+            raise PlanningInputError(f"c1_states must be a tuple of state names, got "
+                                     f"{self.c1_states!r}")
         if self.dense_points < 0:
             raise PlanningInputError(f"dense_points must be >= 0, got {self.dense_points}")
 

@@ -27,7 +27,7 @@ TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_ra
             "speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3", "state_bounds",
             "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method"}
 METHOD_KEYS = {"segments", "degree", "transcription", "solver", "smoothing_m_s",
-               "dense_points", "max_iterations", "tolerance", "kink_weight"}
+               "dense_points", "max_iterations", "tolerance", "kink_weight", "c1_states"}
 
 
 def _model(name: Any) -> Any:
@@ -136,6 +136,12 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     for key in ("dense_points", "max_iterations"):
         if key in method_data:
             kwargs[key] = int(_number(f"method.{key}", method_data[key]) or 0)
+    if "c1_states" in method_data:
+        names = method_data["c1_states"]
+        if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+            raise PlanningInputError(f"method.c1_states: expected a list of state names, "
+                                     f"got {names!r}")
+        kwargs["c1_states"] = tuple(names)
     mesh = Mesh(int(method_data.get("segments", 12)), int(method_data.get("degree", 5)))
     return problem, Method(mesh=mesh, **kwargs)
 

@@ -30,11 +30,23 @@ class SolveError(RuntimeError):
         self.stats = stats or {}
 
 
+# The C1 pass starts from the C0 pass's optimum with its multipliers (the new rows' at
+# 0): IPOPT's warm start, with a barrier parameter near where the C0 pass ended.
+# Measured 2026-12-14: from the point alone with IPOPT's defaults (mu_init 0.1), paper-1's
+# C1 pass climbed to t_f x 1.7 with dual infeasibility 1e14 in 40 iterations; from the
+# point with mu_init 1e-4 and bound_push 1e-8 it converged on paper-1 (272 iterations)
+# but took 1697 on the point mass, whose C0 pass takes 20. With the multipliers: paper-1
+# 194 iterations, the point mass 31.
+WARM_START_OPTIONS: dict[str, Any] = {
+    "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6,
+    "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
+
+
 def solver_options(method: Method) -> tuple[str, dict[str, Any]]:
     """The nlpsol plugin and its options for ``method``."""
     if method.solver == "ipopt":
-        extra = ({"ipopt.max_wall_time": float(method.max_wall_time_s)}
-                 if method.max_wall_time_s else {})
+        extra: dict[str, Any] = ({"ipopt.max_wall_time": float(method.max_wall_time_s)}
+                                 if method.max_wall_time_s else {})
         return "ipopt", {
             **extra,
             "expand": True,
@@ -93,28 +105,53 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
 
     With ``method.moving_mesh`` the element durations are unknowns; if that solve does not
     converge, the same NLP is solved again with the durations held at the guess's
-    phase-aligned split (more robust, a little slower plan). Only a certified optimum
-    becomes a plan; ``solver.stages`` records what ran.
+    phase-aligned split (more robust, a little slower plan). With ``method.c1_states``
+    each of these is two passes: without their joint rows (C0), then with them, warm from
+    the first pass (from the kinematic guess IPOPT did not converge on paper-1 with them).
+    Only a certified optimum becomes a plan; ``solver.stages`` records what ran.
     """
     method = method or Method()
     t0 = time.perf_counter()
     tr = Transcription(problem, method)
     plugin, opts = solver_options(method)
-    solver = ca.nlpsol("mintraj", plugin, tr.nlp, opts)
+    two_pass = tr.c0_rows < tr.lbg.size
+    if two_pass:
+        solver_c0 = ca.nlpsol("mintraj_c0", plugin, tr.nlp_c0, opts)
+        warm = ca.nlpsol("mintraj", plugin, tr.nlp, {**opts, **WARM_START_OPTIONS}
+                         if method.solver == "ipopt" else opts)
+    else:
+        solver_c0, solver = None, ca.nlpsol("mintraj", plugin, tr.nlp, opts)
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
-    stages = []
+    stages: list[dict[str, Any]] = []
+
+    def run(lbg: Any, ubg: Any, name: str) -> Any:
+        if solver_c0 is None:
+            sol = solver(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
+            stages.append(_stage_report(solver, sol, tr, lbg, ubg, name))
+            return sol
+        n0 = tr.c0_rows
+        sol0 = solver_c0(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg[:n0], ubg=ubg[:n0])
+        stages.append(_stage_report(solver_c0, sol0, tr, lbg[:n0], ubg[:n0],
+                                    f"{name}, C0 joints"))
+        if not stages[-1]["success"]:
+            return sol0
+        lam_g = np.concatenate([np.asarray(sol0["lam_g"]).reshape(-1),
+                                np.zeros(lbg.size - n0)])
+        sol = warm(x0=sol0["x"], lam_x0=sol0["lam_x"], lam_g0=lam_g, lbx=tr.lbw, ubx=tr.ubw,
+                   lbg=lbg, ubg=ubg)
+        stages.append(_stage_report(warm, sol, tr, lbg, ubg, f"{name}, C1 joints"))
+        return sol
+
     best = None
     if method.moving_mesh:
-        sol = solver(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
-        stages.append(_stage_report(solver, sol, tr, tr.lbw, tr.ubw, "moving joints"))
+        sol = run(tr.lbg, tr.ubg, "moving joints")
         if stages[-1]["success"]:
             best = sol
     if best is None:
         lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
         lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
-        sol = solver(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
-        stages.append(_stage_report(solver, sol, tr, tr.lbw, tr.ubw, "fixed joints"))
+        sol = run(lbg, ubg, "fixed joints")
         if not stages[-1]["success"]:
             st = stages[-1]
             raise SolveError(
@@ -124,8 +161,7 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
                 {"status": st["status"], "iterations": st["iterations"]})
         best = sol
     t_solve = time.perf_counter() - t1
-    chosen = next(s for s in reversed(stages)
-                  if s["success"] and np.isclose(s["objective"], float(best["f"])))
+    chosen = stages[-1]
     values = tr.decode(np.asarray(best["x"]).reshape(-1))
     solver_info = {
         "name": method.solver,
@@ -145,12 +181,13 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
     return package(problem, method, tr, values, solver_info)
 
 
-def _stage_report(solver: Any, sol: Any, tr: Transcription, lbw: Any, ubw: Any,
+def _stage_report(solver: Any, sol: Any, tr: Transcription, lbg: Any, ubg: Any,
                   stage: str) -> dict[str, Any]:
     stats = solver.stats()
     w = np.asarray(sol["x"]).reshape(-1)
     g = np.asarray(sol["g"]).reshape(-1)
-    violation = float(np.max(np.concatenate([[0.0], tr.lbg - g, g - tr.ubg, lbw - w, w - ubw])))
+    violation = float(np.max(np.concatenate([[0.0], lbg - g, g - ubg, tr.lbw - w,
+                                             w - tr.ubw])))
     return {"stage": stage, "status": str(stats.get("return_status", "unknown")),
             "success": bool(stats.get("success", False)),
             "iterations": int(stats.get("iter_count", -1)),
@@ -190,6 +227,7 @@ def package(problem: Problem, method: Method, tr: Transcription, values: dict[st
         "dense_points": method.dense_points,
         "continuous_controls": tr.continuous_controls,
         "smoothing_m_s": method.smoothing_m_s,
+        "c1_states": list(method.c1_states),
         "tolerance": method.tolerance,
     }
     return Plan(model=problem.model.name, state_names=tuple(problem.model.state_names),

@@ -47,7 +47,7 @@ import numpy as np
 
 from planner import kinematics, lgl
 from planner.models.base import FloatArray
-from planner.problem import Method, Problem
+from planner.problem import Method, PlanningInputError, Problem
 
 GRAVITY_M_S2 = 9.781
 OBSTACLE_POINTS = 15  # obstacle clearance check points per node interval
@@ -262,6 +262,17 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
     return Guess(tf, X, U_rows, v, a, j_rows)
 
 
+def c1_state_indices(problem: Problem, method: Method) -> list[int]:
+    """States whose derivative is continuous at joints: the velocities and c1_states."""
+    names = problem.model.state_names
+    unknown = [n for n in method.c1_states if n not in names]
+    if unknown:
+        raise PlanningInputError(f"c1_states: {', '.join(unknown)} not a state of "
+                                 f"{problem.model.name}; expected some of {', '.join(names)}")
+    c1 = [names.index(n) for n in problem.velocity_names]
+    return c1 + [names.index(n) for n in method.c1_states if names.index(n) not in c1]
+
+
 def box_per_name(bounds: Mapping[str, tuple[float, float]], names: Sequence[str]
                  ) -> list[tuple[float, float]]:
     """(lower, upper) for each of ``names`` in order; -inf/+inf where a name is free."""
@@ -420,10 +431,13 @@ class Transcription:
             return dY[:, left] / ca.repmat(half[left], Y.shape[0], 1) \
                 - dY[:, right] / ca.repmat(half[right], Y.shape[0], 1)
         kink = ca.DM(0.0)
+        c1_extra: list[int] = []
         if method.transcription == "galerkin" and mesh.segments > 1:
             # velocity derivative continuous across element joints (see module doc)
-            c1 = [model.state_names.index(n) for n in problem.velocity_names]
-            add(joint_jumps(Xi[c1, :]), 0.0, 0.0)
+            c1 = c1_state_indices(problem, method)
+            nv = len(problem.velocity_names)
+            add(joint_jumps(Xi[c1[:nv], :]), 0.0, 0.0)
+            c1_extra = c1[nv:]  # c1_states: their rows go last (solve's C0 stage)
             if method.kink_weight > 0:
                 # The assembled Galerkin rows leave position derivatives free to jump at
                 # the joints (README, Planner): a small quadratic price on the jumps
@@ -541,6 +555,12 @@ class Transcription:
             for ob in problem.obstacles:
                 add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]]) / ob.radius_m ** 2, 0.0, inf)
 
+        # c1_states rows last, so that the NLP without them is a prefix of this one:
+        # solve.solve starts from its optimum, multipliers and all
+        self.c0_rows = sum(int(e.shape[0]) for e in g)
+        self.nlp_c0 = {"x": w, "f": tf / st + kink, "g": ca.vertcat(*g)}
+        if method.transcription == "galerkin" and mesh.segments > 1 and c1_extra:
+            add(joint_jumps(Xi[c1_extra, :]), 0.0, 0.0)
         self.w = w
         self.nlp = {"x": w, "f": tf / st + kink, "g": ca.vertcat(*g)}
         self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)

@@ -49,12 +49,16 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     (["--problem", "{dir}/bad.toml"], "not valid TOML"),
     (["--problem", "{dir}/contradicting.toml"], "outside its bound"),
     (["--problem", "{dir}/unknown_key.toml"], "unknown key"),
+    (["--problem", "{dir}/c1_not_a_list.toml"], "method.c1_states: expected a list"),
+    (["--problem", "{dir}/c1_unknown.toml"], "c1_states: theta not a state"),
 ])
 def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, message):
     (tmp_path / "bad.toml").write_text("model = [")
     (tmp_path / "contradicting.toml").write_text(POINT_MASS_TOML.replace(
         "[[obstacles]]", "[state_bounds]\npz = [-1.0, 0.0]\n\n[[obstacles]]", 1))
     (tmp_path / "unknown_key.toml").write_text(POINT_MASS_TOML.replace("name =", "nmae ="))
+    (tmp_path / "c1_not_a_list.toml").write_text(POINT_MASS_TOML + 'c1_states = "px"\n')
+    (tmp_path / "c1_unknown.toml").write_text(POINT_MASS_TOML + 'c1_states = ["theta"]\n')
     out = tmp_path / "plan.json"
     argv = ["plan", *[a.format(dir=tmp_path) for a in argv_tail], "--quiet", "--out", str(out)]
     assert main(argv) == 2

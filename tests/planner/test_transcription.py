@@ -112,6 +112,32 @@ def test_moving_joints_reach_the_jerk_limited_bound_without_excess(point_mass_pl
     assert max(v["dense_excess"].values()) < 1e-4
 
 
+def test_c1_states_close_the_joints_in_a_warm_second_pass(point_mass_plan):
+    # positions only: the accelerations' derivative is the jerk, bang-bang with its
+    # switches at the moving joints, so C1 there would be a different (slower) problem
+    method = Method(mesh=Mesh(12, 5), c1_states=("px", "py", "pz"))
+    plan = solve(point_mass_problem(), method)
+    stages = plan.solver["stages"]
+    assert [s["stage"] for s in stages] == ["moving joints, C0 joints",
+                                            "moving joints, C1 joints"]
+    assert all(s["success"] for s in stages)
+    for k in range(len(plan.segments) - 1):
+        t = plan.segments[k].t_s[-1]
+        jump = (plan.states_at([t - 1e-9], derivative=1)
+                - plan.states_at([t + 1e-9], derivative=1))[0]
+        assert np.max(np.abs(jump[[0, 1, 2]])) < 1e-6
+    assert plan.tf_s == pytest.approx(point_mass_plan.tf_s, rel=1e-4)
+    assert plan.problem["method"]["c1_states"] == list(method.c1_states)
+
+
+def test_an_unknown_c1_state_is_a_one_line_input_error_before_any_solve():
+    with pytest.raises(PlanningInputError, match="c1_states: theta not a state") as err:
+        solve(point_mass_problem(), Method(mesh=Mesh(12, 5), c1_states=("theta",)))
+    assert err.value.exit_code == 2 and "\n" not in str(err.value)
+    with pytest.raises(PlanningInputError, match="tuple of state names"):
+        Method(c1_states=["px"])  # type: ignore[arg-type]
+
+
 def test_sqp_path_runs_and_never_returns_its_failed_solve_as_a_plan():
     """CasADi's sqpmethod (qpOASES) on the point mass stops without a certified optimum:
     the exact Hessian is indefinite, its Gershgorin regularisation turns the steps into
