@@ -1,4 +1,4 @@
-"""End-to-end fixtures: one paper-2 plan per session, solved by the real planner."""
+"""End-to-end helpers; the paper-2 plan fixtures are in tests/conftest.py."""
 
 from __future__ import annotations
 
@@ -7,27 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
-from planner.plan import Plan, load_plan
-
 ENV = {**os.environ, "MAVLINK20": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
-
-
-@pytest.fixture(scope="session")
-def paper2_plan_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """`mintraj plan --example paper-2`, exactly as a user runs it."""
-    out = tmp_path_factory.mktemp("plan") / "paper-2.json"
-    done = subprocess.run([sys.executable, "-m", "mintraj", "plan", "--example", "paper-2",
-                           "--out", str(out)], env=ENV, capture_output=True, text=True,
-                          timeout=600)
-    assert done.returncode == 0, done.stderr[-2000:]
-    return out
-
-
-@pytest.fixture(scope="session")
-def paper2_plan(paper2_plan_path: Path) -> Plan:
-    return load_plan(paper2_plan_path)
 
 
 def mintraj(*args: str, timeout_s: float = 300.0) -> subprocess.CompletedProcess[str]:

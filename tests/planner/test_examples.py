@@ -20,8 +20,10 @@ def _solve(name):
 
 
 @pytest.fixture(scope="session")
-def paper_2():
-    return _solve("paper-2")
+def paper_2(paper2_plan):
+    # `mintraj plan --example paper-2` (tests/conftest.py): the same solve and
+    # validation as _solve, through the CLI, shared with the end-to-end tests
+    return paper2_plan
 
 
 @pytest.fixture(scope="session")
