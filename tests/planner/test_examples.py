@@ -74,6 +74,25 @@ def test_paper_2_loses_its_time_over_the_bound_at_the_hovers_not_in_between(pape
     assert 0.0 < start_cost < 0.04 and 0.0 < end_cost < 0.04, (start_cost, end_cost)
 
 
+def test_paper_2_north_jerk_builds_no_faster_than_the_rate_limited_cyclic_allows(paper_2):
+    # Why the start hover costs time. Near hover the north acceleration is about
+    # -g (theta + a_s) (the thrust tilted by pitch and longitudinal flap), so its jerk is
+    # -g (q + a_s'), and by the flap equation (helion-model.md, K_sb = 1) q + a_s' =
+    # -a_s / tau + ((A_lon + C_lon) / tau) delta_lon + A_bs b_s, zero at trim. With the
+    # flaps still at trim, the north jerk can only grow as fast as delta_lon moves:
+    # g (A_lon + C_lon) / tau x 0.12 /s = 9.781 x 2.592 x 0.12 = 3.04 m/s^3 per second,
+    # 0.28 s to reach 0.85 m/s^3. The point mass takes no time. The plan meanwhile
+    # climbs on the collective, whose thrust answers at once, so that |J| = |V''| is
+    # near its bound from t = 0 while the north jerk builds.
+    snap_limit = 9.781 * (0.21 + 0.56) / 0.2971 * 0.12
+    t = np.linspace(0.0, 0.3, 301)
+    jerk = paper_2.position_ned_m(t, derivative=3)
+    north_snap = np.gradient(jerk[:, 0], t)
+    assert north_snap.max() <= 1.1 * snap_limit, north_snap.max()
+    assert np.linalg.norm(jerk[0]) > 0.6  # the collective fills the jerk budget at once
+    assert jerk[0, 2] < -0.5               # upward (NED down negative)
+
+
 def test_paper_2_ends_at_the_table_4_trim(paper_2):
     trim0 = HelionModel().hover_trim((0.0, 0.0, -10.0))
     trim1 = HelionModel().hover_trim((50.0, 0.0, -10.0))
