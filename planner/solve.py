@@ -115,20 +115,18 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
     tr = Transcription(problem, method)
     plugin, opts = solver_options(method)
     two_pass = tr.c0_rows < tr.lbg.size
-    if two_pass:
-        solver_c0 = ca.nlpsol("mintraj_c0", plugin, tr.nlp_c0, opts)
-        warm = ca.nlpsol("mintraj", plugin, tr.nlp, {**opts, **WARM_START_OPTIONS}
-                         if method.solver == "ipopt" else opts)
-    else:
-        solver_c0, solver = None, ca.nlpsol("mintraj", plugin, tr.nlp, opts)
+    # the full NLP; with c1_states it is only ever started warm from the C0 pass
+    full = ca.nlpsol("mintraj", plugin, tr.nlp, {**opts, **WARM_START_OPTIONS}
+                     if two_pass and method.solver == "ipopt" else opts)
+    solver_c0 = ca.nlpsol("mintraj_c0", plugin, tr.nlp_c0, opts) if two_pass else None
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
     stages: list[dict[str, Any]] = []
 
     def run(lbg: Any, ubg: Any, name: str) -> Any:
         if solver_c0 is None:
-            sol = solver(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
-            stages.append(_stage_report(solver, sol, tr, lbg, ubg, name))
+            sol = full(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
+            stages.append(_stage_report(full, sol, tr, lbg, ubg, name))
             return sol
         n0 = tr.c0_rows
         sol0 = solver_c0(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg[:n0], ubg=ubg[:n0])
@@ -138,9 +136,9 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
             return sol0
         lam_g = np.concatenate([np.asarray(sol0["lam_g"]).reshape(-1),
                                 np.zeros(lbg.size - n0)])
-        sol = warm(x0=sol0["x"], lam_x0=sol0["lam_x"], lam_g0=lam_g, lbx=tr.lbw, ubx=tr.ubw,
+        sol = full(x0=sol0["x"], lam_x0=sol0["lam_x"], lam_g0=lam_g, lbx=tr.lbw, ubx=tr.ubw,
                    lbg=lbg, ubg=ubg)
-        stages.append(_stage_report(warm, sol, tr, lbg, ubg, f"{name}, C1 joints"))
+        stages.append(_stage_report(full, sol, tr, lbg, ubg, f"{name}, C1 joints"))
         return sol
 
     best = None
