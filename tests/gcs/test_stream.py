@@ -64,13 +64,18 @@ def test_stream_rate_is_exact_over_the_run_at_the_receiver():
         peer.pump(3.0)
         stats = streamer.stop()
         peer.close()
-    t = np.array([t for t, _ in peer.of("SET_POSITION_TARGET_LOCAL_NED")])
+    got = peer.of("SET_POSITION_TARGET_LOCAL_NED")
+    t = np.array([t for t, _ in got])
     assert len(t) > 100
-    # least-squares rate from arrival times: a drift would show as a slower rate
-    # each arrival's tick: the nearest point of a 50 Hz grid (a tick the machine stalled
-    # through is skipped, and counted, rather than sent late in a burst)
-    k = np.round((t - t[0]) * 50.0)
+    # each setpoint's tick: the nearest point of a 50 Hz grid to the time_boot_ms the
+    # sender stamped it with as it sent it (a tick the machine stalled through is
+    # skipped, and counted, rather than sent late in a burst). Not the arrival times:
+    # they carry this test's own receiving thread, which under a loaded CI run stalled
+    # long enough to take two datagrams at once (148 ticks for 150 setpoints).
+    sent_s = np.array([m.time_boot_ms for _, m in got]) / 1000.0
+    k = np.round((sent_s - sent_s[0]) * 50.0)
     assert len(np.unique(k)) == len(k), "two setpoints in one tick: a burst"
     assert k[-1] - (len(t) - 1) <= stats.skipped
+    # least-squares rate from the arrival times: a drift would show as a slower rate
     slope = np.polyfit(k, t, 1)[0]
     assert abs(1.0 / slope - 50.0) < 0.5  # within 1 %
