@@ -67,13 +67,15 @@ def test_stream_rate_is_exact_over_the_run_at_the_receiver():
     got = peer.of("SET_POSITION_TARGET_LOCAL_NED")
     t = np.array([t for t, _ in got])
     assert len(t) > 100
-    # each setpoint's tick: the nearest point of a 50 Hz grid to the time_boot_ms the
-    # sender stamped it with as it sent it (a tick the machine stalled through is
-    # skipped, and counted, rather than sent late in a burst). Not the arrival times:
-    # they carry this test's own receiving thread, which under a loaded CI run stalled
-    # long enough to take two datagrams at once (148 ticks for 150 setpoints).
+    # each setpoint's tick: the 50 Hz period of the streamer's own schedule (from its
+    # start, on the link clock) that the time_boot_ms it was stamped with as it was sent
+    # falls in. The streamer sends each tick within one period of its deadline and skips
+    # (and counts) ticks it stalled through rather than sending them late in a burst, so
+    # two setpoints in one period are a burst. Not the arrival times, nor the nearest
+    # grid point: under a loaded CI run this test's receiving thread took two datagrams
+    # at once (148 ticks for 150), and a send 12 ms late rounded onto the next tick.
     sent_s = np.array([m.time_boot_ms for _, m in got]) / 1000.0
-    k = np.round((sent_s - sent_s[0]) * 50.0)
+    k = np.floor((sent_s + 0.0005 - streamer._t0) * 50.0)  # ms stamps truncate
     assert len(np.unique(k)) == len(k), "two setpoints in one tick: a burst"
     assert k[-1] - (len(t) - 1) <= stats.skipped
     # least-squares rate from the arrival times: a drift would show as a slower rate
