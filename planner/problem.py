@@ -105,8 +105,8 @@ class Method:
     #                                    jump at element joints (Galerkin; see README)
     c1_states: tuple[str, ...] = ()    # Galerkin: states whose time derivative is also
     #                                    continuous at element joints (the velocities'
-    #                                    always is); solved warm from the plan without
-    #                                    (README, Planner)
+    #                                    always is); two passes, the second warm from
+    #                                    the first (README, Planner)
     max_iterations: int = 1000
     max_wall_time_s: float | None = None  # IPOPT stops (not converged) after this
     tolerance: float = 1e-8

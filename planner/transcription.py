@@ -431,10 +431,10 @@ class Transcription:
             return dY[:, left] / ca.repmat(half[left], Y.shape[0], 1) \
                 - dY[:, right] / ca.repmat(half[right], Y.shape[0], 1)
         kink = ca.DM(0.0)
+        c1 = c1_state_indices(problem, method)  # a bad name is an error on any mesh
         c1_extra: list[int] = []
         if method.transcription == "galerkin" and mesh.segments > 1:
             # velocity derivative continuous across element joints (see module doc)
-            c1 = c1_state_indices(problem, method)
             nv = len(problem.velocity_names)
             add(joint_jumps(Xi[c1[:nv], :]), 0.0, 0.0)
             c1_extra = c1[nv:]  # c1_states: their rows go last (solve's C0 stage)
