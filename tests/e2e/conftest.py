@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-ENV = {**os.environ, "MAVLINK20": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
+from tests.conftest import SUBPROCESS_ENV as ENV
 
 
 def mintraj(*args: str, timeout_s: float = 300.0) -> subprocess.CompletedProcess[str]:
