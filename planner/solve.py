@@ -107,7 +107,8 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
     converge, the same NLP is solved again with the durations held at the guess's
     phase-aligned split (more robust, a little slower plan). With ``method.c1_states``
     each of these is two passes: without their joint rows (C0), then with them, warm from
-    the first pass (from the kinematic guess IPOPT did not converge on paper-1 with them).
+    the first pass (from the kinematic guess IPOPT did not converge on paper-1 with them);
+    if either pass fails, the full NLP once more from the kinematic guess.
     Only a certified optimum becomes a plan; ``solver.stages`` records what ran.
     """
     method = method or Method()
@@ -122,6 +123,7 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
     stages: list[dict[str, Any]] = []
+    cold: dict[str, Any] = {}  # the full NLP without warm-start options, built if needed
 
     def run(lbg: Any, ubg: Any, name: str) -> Any:
         if solver_c0 is None:
@@ -132,13 +134,22 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
         sol0 = solver_c0(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg[:n0], ubg=ubg[:n0])
         stages.append(_stage_report(solver_c0, sol0, tr, lbg[:n0], ubg[:n0],
                                     f"{name}, C0 joints"))
-        if not stages[-1]["success"]:
-            return sol0
-        lam_g = np.concatenate([np.asarray(sol0["lam_g"]).reshape(-1),
-                                np.zeros(lbg.size - n0)])
-        sol = full(x0=sol0["x"], lam_x0=sol0["lam_x"], lam_g0=lam_g, lbx=tr.lbw, ubx=tr.ubw,
-                   lbg=lbg, ubg=ubg)
-        stages.append(_stage_report(full, sol, tr, lbg, ubg, f"{name}, C1 joints"))
+        if stages[-1]["success"]:
+            lam_g = np.concatenate([np.asarray(sol0["lam_g"]).reshape(-1),
+                                    np.zeros(lbg.size - n0)])
+            sol = full(x0=sol0["x"], lam_x0=sol0["lam_x"], lam_g0=lam_g, lbx=tr.lbw,
+                       ubx=tr.ubw, lbg=lbg, ubg=ubg)
+            stages.append(_stage_report(full, sol, tr, lbg, ubg, f"{name}, C1 joints"))
+            if stages[-1]["success"]:
+                return sol
+        # Either pass failed: the full NLP from the kinematic guess, IPOPT's own start.
+        # Measured 2026-12-15 (paper-1, fixed joints): on 8 x 5 the warm C1 pass needs
+        # 1472 iterations (22.407 s) where this takes 501 (22.833 s); on 16 x 5 (the
+        # example) this does not converge and the two passes do.
+        cold.setdefault("solver", ca.nlpsol("mintraj_cold", plugin, tr.nlp, opts))
+        sol = cold["solver"](x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
+        stages.append(_stage_report(cold["solver"], sol, tr, lbg, ubg,
+                                    f"{name}, C1 joints from the guess"))
         return sol
 
     best = None

@@ -149,20 +149,45 @@ def test_paper_1_rigid_body_derivatives_are_continuous_at_the_joints(paper_1):
     # closes them in a second pass started from the first pass's optimum.
     from planner.examples import RIGID_BODY_C1
 
-    names = paper_1.state_names
-    jumps = []
-    for seg in paper_1.segments[:-1]:
-        t = seg.t_s[-1]
-        jumps.append(paper_1.states_at([t - 1e-9], derivative=1)[0]
-                     - paper_1.states_at([t + 1e-9], derivative=1)[0])
-    worst = np.max(np.abs(jumps), axis=0)
+    worst = _worst_joint_jumps(paper_1)
     for name in (*RIGID_BODY_C1, "u", "v", "w"):
-        assert worst[names.index(name)] < 1e-5, name
+        assert worst[name] < 1e-5, name
     stages = [s["stage"] for s in paper_1.solver["stages"]]
     assert stages == ["fixed joints, C0 joints", "fixed joints, C1 joints"]
     c0, c1 = paper_1.solver["stages"]
     assert c1["tf_s"] > c0["tf_s"]  # the kinks were worth time; the plan is the C1 one
     assert paper_1.tf_s == pytest.approx(c1["tf_s"], rel=1e-9)
+
+
+def _worst_joint_jumps(plan):
+    """Per state name, the largest jump of its time derivative at an element joint."""
+    jumps = []
+    for seg in plan.segments[:-1]:
+        t = seg.t_s[-1]
+        jumps.append(plan.states_at([t - 1e-9], derivative=1)[0]
+                     - plan.states_at([t + 1e-9], derivative=1)[0])
+    return dict(zip(plan.state_names, np.max(np.abs(jumps), axis=0), strict=True))
+
+
+def test_paper_1_on_8_elements_converges_from_the_guess_when_the_warm_pass_does_not():
+    # The bench's N = 40 (8 x 5): from the C0 optimum (kinked, 20.13 s) the C1 pass takes
+    # about 1500 iterations, more than the 1000 allowed; the full NLP from the kinematic
+    # guess converges in about 500. The plan is that third stage's, C1 at every joint.
+    from planner.examples import RIGID_BODY_C1
+    from planner.problem import Mesh
+
+    ex = EXAMPLES["paper-1"]
+    plan = solve(ex.build(), Method(mesh=Mesh(8, 5), **ex.method))
+    stages = plan.solver["stages"]
+    assert [s["stage"] for s in stages] == [
+        "fixed joints, C0 joints", "fixed joints, C1 joints",
+        "fixed joints, C1 joints from the guess"]
+    assert [s["success"] for s in stages] == [True, False, True]
+    assert plan.solver["plan_from_stage"] == "fixed joints, C1 joints from the guess"
+    assert plan.tf_s == pytest.approx(stages[-1]["tf_s"], rel=1e-9)
+    worst = _worst_joint_jumps(plan)
+    for name in (*RIGID_BODY_C1, "u", "v", "w"):
+        assert worst[name] < 1e-5, name
 
 
 def test_paper_2_rk_deviation_under_its_own_controls_is_decimetres_at_most(paper_2):
