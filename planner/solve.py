@@ -146,7 +146,8 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
         # Measured 2026-12-15 (paper-1, fixed joints): on 8 x 5 the warm C1 pass needs
         # 1472 iterations (22.407 s) where this takes 501 (22.833 s); on 16 x 5 (the
         # example) this does not converge and the two passes do.
-        cold.setdefault("solver", ca.nlpsol("mintraj_cold", plugin, tr.nlp, opts))
+        if "solver" not in cold:  # built once, on the first fallback
+            cold["solver"] = ca.nlpsol("mintraj_cold", plugin, tr.nlp, opts)
         sol = cold["solver"](x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
         stages.append(_stage_report(cold["solver"], sol, tr, lbg, ubg,
                                     f"{name}, C1 joints from the guess"))
