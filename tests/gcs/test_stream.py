@@ -67,16 +67,23 @@ def test_stream_rate_is_exact_over_the_run_at_the_receiver():
     got = peer.of("SET_POSITION_TARGET_LOCAL_NED")
     t = np.array([t for t, _ in got])
     assert len(t) > 100
-    # each setpoint's tick: the 50 Hz period of the streamer's own schedule (from its
-    # start, on the link clock) that the time_boot_ms it was stamped with as it was sent
-    # falls in. The streamer sends each tick within one period of its deadline and skips
-    # (and counts) ticks it stalled through rather than sending them late in a burst, so
-    # two setpoints in one period are a burst. Not the arrival times, nor the nearest
-    # grid point: under a loaded CI run this test's receiving thread took two datagrams
-    # at once (148 ticks for 150), and a send 12 ms late rounded onto the next tick.
+    # Each setpoint's tick, from the time_boot_ms it was stamped with as it was sent, on
+    # the streamer's own 50 Hz schedule (from its start, on the link clock). The
+    # streamer's contract: each tick is sent at most one period after its deadline, or
+    # skipped (and counted), never two for one tick. So tick k's stamp lies in period k
+    # or k + 1, and the earliest ticks consistent with that, one per setpoint, must exist:
+    # otherwise some setpoint came more than a period late, a burst. Not the arrival
+    # times, nor one tick per period: under loaded CI runs this test's receiving thread
+    # took two datagrams at once (148 ticks for 150), and a send 19 ms late (allowed)
+    # shared period 145 with tick 145's, leaving period 144 empty.
     sent_s = np.array([m.time_boot_ms for _, m in got]) / 1000.0
-    k = np.floor((sent_s + 0.0005 - streamer._t0) * 50.0)  # ms stamps truncate
-    assert len(np.unique(k)) == len(k), "two setpoints in one tick: a burst"
+    period = np.floor((sent_s + 0.002 - streamer._t0) * 50.0)  # ms stamps truncate
+    ticks: list[float] = []
+    for p in period:
+        k = max(ticks[-1] + 1.0 if ticks else 0.0, p - 1.0)
+        assert k <= p, f"a setpoint sent in period {p:.0f} for tick {k:.0f}: a burst"
+        ticks.append(k)
+    k = np.array(ticks)
     assert k[-1] - (len(t) - 1) <= stats.skipped
     # least-squares rate from the arrival times: a drift would show as a slower rate
     slope = np.polyfit(k, t, 1)[0]
