@@ -67,7 +67,7 @@ def run() -> str:
     return "\n".join([
         "### Where paper-2's time over the bound goes",
         "",
-        f"paper-2's mesh and method ({ex.mesh.segments} x {ex.mesh.degree}, "
+        f"paper-2's mesh and method ({ex.mesh.describe()}, "
         f"{', '.join(f'{k}={v}' for k, v in ex.method.items())}); bound {bound_s:.4f} s. "
         "Start: lag behind the bound's profile at 10 m north; middle: its change from 10 m "
         "to 40 m; end: the rest (arriving into the goal's hover trim). Dense: worst excess "

@@ -392,7 +392,7 @@ def comparison(names: tuple[str, ...] = ("paper-1", "paper-2"),
     out: dict[str, dict[str, Any]] = {}
     for name in names:
         ex = example(name)
-        intervals = ex.mesh.segments * ex.mesh.degree
+        intervals = ex.mesh.node_count - 1
         ours = mintraj_solve(name, cap_s)
         method = Method(mesh=ex.mesh, **ex.method)
         theirs = rockit_solve(ex.build(), intervals, method.smoothing_m_s,
@@ -413,7 +413,7 @@ def comparison_lines(results: dict[str, dict[str, Any]]) -> list[str]:
         mesh = r["mesh"]
         w = ours["worst"]
         lines.append(
-            f"| {name} | {r['intervals']} | mintraj ({mesh.segments} x {mesh.degree} "
+            f"| {name} | {r['intervals']} | mintraj ({mesh.describe()} "
             f"Galerkin) | {ours['tf_s']:.4f} | {ours['wall_s']:.1f} | {ours['iterations']} "
             f"| {ours['status']} | "
             + (f"{100 * w[1]:.2f} ({w[0]})" if w else "-") + " | - |")

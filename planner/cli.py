@@ -30,6 +30,9 @@ def register(sub: Any) -> None:
     plan.add_argument("--segments", type=int, help="number of LGL elements (1 = the seed's "
                                                    "global polynomial of degree --nodes)")
     plan.add_argument("--degree", type=int, help="degree of each element (default 5)")
+    plan.add_argument("--degrees", help="one degree per element, comma-separated (an hp "
+                                        "mesh, e.g. 8,5,5,5,8); instead of --segments, "
+                                        "--degree and --nodes")
     plan.add_argument("--transcription", choices=("galerkin", "collocation"))
     plan.add_argument("--solver", choices=("ipopt", "sqp"))
     plan.add_argument("--quiet", action="store_true", help="no solver iteration table")
@@ -42,6 +45,32 @@ def register(sub: Any) -> None:
 
 
 def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
+    from planner.problem import Mesh
+
+    if args.degrees is not None:
+        if args.segments is not None or args.degree is not None or args.nodes is not None:
+            raise PlannerCliError("--degrees gives the whole mesh; drop --segments, --degree "
+                                  "and --nodes")
+        try:
+            degs = [int(x) for x in args.degrees.split(",")]
+        except ValueError:
+            raise PlannerCliError(f"--degrees expects comma-separated integers such as "
+                                  f"8,5,5,8, got {args.degrees!r}") from None
+        if not degs or min(degs) < 2:
+            raise PlannerCliError(f"--degrees: every element degree must be >= 2, got "
+                                  f"{args.degrees!r}")
+        mesh = Mesh.of_degrees(degs)
+    else:
+        mesh = _uniform_mesh(args, method)
+    changes: dict[str, Any] = {"mesh": mesh, "verbose": not args.quiet}
+    if args.transcription:
+        changes["transcription"] = args.transcription
+    if args.solver:
+        changes["solver"] = args.solver
+    return replace(method, **changes)
+
+
+def _uniform_mesh(args: argparse.Namespace, method: Any) -> Any:
     from planner.problem import Mesh
 
     degree = args.degree or method.mesh.degree
@@ -59,12 +88,7 @@ def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
     if segments < 1 or degree < 2:
         raise PlannerCliError(f"--segments must be >= 1 and --degree >= 2, got "
                               f"{segments} and {degree}")
-    changes: dict[str, Any] = {"mesh": Mesh(segments, degree), "verbose": not args.quiet}
-    if args.transcription:
-        changes["transcription"] = args.transcription
-    if args.solver:
-        changes["solver"] = args.solver
-    return replace(method, **changes)
+    return Mesh(segments, degree)
 
 
 def summary(plan: Plan) -> str:
@@ -74,7 +98,9 @@ def summary(plan: Plan) -> str:
     bound = s.get("kinematic_bound_s")
     if bound:
         lines[0] += f" (jerk-limited bound {bound:.4f} s, gap {100 * s['gap_to_bound']:+.3f} %)"
-    lines.append(f"  mesh {m.get('segments')} x degree {m.get('degree')} = {plan.node_count} "
+    mesh = (f"degrees {m['degrees']}" if m.get("degrees")
+            else f"{m.get('segments')} x degree {m.get('degree')}")
+    lines.append(f"  mesh {mesh} = {plan.node_count} "
                  f"nodes, {m.get('transcription')}, {s.get('name')}: {s.get('status')} after "
                  f"{s.get('iterations')} iterations, {s.get('wall_time_s', 0):.1f} s wall "
                  f"({s.get('build_time_s', 0):.1f} s build)")

@@ -70,21 +70,47 @@ Obstacle = Sphere | VerticalCylinder
 class Mesh:
     """``segments`` LGL elements of ``degree`` each (degree + 1 nodes, ends shared).
 
-    ``segments == 1`` is the seed's one global polynomial. Node count:
-    segments * degree + 1.
+    ``segments == 1`` is the seed's one global polynomial. ``degrees``, when given, is one
+    degree per element (an hp mesh: higher degree where the solution is hardest to
+    resolve) and ``degree`` is then only their largest. Node count: sum of the element
+    degrees + 1.
     """
 
     segments: int
     degree: int
+    degrees: tuple[int, ...] = ()
+
+    @property
+    def element_degrees(self) -> tuple[int, ...]:
+        return self.degrees or (self.degree,) * self.segments
 
     @property
     def node_count(self) -> int:
-        return self.segments * self.degree + 1
+        return sum(self.element_degrees) + 1
+
+    @staticmethod
+    def of_degrees(degrees: tuple[int, ...] | list[int]) -> Mesh:
+        """An hp mesh, one degree per element."""
+        degs = tuple(int(n) for n in degrees)
+        if not degs:
+            raise PlanningInputError("mesh needs at least one element degree, got none")
+        return Mesh(len(degs), max(degs), degs if len(set(degs)) > 1 else ())
+
+    def describe(self) -> str:
+        """``12 x 5``, or the degrees of an hp mesh: ``[8, 5, 5, 8]``."""
+        if not self.degrees:
+            return f"{self.segments} x {self.degree}"
+        return "[" + ", ".join(str(n) for n in self.degrees) + "]"
 
     def __post_init__(self) -> None:
         if self.segments < 1 or self.degree < 2:
             raise PlanningInputError(
                 f"mesh needs segments >= 1 and degree >= 2, got {self.segments} x {self.degree}")
+        if self.degrees and (len(self.degrees) != self.segments or min(self.degrees) < 2
+                             or max(self.degrees) != self.degree):
+            raise PlanningInputError(
+                f"mesh degrees {list(self.degrees)}: expected {self.segments} degrees, each "
+                f">= 2, the largest equal to degree {self.degree} (use Mesh.of_degrees)")
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from planner.problem import (
 TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_rad",
             "speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3", "state_bounds",
             "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method"}
-METHOD_KEYS = {"segments", "degree", "transcription", "solver", "smoothing_m_s",
+METHOD_KEYS = {"segments", "degree", "degrees", "transcription", "solver", "smoothing_m_s",
                "dense_points", "max_iterations", "tolerance", "kink_weight", "c1_states"}
 
 
@@ -142,8 +142,23 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
             raise PlanningInputError(f"method.c1_states: expected a list of state names, "
                                      f"got {names!r}")
         kwargs["c1_states"] = tuple(names)
-    mesh = Mesh(int(method_data.get("segments", 12)), int(method_data.get("degree", 5)))
-    return problem, Method(mesh=mesh, **kwargs)
+    return problem, Method(mesh=_mesh(method_data), **kwargs)
+
+
+def _mesh(method_data: dict[str, Any]) -> Mesh:
+    """``segments`` x ``degree``, or ``degrees``: one per element (an hp mesh)."""
+    if "degrees" not in method_data:
+        return Mesh(int(_number("method.segments", method_data.get("segments", 12)) or 0),
+                    int(_number("method.degree", method_data.get("degree", 5)) or 0))
+    degs = method_data["degrees"]
+    if not (isinstance(degs, list) and degs
+            and all(isinstance(n, int) and not isinstance(n, bool) for n in degs)):
+        raise PlanningInputError(f"method.degrees: expected a list of integers, one degree "
+                                 f"per element, got {degs!r}")
+    if "segments" in method_data or "degree" in method_data:
+        raise PlanningInputError("method: give either degrees (one per element) or "
+                                 "segments and degree, not both")
+    return Mesh.of_degrees(degs)
 
 
 def load_problem(path: str | Path) -> tuple[Problem, Method]:

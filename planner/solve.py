@@ -213,13 +213,12 @@ def package(problem: Problem, method: Method, tr: Transcription, values: dict[st
     tf = values["tf_s"]
     h = values["durations_s"]
     starts = np.concatenate([[0.0], np.cumsum(h)[:-1]])
-    tau = lgl.nodes(method.mesh.degree)
     segments: list[Segment] = []
-    nd = method.mesh.degree + 1
     for k, idx in enumerate(mm.element_nodes):
+        tau = lgl.nodes(mm.degrees[k])
         t = starts[k] + (tau + 1.0) * h[k] / 2.0
         t[0] = 0.0 if k == 0 else segments[-1].t_s[-1]
-        rows = values["control_rows"][:, k * nd:(k + 1) * nd]
+        rows = values["control_rows"][:, mm.element_rows(k)]
         segments.append(Segment(tau=tau.copy(), t_s=t, states=values["states"][:, idx].T.copy(),
                                 controls=rows.T.copy()))
     bound = problem.kinematic_bound_s()
@@ -233,6 +232,7 @@ def package(problem: Problem, method: Method, tr: Transcription, values: dict[st
         "transcription": method.transcription,
         "segments": method.mesh.segments,
         "degree": method.mesh.degree,
+        **({"degrees": list(method.mesh.degrees)} if method.mesh.degrees else {}),
         "nodes": method.mesh.node_count,
         "dense_points": method.dense_points,
         "continuous_controls": tr.continuous_controls,

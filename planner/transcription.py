@@ -55,7 +55,8 @@ OBSTACLE_POINTS = 15  # obstacle clearance check points per node interval
 
 @dataclass(frozen=True, eq=False)
 class MeshMatrices:
-    """Constant matrices of an hp mesh. Nn nodes, R = K (n + 1) element rows."""
+    """Constant matrices of an hp mesh: K elements, element k of degree n_k; Nn nodes,
+    R = sum_k (n_k + 1) element rows."""
 
     fractions: FloatArray            # (K,) element share of t_f
     starts: FloatArray               # (K,) element start as a fraction of t_f
@@ -78,76 +79,87 @@ class MeshMatrices:
     row_scatter_w: FloatArray        # (Nn, R) w_i at (node of row, row)
     block_d: FloatArray              # (R, R) block-diagonal d
     dense_elem_rows_d: FloatArray    # (P, R) d/dtau of element-row values at dense points
+    degrees: tuple[int, ...]         # (K,) n_k
+    row_start: np.ndarray            # (K + 1,) first element row of each element, then R
+
+    def element_rows(self, k: int) -> slice:
+        """The element rows of element k."""
+        return slice(int(self.row_start[k]), int(self.row_start[k + 1]))
 
 
-def mesh_matrices(segments: int, degree: int, dense_points: int,
+def _interval_points(tau: FloatArray, points: int) -> FloatArray:
+    """``points`` equally spaced points strictly inside every interval of ``tau``."""
+    s = np.arange(1, points + 1) / (points + 1)
+    return np.asarray((tau[:-1, None] + s[None, :] * np.diff(tau)[:, None]).reshape(-1))
+
+
+def mesh_matrices(segments: int, degree: int | Sequence[int], dense_points: int,
                   fractions: FloatArray | None = None) -> MeshMatrices:
-    L = lgl.LGL.of_degree(degree)
-    K, n = segments, degree
+    """The matrices of ``segments`` elements of ``degree`` (one for all, or one each)."""
+    K = segments
+    degs = (degree,) * K if isinstance(degree, int) else tuple(int(n) for n in degree)
+    if len(degs) != K:
+        raise PlanningInputError(f"mesh: {len(degs)} element degrees for {K} elements; "
+                                 f"give one degree or one per element")
+    rules = {n: lgl.LGL.of_degree(n) for n in set(degs)}
     frac = np.full(K, 1.0 / K) if fractions is None else np.asarray(fractions, float)
     frac = frac / frac.sum()
     starts = np.concatenate([[0.0], np.cumsum(frac)[:-1]])
-    nn = K * n + 1
-    elem = [np.arange(k * n, k * n + n + 1) for k in range(K)]
-    gal = np.zeros((nn, nn))
-    mass = np.zeros(nn)
-    coll = np.zeros((K * (n + 1), nn))
-    node_frac = np.zeros(nn)
+    node_start = np.concatenate([[0], np.cumsum(degs)])
+    row_start = np.concatenate([[0], np.cumsum(np.asarray(degs) + 1)])
+    nn, nr = int(node_start[-1]) + 1, int(row_start[-1])
+    elem = [np.arange(node_start[k], node_start[k] + degs[k] + 1) for k in range(K)]
+    m = dense_points
+    per = [n * m for n in degs]
+    dense_start = np.concatenate([[0], np.cumsum(per)])
+    npts = int(dense_start[-1])
+    gal, mass = np.zeros((nn, nn)), np.zeros(nn)
+    coll, block = np.zeros((nr, nn)), np.zeros((nr, nr))
+    node_frac, node_mass = np.zeros(nn), np.zeros((nn, K))
+    scatter = np.zeros((nn, nr))
+    dense, dderiv, dderiv2 = np.zeros((npts, nn)), np.zeros((npts, nn)), np.zeros((npts, nn))
+    delem, delem_d = np.zeros((npts, nr)), np.zeros((npts, nr))
+    dfrac = np.zeros(npts)
+    row_half, dhalf = np.zeros(nr), np.zeros(npts)
+    row_elem, dense_elem = np.zeros(nr, dtype=int), np.zeros(npts, dtype=int)
     for k, idx in enumerate(elem):
+        L = rules[degs[k]]
+        rows = slice(int(row_start[k]), int(row_start[k + 1]))
         gal[np.ix_(idx, idx)] += L.w[:, None] * L.d
         mass[idx] += L.w * frac[k] / 2.0
-        coll[k * (n + 1):(k + 1) * (n + 1), idx] = L.d
+        coll[rows, idx] = L.d
+        block[rows, rows] = L.d
         node_frac[idx] = starts[k] + (L.tau + 1.0) * frac[k] / 2.0
-    row_node = np.concatenate(elem)
-    row_half = np.repeat(frac / 2.0, n + 1)
-    # dense points: dense_points equally spaced strictly inside each node interval
-    m = dense_points
-    per = n * m
-    dense = np.zeros((K * per, nn))
-    dderiv = np.zeros((K * per, nn))
-    dderiv2 = np.zeros((K * per, nn))
-    delem = np.zeros((K * per, K * (n + 1)))
-    dfrac = np.zeros(K * per)
-    if m:
-        s = np.arange(1, m + 1) / (m + 1)
-        at = (L.tau[:-1, None] + s[None, :] * np.diff(L.tau)[:, None]).reshape(-1)
-        interp = lgl.interpolation_matrix(L.tau, at)
-        for k, idx in enumerate(elem):
-            rows = slice(k * per, (k + 1) * per)
-            dense[rows, idx] = interp
-            dderiv[rows, idx] = interp @ L.d
-            dderiv2[rows, idx] = interp @ L.d @ L.d
-            delem[rows, k * (n + 1):(k + 1) * (n + 1)] = interp
-            dfrac[rows] = starts[k] + (at + 1.0) * frac[k] / 2.0
-    dhalf = np.repeat(frac / 2.0, per)
-    node_mass = np.zeros((nn, K))
-    for k, idx in enumerate(elem):
         node_mass[idx, k] += L.w / 2.0
-    nr = K * (n + 1)
-    scatter = np.zeros((nn, nr))
-    scatter[row_node, np.arange(nr)] = np.tile(L.w, K)
-    block = np.asarray(np.kron(np.eye(K), L.d), dtype=float)
-    delem_d = np.zeros((K * per, nr))
-    if m:
-        for k in range(K):
-            delem_d[k * per:(k + 1) * per, k * (n + 1):(k + 1) * (n + 1)] = interp @ L.d
-    return MeshMatrices(frac, starts, node_frac, elem, gal, mass, coll, row_node, row_half,
-                        dense, dderiv, dderiv2, dhalf, delem, dfrac, np.repeat(np.arange(K), n + 1),
-                        np.repeat(np.arange(K), per), node_mass,
-                        scatter, block, delem_d)
+        scatter[idx, np.arange(rows.start, rows.stop)] = L.w
+        row_half[rows], row_elem[rows] = frac[k] / 2.0, k
+        if m:
+            at = _interval_points(L.tau, m)
+            interp = lgl.interpolation_matrix(L.tau, at)
+            pts = slice(int(dense_start[k]), int(dense_start[k + 1]))
+            dense[pts, idx] = interp
+            dderiv[pts, idx] = interp @ L.d
+            dderiv2[pts, idx] = interp @ L.d @ L.d
+            delem[pts, rows] = interp
+            delem_d[pts, rows] = interp @ L.d
+            dfrac[pts] = starts[k] + (at + 1.0) * frac[k] / 2.0
+            dhalf[pts], dense_elem[pts] = frac[k] / 2.0, k
+    return MeshMatrices(frac, starts, node_frac, elem, gal, mass, coll, np.concatenate(elem),
+                        row_half, dense, dderiv, dderiv2, dhalf, delem, dfrac, row_elem,
+                        dense_elem, node_mass, scatter, block, delem_d, degs, row_start)
 
 
-def interior_interpolation(mm: MeshMatrices, degree: int, points: int) -> FloatArray:
-    """(K n points, Nn): interpolation at ``points`` equally spaced points strictly inside
-    every node interval of every element."""
-    L = lgl.LGL.of_degree(degree)
-    s = np.arange(1, points + 1) / (points + 1)
-    at = (L.tau[:-1, None] + s[None, :] * np.diff(L.tau)[:, None]).reshape(-1)
-    interp = lgl.interpolation_matrix(L.tau, at)
-    out = np.zeros((len(mm.element_nodes) * at.size, mm.node_fraction.size))
+def interior_interpolation(mm: MeshMatrices, points: int) -> FloatArray:
+    """(sum_k n_k points, Nn): interpolation at ``points`` equally spaced points strictly
+    inside every node interval of every element."""
+    blocks = []
     for k, idx in enumerate(mm.element_nodes):
-        out[k * at.size:(k + 1) * at.size, idx] = interp
-    return out
+        tau = lgl.nodes(mm.degrees[k])
+        interp = lgl.interpolation_matrix(tau, _interval_points(tau, points))
+        block = np.zeros((interp.shape[0], mm.node_fraction.size))
+        block[:, idx] = interp
+        blocks.append(block)
+    return np.vstack(blocks)
 
 
 @dataclass(frozen=True)
@@ -213,7 +225,7 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
     s, v, a, _ = prof.sample(t)
     # jerk per element row, sampled just inside its element
     row_t = mm.node_fraction[mm.row_node] * tf
-    lo = np.repeat(mm.starts, len(mm.element_nodes[0])) * tf
+    lo = mm.starts[mm.row_elem] * tf
     hi = lo + 2.0 * mm.row_half_frac * tf
     _, _, _, j_rows = prof.sample(np.clip(row_t, lo + 1e-9, hi - 1e-9))
     _, _, _, j = prof.sample(np.clip(t, 1e-9, tf - 1e-9))
@@ -304,8 +316,8 @@ class Transcription:
         profile = guess_profile(problem)
         if fractions is None and method.align_joints:
             fractions = phase_fractions(profile, mesh.segments)
-        self.mm = mm = mesh_matrices(mesh.segments, mesh.degree, method.dense_points,
-                                     fractions)
+        self.mm = mm = mesh_matrices(mesh.segments, mesh.element_degrees,
+                                     method.dense_points, fractions)
         nx, nu = len(model.state_names), len(model.control_names)
         nn = mm.node_fraction.size
         nr = mm.row_node.size
@@ -421,9 +433,8 @@ class Transcription:
             dyn = Xi @ ca.DM(mm.colloc).T - (F * ca.repmat(half, nx, 1)) \
                 * ca.repmat(inv_sx, 1, nr)
         add(dyn, 0.0, 0.0)
-        nd = mesh.degree + 1
-        left = [k * nd + nd - 1 for k in range(mesh.segments - 1)]  # element rows at joints
-        right = [(k + 1) * nd for k in range(mesh.segments - 1)]
+        right = [int(r) for r in mm.row_start[1:-1]]  # element rows at joints
+        left = [r - 1 for r in right]
 
         def joint_jumps(Y: Any) -> Any:
             """d/dt of the rows of Y (node values) at each joint: left minus right."""
@@ -549,8 +560,7 @@ class Transcription:
             if method.dense_points:
                 # a curved path cuts the chord between check points: obstacles get
                 # OBSTACLE_POINTS per interval (one row each; 5 let a path 1.4 % inside)
-                grid = interior_interpolation(mm, mesh.degree,
-                                              max(method.dense_points, OBSTACLE_POINTS))
+                grid = interior_interpolation(mm, max(method.dense_points, OBSTACLE_POINTS))
                 P = ca.horzcat(P, X[0:3, :] @ ca.DM(grid).T)
             for ob in problem.obstacles:
                 add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]]) / ob.radius_m ** 2, 0.0, inf)

@@ -51,6 +51,13 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     (["--problem", "{dir}/unknown_key.toml"], "unknown key"),
     (["--problem", "{dir}/c1_not_a_list.toml"], "method.c1_states: expected a list"),
     (["--problem", "{dir}/c1_unknown.toml"], "c1_states: theta not a state"),
+    (["--problem", "{dir}/hop.toml", "--degrees", "7,x,7"], "comma-separated integers"),
+    (["--problem", "{dir}/hop.toml", "--degrees", "7,1,7"], "must be >= 2"),
+    (["--problem", "{dir}/hop.toml", "--degrees", "7,7", "--segments", "2"],
+     "--degrees gives the whole mesh"),
+    (["--problem", "{dir}/degrees_not_a_list.toml"], "method.degrees: expected a list"),
+    (["--problem", "{dir}/degrees_and_segments.toml"], "not both"),
+    (["--problem", "{dir}/segments_not_a_number.toml"], "method.segments: expected a number"),
 ])
 def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, message):
     (tmp_path / "bad.toml").write_text("model = [")
@@ -59,6 +66,12 @@ def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, m
     (tmp_path / "unknown_key.toml").write_text(POINT_MASS_TOML.replace("name =", "nmae ="))
     (tmp_path / "c1_not_a_list.toml").write_text(POINT_MASS_TOML + 'c1_states = "px"\n')
     (tmp_path / "c1_unknown.toml").write_text(POINT_MASS_TOML + 'c1_states = ["theta"]\n')
+    (tmp_path / "hop.toml").write_text(POINT_MASS_TOML)
+    (tmp_path / "degrees_not_a_list.toml").write_text(
+        POINT_MASS_TOML.replace("segments = 8\ndegree = 5", 'degrees = "7,5,7"'))
+    (tmp_path / "degrees_and_segments.toml").write_text(POINT_MASS_TOML + "degrees = [7, 5]\n")
+    (tmp_path / "segments_not_a_number.toml").write_text(
+        POINT_MASS_TOML.replace("segments = 8", 'segments = "8"'))
     out = tmp_path / "plan.json"
     argv = ["plan", *[a.format(dir=tmp_path) for a in argv_tail], "--quiet", "--out", str(out)]
     assert main(argv) == 2

@@ -6,6 +6,7 @@ import ruckig
 
 from planner import kinematics, lgl
 from planner.models.point_mass import PointMassModel
+from planner.plan import load_plan
 from planner.problem import (
     Mesh,
     Method,
@@ -15,7 +16,7 @@ from planner.problem import (
     hover_to_hover,
 )
 from planner.solve import SolveError, solve
-from planner.transcription import mesh_matrices
+from planner.transcription import interior_interpolation, mesh_matrices
 from planner.validate import validate_plan
 
 V_MAX, A_MAX, J_MAX = 3.8, 0.8, 0.85
@@ -75,6 +76,47 @@ def test_assembled_galerkin_row_at_a_joint_is_the_weighted_sum_of_collocation_ro
     np.testing.assert_allclose(mm.galerkin[interior], w[2] * mm.colloc[2], atol=1e-13)
 
 
+def test_hp_mesh_matrices_are_exact_on_polynomials_across_elements_of_other_degrees():
+    degrees = (4, 7, 3, 6)
+    mm = mesh_matrices(4, degrees, 3, np.array([0.1, 0.4, 0.2, 0.3]))
+    assert mm.node_fraction.size == sum(degrees) + 1
+    assert mm.row_node.size == sum(n + 1 for n in degrees)
+    assert np.all(np.diff(mm.node_fraction) > 0)
+    assert mm.node_fraction[0] == 0.0 and mm.node_fraction[-1] == pytest.approx(1.0)
+    t = mm.node_fraction
+    f, df, d2f = t ** 3 - t, 3 * t ** 2 - 1, 6 * t  # degree 3: every element holds it
+    # d/dtau = (frac_k / 2) d/dt on element k; each element's own rows
+    np.testing.assert_allclose(mm.colloc @ f, mm.row_half_frac * df[mm.row_node], atol=1e-12)
+    np.testing.assert_allclose(mm.block_d @ (mm.colloc @ f),
+                               mm.row_half_frac ** 2 * d2f[mm.row_node], atol=1e-11)
+    td = mm.dense_fraction
+    assert mm.dense.shape[0] == 3 * sum(degrees) and np.all(np.diff(td) > 0)
+    np.testing.assert_allclose(mm.dense @ f, td ** 3 - td, atol=1e-12)
+    np.testing.assert_allclose(mm.dense_deriv @ f, mm.dense_half_frac * (3 * td ** 2 - 1),
+                               atol=1e-12)
+    np.testing.assert_allclose(mm.dense_elem_rows @ f[mm.row_node], td ** 3 - td, atol=1e-12)
+    # the joint between the degree-7 and degree-3 elements: one hat function, two weights
+    joint = 4 + 7
+    left, right = mm.element_rows(1).stop - 1, mm.element_rows(2).start
+    np.testing.assert_allclose(mm.galerkin[joint], lgl.weights(7)[-1] * mm.colloc[left]
+                               + lgl.weights(3)[0] * mm.colloc[right], atol=1e-13)
+    # obstacle check points: exact too (interpolating t gives the points' own times)
+    grid = interior_interpolation(mm, 15)
+    tg = grid @ t
+    assert grid.shape == (15 * sum(degrees), t.size) and np.all(np.diff(tg) > 0)
+    np.testing.assert_allclose(grid @ f, tg ** 3 - tg, atol=1e-12)
+    with pytest.raises(PlanningInputError, match="3 element degrees for 4 elements"):
+        mesh_matrices(4, (4, 7, 3), 0)
+
+
+def test_an_hp_mesh_is_the_uniform_mesh_when_every_degree_is_the_same():
+    assert Mesh.of_degrees([5, 5, 5]) == Mesh(3, 5)
+    hp = Mesh.of_degrees([8, 5, 5, 8])
+    assert hp.node_count == 27 and hp.degree == 8 and hp.describe() == "[8, 5, 5, 8]"
+    with pytest.raises(PlanningInputError, match="expected 2 degrees"):
+        Mesh(2, 8, (8, 5, 5))
+
+
 @pytest.fixture(scope="module")
 def galerkin_and_collocation_one_segment():
     problem = point_mass_problem()
@@ -110,6 +152,20 @@ def test_moving_joints_reach_the_jerk_limited_bound_without_excess(point_mass_pl
     v = validate_plan(point_mass_plan)
     assert v["rk_max_position_deviation_m"] < 1e-3
     assert max(v["dense_excess"].values()) < 1e-4
+
+
+def test_an_hp_mesh_reaches_the_bound_and_its_plan_file_keeps_each_degree(tmp_path):
+    degrees = (6, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 6)
+    plan = solve(point_mass_problem(), Method(mesh=Mesh.of_degrees(degrees)))
+    bound = ruckig_rest_to_rest_s(50.0, V_MAX, A_MAX, J_MAX)
+    assert bound * (1 - 1e-7) <= plan.tf_s <= bound * (1 + 1e-4)
+    assert [len(s.tau) - 1 for s in plan.segments] == list(degrees)
+    assert plan.node_count == sum(degrees) + 1
+    assert max(validate_plan(plan)["dense_excess"].values()) < 1e-3
+    plan.save(tmp_path / "hp.json")
+    again = load_plan(tmp_path / "hp.json")
+    assert again.problem["method"]["degrees"] == list(degrees)
+    np.testing.assert_allclose(again.segments[0].tau, lgl.nodes(6), atol=1e-15)
 
 
 def test_c1_states_close_the_joints_in_a_warm_second_pass(point_mass_plan):
