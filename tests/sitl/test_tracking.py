@@ -64,16 +64,25 @@ def test_helion_tracks_its_own_paper2_plan_with_feed_forward_within_10_cm_rms() 
     assert with_ff.rms_m < without.rms_m  # the plan's controls do help
 
 
-def _stream_plan(gcs, plan, model, speed: float, rate_hz: float = 50.0):  # type: ignore[no-untyped-def]
+def _setpoints(plan, model, rate_hz: float = 50.0):  # type: ignore[no-untyped-def]
+    """The plan's setpoints at ``rate_hz`` (and 2 s of its end), sampled before the flight:
+    sampled between the hold stream and the plan's, they left a gap the vehicle took for a
+    lost link on a slower machine (2026-12-16: 0.18 s warm, more on the first call,
+    against the 0.33 s of wall time that PX4's 1 s COM_OF_LOSS_T is at --speed 3; the
+    vehicle went to HOLD and never moved)."""
+    t_plan = np.arange(0.0, plan.tf_s + 2.0, 1.0 / rate_hz)
+    return t_plan, *plan_reference(plan, model, t_plan)[:4]
+
+
+def _stream_plan(gcs, plan, setpoints, speed: float):  # type: ignore[no-untyped-def]
     """Stream the plan's setpoints on absolute deadlines of vehicle time (as gcs/ does).
 
     Returns (vehicle time since the stream began (n,), LOCAL_POSITION_NED positions
     (n, 3)). The start is the ATTITUDE clock read just before the first setpoint went out,
     so it lags the true arrival by the link's latency: the caller fits that one offset.
     """
-    period_s = 1.0 / rate_hz
-    t_plan = np.arange(0.0, plan.tf_s + 2.0, period_s)
-    pos, vel, acc, yaw, _ = plan_reference(plan, model, t_plan)
+    t_plan, pos, vel, acc, yaw = setpoints
+    period_s = float(t_plan[1] - t_plan[0])
     mask = 2048  # position, velocity, acceleration and yaw; yaw rate ignored
     t0_ms = latest(gcs, "ATTITUDE").time_boot_ms
     wall0 = time.monotonic()
@@ -114,6 +123,7 @@ def test_paper2_flown_over_udp_mavlink_tracks_like_lockstep(vehicle: str) -> Non
     else:
         plan, extra = load_plan(HELION_PLAN), ["--plan", str(HELION_PLAN)]
         model = make_helion().model
+    setpoints = _setpoints(plan, model)
     args = ["--vehicle", vehicle, "--speed", str(speed), *extra]
     with sitl_process(*args) as (proc, port):
         from mavio.connection import open_connection
@@ -132,7 +142,7 @@ def test_paper2_flown_over_udp_mavlink_tracks_like_lockstep(vehicle: str) -> Non
                 0, 1, 1, 1, 2552, *start, 0, 0, 0, 0, 0, 0, 0.0, 0.0), speed)
             here = latest(gcs, "LOCAL_POSITION_NED")
             assert math.dist((here.x, here.y, here.z), start) < 0.1
-            times, positions = _stream_plan(gcs, plan, model, speed)
+            times, positions = _stream_plan(gcs, plan, setpoints, speed)
         finally:
             gcs.close()
         assert proc.poll() is None
