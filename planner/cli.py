@@ -56,10 +56,7 @@ def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
         except ValueError:
             raise PlannerCliError(f"--degrees expects comma-separated integers such as "
                                   f"8,5,5,8, got {args.degrees!r}") from None
-        if not degs or min(degs) < 2:
-            raise PlannerCliError(f"--degrees: every element degree must be >= 2, got "
-                                  f"{args.degrees!r}")
-        mesh = Mesh.of_degrees(degs)
+        mesh = Mesh.of_degrees(degs)  # degrees < 2: PlanningInputError, exit 2
     else:
         mesh = _uniform_mesh(args, method)
     changes: dict[str, Any] = {"mesh": mesh, "verbose": not args.quiet}

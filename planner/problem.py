@@ -92,8 +92,9 @@ class Mesh:
     def of_degrees(degrees: tuple[int, ...] | list[int]) -> Mesh:
         """An hp mesh, one degree per element."""
         degs = tuple(int(n) for n in degrees)
-        if not degs:
-            raise PlanningInputError("mesh needs at least one element degree, got none")
+        if not degs or min(degs) < 2:
+            raise PlanningInputError(f"mesh degrees {list(degs)}: expected at least one "
+                                     f"element, and every element degree must be >= 2")
         return Mesh(len(degs), max(degs), degs if len(set(degs)) > 1 else ())
 
     def describe(self) -> str:
