@@ -27,7 +27,8 @@ TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_ra
             "speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3", "state_bounds",
             "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method"}
 METHOD_KEYS = {"segments", "degree", "degrees", "transcription", "solver", "smoothing_m_s",
-               "dense_points", "max_iterations", "tolerance", "kink_weight", "c1_states"}
+               "dense_points", "max_iterations", "tolerance", "kink_weight", "c1_states",
+               "moving_mesh"}
 
 
 def _model(name: Any) -> Any:
@@ -136,6 +137,12 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     for key in ("dense_points", "max_iterations"):
         if key in method_data:
             kwargs[key] = int(_number(f"method.{key}", method_data[key]) or 0)
+    if "moving_mesh" in method_data:
+        moving = method_data["moving_mesh"]
+        if not isinstance(moving, bool):
+            raise PlanningInputError(f"method.moving_mesh: expected true or false, "
+                                     f"got {moving!r}")
+        kwargs["moving_mesh"] = moving
     if "c1_states" in method_data:
         names = method_data["c1_states"]
         if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):

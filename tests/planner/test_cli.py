@@ -23,6 +23,7 @@ radius_m = 1.0
 [method]
 segments = 8
 degree = 5
+moving_mesh = false  # 200 iterations to 10.690 s; moving joints: 787 to 10.781 s
 """
 
 
@@ -58,6 +59,7 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     (["--problem", "{dir}/degrees_not_a_list.toml"], "method.degrees: expected a list"),
     (["--problem", "{dir}/degrees_and_segments.toml"], "not both"),
     (["--problem", "{dir}/segments_not_a_number.toml"], "method.segments: expected a number"),
+    (["--problem", "{dir}/moving_not_a_bool.toml"], "method.moving_mesh: expected true or false"),
 ])
 def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, message):
     (tmp_path / "bad.toml").write_text("model = [")
@@ -72,6 +74,8 @@ def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, m
     (tmp_path / "degrees_and_segments.toml").write_text(POINT_MASS_TOML + "degrees = [7, 5]\n")
     (tmp_path / "segments_not_a_number.toml").write_text(
         POINT_MASS_TOML.replace("segments = 8", 'segments = "8"'))
+    (tmp_path / "moving_not_a_bool.toml").write_text(
+        POINT_MASS_TOML.replace("moving_mesh = false", 'moving_mesh = "no"'))
     out = tmp_path / "plan.json"
     argv = ["plan", *[a.format(dir=tmp_path) for a in argv_tail], "--quiet", "--out", str(out)]
     assert main(argv) == 2
