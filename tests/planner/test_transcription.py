@@ -120,7 +120,9 @@ def test_an_hp_mesh_is_the_uniform_mesh_when_every_degree_is_the_same():
 @pytest.fixture(scope="module")
 def galerkin_and_collocation_one_segment():
     problem = point_mass_problem()
-    mesh = Mesh(1, 20)
+    # degree 16: 30 and 35 iterations, both 19.21767 s (degree 20 took 396 and 339; at
+    # 12 and 14 the two stop in different local minima, 0.2 % and 0.9 % apart)
+    mesh = Mesh(1, 16)
     gal = solve(problem, Method(mesh=mesh, transcription="galerkin", moving_mesh=False))
     col = solve(problem, Method(mesh=mesh, transcription="collocation", moving_mesh=False))
     return gal, col
@@ -205,11 +207,32 @@ def test_sqp_path_runs_and_never_returns_its_failed_solve_as_a_plan():
     assert err.value.exit_code == 3 and "sqp did not converge" in str(err.value)
 
 
-@pytest.mark.parametrize("obstacle", [Sphere((12.0, 0.5, -10.0), 2.0),
-                                      VerticalCylinder((12.0, -0.5), 2.0)])
-def test_plans_go_around_obstacles_everywhere(obstacle):
-    problem = point_mass_problem(distance_m=24.0, obstacles=(obstacle,))
-    plan = solve(problem, Method(mesh=Mesh(10, 5)))
+SPHERE = Sphere((12.0, 0.5, -10.0), 2.0)
+CYLINDER = VerticalCylinder((12.0, -0.5), 2.0)
+# The cylinder on 10 elements is the case where, before the true a and J of the velocity
+# polynomials were bounded between nodes, the detour beat the straight-line bound
+# (11.997 s against 12.007 s, measured again 2026-12-16 with those rows taken out; on 6
+# elements it did not: 12.066 s). The sphere needs no such mesh: 6 elements, 10x faster.
+OBSTACLE_MESHES = {"sphere": (SPHERE, Mesh(6, 5)), "cylinder": (CYLINDER, Mesh(10, 5))}
+
+
+@pytest.fixture(scope="module")
+def obstacle_plans():
+    plans = {}
+
+    def plan_for(name):
+        if name not in plans:
+            obstacle, mesh = OBSTACLE_MESHES[name]
+            plans[name] = solve(point_mass_problem(distance_m=24.0, obstacles=(obstacle,)),
+                                Method(mesh=mesh))
+        return plans[name]
+    return plan_for
+
+
+@pytest.mark.parametrize("name", sorted(OBSTACLE_MESHES))
+def test_plans_go_around_obstacles_everywhere(obstacle_plans, name):
+    obstacle = OBSTACLE_MESHES[name][0]
+    plan = obstacle_plans(name)
     t = np.linspace(0.0, plan.tf_s, 4001)
     p = plan.position_ned_m(t)
     if isinstance(obstacle, Sphere):
@@ -220,12 +243,10 @@ def test_plans_go_around_obstacles_everywhere(obstacle):
     assert validate_plan(plan)["dense_excess"]["obstacle_0"] < 1e-3
 
 
-def test_a_detour_cannot_beat_the_straight_line_bound():
+def test_a_detour_cannot_beat_the_straight_line_bound(obstacle_plans):
     # The lifted speed s is |V| only at the nodes; before the true a and J of the
     # velocity polynomials were bounded between nodes, this detour beat the bound.
-    obstacle = VerticalCylinder((12.0, -0.5), 2.0)
-    plan = solve(point_mass_problem(distance_m=24.0, obstacles=(obstacle,)),
-                 Method(mesh=Mesh(10, 5)))
+    plan = obstacle_plans("cylinder")
     assert plan.tf_s >= kinematics.rest_to_rest_time_s(24.0, V_MAX, A_MAX, J_MAX)
 
 
