@@ -26,8 +26,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check planner gcs sitl logs mavio mintraj tests bench
 	$(BIN)/mypy
 
+# Two workers (pytest-xdist): the compute-only tests (planner solves) on one, the tests
+# that fly a vehicle in real time on the other (tests/conftest.py groups them).
+# TEST_WORKERS=0 runs everything in this process, one test after another.
+TEST_WORKERS ?= 2
 test: lint
-	$(BIN)/python -m pytest tests
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=15 tests
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
