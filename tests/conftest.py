@@ -28,10 +28,17 @@ PLAN_WAIT_S = 900.0  # another worker's paper-2 solve (600 s subprocess timeout)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     if not config.pluginmanager.hasplugin("xdist"):
         return
+    compute: set[int] = set()
     for item in items:
         rel = Path(str(item.fspath)).resolve().relative_to(ROOT).as_posix()
         group = "compute" if rel.startswith(COMPUTE_ONLY) else "realtime"
         item.add_marker(pytest.mark.xdist_group(group))
+        if group == "compute":
+            compute.add(id(item))
+    # The real-time worker meets the paper-2 plan first (tests/e2e) and solves it; the
+    # compute worker takes its paper-2 tests last, by when the plan is on disk, rather
+    # than idling at the lock (89 s in the first two-worker run).
+    items.sort(key=lambda it: id(it) in compute and "paper2_plan_path" in it.fixturenames)
 
 
 def _plan_paper2(out: Path) -> None:

@@ -170,14 +170,16 @@ def _worst_joint_jumps(plan):
 
 
 def test_paper_1_on_8_elements_converges_from_the_guess_when_the_warm_pass_does_not():
-    # The bench's N = 40 (8 x 5): from the C0 optimum (kinked, 20.13 s) the C1 pass takes
-    # about 1500 iterations, more than the 1000 allowed; the full NLP from the kinematic
-    # guess converges in about 500. The plan is that third stage's, C1 at every joint.
+    # The bench's N = 40 (8 x 5): the C0 pass takes about 100 iterations; from its optimum
+    # (kinked, 20.13 s) the C1 pass needs about 1500; the full NLP from the kinematic
+    # guess converges in 501 (BENCHMARKS.md: 1604 in all with 1000 allowed per pass).
+    # 600 per pass here makes the C1 pass give up sooner. The plan is the third
+    # stage's, C1 at every joint.
     from planner.examples import RIGID_BODY_C1
     from planner.problem import Mesh
 
     ex = EXAMPLES["paper-1"]
-    plan = solve(ex.build(), Method(mesh=Mesh(8, 5), **ex.method))
+    plan = solve(ex.build(), Method(mesh=Mesh(8, 5), **{**ex.method, "max_iterations": 600}))
     stages = plan.solver["stages"]
     assert [s["stage"] for s in stages] == [
         "fixed joints, C0 joints", "fixed joints, C1 joints",
