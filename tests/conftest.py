@@ -41,24 +41,6 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     items.sort(key=lambda it: id(it) in compute and "paper2_plan_path" in it.fixturenames)
 
 
-COMPUTE_NICENESS = 10  # a solve's CPU share next to a flight's processes: about 1 : 10
-_niced: list[bool] = []
-
-
-@pytest.fixture(autouse=True)
-def _compute_yields_to_flights(request: pytest.FixtureRequest) -> None:
-    """On the compute worker, lower this process's priority (once; its solver
-    subprocesses inherit it), so that the flight on the other worker gets the CPU when
-    it needs it. Measured: with both at the same priority, the signed-flight test (an
-    attacker flooding the port) beside a solve tracked with a 1.93 m worst error against
-    its 1 m limit."""
-    marker = request.node.get_closest_marker("xdist_group")
-    if (hasattr(request.config, "workerinput") and marker is not None
-            and marker.args and marker.args[0] == "compute" and not _niced):
-        os.nice(COMPUTE_NICENESS)
-        _niced.append(True)
-
-
 def _plan_paper2(out: Path) -> None:
     done = subprocess.run([sys.executable, "-m", "mintraj", "plan", "--example", "paper-2",
                            "--out", str(out)], env=SUBPROCESS_ENV, capture_output=True, text=True,
