@@ -37,7 +37,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             compute.add(id(item))
     # The real-time worker meets the paper-2 plan first (tests/e2e) and solves it; the
     # compute worker takes its paper-2 tests last, by when the plan is on disk, rather
-    # than idling at the lock (89 s in the first two-worker run).
+    # than idling at the lock (89 s in the first two-worker run). In one process (the
+    # default) this only moves those tests to the end of the run; the plan is solved once
+    # either way.
     items.sort(key=lambda it: id(it) in compute and "paper2_plan_path" in it.fixturenames)
 
 
