@@ -59,26 +59,60 @@ def now_ticks() -> int:
     return int((max(time.time(), _EPOCH_2015_S) - _EPOCH_2015_S) * 100_000)
 
 
+def _fresh(signing: Any, frame: bytes | bytearray, src_system: int,
+           src_component: int) -> int | None:
+    """The frame's signing timestamp if its HMAC verifies and it is no replay, else None.
+
+    ``frame`` is one whole signed MAVLink 2 frame (header to signature). Stores nothing.
+    """
+    if signing.secret_key is None:
+        return None
+    digest = hashlib.sha256(signing.secret_key + bytes(frame[:-6])).digest()[:6]
+    if not hmac.compare_digest(digest, bytes(frame[-6:])):
+        return None
+    tlow, thigh = _UNPACK_TS.unpack(bytes(frame[-12:-6]))
+    timestamp = tlow + (thigh << 32)
+    last = signing.stream_timestamps.get((frame[-13], src_system, src_component))
+    if last is not None:
+        if timestamp <= last:
+            return None  # a replay, or a packet reordered behind a newer one
+    elif timestamp + _ONE_MINUTE_TICKS < signing.timestamp:
+        return None  # a new stream must be no more than a minute old
+    return int(timestamp)
+
+
 def _verified_first(self: Any, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
     """pymavlink's signature check, reordered: HMAC first, replay window second."""
     signing = self.signing
-    if signing.secret_key is None:
+    timestamp = _fresh(signing, msgbuf, src_system, src_component)
+    if timestamp is None:
         return False
-    digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]
-    if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
-        return False
-    tlow, thigh = _UNPACK_TS.unpack(bytes(msgbuf[-12:-6]))
-    timestamp = tlow + (thigh << 32)
-    stream_key = (msgbuf[-13], src_system, src_component)
-    last = signing.stream_timestamps.get(stream_key)
-    if last is not None:
-        if timestamp <= last:
-            return False  # a replay, or a packet reordered behind a newer one
-    elif timestamp + _ONE_MINUTE_TICKS < signing.timestamp:
-        return False  # a new stream must be no more than a minute old
-    signing.stream_timestamps[stream_key] = timestamp
+    signing.stream_timestamps[(msgbuf[-13], src_system, src_component)] = timestamp
     signing.timestamp = max(signing.timestamp, timestamp)
     return True
+
+
+def holds_a_fresh_signed_frame(mav: Any, datagram: bytes) -> bool:
+    """Could any frame in ``datagram`` pass ``mav``'s signature check? (Nothing stored.)
+
+    A cheap gate before pymavlink's pure-Python parser (about 40 us a datagram on a 2 GHz
+    Xeon against a few us here), so that a flood of unsigned, wrong-key or replayed
+    packets costs a signed vehicle little CPU: without it, 9000 such datagrams a second
+    took the SITL's clock 0.2-0.5 s behind real time. Every 0xFD byte is tried as the
+    start of a MAVLink 2 frame (10-byte header, payload, 2-byte CRC, then the 13-byte
+    signature when incompat flag 0x01 is set), so whatever frame pymavlink's robust
+    parser could find and accept is found here too; MAVLink 1 frames are never signed.
+    """
+    n = len(datagram)
+    i = datagram.find(0xFD)
+    while i >= 0:
+        if i + 10 <= n and datagram[i + 2] & 0x01:
+            end = i + 25 + datagram[i + 1]
+            if end <= n and _fresh(mav.signing, datagram[i:end], datagram[i + 5],
+                                   datagram[i + 6]) is not None:
+                return True
+        i = datagram.find(0xFD, i + 1)
+    return False
 
 
 def enable_signing(conn: Any, key: bytes, sign_outgoing: bool = True,

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from mavio.signing import enable_signing_mav
+from mavio.signing import enable_signing_mav, holds_a_fresh_signed_frame
 from sitl.guidance import GotoShaper, global_to_ned
 from sitl.mission import GLOBAL_FRAMES, LOCAL_FRAMES, RELATIVE_FRAMES, MissionProtocol
 from sitl.modes import Mode, requested_mode
@@ -166,6 +166,9 @@ class Autopilot(Telemetry):
     def handle_datagram(self, data: bytes) -> None:
         self.counters["datagrams"] += 1
         mav = self.mav
+        if self.config.signing_key is not None and not holds_a_fresh_signed_frame(mav, data):
+            self.counters["bad_data"] += 1  # unsigned, wrong key or replayed: not parsed
+            return
         mav.buf = bytearray()  # one datagram, one parse: no leftovers between datagrams
         mav.buf_index = 0
         mav.expected_length = self.mavlink.HEADER_LEN_V1 + 2

@@ -102,7 +102,12 @@ def handle(args: argparse.Namespace) -> int:
         sim.run()
     finally:
         sim.close()
-    print(f"sitl: stopped at t = {sim.vehicle.time_s:.1f} s vehicle time", file=sys.stderr)
+    c = sim.autopilot.counters
+    print(f"sitl: stopped at t = {sim.vehicle.time_s:.1f} s vehicle time; "
+          f"{c['datagrams']} datagrams in ({c['bad_data']} bad or unsigned, "
+          f"{c['rejected_setpoints']} setpoints rejected); clock slipped "
+          f"{sim.stats['lag_resets']:.0f} times ({sim.stats['slipped_s']:.2f} s), largest lag "
+          f"{sim.stats['max_lag_s']:.3f} s", file=sys.stderr)
     return 0
 
 

@@ -43,6 +43,14 @@ from sitl.vehicles import SimVehicle, make_quadrotor
 VEHICLES = ("quadrotor", "helion")
 LOCKSTEP_IDLE_S = 1.0
 LOCKSTEP_LEAD_S = 1.0
+# Each pass of the loop reads datagrams for at most RX_BUDGET_S of wall time (in batches
+# of RX_BATCH) and then steps the physics for at most PHYSICS_BUDGET_S, so a flood costs
+# datagrams (the socket buffer overflows and the kernel drops them, as a saturated radio
+# link would) and never the control loop's share of the CPU, as on an autopilot whose
+# MAVLink receiver runs below the controllers.
+RX_BUDGET_S = 0.005
+RX_BATCH = 32
+PHYSICS_BUDGET_S = 0.005
 AUTOPILOTS = ("px4", "ardupilot")
 
 
@@ -148,7 +156,8 @@ class Sitl:
         self._thread: threading.Thread | None = None
         self.ready = threading.Event()
         self.error: BaseException | None = None
-        self.stats = {"steps": 0, "wall_s": 0.0, "lag_resets": 0}
+        self.stats: dict[str, float] = {"steps": 0, "wall_s": 0.0, "lag_resets": 0,
+                                        "slipped_s": 0.0, "max_lag_s": 0.0}
 
     # ---- the in-process API -----------------------------------------------------------
     @property
@@ -211,8 +220,13 @@ class Sitl:
         sim0 = v.time_s
         k = 0
         while not self._stop.is_set():
-            for data in link.receive():
-                ap.handle_datagram(data)
+            rx_deadline = time.monotonic() + RX_BUDGET_S
+            while True:
+                batch = link.receive(RX_BATCH)
+                for data in batch:
+                    ap.handle_datagram(data)
+                if len(batch) < RX_BATCH or time.monotonic() > rx_deadline:
+                    break
             now = time.monotonic()
             target = sim0 + (now - wall0) * speed
             if lockstep and now - ap.newest_setpoint_wall_s < LOCKSTEP_IDLE_S:
@@ -221,7 +235,7 @@ class Sitl:
                 target = max(v.time_s, min(ap.newest_setpoint_ms / 1000.0,
                                            arrival_s + LOCKSTEP_LEAD_S))
                 wall0, sim0 = now, target  # real time resumes from here when idle
-            deadline = now + 0.005
+            deadline = now + PHYSICS_BUDGET_S
             while v.time_s + dt <= target + 1e-9:
                 if env.active:
                     env.fill(v.wind, v.noise)
@@ -233,8 +247,12 @@ class Sitl:
                         self._emit()
                 if time.monotonic() > deadline:
                     break
-            if not lockstep and target - v.time_s > 0.5:  # cannot keep up: the clock slips
+            lag_s = target - v.time_s
+            if not lockstep and lag_s > self.stats["max_lag_s"]:
+                self.stats["max_lag_s"] = lag_s
+            if not lockstep and lag_s > 0.5:  # cannot keep up: the clock slips
                 self.stats["lag_resets"] += 1
+                self.stats["slipped_s"] += lag_s
                 wall0 = time.monotonic()
                 sim0 = v.time_s
             wait_s = (v.time_s + dt - target) / speed

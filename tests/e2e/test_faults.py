@@ -276,4 +276,13 @@ def test_signed_flight_flies_and_an_attacker_on_the_port_achieves_nothing(tmp_pa
              if start <= t <= end + 0.5 and m.get_srcComponent() == 1]  # type: ignore
     assert beats and all(m.custom_mode == PX4_OFFBOARD and m.base_mode & 128  # type: ignore
                          for m in beats)
-    assert "signed" in (tmp_path / "sitl.log").read_text()
+    sitl_log = (tmp_path / "sitl.log").read_text()
+    assert "signed" in sitl_log
+    # The vehicle's own account (its stop line): every attack datagram turned away, and
+    # the clock kept. Before the signature gate ahead of the parser, 9000 such datagrams a
+    # second put it 0.2-0.5 s behind real time in 3 runs of 9 (and 1.1-2 m off the plan).
+    tail = sitl_log.rsplit("sitl: stopped", 1)[1]
+    rejected = int(tail.split(" datagrams in (", 1)[1].split(" bad", 1)[0])
+    lag_s = float(tail.split("largest lag ", 1)[1].split(" s", 1)[0])
+    assert rejected >= 0.9 * attacks[0], tail  # the kernel may drop a few under load
+    assert lag_s < 0.1, tail

@@ -7,6 +7,8 @@ import socket
 import time
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavio.connection import open_connection
@@ -14,6 +16,7 @@ from mavio.signing import (
     _ONE_MINUTE_TICKS,
     enable_signing,
     enable_signing_mav,
+    holds_a_fresh_signed_frame,
     key_from_passphrase,
     now_ticks,
 )
@@ -95,3 +98,32 @@ def test_stock_pymavlink_check_would_be_locked_out_by_the_same_forgery() -> None
     stock.parse_buffer(_signed_command(WRONG, future))
     out = stock.parse_buffer(_signed_command(KEY)) or []
     assert all(m.get_type() == "BAD_DATA" for m in out), "pymavlink fixed its defect?"
+
+
+PIECES = ("genuine", "replay", "unsigned", "wrong key", "truncated", "noise")
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.sampled_from(PIECES), min_size=1, max_size=4), st.binary(max_size=12))
+def test_the_gate_before_the_parser_keeps_everything_the_parser_would_accept(
+        pieces: list[str], noise: bytes) -> None:
+    """``holds_a_fresh_signed_frame`` runs before pymavlink's parser on a signed vehicle, so
+    what it turns away is never parsed: it must pass every datagram from which the parser
+    would take a message, and (short of forging an HMAC) turn away every other."""
+    vehicle = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    vehicle.robust_parsing = True
+    enable_signing_mav(vehicle, KEY)
+    seen = _signed_command(KEY)
+    vehicle.parse_buffer(seen)  # from now on a replay
+    make = {"genuine": lambda: _signed_command(KEY), "replay": lambda: seen,
+            "unsigned": _unsigned_command, "wrong key": lambda: _signed_command(WRONG),
+            "truncated": lambda: _signed_command(KEY)[:-3], "noise": lambda: noise}
+    datagram = b"".join(make[p]() for p in pieces)
+    gate = holds_a_fresh_signed_frame(vehicle, datagram)
+    vehicle.buf, vehicle.buf_index = bytearray(), 0  # one datagram, one parse (as the SITL)
+    vehicle.expected_length = mavlink.HEADER_LEN_V1 + 2
+    taken = [m for m in vehicle.parse_buffer(datagram) or [] if m.get_type() != "BAD_DATA"]
+    if taken:
+        assert gate, f"the gate dropped a datagram the parser accepts: {pieces}"
+    if "genuine" not in pieces:
+        assert not gate, f"the gate passed a datagram with no fresh signed frame: {pieces}"
