@@ -35,12 +35,18 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         item.add_marker(pytest.mark.xdist_group(group))
         if group == "compute":
             compute.add(id(item))
-    # The real-time worker meets the paper-2 plan first (tests/e2e) and solves it; the
-    # compute worker takes its paper-2 tests last, by when the plan is on disk, rather
-    # than idling at the lock (89 s in the first two-worker run). In one process (the
-    # default) this only moves those tests to the end of the run; the plan is solved once
+    # The compute worker solves the paper-2 plan first (its planner tests that read it
+    # run first) and the real-time worker flies it last (tests/e2e), by when it is on
+    # disk: the solve is compute, and a flight beside it should not wait at the lock. In
+    # one process (the default) this only moves those tests; the plan is solved once
     # either way.
-    items.sort(key=lambda it: id(it) in compute and "paper2_plan_path" in it.fixturenames)
+    def rank(item: pytest.Item) -> int:
+        uses_plan = "paper2_plan_path" in item.fixturenames
+        if id(item) in compute:
+            return 0 if uses_plan else 1
+        return 3 if uses_plan else 2
+
+    items.sort(key=rank)
 
 
 def _plan_paper2(out: Path) -> None:

@@ -169,29 +169,6 @@ def _worst_joint_jumps(plan):
     return dict(zip(plan.state_names, np.max(np.abs(jumps), axis=0), strict=True))
 
 
-def test_paper_1_on_8_elements_converges_from_the_guess_when_the_warm_pass_does_not():
-    # The bench's N = 40 (8 x 5): the C0 pass takes about 100 iterations; from its optimum
-    # (kinked, 20.13 s) the C1 pass needs about 1500; the full NLP from the kinematic
-    # guess converges in 501 (BENCHMARKS.md: 1604 in all with 1000 allowed per pass).
-    # 600 per pass here makes the C1 pass give up sooner. The plan is the third
-    # stage's, C1 at every joint.
-    from planner.examples import RIGID_BODY_C1
-    from planner.problem import Mesh
-
-    ex = EXAMPLES["paper-1"]
-    plan = solve(ex.build(), Method(mesh=Mesh(8, 5), **{**ex.method, "max_iterations": 600}))
-    stages = plan.solver["stages"]
-    assert [s["stage"] for s in stages] == [
-        "fixed joints, C0 joints", "fixed joints, C1 joints",
-        "fixed joints, C1 joints from the guess"]
-    assert [s["success"] for s in stages] == [True, False, True]
-    assert plan.solver["plan_from_stage"] == "fixed joints, C1 joints from the guess"
-    assert plan.tf_s == pytest.approx(stages[-1]["tf_s"], rel=1e-9)
-    worst = _worst_joint_jumps(plan)
-    for name in (*RIGID_BODY_C1, "u", "v", "w"):
-        assert worst[name] < 1e-5, name
-
-
 def test_paper_2_rk_deviation_under_its_own_controls_is_decimetres_at_most(paper_2):
     # Under the element polynomials the transcription solved for; the seed's cubic
     # spline through the node controls is reported beside it and is what an open-loop

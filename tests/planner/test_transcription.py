@@ -188,6 +188,29 @@ def test_c1_states_close_the_joints_in_a_warm_second_pass(point_mass_plan):
     assert plan.problem["method"]["c1_states"] == list(method.c1_states)
 
 
+def test_when_the_warm_c1_pass_fails_the_full_nlp_from_the_guess_gives_the_plan(
+        point_mass_plan):
+    # The same NLP as above, with 27 iterations per pass: the C0 pass takes 20, the warm
+    # C1 pass needs 31 and the full NLP from the kinematic guess 24 (measured 2026-12-16;
+    # 27 is mid-way, so a platform's rounding moving a count by a few keeps the chain).
+    # HeLion meets this for real: paper-1 on 8 x 5, C1 pass 1472 iterations where the
+    # cold one takes 501 (BENCHMARKS.md, N = 40; 200 s a run, so not in the suite).
+    method = Method(mesh=Mesh(12, 5), c1_states=("px", "py", "pz"), max_iterations=27)
+    plan = solve(point_mass_problem(), method)
+    stages = plan.solver["stages"]
+    assert [(s["stage"], s["success"]) for s in stages] == [
+        ("moving joints, C0 joints", True), ("moving joints, C1 joints", False),
+        ("moving joints, C1 joints from the guess", True)]
+    assert plan.solver["plan_from_stage"] == "moving joints, C1 joints from the guess"
+    assert plan.tf_s == pytest.approx(stages[-1]["tf_s"], rel=1e-9)
+    for k in range(len(plan.segments) - 1):
+        t = plan.segments[k].t_s[-1]
+        jump = (plan.states_at([t - 1e-9], derivative=1)
+                - plan.states_at([t + 1e-9], derivative=1))[0]
+        assert np.max(np.abs(jump[[0, 1, 2]])) < 1e-6
+    assert plan.tf_s == pytest.approx(point_mass_plan.tf_s, rel=1e-4)
+
+
 def test_an_unknown_c1_state_is_a_one_line_input_error_before_any_solve():
     with pytest.raises(PlanningInputError, match="c1_states: theta not a state") as err:
         solve(point_mass_problem(), Method(mesh=Mesh(12, 5), c1_states=("theta",)))
