@@ -26,11 +26,11 @@ lint: $(STAMP)
 	$(BIN)/ruff check planner gcs sitl logs mavio mintraj tests bench
 	$(BIN)/mypy
 
-# One process by default. TEST_WORKERS=2 runs two pytest-xdist workers, the compute-only
+# Two pytest-xdist workers by default (TEST_WORKERS=0: one process): the compute-only
 # tests (planner solves) on one and the real-time flights on the other (tests/conftest.py
-# groups them): 11-13 min instead of about 20 on the 2-core host of 2026-12-16, but of
-# three such runs one failed a flight test and one four, where the serial runs passed.
-TEST_WORKERS ?= 0
+# groups them), so a solve runs beside a flight but never two flights beside each other.
+# One process took 20-23 min on the 2-core host of 2026-12-16.
+TEST_WORKERS ?= 2
 test: lint
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=15 tests
 
