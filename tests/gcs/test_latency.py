@@ -39,8 +39,12 @@ def test_the_probe_reads_a_relays_fixed_delay_in_vehicle_seconds(speed):
         link.wait_vehicle(10.0)
         est = _probe(link, 20, 10.0).estimate()
     assert est is not None and est.samples >= 20, est
-    # loopback and two Python processes add a little; a delay of 0 would read ~0.5 ms
-    assert 0.029 <= est.one_way_s <= 0.040, est.describe()
+    # Loopback and three Python processes add a little wall time (a delay of 0 reads
+    # ~0.5 ms), and the vehicle clock multiplies it by the speed: allow 10 ms of vehicle
+    # time or 5 ms of wall time each way, whichever is more. (Seen 2026-12-16, a solve
+    # on the other core: 41.9 ms at speed 4, i.e. 3 ms of wall time over the delay.)
+    # Read in wall seconds it would be 7.5 ms at speed 4; scaled twice, 120 ms.
+    assert 0.029 <= est.one_way_s <= 0.030 + max(0.010, 0.005 * speed), est.describe()
     assert est.round_trip_min_s >= 0.058, est.describe()
 
 

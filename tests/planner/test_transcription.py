@@ -170,6 +170,17 @@ def test_an_hp_mesh_reaches_the_bound_and_its_plan_file_keeps_each_degree(tmp_pa
     np.testing.assert_allclose(again.segments[0].tau, lgl.nodes(6), atol=1e-15)
 
 
+def _largest_position_rate_jump_m_s(plan):
+    """max |d(px, py, pz)/dt left - right| over the element joints."""
+    jumps = [0.0]
+    for seg in plan.segments[:-1]:
+        t = seg.t_s[-1]
+        jump = (plan.states_at([t - 1e-9], derivative=1)
+                - plan.states_at([t + 1e-9], derivative=1))[0]
+        jumps.append(float(np.max(np.abs(jump[[0, 1, 2]]))))
+    return max(jumps)
+
+
 def test_c1_states_close_the_joints_in_a_warm_second_pass(point_mass_plan):
     # positions only: the accelerations' derivative is the jerk, bang-bang with its
     # switches at the moving joints, so C1 there would be a different (slower) problem
@@ -179,11 +190,7 @@ def test_c1_states_close_the_joints_in_a_warm_second_pass(point_mass_plan):
     assert [s["stage"] for s in stages] == ["moving joints, C0 joints",
                                             "moving joints, C1 joints"]
     assert all(s["success"] for s in stages)
-    for k in range(len(plan.segments) - 1):
-        t = plan.segments[k].t_s[-1]
-        jump = (plan.states_at([t - 1e-9], derivative=1)
-                - plan.states_at([t + 1e-9], derivative=1))[0]
-        assert np.max(np.abs(jump[[0, 1, 2]])) < 1e-6
+    assert _largest_position_rate_jump_m_s(plan) < 1e-6
     assert plan.tf_s == pytest.approx(point_mass_plan.tf_s, rel=1e-4)
     assert plan.problem["method"]["c1_states"] == list(method.c1_states)
 
@@ -203,11 +210,7 @@ def test_when_the_warm_c1_pass_fails_the_full_nlp_from_the_guess_gives_the_plan(
         ("moving joints, C1 joints from the guess", True)]
     assert plan.solver["plan_from_stage"] == "moving joints, C1 joints from the guess"
     assert plan.tf_s == pytest.approx(stages[-1]["tf_s"], rel=1e-9)
-    for k in range(len(plan.segments) - 1):
-        t = plan.segments[k].t_s[-1]
-        jump = (plan.states_at([t - 1e-9], derivative=1)
-                - plan.states_at([t + 1e-9], derivative=1))[0]
-        assert np.max(np.abs(jump[[0, 1, 2]])) < 1e-6
+    assert _largest_position_rate_jump_m_s(plan) < 1e-6
     assert plan.tf_s == pytest.approx(point_mass_plan.tf_s, rel=1e-4)
 
 
