@@ -179,6 +179,109 @@ def lockstep_udp(vehicle_name: str) -> dict[str, float]:
     return {"factor": sim_s / wall, "cpu_per_sim_s": cpu / sim_s}
 
 
+def _bad_datagrams(key: bytes) -> dict[str, bytes]:
+    """What an attacker on a signed vehicle's port sends: a setpoint 40 m away, unsigned,
+    signed with the wrong key, and a genuine one replayed."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from mavio.signing import enable_signing_mav, key_from_passphrase
+
+    def setpoint(signing_key: bytes | None) -> bytes:
+        mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        if signing_key is not None:
+            enable_signing_mav(mav, signing_key)
+        return bytes(mav.set_position_target_local_ned_encode(
+            0, 1, 1, 1, 0b110111111000, -40.0, 0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav))
+
+    return {"unsigned": setpoint(None), "wrong key": setpoint(key_from_passphrase("wrong")),
+            "replayed": setpoint(key)}
+
+
+def rejection_cost(repeats: int = 5000) -> list[dict[str, float | str]]:
+    """Per bad datagram on a signed vehicle: Autopilot.handle_datagram (signature gate
+    first) against pymavlink parsing the same bytes (the peer: what the vehicle did before
+    the gate, and still does for what passes it)."""
+    from mavio.signing import key_from_passphrase
+    from sitl import Sitl, SitlConfig
+
+    key = key_from_passphrase("bench key")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    sim = Sitl(SitlConfig(mavlink=f"udpin://127.0.0.1:{port}", signing_key=key))
+    ap = sim.autopilot
+    rows: list[dict[str, float | str]] = []
+    try:
+        bad = _bad_datagrams(key)
+        ap.handle_datagram(bad["replayed"])  # taken once: from now on a replay
+        for kind, data in bad.items():
+            t = time.perf_counter()
+            for _ in range(repeats):
+                ap.handle_datagram(data)
+            gate_us = (time.perf_counter() - t) / repeats * 1e6
+            mav = ap.mav
+            t = time.perf_counter()
+            for _ in range(repeats):
+                mav.buf, mav.buf_index = bytearray(), 0
+                mav.parse_buffer(data)
+            parse_us = (time.perf_counter() - t) / repeats * 1e6
+            rows.append({"kind": kind, "gate_us": gate_us, "parse_us": parse_us})
+    finally:
+        sim.close()
+    return rows
+
+
+def _flood(port: int, datagrams: list[bytes], wall_s: float, burst: int) -> None:
+    end = time.monotonic() + wall_s
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        while time.monotonic() < end:
+            for _ in range(burst):
+                for data in datagrams:
+                    s.sendto(data, ("127.0.0.1", port))
+            time.sleep(0.005)
+
+
+def flooded(rate_burst: int, wall_s: float = 4.0) -> dict[str, float]:
+    """A signed SITL process at --speed 2 (udpin), flooded from another process with the
+    three bad datagrams in bursts every 5 ms; the vehicle's own stop line gives how many
+    it took in and turned away and how far its clock fell behind real time."""
+    import multiprocessing
+
+    from mavio.signing import key_from_passphrase
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    key_file = ROOT / "bench" / "results" / "flood-key.tmp"  # ignored by git
+    key_file.parent.mkdir(parents=True, exist_ok=True)
+    key_file.write_text("bench key\n")
+    env = dict(os.environ, MAVLINK20="1", OMP_NUM_THREADS="1")
+    proc = subprocess.Popen([sys.executable, "-m", "sitl", "--mavlink",
+                             f"udpin://127.0.0.1:{port}", "--speed", "2", "--signing-key",
+                             str(key_file)], stderr=subprocess.PIPE, text=True, env=env,
+                            cwd=ROOT)
+    try:
+        assert proc.stderr is not None
+        proc.stderr.readline()  # sitl: ready
+        time.sleep(1.0)
+        datagrams = list(_bad_datagrams(key_from_passphrase("bench key")).values())
+        cpu0 = _cpu_s(proc.pid)
+        attacker = multiprocessing.get_context("spawn").Process(
+            target=_flood, args=(port, datagrams, wall_s, rate_burst))
+        attacker.start()
+        attacker.join(wall_s + 30)
+        cpu = _cpu_s(proc.pid) - cpu0
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=10)
+    tail = err.rsplit("sitl: stopped", 1)[1]
+    taken = int(tail.split("; ", 1)[1].split(" datagrams in", 1)[0])
+    rejected = int(tail.split(" datagrams in (", 1)[1].split(" bad", 1)[0])
+    lag_s = float(tail.split("largest lag ", 1)[1].split(" s", 1)[0])
+    return {"taken_per_s": taken / wall_s, "rejected": rejected, "taken": taken,
+            "lag_s": lag_s, "cpu_share": cpu / wall_s}
+
+
 def run() -> str:
     lines = ["## SITL (bench/sitl_bench.py)", ""]
     lines += ["Lockstep, no link: the paper-2 plan flown from 50 Hz setpoints in-process "
@@ -214,6 +317,27 @@ def run() -> str:
     for vehicle in ("helion", "quadrotor"):
         r = lockstep_udp(vehicle)
         lines.append(f"| {vehicle} | {r['factor']:.0f}x | {r['cpu_per_sim_s'] * 1000:.1f} ms |")
+    lines += ["", "A signed vehicle turning bad datagrams away (a setpoint 40 m off: "
+              "unsigned, wrong key, a genuine one replayed). Per datagram: the vehicle's "
+              "handler, whose signature gate runs before pymavlink's parser, against that "
+              "parser on the same bytes (the peer).", "",
+              "| datagram | vehicle (gate first) | pymavlink parse (peer) | ratio |",
+              "|---|---|---|---|"]
+    for r in rejection_cost():
+        lines.append(f"| {r['kind']} | {r['gate_us']:.1f} us | {r['parse_us']:.1f} us | "
+                     f"{float(r['parse_us']) / float(r['gate_us']):.0f}x |")
+    lines += ["", "Flooded: a signed SITL process at `--speed 2` and another process "
+              "sending those three datagrams in bursts every 5 ms for 4 s; the figures "
+              "are the vehicle's own stop line (`sitl: stopped ...`). The peer is the "
+              "same vehicle with a light flood. (The replayed setpoint is genuine the "
+              "first time the vehicle sees it: one datagram is taken.)", "",
+              "| flood | datagrams taken in per s | turned away | largest clock lag | "
+              "SITL CPU share |", "|---|---|---|---|---|"]
+    for label, burst in (("light (1 burst of 3)", 1), ("heavy (20 bursts of 3)", 20)):
+        r = flooded(burst)
+        lines.append(f"| {label} | {r['taken_per_s']:.0f} | {r['rejected']:.0f} of "
+                     f"{r['taken']:.0f} | {r['lag_s'] * 1000:.1f} ms | "
+                     f"{r['cpu_share'] * 100:.0f} % |")
     lines += ["", "Two cores shared with the rest of the machine's work: figures vary by "
               "run; the ratios within a run are the comparison."]
     return "\n".join(lines)
