@@ -55,7 +55,8 @@ def main(names: list[str] | None = None) -> int:
         print(f"bench: running {mod_name} ...", flush=True)
         section = module.run()
         stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
-        (RESULTS / f"{mod_name}.md").write_text(f"{section.rstrip()}\n\n_Measured {stamp}._\n")
+        (RESULTS / f"{mod_name}.md").write_text(
+            f"{section.rstrip()}\n\n_Measured {stamp} on {machine()}._\n")
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
                                 capture_output=True, text=True, timeout=10).stdout.strip()
@@ -64,11 +65,12 @@ def main(names: list[str] | None = None) -> int:
     parts = [
         "# mintraj benchmarks",
         "",
-        "Written by `make bench` (bench/run.py); every figure below was measured by the",
-        "benchmark that wrote it, on this machine, in the run its line dates. Peers are",
-        "measured in the same run and compared as ratios.",
+        "Written by `make bench` (bench/run.py; `python -m bench.run NAME` reruns one",
+        "section); every figure below was measured by the benchmark that wrote it, in the",
+        "run and on the machine its section's last line names. Peers are measured in the",
+        "same run and compared as ratios.",
         "",
-        f"- Machine: {machine()}",
+        f"- Last written on: {machine()}",
         f"- Date: {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d')}, commit {commit or '?'}",
         f"- OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}",
         "",
