@@ -33,6 +33,9 @@ def register(sub: Any) -> None:
     plan.add_argument("--degrees", help="one degree per element, comma-separated (an hp "
                                         "mesh, e.g. 8,5,5,5,8); instead of --segments, "
                                         "--degree and --nodes")
+    plan.add_argument("--dense-points", type=int, metavar="K",
+                      help="bound-check rows at K points inside each node interval "
+                           "(default 5; odd puts one at the midpoint)")
     plan.add_argument("--transcription", choices=("galerkin", "collocation"))
     plan.add_argument("--solver", choices=("ipopt", "sqp"))
     plan.add_argument("--quiet", action="store_true", help="no solver iteration table")
@@ -60,6 +63,10 @@ def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
     else:
         mesh = _uniform_mesh(args, method)
     changes: dict[str, Any] = {"mesh": mesh, "verbose": not args.quiet}
+    if args.dense_points is not None:
+        if args.dense_points < 0:
+            raise PlannerCliError(f"--dense-points must be >= 0, got {args.dense_points}")
+        changes["dense_points"] = args.dense_points
     if args.transcription:
         changes["transcription"] = args.transcription
     if args.solver:

@@ -56,6 +56,7 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     (["--problem", "{dir}/hop.toml", "--degrees", "7,1,7"], "must be >= 2"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,7", "--segments", "2"],
      "--degrees gives the whole mesh"),
+    (["--problem", "{dir}/hop.toml", "--dense-points", "-1"], "--dense-points must be >= 0"),
     (["--problem", "{dir}/degrees_not_a_list.toml"], "method.degrees: expected a list"),
     (["--problem", "{dir}/degrees_and_segments.toml"], "not both"),
     (["--problem", "{dir}/segments_not_a_number.toml"], "method.segments: expected a number"),
