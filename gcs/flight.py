@@ -63,6 +63,8 @@ from gcs.telemetry import (
 from mavio.vehicle_clock import VehicleClock
 from planner.plan import Plan
 
+PROOF_ATTEMPTS = 2  # a command whose heartbeat proof does not come is sent once more
+
 # MAVLink common MAV_CMD values.
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
@@ -291,18 +293,38 @@ class _Flight:
                                          (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
         else:
             params = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
-        self.link.command_long(MAV_CMD_DO_SET_MODE, params, f"mode change to {name}",
-                               self.config.command_timeout_s)
-        return self.wait_status(f"HEARTBEAT showing mode {name}",
-                                lambda s: any(same_mode(ap, s.custom_mode, m) for m in accepted),
-                                timeout_s or self.config.mode_timeout_s)
+        return self._command_with_proof(
+            MAV_CMD_DO_SET_MODE, params, f"mode change to {name}",
+            f"HEARTBEAT showing mode {name}",
+            lambda s: any(same_mode(ap, s.custom_mode, m) for m in accepted),
+            timeout_s or self.config.mode_timeout_s)
 
     def arm(self) -> None:
-        self.link.command_long(MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm",
-                               self.config.command_timeout_s)
-        self.wait_status("HEARTBEAT showing the vehicle armed", lambda s: s.armed,
-                         self.config.mode_timeout_s)
+        self._command_with_proof(MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm",
+                                 "HEARTBEAT showing the vehicle armed", lambda s: s.armed,
+                                 self.config.mode_timeout_s)
         self.t["armed_s"] = self.clock.now_s()
+
+    def _command_with_proof(self, command: int, params: tuple[float, ...], label: str,
+                            proof: str, ok: Callable[[VehicleStatus], bool],
+                            timeout_s: float) -> VehicleStatus:
+        """The command (ACKed, with the link's retries), then a heartbeat showing it took.
+
+        A vehicle heartbeats at 1 Hz and once or twice right after a change, so over a
+        link losing 20 % each way the 3 s wait sees about four, all lost 0.2 % of the
+        time (it happened: tests/e2e, 2026-12-16). If none shows it, the command goes once
+        more (it is idempotent; the vehicle answers it with a fresh heartbeat) before the
+        flight gives up."""
+        for attempt in range(PROOF_ATTEMPTS):
+            self.link.command_long(command, params, label, self.config.command_timeout_s)
+            try:
+                return self.wait_status(proof, ok, timeout_s)
+            except LinkTimeout:
+                if attempt + 1 == PROOF_ATTEMPTS:
+                    raise
+                self._event("warning", f"no {proof} within {timeout_s:g} s after the ACK; "
+                            f"sending the {label} again")
+        raise AssertionError("unreachable")
 
     def on_ground(self) -> bool:
         ext = self.link.latest("EXTENDED_SYS_STATE")
