@@ -26,11 +26,13 @@ lint: $(STAMP)
 	$(BIN)/ruff check planner gcs sitl logs mavio mintraj tests bench
 	$(BIN)/mypy
 
-# Two pytest-xdist workers by default (TEST_WORKERS=0: one process): the compute-only
-# tests (planner solves) on one and the real-time flights on the other (tests/conftest.py
-# groups them), so a solve runs beside a flight but never two flights beside each other.
-# One process took 20-23 min on the 2-core host of 2026-12-16.
-TEST_WORKERS ?= 2
+# One process by default. TEST_WORKERS=2 runs two pytest-xdist workers, the compute-only
+# tests (planner solves) on one and the real-time flights on the other (tests/conftest.py):
+# 11-12.5 min instead of about 22 on the 2-core host of 2026-12-16, but a flight beside a
+# solve misses wall-clock limits when the host is slow: of six clean-clone runs, three
+# passed, two failed one flight each (both mended) and one, on a host stealing CPU
+# (14:55 of pytest), five.
+TEST_WORKERS ?= 0
 test: lint
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=15 tests
 

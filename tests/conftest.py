@@ -19,7 +19,7 @@ SUBPROCESS_ENV = {**os.environ, "MAVLINK20": "1", "OMP_NUM_THREADS": "1",
 
 ROOT = Path(__file__).resolve().parent.parent
 # Tests that only compute (solves, matrices), as opposed to the ones that fly a vehicle
-# in real time over UDP. With two xdist workers (`make test`, the default), each group
+# in real time over UDP. With two xdist workers (`make test TEST_WORKERS=2`), each group
 # runs on one worker: a solve beside a flight, never two flights beside each other.
 COMPUTE_ONLY = ("tests/planner/", "tests/test_rockit_peer.py")
 PLAN_WAIT_S = 900.0  # another worker's paper-2 solve (600 s subprocess timeout) and then some

@@ -1,0 +1,68 @@
+"""A mode change is proven by the vehicle's heartbeat, not by its ACK; when the proof does
+not come (lost on a lossy link), the ground station commands once more, then gives up.
+
+The far end is a raw pymavlink peer over UDP that ACKs every DO_SET_MODE and heartbeats
+at 5 Hz, showing the new mode only from the N-th command on."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from gcs.flight import FlightConfig, _Flight
+from gcs.link import Link, LinkConfig, LinkTimeout
+from gcs.telemetry import PX4_HOLD, PX4_OFFBOARD, Autopilot
+from planner.plan import load_plan
+from tests.gcs.conftest import Peer, free_udp_port
+
+DO_SET_MODE = 176
+PLAN = Path(__file__).resolve().parents[1] / "sitl" / "data" / "helion_paper2.json"
+
+
+def _vehicle(peer: Peer, show_from: int, stop: threading.Event) -> int:
+    commands = 0
+    mode = PX4_HOLD
+    next_beat = 0.0
+    while not stop.is_set():
+        now = time.monotonic()
+        if now >= next_beat:
+            peer.heartbeat(autopilot=12, custom_mode=mode, base_mode=1 | 128)
+            next_beat = now + 0.2
+        m = peer.pump(0.02, until=lambda m: m.get_type() == "COMMAND_LONG")
+        if m is not None and m.command == DO_SET_MODE:
+            commands += 1
+            peer.conn.mav.command_ack_send(DO_SET_MODE, 0)
+            if commands >= show_from:
+                mode = PX4_OFFBOARD
+    return commands
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("show_from", [2, 3])
+def test_a_mode_whose_heartbeat_proof_does_not_come_is_commanded_once_more(show_from):
+    port = free_udp_port()
+    plan = load_plan(PLAN)
+    stop = threading.Event()
+    counted: list[int] = []
+    with Link(LinkConfig(f"udpin://127.0.0.1:{port}")) as link:
+        peer = Peer(f"udpout://127.0.0.1:{port}")
+        th = threading.Thread(target=lambda: counted.append(_vehicle(peer, show_from, stop)))
+        th.start()
+        try:
+            link.wait_vehicle(5.0)
+            flight = _Flight(plan, FlightConfig(f"udpin://127.0.0.1:{port}", mode_timeout_s=1.0),
+                             link, None)
+            flight.autopilot = Autopilot.PX4
+            if show_from == 2:  # the second command brings the proof
+                assert flight.set_mode(PX4_OFFBOARD).custom_mode == PX4_OFFBOARD
+            else:
+                with pytest.raises(LinkTimeout, match="HEARTBEAT showing mode OFFBOARD"):
+                    flight.set_mode(PX4_OFFBOARD)
+        finally:
+            stop.set()
+            th.join(5.0)
+            peer.close()
+    assert counted == [2]  # commanded once more, and no more
