@@ -30,7 +30,7 @@ lint: $(STAMP)
 # tests (planner solves) on one and the real-time flights on the other (tests/conftest.py):
 # 11-12.5 min instead of about 22 on the 2-core host of 2026-12-16, but a flight beside a
 # solve misses wall-clock limits when the host is slow: of six clean-clone runs, three
-# passed, two failed one flight each (both mended) and one, on a host stealing CPU
+# passed, two failed one real-time test each (both mended) and one, on a host stealing CPU
 # (14:55 of pytest), five.
 TEST_WORKERS ?= 0
 test: lint
