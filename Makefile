@@ -26,15 +26,30 @@ lint: $(STAMP)
 	$(BIN)/ruff check planner gcs sitl logs mavio mintraj tests bench
 	$(BIN)/mypy
 
-# One process by default. TEST_WORKERS=2 runs two pytest-xdist workers, the compute-only
-# tests (planner solves) on one and the real-time flights on the other (tests/conftest.py):
-# 11-12.5 min instead of about 22 on the 2-core host of 2026-12-16, but a flight beside a
-# solve misses wall-clock limits when the host is slow: of six clean-clone runs, three
-# passed, two failed one real-time test each (both mended) and one, on a host stealing CPU
-# (14:55 of pytest), five.
-TEST_WORKERS ?= 0
+# Two runs of pytest side by side. The real-time tests (flights, streams, probes: they
+# pace against the wall clock) in one process at normal priority; the offline ones
+# (solves, encoders, logs: tests/conftest.py's OFFLINE) on $(TEST_WORKERS) xdist workers
+# at nice 19, one file per worker at a time, so that the solves take only the CPU the
+# flights leave (beside a solve at the same priority, a flight at --speed 3 missed its
+# wall-clock limits on a slow host). The offline run's report is printed after the
+# real-time one's. Either failing (or collecting nothing: exit 5) fails the target. They
+# share one paper-2 plan through MINTRAJ_TEST_SHARED. A real-time test that fails while
+# the host itself stalled runs again, at most twice (tests/hostwatch.py).
+TEST_WORKERS ?= 2
+PYTEST := $(BIN)/python -m pytest --durations=15
 test: lint
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=15 tests
+	@shared=$$(mktemp -d) && \
+	( MINTRAJ_TEST_SHARED=$$shared nice -n 19 $(PYTEST) -n $(TEST_WORKERS) --dist loadfile \
+	    -m 'not realtime' tests > $$shared/offline.log 2>&1; echo $$? > $$shared/offline.rc ) & \
+	MINTRAJ_TEST_SHARED=$$shared $(PYTEST) -p no:xdist -m realtime tests; \
+	realtime=$$?; \
+	wait; \
+	echo "==================== the offline tests (nice 19, $(TEST_WORKERS) workers) ===================="; \
+	cat $$shared/offline.log; \
+	offline=$$(cat $$shared/offline.rc); \
+	rm -rf $$shared; \
+	echo "make test: real-time tests exit $$realtime, offline tests exit $$offline"; \
+	test "$$offline" -eq 0 && test "$$realtime" -eq 0
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

@@ -3,11 +3,13 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 
 from planner.plan import Plan, load_plan
+from tests.hostwatch import HostReport, HostWatch
 
 os.environ.setdefault("MAVLINK20", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -18,35 +20,97 @@ SUBPROCESS_ENV = {**os.environ, "MAVLINK20": "1", "OMP_NUM_THREADS": "1",
 
 
 ROOT = Path(__file__).resolve().parent.parent
-# Tests that only compute (solves, matrices), as opposed to the ones that fly a vehicle
-# in real time over UDP. With two xdist workers (`make test TEST_WORKERS=2`), each group
-# runs on one worker: a solve beside a flight, never two flights beside each other.
-COMPUTE_ONLY = ("tests/planner/", "tests/test_rockit_peer.py")
+# Files with no wall-clock limit in them: solves, matrices, encoders, synthetic logs,
+# UDP peers that only wait for answers. Every other test flies or paces something against
+# the wall clock and is marked ``realtime``. `make test` runs the two sets apart: the
+# offline ones on two workers, then the real-time ones in one process with nothing beside
+# them (a flight beside a solve misses its limits on a slow host). A new file is real-time
+# until it is listed here.
+OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py",
+           "tests/test_supervise.py", "tests/test_vehicle_clock.py", "tests/logs/test_recorder.py",
+           "tests/logs/test_replay.py", "tests/logs/test_tlog.py", "tests/logs/test_mcap_file.py",
+           "tests/gcs/test_setpoints.py", "tests/gcs/test_telemetry.py",
+           "tests/gcs/test_clock_silence.py", "tests/sitl/test_models.py",
+           "tests/sitl/test_type_mask.py", "tests/test_hostwatch.py")
+# A real-time test that fails while the host itself was disturbed (tests/hostwatch.py:
+# a stalled wake-up or the hypervisor taking CPU) gets up to this many more attempts; on
+# a quiet host, or after the last attempt, its failure stands.
+REALTIME_RERUNS = 2
+HOST_REPORT = pytest.StashKey[HostReport]()
 PLAN_WAIT_S = 900.0  # another worker's paper-2 solve (600 s subprocess timeout) and then some
+# `make test` points both of its pytest runs here, so that the paper-2 plan the first
+# solves is the one the second flies.
+SHARED_ENV = "MINTRAJ_TEST_SHARED"
 
 
+def _host_was_disturbed(item: pytest.Item) -> Callable[[], bool]:
+    def disturbed() -> bool:
+        report = item.stash.get(HOST_REPORT, None)
+        return report is not None and report.disturbed
+    return disturbed
+
+
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    if not config.pluginmanager.hasplugin("xdist"):
-        return
-    compute: set[int] = set()
+    offline: set[int] = set()
     for item in items:
         rel = Path(str(item.fspath)).resolve().relative_to(ROOT).as_posix()
-        group = "compute" if rel.startswith(COMPUTE_ONLY) else "realtime"
-        item.add_marker(pytest.mark.xdist_group(group))
-        if group == "compute":
-            compute.add(id(item))
-    # The compute worker solves the paper-2 plan first (its planner tests that read it
-    # run first) and the real-time worker flies it last (tests/e2e), by when it is on
-    # disk: the solve is compute, and a flight beside it should not wait at the lock. In
-    # one process (the default) this only moves those tests; the plan is solved once
-    # either way.
+        if rel.startswith(OFFLINE):
+            offline.add(id(item))
+        else:
+            item.add_marker(pytest.mark.realtime)
+            item.add_marker(pytest.mark.flaky(reruns=REALTIME_RERUNS,
+                                              condition=_host_was_disturbed(item)))
+    # The offline tests that read the paper-2 plan run first, so that the plan is solved
+    # before the slow rest of the offline set; the real-time ones that fly it run last.
+    # In one process this only moves those tests; the plan is solved once either way.
     def rank(item: pytest.Item) -> int:
         uses_plan = "paper2_plan_path" in item.fixturenames
-        if id(item) in compute:
+        if id(item) in offline:
             return 0 if uses_plan else 1
         return 3 if uses_plan else 2
 
     items.sort(key=rank)
+
+
+@pytest.fixture(scope="session")
+def host_watch() -> Iterator[HostWatch]:
+    watch = HostWatch().start()
+    yield watch
+    watch.close()
+
+
+@pytest.fixture(autouse=True)
+def _watch_the_host(request: pytest.FixtureRequest) -> Iterator[None]:
+    """For a real-time test, the host's own record over the test (tests/hostwatch.py)."""
+    if request.node.get_closest_marker("realtime") is None:
+        yield
+        return
+    watch: HostWatch = request.getfixturevalue("host_watch").mark()
+    try:
+        yield
+    finally:
+        report = watch.report()
+        request.node.stash[HOST_REPORT] = report
+        request.node.add_report_section("teardown", "host", report.describe())
+
+
+_RERUNS: list[tuple[str, str]] = []
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    if report.outcome == "rerun":
+        host = next((text for name, text in report.sections if name.endswith("host teardown")),
+                    "no host record")
+        _RERUNS.append((report.nodeid, host))
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    """Every rerun, and what the host did during the attempt that failed."""
+    if _RERUNS:
+        terminalreporter.section("real-time tests run again after a disturbed host")
+        for nodeid, host in _RERUNS:
+            terminalreporter.line(f"{nodeid}: {host}")
 
 
 def _plan_paper2(out: Path) -> None:
@@ -57,17 +121,21 @@ def _plan_paper2(out: Path) -> None:
 
 
 # One paper-2 plan per run, `mintraj plan --example paper-2` exactly as a user runs it:
-# the planner's example tests read it, and the end-to-end tests fly it. Under xdist the
-# first worker to ask solves it and the other waits for the file (under a lock).
+# the planner's example tests read it, and the end-to-end tests fly it. Under xdist, or
+# in `make test`'s two runs, the first to ask solves it and the others wait for the file
+# (under a lock).
 @pytest.fixture(scope="session")
 def paper2_plan_path(request: pytest.FixtureRequest,
                      tmp_path_factory: pytest.TempPathFactory) -> Path:
-    if not hasattr(request.config, "workerinput"):  # no xdist workers: this process
+    if os.environ.get(SHARED_ENV):
+        shared = Path(os.environ[SHARED_ENV])
+    elif hasattr(request.config, "workerinput"):
+        shared = tmp_path_factory.getbasetemp().parent / "shared-plan"
+    else:  # one process, nobody to share with
         out = tmp_path_factory.mktemp("plan") / "paper-2.json"
         _plan_paper2(out)
         return out
-    shared = tmp_path_factory.getbasetemp().parent / "shared-plan"
-    shared.mkdir(exist_ok=True)
+    shared.mkdir(parents=True, exist_ok=True)
     out = shared / "paper-2.json"
     deadline = time.monotonic() + PLAN_WAIT_S
     with open(shared / "lock", "w") as lock:

@@ -85,9 +85,11 @@ def test_twenty_percent_loss_with_jitter_still_flies_within_1_5x_of_clean(tmp_pa
     assert clean.passed and faulty.passed, (clean.reason, faulty.reason)
     # The ground station measured the uplink's mean delay (jitter uniform in [0, 50) ms:
     # 25 ms) by TIMESYNC and sent each setpoint that much early; without it the lossy
-    # flight lagged 9 cm behind the plan along track, 1.56x the clean RMS.
-    assert 0.015 <= faulty.lead_s <= 0.035, faulty.lead_s
+    # flight lagged 9 cm behind the plan along track, 1.56x the clean RMS. Over the clean
+    # link's own lead (loopback and the processes, a few ms of wall time times the speed),
+    # which is what the relay added: 35.1 ms in all was read on a slow host on 2026-12-16.
     assert clean.lead_s < 0.005, clean.lead_s
+    assert 0.015 <= faulty.lead_s - clean.lead_s <= 0.035, (faulty.lead_s, clean.lead_s)
     assert faulty.rms_position_error_m <= 1.5 * clean.rms_position_error_m, (
         faulty.rms_position_error_m, clean.rms_position_error_m)
     assert len(tap.of("to_source", "SET_POSITION_TARGET_LOCAL_NED")) > 900

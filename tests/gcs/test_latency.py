@@ -30,21 +30,31 @@ def _probe(link: Link, answers: int, timeout_s: float) -> LatencyProbe:
 @pytest.mark.parametrize("speed", [1.0, 4.0])
 def test_the_probe_reads_a_relays_fixed_delay_in_vehicle_seconds(speed):
     # 30 ms each way in vehicle time: the relay's wall-clock delay is 30 ms / speed, as
-    # mintraj.flight_test scales it; the probe runs on the vehicle's clock.
+    # mintraj.flight_test scales it; the probe runs on the vehicle's clock. The peer is the
+    # same link with no delay, probed in the same session just before: loopback and three
+    # Python processes add wall time of their own (0.5 ms on a quiet host, 2-6 ms on a
+    # slow one, times the speed in vehicle time: 52.9 ms read at speed 4 on 2026-12-16's
+    # CI host), and the difference is the relay's alone. A probe on the wrong time base
+    # reads 7.5 ms (wall seconds at speed 4) or 120 ms (scaled twice).
     delay = Faults(delay_s=0.03 / speed)
     port = free_udp_port()
-    with FaultRelay(("127.0.0.1", port), to_target=delay, to_source=delay) as relay, \
-            SitlProcess(relay.port, speed=speed), \
+    with FaultRelay(("127.0.0.1", port)) as relay, SitlProcess(relay.port, speed=speed), \
             Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(speed))) as link:
         link.wait_vehicle(10.0)
+        bare = _probe(link, 20, 10.0).estimate()
+        relay.set_faults(to_target=delay, to_source=delay)
         est = _probe(link, 20, 10.0).estimate()
+    assert bare is not None and bare.samples >= 20, bare
     assert est is not None and est.samples >= 20, est
-    # Loopback and three Python processes add a little wall time (a delay of 0 reads
-    # ~0.5 ms), and the vehicle clock multiplies it by the speed: allow 10 ms of vehicle
-    # time or 5 ms of wall time each way, whichever is more. (Seen 2026-12-16, a solve
-    # on the other core: 41.9 ms at speed 4, i.e. 3 ms of wall time over the delay.)
-    # Read in wall seconds it would be 7.5 ms at speed 4; scaled twice, 120 ms.
-    assert 0.029 <= est.one_way_s <= 0.030 + max(0.010, 0.005 * speed), est.describe()
+    added = est.one_way_s - bare.one_way_s
+    # The relay is late by its own wake-up (epoll's millisecond timeout, rounded up, and
+    # the scheduler): 1-2 ms of vehicle time at speed 1 and 1-11 ms at speed 4 measured
+    # here, beside a solve. Allow 4 ms of wall time late, times the speed, and 2 early
+    # (the two medians' jitter).
+    scale = max(speed, 1.0)
+    assert 0.030 - 0.002 * scale <= added <= 0.030 + 0.004 * scale, (
+        f"the relay added {1000 * added:.1f} ms one way: {est.describe()}, "
+        f"without it {bare.describe()}")
     assert est.round_trip_min_s >= 0.058, est.describe()
 
 
