@@ -29,22 +29,23 @@ lint: $(STAMP)
 # Two runs of pytest side by side. The real-time tests (flights, streams, probes: they
 # pace against the wall clock) in one process at normal priority; the offline ones
 # (solves, encoders, logs: tests/conftest.py's OFFLINE) on $(TEST_WORKERS) xdist workers
-# at nice 19, one file per worker at a time, so that the solves take only the CPU the
-# flights leave (beside a solve at the same priority, a flight at --speed 3 missed its
-# wall-clock limits on a slow host). The offline run's report is printed after the
-# real-time one's. Either failing (or collecting nothing: exit 5) fails the target. They
-# share one paper-2 plan through MINTRAJ_TEST_SHARED. A real-time test that fails while
-# the host itself stalled runs again, at most twice (tests/hostwatch.py).
+# under SCHED_IDLE, one file per worker at a time, so that the solves take only the CPU
+# the flights leave (beside a solve at the same priority, or at nice 19, a flight at
+# --speed 2-3 misses wall-clock limits; tests/conftest.py has the figures). The offline
+# run's report is printed after the real-time one's. Either failing (or collecting
+# nothing: exit 5) fails the target. They share one paper-2 plan through
+# MINTRAJ_TEST_SHARED. A real-time test that fails while the host itself stalled runs
+# again, at most twice (tests/hostwatch.py).
 TEST_WORKERS ?= 2
 PYTEST := $(BIN)/python -m pytest --durations=15
 test: lint
-	@shared=$$(mktemp -d) && \
-	( MINTRAJ_TEST_SHARED=$$shared nice -n 19 $(PYTEST) -n $(TEST_WORKERS) --dist loadfile \
+	@shared=$$(mktemp -d); \
+	( MINTRAJ_TEST_SHARED=$$shared MINTRAJ_TEST_SCHED=idle $(PYTEST) -n $(TEST_WORKERS) --dist loadfile \
 	    -m 'not realtime' tests > $$shared/offline.log 2>&1; echo $$? > $$shared/offline.rc ) & \
 	MINTRAJ_TEST_SHARED=$$shared $(PYTEST) -p no:xdist -m realtime tests; \
 	realtime=$$?; \
 	wait; \
-	echo "==================== the offline tests (nice 19, $(TEST_WORKERS) workers) ===================="; \
+	echo "==================== the offline tests (SCHED_IDLE, $(TEST_WORKERS) workers) ===================="; \
 	cat $$shared/offline.log; \
 	offline=$$(cat $$shared/offline.rc); \
 	rm -rf $$shared; \

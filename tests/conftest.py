@@ -73,26 +73,57 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     items.sort(key=rank)
 
 
-@pytest.fixture(scope="session")
-def host_watch() -> Iterator[HostWatch]:
-    watch = HostWatch().start()
-    yield watch
-    watch.close()
+# `make test` sets this to "idle" for the offline run: SCHED_IDLE (Linux), inherited by
+# its xdist workers and their solver subprocesses, runs them only on CPU time that nothing
+# else wants. nice 19 is not enough on this kernel (6.18, EEVDF): the signed e2e flight
+# beside two nice-19 solves lagged 0.07 and 0.22 s behind real time (its limit is 0.2),
+# and 0.025, 0.009 and 0.004 s beside two SCHED_IDLE ones (alone: 0.013-0.033 s).
+SCHED_ENV = "MINTRAJ_TEST_SCHED"
 
 
-@pytest.fixture(autouse=True)
-def _watch_the_host(request: pytest.FixtureRequest) -> Iterator[None]:
-    """For a real-time test, the host's own record over the test (tests/hostwatch.py)."""
-    if request.node.get_closest_marker("realtime") is None:
-        yield
-        return
-    watch: HostWatch = request.getfixturevalue("host_watch").mark()
+def pytest_configure(config: pytest.Config) -> None:
+    if os.environ.get(SCHED_ENV) == "idle" and hasattr(os, "SCHED_IDLE"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        except OSError as err:  # not Linux-like: run at the normal priority, and say so
+            print(f"tests: could not switch to SCHED_IDLE ({err}); offline tests at normal "
+                  "priority", file=sys.stderr)
+
+
+_WATCH: list[HostWatch] = []  # one watcher process for the session, started on demand
+
+
+def _host_watch() -> HostWatch:
+    if not _WATCH:
+        _WATCH.append(HostWatch().start())
+    return _WATCH[0]
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_setup(item: pytest.Item) -> Iterator[None]:
+    if item.get_closest_marker("realtime") is not None:
+        if HOST_REPORT in item.stash:  # an earlier attempt's
+            del item.stash[HOST_REPORT]
+        _host_watch().mark()  # the window covers the fixtures (a SITL starting) and the call
+    return (yield)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item: pytest.Item) -> Iterator[None]:
+    """For a real-time test, the host's own record over it (tests/hostwatch.py), kept for
+    the rerun condition and shown with the test's report."""
     try:
-        yield
+        return (yield)
     finally:
-        report = watch.report()
-        request.node.stash[HOST_REPORT] = report
-        request.node.add_report_section("teardown", "host", report.describe())
+        if item.get_closest_marker("realtime") is not None:
+            report = _host_watch().report()
+            item.stash[HOST_REPORT] = report
+            item.add_report_section("call", "host", report.describe())
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    while _WATCH:
+        _WATCH.pop().close()
 
 
 _RERUNS: list[tuple[str, str]] = []
@@ -100,7 +131,7 @@ _RERUNS: list[tuple[str, str]] = []
 
 def pytest_runtest_logreport(report: pytest.TestReport) -> None:
     if report.outcome == "rerun":
-        host = next((text for name, text in report.sections if name.endswith("host teardown")),
+        host = next((text for name, text in report.sections if name.endswith("host call")),
                     "no host record")
         _RERUNS.append((report.nodeid, host))
 

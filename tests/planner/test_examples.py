@@ -1,4 +1,7 @@
-"""The seed's two examples on HeLion, each solved once per session (the suite's budget)."""
+"""The seed's paper-2 example on HeLion, solved once per session (tests/conftest.py), and
+what both examples share. paper-1 is in test_example_paper1.py: one file per solve, so
+that make test's two offline workers (one file each at a time) can solve them side by
+side."""
 
 import numpy as np
 import pytest
@@ -6,17 +9,9 @@ import pytest
 from planner.examples import EXAMPLES, example
 from planner.models.helion import HelionModel
 from planner.plan import plan_from_dict
-from planner.problem import Method, PlanningInputError
-from planner.solve import solve
-from planner.validate import validate_plan
+from planner.problem import PlanningInputError
 
 PAPER_2_BOUND_S = 18.8490712  # jerk-limited rest-to-rest, tests/planner/test_transcription.py
-
-
-def _solve(name):
-    ex = EXAMPLES[name]
-    plan = solve(ex.build(), Method(mesh=ex.mesh, **ex.method))
-    return plan.replace(validation=validate_plan(plan))
 
 
 @pytest.fixture(scope="session")
@@ -24,11 +19,6 @@ def paper_2(paper2_plan):
     # `mintraj plan --example paper-2` (tests/conftest.py): the same solve and
     # validation as _solve, through the CLI, shared with the end-to-end tests
     return paper2_plan
-
-
-@pytest.fixture(scope="session")
-def paper_1():
-    return _solve("paper-1")
 
 
 def test_unknown_example_is_a_bad_input():
@@ -127,46 +117,6 @@ def test_paper_2_plan_file_round_trips_with_its_validation(paper_2):
     assert back.validation == paper_2.to_dict()["validation"]
     assert back.problem["kinematic_bound_s"] == pytest.approx(PAPER_2_BOUND_S, abs=1e-6)
     assert back.solver["name"] == "ipopt" and back.solver["success"]
-
-
-def test_paper_1_converges(paper_1):
-    assert paper_1.converged
-    assert 15.0 < paper_1.tf_s < 30.0
-
-
-def test_paper_1_holds_every_bound_between_the_nodes_within_one_percent(paper_1):
-    assert max(paper_1.validation["dense_excess"].values()) <= 0.01
-
-
-def test_paper_1_meets_the_rk_target(paper_1):
-    # the seed's claim, at its N = 80 (16 x 5); 20 cm before c1_states
-    assert paper_1.validation["rk_max_position_deviation_m"] <= 0.01
-
-
-def test_paper_1_rigid_body_derivatives_are_continuous_at_the_joints(paper_1):
-    # With only the velocities' derivatives continuous, IPOPT bought 4 % of t_f with
-    # kinks the exact model does not fly (r' jumping 8 rad/s^2, pz' 1.5 m/s). c1_states
-    # closes them in a second pass started from the first pass's optimum.
-    from planner.examples import RIGID_BODY_C1
-
-    worst = _worst_joint_jumps(paper_1)
-    for name in (*RIGID_BODY_C1, "u", "v", "w"):
-        assert worst[name] < 1e-5, name
-    stages = [s["stage"] for s in paper_1.solver["stages"]]
-    assert stages == ["fixed joints, C0 joints", "fixed joints, C1 joints"]
-    c0, c1 = paper_1.solver["stages"]
-    assert c1["tf_s"] > c0["tf_s"]  # the kinks were worth time; the plan is the C1 one
-    assert paper_1.tf_s == pytest.approx(c1["tf_s"], rel=1e-9)
-
-
-def _worst_joint_jumps(plan):
-    """Per state name, the largest jump of its time derivative at an element joint."""
-    jumps = []
-    for seg in plan.segments[:-1]:
-        t = seg.t_s[-1]
-        jumps.append(plan.states_at([t - 1e-9], derivative=1)[0]
-                     - plan.states_at([t + 1e-9], derivative=1)[0])
-    return dict(zip(plan.state_names, np.max(np.abs(jumps), axis=0), strict=True))
 
 
 def test_paper_2_rk_deviation_under_its_own_controls_is_decimetres_at_most(paper_2):
