@@ -22,10 +22,10 @@ SUBPROCESS_ENV = {**os.environ, "MAVLINK20": "1", "OMP_NUM_THREADS": "1",
 ROOT = Path(__file__).resolve().parent.parent
 # Files with no wall-clock limit in them: solves, matrices, encoders, synthetic logs,
 # UDP peers that only wait for answers. Every other test flies or paces something against
-# the wall clock and is marked ``realtime``. `make test` runs the two sets apart: the
-# offline ones on two workers, then the real-time ones in one process with nothing beside
-# them (a flight beside a solve misses its limits on a slow host). A new file is real-time
-# until it is listed here.
+# the wall clock and is marked ``realtime``. `make test` runs the two sets side by side:
+# the real-time ones in one process, the offline ones on two workers under SCHED_IDLE
+# (below), as a flight beside a solve of the same priority misses its limits on a slow
+# host. A new file is real-time until it is listed here.
 OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py",
            "tests/test_supervise.py", "tests/test_vehicle_clock.py", "tests/logs/test_recorder.py",
            "tests/logs/test_replay.py", "tests/logs/test_tlog.py", "tests/logs/test_mcap_file.py",

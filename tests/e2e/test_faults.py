@@ -197,8 +197,12 @@ def test_killing_the_ground_station_leaves_the_vehicle_holding_and_the_log_repla
 
 @pytest.mark.parametrize("vehicle", ["quadrotor"])
 def test_flight_test_runs_the_mavsdk_backend_too(tmp_path, paper2_plan_path, vehicle):
+    # x2, not the default x4: the MAVSDK path (mavsdk_server, gRPC, the asyncio client)
+    # and the SITL need most of both cores at x4. Beside `make test`'s idle-priority solves,
+    # 2 of 4 flights at x4 fell 1.0-1.3 s behind and aborted; at x2, 4 of 4 flew with the
+    # clock within 42 ms and 0.057 m RMS, as at x4 alone (2026-12-16).
     res, _, _ = _flight(tmp_path, paper2_plan_path, None, seed=2, backend="mavsdk",
-                        vehicle=vehicle)
+                        vehicle=vehicle, speed=2.0)
     assert res.passed, res.reason
     assert res.rms_position_error_m is not None and res.rms_position_error_m < 0.3
 
