@@ -26,31 +26,35 @@ lint: $(STAMP)
 	$(BIN)/ruff check planner gcs sitl logs mavio mintraj tests bench
 	$(BIN)/mypy
 
-# Two runs of pytest side by side. The real-time tests (flights, streams, probes: they
-# pace against the wall clock) in one process at normal priority; the offline ones
-# (solves, encoders, logs: tests/conftest.py's OFFLINE) on $(TEST_WORKERS) xdist workers
-# under SCHED_IDLE, one file per worker at a time, so that the solves take only the CPU
-# the flights leave (beside a solve at the same priority, or at nice 19, a flight at
-# --speed 2-3 misses wall-clock limits; tests/conftest.py has the figures). The offline
-# run's report is printed after the real-time one's. Either failing (or collecting
-# nothing: exit 5) fails the target. They share one paper-2 plan through
+# Three runs of pytest. First, side by side: the offline tests (solves, encoders, logs:
+# tests/conftest.py's OFFLINE) on $(TEST_WORKERS) xdist workers under SCHED_IDLE, one file
+# per worker at a time, and the real-time tests (flights, streams, probes: paced against
+# the wall clock) in one process at normal priority, so that a solve only gets the CPU a
+# flight leaves. Then, alone, the real-time tests that fly the solved paper-2 plan (the
+# end-to-end flight tests: several processes each, MAVSDK's among them); beside the
+# solves, even idle ones, they fell behind real time (tests/conftest.py, tests/e2e). The
+# offline run's report is printed when it ends. Any run failing (or collecting nothing:
+# exit 5) fails the target; all three always run. They share one paper-2 plan through
 # MINTRAJ_TEST_SHARED. A real-time test that fails while the host itself stalled runs
 # again, at most twice (tests/hostwatch.py).
 TEST_WORKERS ?= 2
-PYTEST := $(BIN)/python -m pytest --durations=15
+PYTEST := $(BIN)/python -m pytest --durations=10
 test: lint
 	@shared=$$(mktemp -d); \
 	( MINTRAJ_TEST_SHARED=$$shared MINTRAJ_TEST_SCHED=idle $(PYTEST) -n $(TEST_WORKERS) --dist loadfile \
 	    -m 'not realtime' tests > $$shared/offline.log 2>&1; echo $$? > $$shared/offline.rc ) & \
-	MINTRAJ_TEST_SHARED=$$shared $(PYTEST) -p no:xdist -m realtime tests; \
+	MINTRAJ_TEST_SHARED=$$shared $(PYTEST) -p no:xdist -m 'realtime and not plan_flight' tests; \
 	realtime=$$?; \
 	wait; \
 	echo "==================== the offline tests (SCHED_IDLE, $(TEST_WORKERS) workers) ===================="; \
 	cat $$shared/offline.log; \
 	offline=$$(cat $$shared/offline.rc); \
+	echo "==================== the flights of the solved plan, alone ===================="; \
+	MINTRAJ_TEST_SHARED=$$shared $(PYTEST) -p no:xdist -m plan_flight tests; \
+	flights=$$?; \
 	rm -rf $$shared; \
-	echo "make test: real-time tests exit $$realtime, offline tests exit $$offline"; \
-	test "$$offline" -eq 0 && test "$$realtime" -eq 0
+	echo "make test: real-time tests exit $$realtime, offline tests exit $$offline, plan flights exit $$flights"; \
+	test "$$offline" -eq 0 && test "$$realtime" -eq 0 && test "$$flights" -eq 0
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

@@ -61,6 +61,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.realtime)
             item.add_marker(pytest.mark.flaky(reruns=REALTIME_RERUNS,
                                               condition=_host_was_disturbed(item)))
+            if "paper2_plan_path" in item.fixturenames:
+                item.add_marker(pytest.mark.plan_flight)
     # The offline tests that read the paper-2 plan run first, so that the plan is solved
     # before the slow rest of the offline set; the real-time ones that fly it run last.
     # In one process this only moves those tests; the plan is solved once either way.
