@@ -41,7 +41,7 @@ TEST_WORKERS ?= 2
 PYTEST := $(BIN)/python -m pytest --durations=10
 test: lint
 	@shared=$$(mktemp -d); \
-	( MINTRAJ_TEST_SHARED=$$shared MINTRAJ_TEST_SCHED=idle $(PYTEST) -n $(TEST_WORKERS) --dist loadfile \
+	( MINTRAJ_TEST_SHARED=$$shared MINTRAJ_TEST_SCHED=idle $(PYTEST) -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder \
 	    -m 'not realtime' tests > $$shared/offline.log 2>&1; echo $$? > $$shared/offline.rc ) & \
 	MINTRAJ_TEST_SHARED=$$shared $(PYTEST) -p no:xdist -m 'realtime and not plan_flight' tests; \
 	realtime=$$?; \

@@ -32,6 +32,13 @@ OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py",
            "tests/gcs/test_setpoints.py", "tests/gcs/test_telemetry.py",
            "tests/gcs/test_clock_silence.py", "tests/sitl/test_models.py",
            "tests/sitl/test_type_mask.py", "tests/test_hostwatch.py")
+# The slowest offline files, longest first (clean-clone run of 2026-12-16, beside the
+# real-time run): paper-2's solve 226 s, paper-1's 178, the rest of the transcription
+# tests about 230 in all, the obstacles 130, rockit 62, the CLI's solves 60.
+SLOWEST_OFFLINE = ("tests/planner/test_examples.py", "tests/planner/test_transcription.py",
+                   "tests/planner/test_example_paper1.py", "tests/planner/test_obstacles.py",
+                   "tests/test_rockit_peer.py", "tests/planner/test_cli.py",
+                   "tests/planner/test_helion.py")
 # A real-time test that fails while the host itself was disturbed (tests/hostwatch.py:
 # a stalled wake-up or the hypervisor taking CPU) gets up to this many more attempts; on
 # a quiet host, or after the last attempt, its failure stands.
@@ -63,14 +70,14 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
                                               condition=_host_was_disturbed(item)))
             if "paper2_plan_path" in item.fixturenames:
                 item.add_marker(pytest.mark.plan_flight)
-    # The offline tests that read the paper-2 plan run first, so that the plan is solved
-    # before the slow rest of the offline set; the real-time ones that fly it run last.
-    # In one process this only moves those tests; the plan is solved once either way.
-    def rank(item: pytest.Item) -> int:
-        uses_plan = "paper2_plan_path" in item.fixturenames
+    # The offline files longest first: `make test`'s two workers take whole files in this
+    # order, and a long one taken last leaves the other worker idle at the end. The
+    # real-time tests that fly the paper-2 plan run last (alone, in make test).
+    def rank(item: pytest.Item) -> tuple[int, int]:
+        rel = Path(str(item.fspath)).resolve().relative_to(ROOT).as_posix()
         if id(item) in offline:
-            return 0 if uses_plan else 1
-        return 3 if uses_plan else 2
+            return (0, SLOWEST_OFFLINE.index(rel) if rel in SLOWEST_OFFLINE else 99)
+        return (1, 1 if "paper2_plan_path" in item.fixturenames else 0)
 
     items.sort(key=rank)
 

@@ -21,9 +21,11 @@ centre_ned_m = [10.0, 0.3, -5.0]
 radius_m = 1.0
 
 [method]
-segments = 8
+# 89 iterations to 10.806 s (17 s); on 8 segments 200 to 10.690 s (34 s), and with
+# moving joints 787 to 10.781 s
+segments = 6
 degree = 5
-moving_mesh = false  # 200 iterations to 10.690 s; moving joints: 787 to 10.781 s
+moving_mesh = false
 """
 
 
@@ -71,10 +73,10 @@ def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, m
     (tmp_path / "c1_unknown.toml").write_text(POINT_MASS_TOML + 'c1_states = ["theta"]\n')
     (tmp_path / "hop.toml").write_text(POINT_MASS_TOML)
     (tmp_path / "degrees_not_a_list.toml").write_text(
-        POINT_MASS_TOML.replace("segments = 8\ndegree = 5", 'degrees = "7,5,7"'))
+        POINT_MASS_TOML.replace("segments = 6\ndegree = 5", 'degrees = "7,5,7"'))
     (tmp_path / "degrees_and_segments.toml").write_text(POINT_MASS_TOML + "degrees = [7, 5]\n")
     (tmp_path / "segments_not_a_number.toml").write_text(
-        POINT_MASS_TOML.replace("segments = 8", 'segments = "8"'))
+        POINT_MASS_TOML.replace("segments = 6", 'segments = "6"'))
     (tmp_path / "moving_not_a_bool.toml").write_text(
         POINT_MASS_TOML.replace("moving_mesh = false", 'moving_mesh = "no"'))
     out = tmp_path / "plan.json"

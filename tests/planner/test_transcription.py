@@ -12,7 +12,6 @@ from planner.problem import (
     Method,
     PlanningInputError,
     Sphere,
-    VerticalCylinder,
     hover_to_hover,
 )
 from planner.solve import SolveError, solve
@@ -229,51 +228,9 @@ def test_sqp_path_runs_and_never_returns_its_failed_solve_as_a_plan():
     constraints, a flat reduced Hessian; solve.solver_options). The planner must report
     that, not return a plan (README, Planner, SQP)."""
     with pytest.raises(SolveError) as err:
-        solve(point_mass_problem(), Method(mesh=Mesh(6, 5), solver="sqp", max_iterations=15))
+        # 3 elements: qpOASES is a dense solver, and its first QPs on 6 x 5 took 30 s
+        solve(point_mass_problem(), Method(mesh=Mesh(3, 5), solver="sqp", max_iterations=15))
     assert err.value.exit_code == 3 and "sqp did not converge" in str(err.value)
-
-
-SPHERE = Sphere((12.0, 0.5, -10.0), 2.0)
-CYLINDER = VerticalCylinder((12.0, -0.5), 2.0)
-# The cylinder on 10 elements is the case where, before the true a and J of the velocity
-# polynomials were bounded between nodes, the detour beat the straight-line bound
-# (11.997 s against 12.007 s, measured again 2026-12-16 with those rows taken out; on 6
-# elements it did not: 12.066 s). The sphere needs no such mesh: 6 elements, 10x faster.
-OBSTACLE_MESHES = {"sphere": (SPHERE, Mesh(6, 5)), "cylinder": (CYLINDER, Mesh(10, 5))}
-
-
-@pytest.fixture(scope="module")
-def obstacle_plans():
-    plans = {}
-
-    def plan_for(name):
-        if name not in plans:
-            obstacle, mesh = OBSTACLE_MESHES[name]
-            plans[name] = solve(point_mass_problem(distance_m=24.0, obstacles=(obstacle,)),
-                                Method(mesh=mesh))
-        return plans[name]
-    return plan_for
-
-
-@pytest.mark.parametrize("name", sorted(OBSTACLE_MESHES))
-def test_plans_go_around_obstacles_everywhere(obstacle_plans, name):
-    obstacle = OBSTACLE_MESHES[name][0]
-    plan = obstacle_plans(name)
-    t = np.linspace(0.0, plan.tf_s, 4001)
-    p = plan.position_ned_m(t)
-    if isinstance(obstacle, Sphere):
-        d = np.linalg.norm(p - np.array(obstacle.centre_ned_m), axis=1)
-    else:
-        d = np.linalg.norm(p[:, :2] - np.array(obstacle.centre_ne_m), axis=1)
-    assert np.min(d) >= obstacle.radius_m * (1 - 1e-3)
-    assert validate_plan(plan)["dense_excess"]["obstacle_0"] < 1e-3
-
-
-def test_a_detour_cannot_beat_the_straight_line_bound(obstacle_plans):
-    # The lifted speed s is |V| only at the nodes; before the true a and J of the
-    # velocity polynomials were bounded between nodes, this detour beat the bound.
-    plan = obstacle_plans("cylinder")
-    assert plan.tf_s >= kinematics.rest_to_rest_time_s(24.0, V_MAX, A_MAX, J_MAX)
 
 
 def test_a_solve_that_cannot_converge_raises_instead_of_returning_a_plan():

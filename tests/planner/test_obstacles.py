@@ -1,0 +1,52 @@
+"""Obstacles: plans go around spheres and vertical cylinders everywhere, not only at nodes."""
+
+import numpy as np
+import pytest
+
+from planner import kinematics
+from planner.problem import Mesh, Method, Sphere, VerticalCylinder
+from planner.solve import solve
+from planner.validate import validate_plan
+from tests.planner.test_transcription import A_MAX, J_MAX, V_MAX, point_mass_problem
+
+SPHERE = Sphere((12.0, 0.5, -10.0), 2.0)
+CYLINDER = VerticalCylinder((12.0, -0.5), 2.0)
+# The cylinder on 10 elements is the case where, before the true a and J of the velocity
+# polynomials were bounded between nodes, the detour beat the straight-line bound
+# (11.997 s against 12.007 s, measured again 2026-12-16 with those rows taken out; on 6
+# elements it did not: 12.066 s). The sphere needs no such mesh: 6 elements, 10x faster.
+OBSTACLE_MESHES = {"sphere": (SPHERE, Mesh(6, 5)), "cylinder": (CYLINDER, Mesh(10, 5))}
+
+
+@pytest.fixture(scope="module")
+def obstacle_plans():
+    plans = {}
+
+    def plan_for(name):
+        if name not in plans:
+            obstacle, mesh = OBSTACLE_MESHES[name]
+            plans[name] = solve(point_mass_problem(distance_m=24.0, obstacles=(obstacle,)),
+                                Method(mesh=mesh))
+        return plans[name]
+    return plan_for
+
+
+@pytest.mark.parametrize("name", sorted(OBSTACLE_MESHES))
+def test_plans_go_around_obstacles_everywhere(obstacle_plans, name):
+    obstacle = OBSTACLE_MESHES[name][0]
+    plan = obstacle_plans(name)
+    t = np.linspace(0.0, plan.tf_s, 4001)
+    p = plan.position_ned_m(t)
+    if isinstance(obstacle, Sphere):
+        d = np.linalg.norm(p - np.array(obstacle.centre_ned_m), axis=1)
+    else:
+        d = np.linalg.norm(p[:, :2] - np.array(obstacle.centre_ne_m), axis=1)
+    assert np.min(d) >= obstacle.radius_m * (1 - 1e-3)
+    assert validate_plan(plan)["dense_excess"]["obstacle_0"] < 1e-3
+
+
+def test_a_detour_cannot_beat_the_straight_line_bound(obstacle_plans):
+    # The lifted speed s is |V| only at the nodes; before the true a and J of the
+    # velocity polynomials were bounded between nodes, this detour beat the bound.
+    plan = obstacle_plans("cylinder")
+    assert plan.tf_s >= kinematics.rest_to_rest_time_s(24.0, V_MAX, A_MAX, J_MAX)
