@@ -45,8 +45,8 @@ SLOWEST_OFFLINE = ("tests/planner/test_examples.py", "tests/planner/test_transcr
 REALTIME_RERUNS = 2
 HOST_REPORT = pytest.StashKey[HostReport]()
 PLAN_WAIT_S = 900.0  # another worker's paper-2 solve (600 s subprocess timeout) and then some
-# `make test` points both of its pytest runs here, so that the paper-2 plan the first
-# solves is the one the second flies.
+# `make test` points its three pytest runs here, so that the paper-2 plan the offline run
+# solves is the one the plan flights fly.
 SHARED_ENV = "MINTRAJ_TEST_SHARED"
 
 
@@ -60,9 +60,10 @@ def _host_was_disturbed(item: pytest.Item) -> Callable[[], bool]:
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     offline: set[int] = set()
+    rel_path = {id(item): Path(str(item.fspath)).resolve().relative_to(ROOT).as_posix()
+                for item in items}
     for item in items:
-        rel = Path(str(item.fspath)).resolve().relative_to(ROOT).as_posix()
-        if rel.startswith(OFFLINE):
+        if rel_path[id(item)].startswith(OFFLINE):
             offline.add(id(item))
         else:
             item.add_marker(pytest.mark.realtime)
@@ -74,7 +75,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     # order, and a long one taken last leaves the other worker idle at the end. The
     # real-time tests that fly the paper-2 plan run last (alone, in make test).
     def rank(item: pytest.Item) -> tuple[int, int]:
-        rel = Path(str(item.fspath)).resolve().relative_to(ROOT).as_posix()
+        rel = rel_path[id(item)]
         if id(item) in offline:
             return (0, SLOWEST_OFFLINE.index(rel) if rel in SLOWEST_OFFLINE else 99)
         return (1, 1 if "paper2_plan_path" in item.fixturenames else 0)
@@ -162,7 +163,7 @@ def _plan_paper2(out: Path) -> None:
 
 # One paper-2 plan per run, `mintraj plan --example paper-2` exactly as a user runs it:
 # the planner's example tests read it, and the end-to-end tests fly it. Under xdist, or
-# in `make test`'s two runs, the first to ask solves it and the others wait for the file
+# in `make test`'s three runs, the first to ask solves it and the others wait for the file
 # (under a lock).
 @pytest.fixture(scope="session")
 def paper2_plan_path(request: pytest.FixtureRequest,

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import subprocess
 import sys
 import threading
@@ -36,6 +37,7 @@ STALL_S = 0.012
 # Of both cores' time, the share the hypervisor took: 2-6 % is this host's usual,
 # 18 % was measured over a clean-clone run with two real-time failures.
 STEAL_SHARE = 0.08
+ANSWER_TIMEOUT_S = 5.0  # the watcher answers within a millisecond when alive
 CLOCK_TICK_HZ = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
 
@@ -116,13 +118,19 @@ class HostWatch:
             self._proc = None
 
     def _ask(self, what: str) -> dict[str, float]:
-        """One request, one JSON answer; {} if the watcher is gone (then: never disturbed)."""
+        """One request, one JSON answer within ANSWER_TIMEOUT_S. A watcher that is gone or
+        does not answer reports nothing seen (then the host counts as quiet: no rerun)."""
+        nothing = {"wakeups": 0, "worst_late_s": 0.0, "stalls": 0}
         proc = self._proc
         if proc is None or proc.stdin is None or proc.stdout is None or proc.poll() is not None:
-            return {"wakeups": 0, "worst_late_s": 0.0, "stalls": 0}
-        proc.stdin.write(what + "\n")
-        proc.stdin.flush()
-        answer: dict[str, float] = json.loads(proc.stdout.readline())
+            return nothing
+        try:
+            proc.stdin.write(what + "\n")
+            proc.stdin.flush()
+            ready, _, _ = select.select([proc.stdout], [], [], ANSWER_TIMEOUT_S)
+            answer: dict[str, float] = json.loads(proc.stdout.readline()) if ready else nothing
+        except (OSError, ValueError):  # a broken pipe, or a line cut short by its death
+            return nothing
         return answer
 
 
