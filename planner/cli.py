@@ -108,6 +108,12 @@ def summary(plan: Plan) -> str:
                  f"nodes, {m.get('transcription')}, {s.get('name')}: {s.get('status')} after "
                  f"{s.get('iterations')} iterations, {s.get('wall_time_s', 0):.1f} s wall "
                  f"({s.get('build_time_s', 0):.1f} s build)")
+    sens = s.get("limit_sensitivity_s") or {}
+    if sens:
+        # largest first: what 1 % more of each limit would save (first order)
+        parts = [f"{name} {-10.0 * x:.2f} ms" for name, x in
+                 sorted(sens.items(), key=lambda kv: kv[1])]
+        lines.append("  t_f saved per 1 % more of each limit: " + ", ".join(parts))
     if v:
         rk = v.get("rk_max_position_deviation_m")
         dense = v.get("dense_excess", {})

@@ -393,8 +393,16 @@ class Transcription:
               (guess.controls / su[:, None]).ravel(order="F"),
               (z_guess / sz[:, None]).ravel(order="F") if nz else np.zeros(0),
               h_guess * K / st]
+        self.limit_boxes: list[tuple[str, slice]] = []  # variables whose box is a limit
         if kin:
             Si, Ai, Ji = ca.MX.sym("s", nn), ca.MX.sym("a", nn), ca.MX.sym("J", nr)
+            o_kin = h_start + K
+            for name, lim, n_ in (("speed", problem.speed_max_m_s, nn),
+                                  ("a", problem.accel_max_m_s2, nn),
+                                  ("J", problem.jerk_max_m_s3, nr)):
+                if lim is not None:
+                    self.limit_boxes.append((name, slice(o_kin, o_kin + n_)))
+                o_kin += n_
             parts += [Si, Ai, Ji]
             S, A, J = vs * Si, a_sc * Ai, j_sc * Ji
             s_lo, s_hi = np.zeros(nn), np.full(nn, (problem.speed_max_m_s or inf) / vs)
@@ -410,8 +418,18 @@ class Transcription:
         lbg: list[FloatArray] = []
         ubg: list[FloatArray] = []
 
-        def add(expr: Any, lo: Any, hi: Any) -> None:
+        # rows that hold a limit, for limit_sensitivity_s: (limit, first row, rows,
+        # d(row)/d(ln limit) with the bounds held (an expression of w), bound power)
+        # (a list of names: one per row of each column of expr, cycled, as ca.vec orders)
+        self.limit_rows: list[tuple[str | list[str], int, int, Any, int]] = []
+
+        def add(expr: Any, lo: Any, hi: Any, limit: str | list[str] | None = None,
+                d_expr: Any = None, power: int = 1) -> None:
             e = ca.vec(expr)
+            if limit is not None:
+                start = sum(int(x.shape[0]) for x in g)
+                self.limit_rows.append((limit, start, int(e.shape[0]),
+                                        None if d_expr is None else ca.vec(d_expr), power))
             n_e = e.shape[0]
             g.append(e)
             for store, b in ((lbg, lo), (ubg, hi)):
@@ -484,15 +502,16 @@ class Transcription:
                 dV = (X[vel_idx, :] @ colloc.T) / ca.repmat(half, 3, 1)
                 ddV = (dV @ ca.DM(mm.block_d).T) / ca.repmat(half, 3, 1)
                 add(ca.sum1(ddV[:, ends] ** 2) / j_sc ** 2, 0.0,
-                    (problem.jerk_max_m_s3 / j_sc) ** 2)
+                    (problem.jerk_max_m_s3 / j_sc) ** 2, "J", power=2)
 
         rate_names = [n for n in model.control_names if n in problem.control_rate_bounds]
         if rate_names:
             ridx = [model.control_names.index(n) for n in rate_names]
+            rate_limits = [f"d({n})/dt" for n in rate_names]  # cycled down each column
             r_lo = np.array([problem.control_rate_bounds[n][0] for n in rate_names])[:, None]
             r_hi = np.array([problem.control_rate_bounds[n][1] for n in rate_names])[:, None]
             rate = (U[ridx, :] @ ca.DM(mm.block_d).T) / ca.repmat(half, len(ridx), 1)
-            add(rate, np.repeat(r_lo, nr, 1), np.repeat(r_hi, nr, 1))
+            add(rate, np.repeat(r_lo, nr, 1), np.repeat(r_hi, nr, 1), rate_limits)
 
         # ---- between the nodes
         if method.dense_points:
@@ -515,12 +534,13 @@ class Transcription:
             if rate_names:
                 dh = halves(mm.dense_elem)
                 rate = (U[ridx, :] @ ca.DM(mm.dense_elem_rows_d).T) / ca.repmat(dh, len(ridx), 1)
-                add(rate, np.repeat(r_lo, npts, 1), np.repeat(r_hi, npts, 1))
+                add(rate, np.repeat(r_lo, npts, 1), np.repeat(r_hi, npts, 1), rate_limits)
             if kin:
                 if problem.speed_max_m_s is not None:
                     Vd = X[vel_idx, :] @ E.T
-                    add(ca.sum1(Vd ** 2) / vs ** 2, -inf, (problem.speed_max_m_s / vs) ** 2)
-                    add(Si.T @ E.T, 0.0, problem.speed_max_m_s / vs)
+                    add(ca.sum1(Vd ** 2) / vs ** 2, -inf, (problem.speed_max_m_s / vs) ** 2,
+                        "speed", power=2)
+                    add(Si.T @ E.T, 0.0, problem.speed_max_m_s / vs, "speed")
                 # The speed's true derivatives between nodes, from the velocity
                 # polynomials, with the division by |V| multiplied out (smooth, and
                 # defined at hover). In units of the scales (Vn = V / vs, An = V' / a_sc,
@@ -542,19 +562,23 @@ class Transcription:
                 pn = ca.sum1(Vn * An)
                 if problem.accel_max_m_s2 is not None:
                     amax = problem.accel_max_m_s2 / a_sc
-                    add(Ai.T @ E.T, -amax, amax)
+                    add(Ai.T @ E.T, -amax, amax, "a")
                     root_q = ca.sqrt(qn)
-                    add((pn - amax * root_q) / ca.sqrt(qg), -inf, 0.0)
-                    add((pn + amax * root_q) / ca.sqrt(qg), 0.0, inf)
+                    add((pn - amax * root_q) / ca.sqrt(qg), -inf, 0.0, "a",
+                        -amax * root_q / ca.sqrt(qg))
+                    add((pn + amax * root_q) / ca.sqrt(qg), 0.0, inf, "a",
+                        amax * root_q / ca.sqrt(qg))
                 if problem.jerk_max_m_s3 is not None:
                     jmax = problem.jerk_max_m_s3 / j_sc
-                    add(Ji.T @ ca.DM(mm.dense_elem_rows).T, -jmax, jmax)
+                    add(Ji.T @ ca.DM(mm.dense_elem_rows).T, -jmax, jmax, "J")
                     Jn = (Vt @ ca.DM(mm.dense_deriv2).T) / ca.repmat(dh ** 2, 3, 1) / j_sc
                     c = a_sc ** 2 / (vs * j_sc)
                     num = (c * ca.sum1(An ** 2) + ca.sum1(Vn * Jn)) * qn - c * pn ** 2
                     q32 = qn * ca.sqrt(qn)
-                    add((num - jmax * q32) / qg ** 1.5, -inf, 0.0)
-                    add((num + jmax * q32) / qg ** 1.5, 0.0, inf)
+                    add((num - jmax * q32) / qg ** 1.5, -inf, 0.0, "J",
+                        -jmax * q32 / qg ** 1.5)
+                    add((num + jmax * q32) / qg ** 1.5, 0.0, inf, "J",
+                        jmax * q32 / qg ** 1.5)
         if problem.obstacles:
             P = X[0:3, :]
             if method.dense_points:
@@ -572,6 +596,9 @@ class Transcription:
         if method.transcription == "galerkin" and mesh.segments > 1 and c1_extra:
             add(joint_jumps(Xi[c1_extra, :]), 0.0, 0.0)
         self.w = w
+        exprs = [d for (_, _, _, d, _) in self.limit_rows if d is not None]
+        self._limit_row_derivatives = ca.Function(
+            "limit_row_derivatives", [w], [ca.vertcat(*exprs) if exprs else ca.MX(0, 1)])
         self.nlp = {"x": w, "f": tf / st + kink, "g": ca.vertcat(*g)}
         self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
         self.w0 = np.clip(np.concatenate(w0), self.lbw, self.ubw)
@@ -588,6 +615,38 @@ class Transcription:
         if goal is not None:
             lo[:, -1] = hi[:, -1] = np.asarray(goal) / scale
         return lo, hi
+
+    def limit_sensitivity_s(self, w_opt: Any, lam_x: Any, lam_g: Any) -> dict[str, float]:
+        """d t_f / d ln(limit) at an optimum, in seconds, for each speed, a, J and
+        control-rate limit: what t_f gains per unit relative change of that limit
+        (x 0.01 for 1 %; negative: more of the limit saves time), first order, from the
+        solver's multipliers. With L = f + lam_x'w + lam_g'g (CasADi's signs) and each
+        limit row lo(s) <= g(w, s) <= hi(s): d f* / d s = sum lam_i (dg_i/ds - db_i/ds),
+        b_i the bound the row is active at. The objective is t_f / st plus the joints'
+        kink price; it is reported in seconds of t_f."""
+        lg = np.asarray(lam_g, dtype=float).reshape(-1)
+        lx = np.asarray(lam_x, dtype=float).reshape(-1)
+        dg = np.asarray(self._limit_row_derivatives(np.asarray(w_opt, float).reshape(-1)),
+                        dtype=float).reshape(-1)
+        out: dict[str, float] = {}
+        o = 0
+        for name, start, n, d_expr, power in self.limit_rows:
+            lam = lg[start:start + n]
+            bound = np.where(lam > 0, self.ubg[start:start + n], self.lbg[start:start + n])
+            bound = np.where(np.isfinite(bound), bound, 0.0)
+            d_row: Any = 0.0
+            if d_expr is not None:
+                d_row = dg[o:o + n]
+                o += n
+            share = lam * (d_row - power * bound)
+            names = [name] if isinstance(name, str) else name
+            for i, nm in enumerate(names):
+                out[nm] = out.get(nm, 0.0) + float(np.sum(share[i::len(names)]))
+        for name, sl in self.limit_boxes:
+            lam = lx[sl]
+            bound = np.where(lam > 0, self.ubw[sl], self.lbw[sl])
+            out[name] = out.get(name, 0.0) - float(np.sum(lam * bound))
+        return {k: v * self.st for k, v in out.items()}
 
     def decode(self, wopt: Any) -> dict[str, Any]:
         """Node values (unscaled) from a solution vector."""

@@ -83,6 +83,19 @@ def test_paper_2_north_jerk_builds_no_faster_than_the_rate_limited_cyclic_allows
     assert jerk[0, 2] < -0.5               # upward (NED down negative)
 
 
+def test_paper_2_buys_its_time_over_the_bound_with_the_longitudinal_cyclic_rate(paper_2):
+    # The multipliers' account (solver.limit_sensitivity_s, d t_f / d ln(limit)): more
+    # of any limit never costs time (first order), and of the four control rates the
+    # longitudinal cyclic's is worth the most, as the north-jerk test above explains.
+    sens = paper_2.solver["limit_sensitivity_s"]
+    rates = {n: sens[f"d({n})/dt"] for n in ("delta_col", "delta_lat", "delta_lon",
+                                              "delta_ped")}
+    assert set(sens) == {"speed", "a", "J", *(f"d({n})/dt" for n in rates)}
+    assert max(sens.values()) <= 1e-6, sens
+    assert min(rates, key=lambda n: rates[n]) == "delta_lon", rates
+    assert rates["delta_lon"] < 2.0 * sum(rates.values()) / 4, rates  # over twice the mean
+
+
 def test_paper_2_ends_at_the_table_4_trim(paper_2):
     trim0 = HelionModel().hover_trim((0.0, 0.0, -10.0))
     trim1 = HelionModel().hover_trim((50.0, 0.0, -10.0))

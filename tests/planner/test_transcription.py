@@ -155,6 +155,19 @@ def test_moving_joints_reach_the_jerk_limited_bound_without_excess(point_mass_pl
     assert max(v["dense_excess"].values()) < 1e-4
 
 
+def test_limit_sensitivities_are_the_derivatives_of_the_closed_form_bound(point_mass_plan):
+    # With every limit reached, the rest-to-rest bound is t_f = D/v + v/a + a/J, so
+    # d t_f / d ln v = -D/v + v/a, d t_f / d ln a = -v/a + a/J, d t_f / d ln J = -a/J:
+    # what the solve reads from its multipliers must be these (the sign conventions, the
+    # rows whose limit sits inside the expression, the lifted boxes, the squared rows).
+    D, v, a, j = 50.0, V_MAX, A_MAX, J_MAX
+    sens = point_mass_plan.solver["limit_sensitivity_s"]
+    assert set(sens) == {"speed", "a", "J"}
+    assert sens["speed"] == pytest.approx(-D / v + v / a, rel=1e-5)
+    assert sens["a"] == pytest.approx(-v / a + a / j, rel=1e-5)
+    assert sens["J"] == pytest.approx(-a / j, rel=1e-5)
+
+
 def test_an_hp_mesh_reaches_the_bound_and_its_plan_file_keeps_each_degree(tmp_path):
     degrees = (6, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 6)
     plan = solve(point_mass_problem(), Method(mesh=Mesh.of_degrees(degrees)))
