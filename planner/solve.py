@@ -187,7 +187,7 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
         "constraints": int(tr.lbg.size),
         "stages": stages,
         "plan_from_stage": chosen["stage"],
-        # d t_f / d (scale of each limit), s: which limits the time is bought with
+        # d t_f / d ln(limit), s, per limit: which limits the time is bought with
         "limit_sensitivity_s": tr.limit_sensitivity_s(best["x"], best["lam_x"],
                                                        best["lam_g"]),
     }

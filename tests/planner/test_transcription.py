@@ -168,6 +168,15 @@ def test_limit_sensitivities_are_the_derivatives_of_the_closed_form_bound(point_
     assert sens["J"] == pytest.approx(-a / j, rel=1e-5)
 
 
+def test_the_plan_summary_says_what_one_percent_more_of_each_limit_saves(point_mass_plan):
+    from planner.cli import summary
+
+    line = next(ln for ln in summary(point_mass_plan).splitlines() if "1 % more" in ln)
+    # the costliest first, in ms: 1 % of d t_f / d ln(limit)
+    assert line.strip() == ("t_f saved per 1 % more of each limit: speed 84.08 ms, "
+                            "a 38.09 ms, J 9.41 ms")
+
+
 def test_an_hp_mesh_reaches_the_bound_and_its_plan_file_keeps_each_degree(tmp_path):
     degrees = (6, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 6)
     plan = solve(point_mass_problem(), Method(mesh=Mesh.of_degrees(degrees)))
