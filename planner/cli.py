@@ -124,6 +124,17 @@ def summary(plan: Plan) -> str:
                      f"{100 * worst[1]:.3f} % ({worst[0]}), "
                      f"{sum(1 for x in dense.values() if x > 0)} of {len(dense)} bounds "
                      f"exceeded anywhere")
+        mk = v.get("model_kinematics")
+        if mk:
+            ex = mk.get("excess", {})
+            worst = max(ex.items(), key=lambda kv: kv[1], default=None)
+            lines.append(
+                "  by the exact model's equations at the same points: "
+                + (f"worst excess {100 * worst[1]:.3f} % ({worst[0]}) of |V|, a, J; "
+                   if worst else "")
+                + f"acceleration vector up to {mk['accel_vector_max_m_s2']:.3f} m/s^2 "
+                f"(t = {mk['accel_vector_max_at_s']:.2f} s), jerk vector up to "
+                f"{mk['jerk_vector_max_m_s3']:.3f} m/s^3 (t = {mk['jerk_vector_max_at_s']:.2f} s)")
     return "\n".join(lines)
 
 

@@ -1,6 +1,6 @@
 """Check a plan against the exact model and against its bounds between the nodes.
 
-Two checks, as the seed paper's section 4 plus what it left out:
+Checks, as the seed paper's section 4 plus what it left out:
 
 * RK: integrate the *exact* model (``smoothing = 0``: fabs, fmax, the fin stall switch)
   with scipy ``solve_ivp`` (DOP853, rtol = atol = 1e-10) from the plan's start state,
@@ -15,6 +15,11 @@ Two checks, as the seed paper's section 4 plus what it left out:
   violated bound (by 1 in its unit when that bound is 0, e.g. pz <= 0 m; by the radius
   for obstacles).
 
+* By the model's equations (:func:`model_kinematics`): at the dense points, the velocity,
+  acceleration and jerk the exact model gives at the planned states and controls, the
+  excess of |V|, a and J over their limits from those, and the largest acceleration and
+  jerk vectors (which the limits, on the speed's derivatives, do not bound).
+
 The dict :func:`validate_plan` returns is what ``mintraj validate --json`` prints and
 what a plan file's ``"validation"`` holds.
 """
@@ -27,6 +32,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
@@ -51,7 +57,7 @@ def model_for(name: str) -> Any:
 
 
 def rk_deviation(plan: Plan, model: Any, rtol: float = 1e-10,
-                 atol: float = 1e-10) -> dict[str, float]:
+                 atol: float = 1e-10) -> dict[str, Any]:
     """Open-loop integration of the exact model under the plan's controls.
 
     The headline figure uses the controls the transcription solved for: each segment's
@@ -69,8 +75,8 @@ def rk_deviation(plan: Plan, model: Any, rtol: float = 1e-10,
 
 
 def _integrate(plan: Plan, model: Any, spline: Any, rtol: float,
-               atol: float) -> dict[str, float]:
-    wind = np.asarray(plan.problem.get("wind_ned_m_s") or [0.0, 0.0, 0.0], dtype=float)
+               atol: float) -> dict[str, Any]:
+    wind = _wind(plan)
     if hasattr(model, "f_numeric"):
         def rhs(t: float, x: FloatArray) -> FloatArray:
             return np.asarray(model.f_numeric(x, spline(t), wind))
@@ -90,8 +96,9 @@ def _integrate(plan: Plan, model: Any, spline: Any, rtol: float,
         return {"rk_max_position_deviation_m": math.inf, "rk_status": sol.message}
     planned = plan.states_at(t_eval, ("px", "py", "pz"))
     dev = np.linalg.norm(sol.y[0:3].T - planned, axis=1)
-    return {"rk_max_position_deviation_m": float(np.max(dev)),
-            "rk_final_position_deviation_m": float(dev[-1])}
+    out: dict[str, Any] = {"rk_max_position_deviation_m": float(np.max(dev)),
+                           "rk_final_position_deviation_m": float(dev[-1])}
+    return out
 
 
 def control_spline(plan: Plan) -> Any:
@@ -136,11 +143,9 @@ def _bound(pair: Any) -> tuple[float | None, float | None]:
     return (None if lo is None else float(lo)), (None if hi is None else float(hi))
 
 
-def dense_check(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL,
-                velocity_names: tuple[str, ...] | None = None) -> dict[str, float]:
-    """Largest relative excess per bound on a grid of >= 20 points per node interval."""
-    prob: Mapping[str, Any] = plan.problem
-    out: dict[str, float] = {}
+def _samples(plan: Plan, points_per_interval: int
+             ) -> tuple[FloatArray, list[FloatArray], list[FloatArray]]:
+    """(t, [x, x', x''], [u, u']) at ``points_per_interval`` points per node interval."""
     per_seg = []
     s = np.linspace(0.0, 1.0, points_per_interval + 1)
     for seg in plan.segments:
@@ -148,9 +153,87 @@ def dense_check(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL,
         scale = 2.0 / (seg.t1_s - seg.t0_s)
         x = [lgl.evaluate(seg.tau, seg.states, tau, k) * scale ** k for k in range(3)]
         u = [lgl.evaluate(seg.tau, seg.controls, tau, k) * scale ** k for k in range(2)]
-        per_seg.append((x, u))
-    X = [np.vstack([p[0][k] for p in per_seg]) for k in range(3)]
-    U = [np.vstack([p[1][k] for p in per_seg]) for k in range(2)]
+        t = seg.t0_s + (tau + 1.0) / scale
+        per_seg.append((t, x, u))
+    t_all = np.concatenate([p[0] for p in per_seg])
+    X = [np.vstack([p[1][k] for p in per_seg]) for k in range(3)]
+    U = [np.vstack([p[2][k] for p in per_seg]) for k in range(2)]
+    return t_all, X, U
+
+
+def exact_motion(model: Any, x: FloatArray, u: FloatArray, u_rate: FloatArray,
+            wind_ned_m_s: FloatArray | None = None
+            ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    import casadi as ca
+
+    xs, us, uds = (ca.SX.sym(n, a.shape[1]) for n, a in (("x", x), ("u", u), ("ud", u_rate)))
+    f = model.f(xs, us, None if wind_ned_m_s is None else ca.DM(wind_ned_m_s), 0.0)
+    vel = f[0:3]
+    acc = ca.jacobian(vel, xs) @ f
+    jerk = ca.jacobian(acc, xs) @ f + ca.jacobian(acc, us) @ uds
+    fun = ca.Function("kinematics", [xs, us, uds], [vel, acc, jerk]).map(x.shape[0])
+    V, A, J = (np.asarray(m_, dtype=float).T for m_ in fun(x.T, u.T, u_rate.T))
+    return V, A, J
+
+
+def model_motion(plan: Plan, model: Any, t_s: ArrayLike
+                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Velocity, acceleration and jerk (NED, each (m, 3)) at ``t_s`` by the model's
+    equations, from the plan's states, controls and control rates there:
+    V = the position rows of f, A = dV/dt = (dV/dx) f, J = dA/dt = (dA/dx) f + (dA/du) u',
+    with the exact model (smoothing 0). At a joint, the later segment's values."""
+    t = np.atleast_1d(np.asarray(t_s, dtype=float))
+    return exact_motion(model, plan.states_at(t), plan.controls_at(t),
+                   plan.controls_at(t, derivative=1), _wind(plan))
+
+
+def model_kinematics(plan: Plan, model: Any,
+                     points_per_interval: int = POINTS_PER_INTERVAL) -> dict[str, Any]:
+    """|V|, a = d|V|/dt, J = d2|V|/dt2 and the acceleration and jerk *vectors* by the
+    model's own equations at the dense check's points (:func:`model_motion`).
+
+    At each planned state and control, the motion the exact model gives there, where
+    the dense check differentiates the velocity polynomials, which meet f only at the
+    nodes. The two differ most in J, a second derivative of the polynomial (paper-2:
+    4.9 % over its bound by the model, 0.7 % by the polynomials). The open-loop RK
+    trajectory is no better a witness for a and J: near the goal hover its velocity's
+    few mm/s of drift divided by |V| make d2|V|/dt2 meaningless. The vectors are not
+    what a and J bound: the limits are on the speed's derivatives (the seed's
+    definition), and where the velocity turns, near a hover where |V| is small, the
+    vectors can be much larger. A tracker has to fly them.
+    """
+    t_s, X, U = _samples(plan, points_per_interval)  # both sides of every joint
+    V, A, J = exact_motion(model, X[0], U[0], U[1], _wind(plan))
+    speed = np.linalg.norm(V, axis=1)
+    moving = speed > 1e-6
+    sp = np.where(moving, speed, 1.0)
+    accel = np.where(moving, np.sum(V * A, axis=1) / sp, 0.0)
+    jerk_s = np.where(moving, (np.sum(A * A, axis=1) + np.sum(V * J, axis=1)
+                               - accel ** 2) / sp, 0.0)
+    a_mag, j_mag = np.linalg.norm(A, axis=1), np.linalg.norm(J, axis=1)
+    prob: Mapping[str, Any] = plan.problem
+    excess: dict[str, float] = {}
+    for key, values, limit in (("speed", speed, prob.get("speed_max_m_s")),
+                               ("a", accel, prob.get("accel_max_m_s2")),
+                               ("J", jerk_s, prob.get("jerk_max_m_s3"))):
+        if limit is not None:
+            excess[key] = _excess(values, -float(limit), float(limit))
+    ka, kj = int(np.argmax(a_mag)), int(np.argmax(j_mag))
+    return {"excess": excess,
+            "accel_vector_max_m_s2": float(a_mag[ka]), "accel_vector_max_at_s": float(t_s[ka]),
+            "jerk_vector_max_m_s3": float(j_mag[kj]), "jerk_vector_max_at_s": float(t_s[kj])}
+
+
+def _wind(plan: Plan) -> FloatArray:
+    return np.asarray(plan.problem.get("wind_ned_m_s") or [0.0, 0.0, 0.0], dtype=float)
+
+
+def dense_check(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL,
+                velocity_names: tuple[str, ...] | None = None) -> dict[str, float]:
+    """Largest relative excess per bound on a grid of >= 20 points per node interval."""
+    prob: Mapping[str, Any] = plan.problem
+    out: dict[str, float] = {}
+    _, X, U = _samples(plan, points_per_interval)
     for name, pair in (prob.get("state_bounds") or {}).items():
         if name in plan.state_names:
             lo, hi = _bound(pair)
@@ -193,7 +276,7 @@ def dense_check(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL,
 
 def validate_plan(plan: Plan, model: Any = None,
                   points_per_interval: int = POINTS_PER_INTERVAL) -> dict[str, Any]:
-    """Both checks; the dict a plan file's ``"validation"`` holds."""
+    """The checks; the dict a plan file's ``"validation"`` holds."""
     if points_per_interval < 20:
         raise ValueError("the dense check needs >= 20 points per node interval")
     model = model if model is not None else model_for(plan.model)
@@ -208,4 +291,6 @@ def validate_plan(plan: Plan, model: Any = None,
     result["dense_excess"] = dense
     result["dense_max_excess"] = max(dense.values(), default=0.0)
     result["dense_points_per_interval"] = points_per_interval
+    if model is not None:
+        result["model_kinematics"] = model_kinematics(plan, model, points_per_interval)
     return result

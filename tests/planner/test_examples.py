@@ -125,6 +125,23 @@ def test_paper_2_meets_the_dense_and_rk_targets(paper_2):
     assert paper_2.validation["rk_max_position_deviation_m"] <= 0.05
 
 
+def test_paper_2_acceleration_and_jerk_vectors_by_the_models_equations(paper_2):
+    mk = paper_2.validation["model_kinematics"]
+    # |d|V|/dt| <= |A| everywhere, and a reaches its bound: so does the vector
+    assert mk["accel_vector_max_m_s2"] >= 0.8 * (1 - 1e-3)
+    # The limit is on d2|V|/dt2, not on the jerk vector: at the joints the control rates
+    # switch, and with them the jerk across the path (2.6 m/s^3 measured, at 14.57 s,
+    # sideways and down at 3 m/s), where it does not change the speed.
+    assert mk["jerk_vector_max_m_s3"] > 2 * 0.85
+    assert mk["excess"]["speed"] <= 0.01 and mk["excess"]["a"] <= 0.01
+
+
+@pytest.mark.xfail(strict=True, reason="known gap (README): by the model's equations "
+                   "paper-2's J is 4.9 % over its bound; by its polynomials 0.7 %")
+def test_paper_2_holds_j_within_one_percent_by_the_models_equations(paper_2):
+    assert paper_2.validation["model_kinematics"]["excess"]["J"] <= 0.01
+
+
 def test_paper_2_plan_file_round_trips_with_its_validation(paper_2):
     back = plan_from_dict(paper_2.to_dict())
     assert back.validation == paper_2.to_dict()["validation"]

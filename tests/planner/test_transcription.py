@@ -155,6 +155,18 @@ def test_moving_joints_reach_the_jerk_limited_bound_without_excess(point_mass_pl
     assert max(v["dense_excess"].values()) < 1e-4
 
 
+def test_on_a_straight_line_the_model_motion_is_the_speeds_and_holds_its_limits(
+        point_mass_plan):
+    # along a straight line the acceleration and jerk vectors are the speed's
+    # derivatives, so what the model's equations say of them is what a and J bound
+    mk = validate_plan(point_mass_plan)["model_kinematics"]
+    assert mk["accel_vector_max_m_s2"] == pytest.approx(A_MAX, rel=1e-6)
+    assert J_MAX * (1 - 1e-3) <= mk["jerk_vector_max_m_s3"] <= J_MAX * 1.01
+    assert set(mk["excess"]) == {"speed", "a", "J"}
+    # the model's jerk is the jerk control, the polynomials' is V'': 0.28 % apart
+    assert max(mk["excess"].values()) <= 0.01, mk
+
+
 def test_limit_sensitivities_are_the_derivatives_of_the_closed_form_bound(point_mass_plan):
     # With every limit reached, the rest-to-rest bound is t_f = D/v + v/a + a/J, so
     # d t_f / d ln v = -D/v + v/a, d t_f / d ln a = -v/a + a/J, d t_f / d ln J = -a/J:
