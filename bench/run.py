@@ -18,8 +18,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "bench" / "results"
-MODULES = ("planner_bench", "planner_gap_bench", "sitl_bench", "stream_bench", "logs_bench",
-           "e2e_bench")
+MODULES = ("planner_bench", "planner_gap_bench", "linear_bound_bench", "sitl_bench",
+           "stream_bench", "logs_bench", "e2e_bench")
 
 
 def machine() -> str:
