@@ -162,8 +162,13 @@ def _samples(plan: Plan, points_per_interval: int
 
 
 def exact_motion(model: Any, x: FloatArray, u: FloatArray, u_rate: FloatArray,
-            wind_ned_m_s: FloatArray | None = None
-            ) -> tuple[FloatArray, FloatArray, FloatArray]:
+                 wind_ned_m_s: FloatArray | None = None
+                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Velocity, acceleration and jerk (NED, each (m, 3)) by the exact model's equations
+    (smoothing 0) at states ``x`` (m, n_x), controls ``u`` and control rates ``u_rate``
+    (m, n_u): V = the position rows of f, A = dV/dt = (dV/dx) f and
+    J = dA/dt = (dA/dx) f + (dA/du) u'. Along a trajectory of the model they are the
+    time derivatives of V and A (tests/planner/test_validate.py)."""
     import casadi as ca
 
     xs, us, uds = (ca.SX.sym(n, a.shape[1]) for n, a in (("x", x), ("u", u), ("ud", u_rate)))
@@ -178,19 +183,17 @@ def exact_motion(model: Any, x: FloatArray, u: FloatArray, u_rate: FloatArray,
 
 def model_motion(plan: Plan, model: Any, t_s: ArrayLike
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Velocity, acceleration and jerk (NED, each (m, 3)) at ``t_s`` by the model's
-    equations, from the plan's states, controls and control rates there:
-    V = the position rows of f, A = dV/dt = (dV/dx) f, J = dA/dt = (dA/dx) f + (dA/du) u',
-    with the exact model (smoothing 0). At a joint, the later segment's values."""
+    """:func:`exact_motion` at the plan's states, controls and control rates at ``t_s``
+    (at a joint, the later segment's)."""
     t = np.atleast_1d(np.asarray(t_s, dtype=float))
     return exact_motion(model, plan.states_at(t), plan.controls_at(t),
-                   plan.controls_at(t, derivative=1), _wind(plan))
+                        plan.controls_at(t, derivative=1), _wind(plan))
 
 
 def model_kinematics(plan: Plan, model: Any,
                      points_per_interval: int = POINTS_PER_INTERVAL) -> dict[str, Any]:
     """|V|, a = d|V|/dt, J = d2|V|/dt2 and the acceleration and jerk *vectors* by the
-    model's own equations at the dense check's points (:func:`model_motion`).
+    model's own equations at the dense check's points (:func:`exact_motion`).
 
     At each planned state and control, the motion the exact model gives there, where
     the dense check differentiates the velocity polynomials, which meet f only at the
