@@ -183,12 +183,11 @@ def run() -> str:
         "|---|---|---|---|",
         *rows,
         "",
-        "What the cyclic alone can do on a straight line, to first order about the hover "
-        "(where the thrust is vertical, so the collective has no lever on the north "
-        "acceleration). The NLP's plans (the gap table above) are well below it with what "
-        "the LP leaves out: the collective once the disc is tilted, which changes the north "
-        "acceleration at once, and 3-D motion near the hovers: a and J bound the speed's "
-        "derivatives, which climbing and drifting sideways keep within their limits while "
-        "the vectors exceed them (README, Validation).",
+        "What the cyclic alone can do on a straight line, to first order about the hover. "
+        "The NLP's plans (the gap table above) are well below it because paper-2's a and J "
+        "bound the speed's derivatives: near the hovers, where the velocity is still mostly "
+        "a climb or a sink, the plans' north acceleration and jerk exceed 0.8 and 0.85 while "
+        "the speed's stay within them, which a straight line cannot do (README, Validation "
+        "and \"Where paper-2's 0.25 % goes\").",
     ]
     return "\n".join(lines)

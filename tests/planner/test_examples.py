@@ -136,6 +136,24 @@ def test_paper_2_acceleration_and_jerk_vectors_by_the_models_equations(paper_2):
     assert mk["excess"]["speed"] <= 0.01 and mk["excess"]["a"] <= 0.01
 
 
+def test_paper_2_beats_the_straight_line_by_north_motion_the_speeds_limits_do_not_see(
+        paper_2):
+    # README, "Where paper-2's 0.25 % goes": the LP's straight line needs 1.47 % more
+    # than the bound; the plan needs 0.25 % because near the hovers, where its velocity is
+    # still mostly a climb or a sink, its north acceleration and jerk exceed the limits
+    # that its speed's a and J hold (measured 0.912 m/s^2 and 1.54 m/s^3), and away from
+    # the hovers they do not (the model's 2-3 % J excess aside)
+    from planner.validate import model_motion
+
+    t = np.linspace(0.0, paper_2.tf_s, 4001)
+    _, A, J = model_motion(paper_2, HelionModel(), t)
+    near = (t < 3.0) | (t > paper_2.tf_s - 3.0)
+    assert np.max(np.abs(A[near, 0])) > 0.8 * 1.08
+    assert np.max(np.abs(J[near, 0])) > 0.85 * 1.5
+    assert np.max(np.abs(A[~near, 0])) < 0.8 * 1.01
+    assert np.max(np.abs(J[~near, 0])) < 0.85 * 1.05
+
+
 @pytest.mark.xfail(strict=True, reason="known gap (README): by the model's equations "
                    "paper-2's J is 4.9 % over its bound; by its polynomials 0.7 %")
 def test_paper_2_holds_j_within_one_percent_by_the_models_equations(paper_2):
