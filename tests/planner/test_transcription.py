@@ -167,6 +167,17 @@ def test_on_a_straight_line_the_model_motion_is_the_speeds_and_holds_its_limits(
     assert max(mk["excess"].values()) <= 0.01, mk
 
 
+def test_the_plan_summary_says_what_the_models_equations_make_of_the_plan(point_mass_plan):
+    from planner.cli import summary
+
+    plan = point_mass_plan.replace(validation=validate_plan(point_mass_plan))
+    line = next(ln for ln in summary(plan).splitlines() if "model's equations" in ln)
+    assert line.strip().startswith("by the exact model's equations at the same points: "
+                                   "worst excess ")
+    assert "(J) of |V|, a, J; acceleration vector up to 0.800 m/s^2" in line
+    assert "jerk vector up to 0.85" in line
+
+
 def test_limit_sensitivities_are_the_derivatives_of_the_closed_form_bound(point_mass_plan):
     # With every limit reached, the rest-to-rest bound is t_f = D/v + v/a + a/J, so
     # d t_f / d ln v = -D/v + v/a, d t_f / d ln a = -v/a + a/J, d t_f / d ln J = -a/J:
