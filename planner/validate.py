@@ -96,9 +96,8 @@ def _integrate(plan: Plan, model: Any, spline: Any, rtol: float,
         return {"rk_max_position_deviation_m": math.inf, "rk_status": sol.message}
     planned = plan.states_at(t_eval, ("px", "py", "pz"))
     dev = np.linalg.norm(sol.y[0:3].T - planned, axis=1)
-    out: dict[str, Any] = {"rk_max_position_deviation_m": float(np.max(dev)),
-                           "rk_final_position_deviation_m": float(dev[-1])}
-    return out
+    return {"rk_max_position_deviation_m": float(np.max(dev)),
+            "rk_final_position_deviation_m": float(dev[-1])}
 
 
 def control_spline(plan: Plan) -> Any:
@@ -190,6 +189,27 @@ def model_motion(plan: Plan, model: Any, t_s: ArrayLike
                         plan.controls_at(t, derivative=1), _wind(plan))
 
 
+def _speed_limit_excess(plan: Plan, V: FloatArray, dV: FloatArray,
+                        ddV: FloatArray) -> dict[str, float]:
+    """Excess of |V|, a = d|V|/dt and J = d2|V|/dt2 over the plan's limits, from the
+    velocity and its first two derivatives ((m, 3) each, in any one frame: |V| and its
+    derivatives do not depend on it); a and J are 0 where |V| is."""
+    prob: Mapping[str, Any] = plan.problem
+    speed = np.linalg.norm(V, axis=1)
+    moving = speed > 1e-6
+    sp = np.where(moving, speed, 1.0)
+    accel = np.where(moving, np.sum(V * dV, axis=1) / sp, 0.0)
+    jerk = np.where(moving, (np.sum(dV * dV, axis=1) + np.sum(V * ddV, axis=1)
+                             - accel ** 2) / sp, 0.0)
+    out: dict[str, float] = {}
+    for key, values, limit in (("speed", speed, prob.get("speed_max_m_s")),
+                               ("a", accel, prob.get("accel_max_m_s2")),
+                               ("J", jerk, prob.get("jerk_max_m_s3"))):
+        if limit is not None:
+            out[key] = _excess(values, -float(limit), float(limit))
+    return out
+
+
 def model_kinematics(plan: Plan, model: Any,
                      points_per_interval: int = POINTS_PER_INTERVAL) -> dict[str, Any]:
     """|V|, a = d|V|/dt, J = d2|V|/dt2 and the acceleration and jerk *vectors* by the
@@ -207,22 +227,9 @@ def model_kinematics(plan: Plan, model: Any,
     """
     t_s, X, U = _samples(plan, points_per_interval)  # both sides of every joint
     V, A, J = exact_motion(model, X[0], U[0], U[1], _wind(plan))
-    speed = np.linalg.norm(V, axis=1)
-    moving = speed > 1e-6
-    sp = np.where(moving, speed, 1.0)
-    accel = np.where(moving, np.sum(V * A, axis=1) / sp, 0.0)
-    jerk_s = np.where(moving, (np.sum(A * A, axis=1) + np.sum(V * J, axis=1)
-                               - accel ** 2) / sp, 0.0)
     a_mag, j_mag = np.linalg.norm(A, axis=1), np.linalg.norm(J, axis=1)
-    prob: Mapping[str, Any] = plan.problem
-    excess: dict[str, float] = {}
-    for key, values, limit in (("speed", speed, prob.get("speed_max_m_s")),
-                               ("a", accel, prob.get("accel_max_m_s2")),
-                               ("J", jerk_s, prob.get("jerk_max_m_s3"))):
-        if limit is not None:
-            excess[key] = _excess(values, -float(limit), float(limit))
     ka, kj = int(np.argmax(a_mag)), int(np.argmax(j_mag))
-    return {"excess": excess,
+    return {"excess": _speed_limit_excess(plan, V, A, J),
             "accel_vector_max_m_s2": float(a_mag[ka]), "accel_vector_max_at_s": float(t_s[ka]),
             "jerk_vector_max_m_s3": float(j_mag[kj]), "jerk_vector_max_at_s": float(t_s[kj])}
 
@@ -254,18 +261,7 @@ def dense_check(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL,
         velocity_names = getattr(model, "velocity_names", ("u", "v", "w"))
     if all(n in plan.state_names for n in velocity_names):
         idx = [plan.state_names.index(n) for n in velocity_names]
-        V, dV, ddV = X[0][:, idx], X[1][:, idx], X[2][:, idx]
-        speed = np.linalg.norm(V, axis=1)
-        moving = speed > 1e-6
-        vd = np.sum(V * dV, axis=1)
-        accel = np.where(moving, vd / np.where(moving, speed, 1.0), 0.0)
-        jerk = np.where(moving, (np.sum(dV * dV, axis=1) + np.sum(V * ddV, axis=1)
-                                 - accel ** 2) / np.where(moving, speed, 1.0), 0.0)
-        for key, values, limit in (("speed", speed, prob.get("speed_max_m_s")),
-                                   ("a", accel, prob.get("accel_max_m_s2")),
-                                   ("J", jerk, prob.get("jerk_max_m_s3"))):
-            if limit is not None:
-                out[key] = _excess(values, -float(limit), float(limit))
+        out.update(_speed_limit_excess(plan, X[0][:, idx], X[1][:, idx], X[2][:, idx]))
     pos = X[0][:, [plan.state_names.index(n) for n in ("px", "py", "pz")]]
     for k, ob in enumerate(prob.get("obstacles") or []):
         r = float(ob["radius_m"])
