@@ -423,9 +423,13 @@ class Transcription:
         # (a list of names: one per row of each column of expr, cycled, as ca.vec orders)
         self.limit_rows: list[tuple[str | list[str], int, int, Any, int]] = []
 
+        # what each block of rows is, for planner.diagnostics: (label, first row, rows)
+        self.row_blocks: list[tuple[str, int, int]] = []
+
         def add(expr: Any, lo: Any, hi: Any, limit: str | list[str] | None = None,
-                d_expr: Any = None, power: int = 1) -> None:
+                d_expr: Any = None, power: int = 1, *, block: str) -> None:
             e = ca.vec(expr)
+            self.row_blocks.append((block, sum(int(x.shape[0]) for x in g), int(e.shape[0])))
             if limit is not None:
                 start = sum(int(x.shape[0]) for x in g)
                 self.limit_rows.append((limit, start, int(e.shape[0]),
@@ -450,7 +454,7 @@ class Transcription:
         else:
             dyn = Xi @ ca.DM(mm.colloc).T - (F * ca.repmat(half, nx, 1)) \
                 * ca.repmat(inv_sx, 1, nr)
-        add(dyn, 0.0, 0.0)
+        add(dyn, 0.0, 0.0, block="dynamics")
         right = [int(r) for r in mm.row_start[1:-1]]  # element rows at joints
         left = [r - 1 for r in right]
 
@@ -465,7 +469,7 @@ class Transcription:
         if method.transcription == "galerkin" and mesh.segments > 1:
             # velocity derivative continuous across element joints (see module doc)
             nv = len(problem.velocity_names)
-            add(joint_jumps(Xi[c1[:nv], :]), 0.0, 0.0)
+            add(joint_jumps(Xi[c1[:nv], :]), 0.0, 0.0, block="velocity C1 at joints")
             c1_extra = c1[nv:]  # c1_states: their rows go last (solve's C0 stage)
             if method.kink_weight > 0:
                 # The assembled Galerkin rows leave position derivatives free to jump at
@@ -474,24 +478,26 @@ class Transcription:
                 # zig-zag.
                 kink = method.kink_weight * ca.sum2(ca.sum1(joint_jumps(X[0:3, :]) ** 2))
         if nz:
-            add(R, 0.0, 0.0)
+            add(R, 0.0, 0.0, block="algebraic (inflow)")
         # fixed-joint mode: h_k = frac_k t_f (rows made equalities by the solve's bounds)
         g_start = sum(int(e.shape[0]) for e in g)
-        add(Hi - ca.DM(K * mm.fractions) * ca.sum1(Hi) / K, -inf, inf)
+        add(Hi - ca.DM(K * mm.fractions) * ca.sum1(Hi) / K, -inf, inf, block="fixed-joint split")
         self.fix_slice = slice(g_start, g_start + K)
         continuous = (method.continuous_controls if method.continuous_controls is not None
                       else bool(problem.control_rate_bounds))
         self.continuous_controls = continuous
         if continuous and left:
-            add(Ui[:, left] - Ui[:, right], 0.0, 0.0)
+            add(Ui[:, left] - Ui[:, right], 0.0, 0.0, block="controls continuous at joints")
 
         vel_idx = [model.state_names.index(n) for n in problem.velocity_names]
         if kin:
             V = X[vel_idx, :]
             interior = list(range(1, nn - 1))
-            add((S[interior].T ** 2 - ca.sum1(V[:, interior] ** 2)) / vs ** 2, 0.0, 0.0)
-            add((S.T @ colloc.T - half * A[list(mm.row_node)].T) / vs, 0.0, 0.0)
-            add((A.T @ colloc.T - half * J.T) / a_sc, 0.0, 0.0)
+            add((S[interior].T ** 2 - ca.sum1(V[:, interior] ** 2)) / vs ** 2, 0.0, 0.0,
+                block="s = |V| at nodes")
+            add((S.T @ colloc.T - half * A[list(mm.row_node)].T) / vs, 0.0, 0.0,
+                block="s' = a at nodes")
+            add((A.T @ colloc.T - half * J.T) / a_sc, 0.0, 0.0, block="a' = J at nodes")
             if problem.jerk_max_m_s3 is not None:
                 # A bounded jerk keeps the acceleration continuous, so it is zero where
                 # the hover before the start and after the goal leaves it. The Galerkin
@@ -502,7 +508,7 @@ class Transcription:
                 dV = (X[vel_idx, :] @ colloc.T) / ca.repmat(half, 3, 1)
                 ddV = (dV @ ca.DM(mm.block_d).T) / ca.repmat(half, 3, 1)
                 add(ca.sum1(ddV[:, ends] ** 2) / j_sc ** 2, 0.0,
-                    (problem.jerk_max_m_s3 / j_sc) ** 2, "J", power=2)
+                    (problem.jerk_max_m_s3 / j_sc) ** 2, "J", power=2, block="J at the hover ends")
 
         rate_names = [n for n in model.control_names if n in problem.control_rate_bounds]
         if rate_names:
@@ -511,7 +517,8 @@ class Transcription:
             r_lo = np.array([problem.control_rate_bounds[n][0] for n in rate_names])[:, None]
             r_hi = np.array([problem.control_rate_bounds[n][1] for n in rate_names])[:, None]
             rate = (U[ridx, :] @ ca.DM(mm.block_d).T) / ca.repmat(half, len(ridx), 1)
-            add(rate, np.repeat(r_lo, nr, 1), np.repeat(r_hi, nr, 1), rate_limits)
+            add(rate, np.repeat(r_lo, nr, 1), np.repeat(r_hi, nr, 1), rate_limits,
+                block="control rates at nodes")
 
         # ---- between the nodes
         if method.dense_points:
@@ -523,24 +530,26 @@ class Transcription:
                 lo = np.array([x_lohi[i][0] for i in xb]) / sx[xb]
                 hi = np.array([x_lohi[i][1] for i in xb]) / sx[xb]
                 add(Xi[xb, :] @ E.T, np.repeat(lo[:, None], npts, 1),
-                    np.repeat(hi[:, None], npts, 1))
+                    np.repeat(hi[:, None], npts, 1), block="state boxes between nodes")
             ub_ = [i for i, (lo_, hi_) in enumerate(u_lohi)
                    if math.isfinite(lo_) or math.isfinite(hi_)]
             if ub_:
                 lo = np.array([u_lohi[i][0] for i in ub_]) / su[ub_]
                 hi = np.array([u_lohi[i][1] for i in ub_]) / su[ub_]
                 add(Ui[ub_, :] @ ca.DM(mm.dense_elem_rows).T, np.repeat(lo[:, None], npts, 1),
-                    np.repeat(hi[:, None], npts, 1))
+                    np.repeat(hi[:, None], npts, 1), block="control boxes between nodes")
             if rate_names:
                 dh = halves(mm.dense_elem)
                 rate = (U[ridx, :] @ ca.DM(mm.dense_elem_rows_d).T) / ca.repmat(dh, len(ridx), 1)
-                add(rate, np.repeat(r_lo, npts, 1), np.repeat(r_hi, npts, 1), rate_limits)
+                add(rate, np.repeat(r_lo, npts, 1), np.repeat(r_hi, npts, 1), rate_limits,
+                    block="control rates between nodes")
             if kin:
                 if problem.speed_max_m_s is not None:
                     Vd = X[vel_idx, :] @ E.T
                     add(ca.sum1(Vd ** 2) / vs ** 2, -inf, (problem.speed_max_m_s / vs) ** 2,
-                        "speed", power=2)
-                    add(Si.T @ E.T, 0.0, problem.speed_max_m_s / vs, "speed")
+                        "speed", power=2, block="|V| between nodes")
+                    add(Si.T @ E.T, 0.0, problem.speed_max_m_s / vs, "speed",
+                        block="lifted s between nodes")
                 # The speed's true derivatives between nodes, from the velocity
                 # polynomials, with the division by |V| multiplied out (smooth, and
                 # defined at hover). In units of the scales (Vn = V / vs, An = V' / a_sc,
@@ -562,23 +571,24 @@ class Transcription:
                 pn = ca.sum1(Vn * An)
                 if problem.accel_max_m_s2 is not None:
                     amax = problem.accel_max_m_s2 / a_sc
-                    add(Ai.T @ E.T, -amax, amax, "a")
+                    add(Ai.T @ E.T, -amax, amax, "a", block="lifted a between nodes")
                     root_q = ca.sqrt(qn)
                     add((pn - amax * root_q) / ca.sqrt(qg), -inf, 0.0, "a",
-                        -amax * root_q / ca.sqrt(qg))
+                        -amax * root_q / ca.sqrt(qg), block="a <= amax between nodes")
                     add((pn + amax * root_q) / ca.sqrt(qg), 0.0, inf, "a",
-                        amax * root_q / ca.sqrt(qg))
+                        amax * root_q / ca.sqrt(qg), block="a >= -amax between nodes")
                 if problem.jerk_max_m_s3 is not None:
                     jmax = problem.jerk_max_m_s3 / j_sc
-                    add(Ji.T @ ca.DM(mm.dense_elem_rows).T, -jmax, jmax, "J")
+                    add(Ji.T @ ca.DM(mm.dense_elem_rows).T, -jmax, jmax, "J",
+                        block="lifted J between nodes")
                     Jn = (Vt @ ca.DM(mm.dense_deriv2).T) / ca.repmat(dh ** 2, 3, 1) / j_sc
                     c = a_sc ** 2 / (vs * j_sc)
                     num = (c * ca.sum1(An ** 2) + ca.sum1(Vn * Jn)) * qn - c * pn ** 2
                     q32 = qn * ca.sqrt(qn)
                     add((num - jmax * q32) / qg ** 1.5, -inf, 0.0, "J",
-                        -jmax * q32 / qg ** 1.5)
+                        -jmax * q32 / qg ** 1.5, block="J <= jmax between nodes")
                     add((num + jmax * q32) / qg ** 1.5, 0.0, inf, "J",
-                        jmax * q32 / qg ** 1.5)
+                        jmax * q32 / qg ** 1.5, block="J >= -jmax between nodes")
         if problem.obstacles:
             P = X[0:3, :]
             if method.dense_points:
@@ -587,14 +597,15 @@ class Transcription:
                 grid = interior_interpolation(mm, max(method.dense_points, OBSTACLE_POINTS))
                 P = ca.horzcat(P, X[0:3, :] @ ca.DM(grid).T)
             for ob in problem.obstacles:
-                add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]]) / ob.radius_m ** 2, 0.0, inf)
+                add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]]) / ob.radius_m ** 2, 0.0, inf,
+                    block="obstacle clearance")
 
         # c1_states rows last, so that the NLP without them is a prefix of this one:
         # solve.solve starts from its optimum, multipliers and all
         self.c0_rows = sum(int(e.shape[0]) for e in g)
         self.nlp_c0 = {"x": w, "f": tf / st + kink, "g": ca.vertcat(*g)}
         if method.transcription == "galerkin" and mesh.segments > 1 and c1_extra:
-            add(joint_jumps(Xi[c1_extra, :]), 0.0, 0.0)
+            add(joint_jumps(Xi[c1_extra, :]), 0.0, 0.0, block="c1_states at joints")
         self.w = w
         exprs = [d for (_, _, _, d, _) in self.limit_rows if d is not None]
         self._limit_row_derivatives = ca.Function(
