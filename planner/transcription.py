@@ -429,9 +429,9 @@ class Transcription:
         def add(expr: Any, lo: Any, hi: Any, limit: str | list[str] | None = None,
                 d_expr: Any = None, power: int = 1, *, block: str) -> None:
             e = ca.vec(expr)
-            self.row_blocks.append((block, sum(int(x.shape[0]) for x in g), int(e.shape[0])))
+            start = sum(int(x.shape[0]) for x in g)
+            self.row_blocks.append((block, start, int(e.shape[0])))
             if limit is not None:
-                start = sum(int(x.shape[0]) for x in g)
                 self.limit_rows.append((limit, start, int(e.shape[0]),
                                         None if d_expr is None else ca.vec(d_expr), power))
             n_e = e.shape[0]
