@@ -47,19 +47,25 @@ def register(sub: Any) -> None:
     val.set_defaults(handler=_validate)
 
 
-def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
+def hp_mesh_arg(text: str) -> Any:
+    """The Mesh of a ``--degrees`` value such as ``8,5,5,8``; PlannerCliError if it is not
+    integers (PlanningInputError, exit 2, for degrees < 2)."""
     from planner.problem import Mesh
 
+    try:
+        degs = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise PlannerCliError(f"--degrees expects comma-separated integers such as "
+                              f"8,5,5,8, got {text!r}") from None
+    return Mesh.of_degrees(degs)
+
+
+def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
     if args.degrees is not None:
         if args.segments is not None or args.degree is not None or args.nodes is not None:
             raise PlannerCliError("--degrees gives the whole mesh; drop --segments, --degree "
                                   "and --nodes")
-        try:
-            degs = [int(x) for x in args.degrees.split(",")]
-        except ValueError:
-            raise PlannerCliError(f"--degrees expects comma-separated integers such as "
-                                  f"8,5,5,8, got {args.degrees!r}") from None
-        mesh = Mesh.of_degrees(degs)  # degrees < 2: PlanningInputError, exit 2
+        mesh = hp_mesh_arg(args.degrees)
     else:
         mesh = _uniform_mesh(args, method)
     changes: dict[str, Any] = {"mesh": mesh, "verbose": not args.quiet}

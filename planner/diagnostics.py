@@ -78,8 +78,9 @@ def format_table(blocks: Sequence[BlockConditioning]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from planner.cli import PlannerCliError, hp_mesh_arg
     from planner.examples import example
-    from planner.problem import Mesh, Method, PlanningInputError
+    from planner.problem import Method, PlanningInputError
 
     ap = argparse.ArgumentParser(prog="python -m planner.diagnostics",
                                  description="Jacobian and Hessian size per block of "
@@ -93,11 +94,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         ex = example(args.example)
         method = Method(mesh=ex.mesh, **ex.method)
         if args.degrees:
-            method = replace(method, mesh=Mesh.of_degrees(
-                [int(x) for x in args.degrees.split(",")]))
+            method = replace(method, mesh=hp_mesh_arg(args.degrees))
         if args.dense_points is not None:
+            if args.dense_points < 0:
+                raise PlannerCliError(f"--dense-points must be >= 0, got {args.dense_points}")
             method = replace(method, dense_points=args.dense_points)
-    except (PlanningInputError, ValueError) as exc:
+    except (PlanningInputError, PlannerCliError) as exc:
         print(f"planner.diagnostics: {exc}", file=sys.stderr)
         return 2
     tr = Transcription(ex.build(), method)

@@ -45,3 +45,9 @@ def test_bad_example_is_one_line_and_exit_2(capsys):
     assert main(["--example", "paper-9"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "unknown example 'paper-9'" in err
+
+
+def test_a_bad_degrees_value_says_what_is_expected(capsys):
+    assert main(["--degrees", "8,five,8"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--degrees expects comma-separated integers" in err
