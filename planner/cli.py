@@ -30,9 +30,20 @@ def register(sub: Any) -> None:
     plan.add_argument("--segments", type=int, help="number of LGL elements (1 = the seed's "
                                                    "global polynomial of degree --nodes)")
     plan.add_argument("--degree", type=int, help="degree of each element (default 5)")
-    plan.add_argument("--degrees", help="one degree per element, comma-separated (an hp "
-                                        "mesh, e.g. 8,5,5,5,8); instead of --segments, "
-                                        "--degree and --nodes")
+    plan.add_argument("--degrees", help="one degree per element, comma-separated, KxD for "
+                                        "K elements of degree D (an hp mesh, e.g. "
+                                        "8,3x5,8); instead of --segments, --degree and "
+                                        "--nodes")
+    plan.add_argument("--refine", metavar="PLAN",
+                      help="solve warm from this plan file, its joints held, on --degrees "
+                           "(one per element after --split): mesh refinement, README")
+    plan.add_argument("--split", metavar="K,...",
+                      help="with --refine: halve these segments of the plan (0 = first)")
+    plan.add_argument("--end-jerk-lifted", action="store_true",
+                      help="V'' at the hover ends as unknowns (lets finer end elements "
+                           "converge; README, Planner, \"Finer ends\")")
+    plan.add_argument("--max-iterations", type=int, metavar="N",
+                      help="solver iteration limit (default 1000)")
     plan.add_argument("--dense-points", type=int, metavar="K",
                       help="bound-check rows at K points inside each node interval "
                            "(default 5; odd puts one at the midpoint)")
@@ -52,11 +63,19 @@ def hp_mesh_arg(text: str) -> Any:
     integers (PlanningInputError, exit 2, for degrees < 2)."""
     from planner.problem import Mesh
 
+    degs: list[int] = []
     try:
-        degs = [int(x) for x in text.split(",")]
+        for token in text.split(","):
+            count, _, degree = token.strip().rpartition("x")
+            repeat = int(count) if count else 1
+            if repeat < 1:
+                raise ValueError(token)
+            degs += [int(degree)] * repeat
     except ValueError:
-        raise PlannerCliError(f"--degrees expects comma-separated integers such as "
-                              f"8,5,5,8, got {text!r}") from None
+        raise PlannerCliError(f"--degrees expects comma-separated degrees or KxD (K elements "
+                              f"of degree D) such as 8,10x5,8, got {text!r}") from None
+    if not degs:
+        raise PlannerCliError(f"--degrees needs at least one element, got {text!r}")
     return Mesh.of_degrees(degs)
 
 
@@ -77,7 +96,25 @@ def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
         changes["transcription"] = args.transcription
     if args.solver:
         changes["solver"] = args.solver
+    if args.end_jerk_lifted:
+        changes["end_jerk_lifted"] = True
+    if args.max_iterations is not None:
+        if args.max_iterations < 1:
+            raise PlannerCliError(f"--max-iterations must be >= 1, got {args.max_iterations}")
+        changes["max_iterations"] = args.max_iterations
     return replace(method, **changes)
+
+
+def _split_arg(args: argparse.Namespace) -> tuple[int, ...]:
+    if args.split is None:
+        return ()
+    if args.refine is None:
+        raise PlannerCliError("--split halves segments of the --refine plan; give --refine")
+    try:
+        return tuple(int(x) for x in args.split.split(","))
+    except ValueError:
+        raise PlannerCliError(f"--split expects comma-separated segment indices such as "
+                              f"0,11, got {args.split!r}") from None
 
 
 def _uniform_mesh(args: argparse.Namespace, method: Any) -> Any:
@@ -160,10 +197,23 @@ def _plan(args: argparse.Namespace) -> int:
 
             problem, method = load_problem(args.problem)
         method = _method_from_args(args, method)
+        split = _split_arg(args)
         out = Path(args.out)
         if out.exists() and out.is_dir():
             raise PlannerCliError(f"--out {out} is a directory; expected a file name")
-        plan = solve(problem, method)
+        if args.refine is not None:
+            from planner.refine import refine
+
+            if args.degrees is None:
+                raise PlannerCliError("--refine needs --degrees: one degree per element of "
+                                      "the refined mesh")
+            try:
+                parent = load_plan(args.refine)
+            except PlanFileError as err:
+                raise PlannerCliError(str(err), 2) from None
+            plan = refine(problem, method, parent, split)
+        else:
+            plan = solve(problem, method)
     except PlanningInputError as err:
         raise PlannerCliError(str(err), 2) from None
     except SolveError as err:

@@ -134,6 +134,9 @@ class Method:
     #                                    continuous at element joints (the velocities'
     #                                    always is); two passes, the second warm from
     #                                    the first (README, Planner)
+    end_jerk_lifted: bool = False      # V'' at the hover ends as variables (linear rows
+    #                                    and |Y| <= J_max): finer end elements converge
+    #                                    (README, Planner, "Finer ends")
     max_iterations: int = 1000
     max_wall_time_s: float | None = None  # IPOPT stops (not converged) after this
     tolerance: float = 1e-8

@@ -128,18 +128,18 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
     def run(lbg: Any, ubg: Any, name: str) -> Any:
         if solver_c0 is None:
             sol = full(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
-            stages.append(_stage_report(full, sol, tr, lbg, ubg, name))
+            stages.append(stage_report(full, sol, tr, lbg, ubg, name))
             return sol
         n0 = tr.c0_rows
         sol0 = solver_c0(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg[:n0], ubg=ubg[:n0])
-        stages.append(_stage_report(solver_c0, sol0, tr, lbg[:n0], ubg[:n0],
+        stages.append(stage_report(solver_c0, sol0, tr, lbg[:n0], ubg[:n0],
                                     f"{name}, C0 joints"))
         if stages[-1]["success"]:
             lam_g = np.concatenate([np.asarray(sol0["lam_g"]).reshape(-1),
                                     np.zeros(lbg.size - n0)])
             sol = full(x0=sol0["x"], lam_x0=sol0["lam_x"], lam_g0=lam_g, lbx=tr.lbw,
                        ubx=tr.ubw, lbg=lbg, ubg=ubg)
-            stages.append(_stage_report(full, sol, tr, lbg, ubg, f"{name}, C1 joints"))
+            stages.append(stage_report(full, sol, tr, lbg, ubg, f"{name}, C1 joints"))
             if stages[-1]["success"]:
                 return sol
         # Either pass failed: the full NLP from the kinematic guess, IPOPT's own start.
@@ -149,7 +149,7 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
         if "solver" not in cold:  # built once, on the first fallback
             cold["solver"] = ca.nlpsol("mintraj_cold", plugin, tr.nlp, opts)
         sol = cold["solver"](x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
-        stages.append(_stage_report(cold["solver"], sol, tr, lbg, ubg,
+        stages.append(stage_report(cold["solver"], sol, tr, lbg, ubg,
                                     f"{name}, C1 joints from the guess"))
         return sol
 
@@ -170,10 +170,16 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
                 f"{st['violation']:.2e}); no plan written",
                 {"status": st["status"], "iterations": st["iterations"]})
         best = sol
-    t_solve = time.perf_counter() - t1
-    chosen = stages[-1]
     values = tr.decode(np.asarray(best["x"]).reshape(-1))
-    solver_info = {
+    info = solver_info(method, plugin, stages, tr, best, t_build, time.perf_counter() - t1)
+    return package(problem, method, tr, values, info)
+
+
+def solver_info(method: Method, plugin: str, stages: list[dict[str, Any]], tr: Transcription,
+                sol: Any, t_build: float, t_solve: float) -> dict[str, Any]:
+    """The plan's ``solver`` record for the solution ``sol`` of the last stage."""
+    chosen = stages[-1]
+    return {
         "name": method.solver,
         "plugin": plugin,
         "status": chosen["status"],
@@ -188,13 +194,11 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
         "stages": stages,
         "plan_from_stage": chosen["stage"],
         # d t_f / d ln(limit), s, per limit: which limits the time is bought with
-        "limit_sensitivity_s": tr.limit_sensitivity_s(best["x"], best["lam_x"],
-                                                       best["lam_g"]),
+        "limit_sensitivity_s": tr.limit_sensitivity_s(sol["x"], sol["lam_x"], sol["lam_g"]),
     }
-    return package(problem, method, tr, values, solver_info)
 
 
-def _stage_report(solver: Any, sol: Any, tr: Transcription, lbg: Any, ubg: Any,
+def stage_report(solver: Any, sol: Any, tr: Transcription, lbg: Any, ubg: Any,
                   stage: str) -> dict[str, Any]:
     stats = solver.stats()
     w = np.asarray(sol["x"]).reshape(-1)

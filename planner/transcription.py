@@ -305,6 +305,15 @@ def variable_scales(lohi: list[tuple[float, float]], guess: FloatArray,
     return np.array(out)
 
 
+def end_second_derivative(mm: MeshMatrices, values: FloatArray,
+                          durations_s: FloatArray) -> FloatArray:
+    """d2/dt2 of node values (rows x nodes) at the first and the last node: (rows, 2)."""
+    rows_h = 0.5 * np.asarray(durations_s, dtype=float)[mm.row_elem]
+    first = (values @ mm.colloc.T) / rows_h
+    second = (first @ mm.block_d.T) / rows_h
+    return np.asarray(second[:, [0, -1]], dtype=float)
+
+
 class Transcription:
     """The NLP of one problem on one mesh. ``nlp``, bounds and ``w0`` feed ``ca.nlpsol``."""
 
@@ -412,6 +421,24 @@ class Transcription:
             lbw += [s_lo, np.full(nn, -amax / a_sc), np.full(nr, -jmax / j_sc)]
             ubw += [s_hi, np.full(nn, amax / a_sc), np.full(nr, jmax / j_sc)]
             w0 += [guess.speed / vs, guess.accel / a_sc, guess.jerk_rows / j_sc]
+        vel_idx = [model.state_names.index(n) for n in problem.velocity_names]
+        lifted = bool(kin and method.end_jerk_lifted and problem.jerk_max_m_s3 is not None)
+        self.end_jerk_lifted = lifted
+        self.velocity_rows = vel_idx
+        if lifted:
+            # V'' at the two hover ends as variables Y (3 x 2, scaled by j_sc), tied to
+            # the polynomials by linear rows; the jerk limit bounds |Y| (below). They
+            # start at the limit along the guess's own V'' at each end: started from
+            # the guess's value (0.98 of the limit) the point mass's 12 x 5 ran 1000
+            # iterations without converging, from the limit it took 20 (2026-12-17).
+            Yi = ca.MX.sym("Yend", 3, 2)
+            parts.append(ca.vec(Yi))
+            lbw.append(np.full(6, -inf))
+            ubw.append(np.full(6, inf))
+            ddv_g = end_second_derivative(mm, guess.states[vel_idx, :], h_guess)
+            norms = np.linalg.norm(ddv_g, axis=0)
+            y0 = np.where(norms > 0, ddv_g / np.where(norms > 0, norms, 1.0), 0.0)
+            w0.append((float(problem.jerk_max_m_s3 or 0.0) / j_sc * y0).ravel(order="F"))
         w = ca.vertcat(*parts)
 
         g: list[Any] = []
@@ -489,7 +516,6 @@ class Transcription:
         if continuous and left:
             add(Ui[:, left] - Ui[:, right], 0.0, 0.0, block="controls continuous at joints")
 
-        vel_idx = [model.state_names.index(n) for n in problem.velocity_names]
         if kin:
             V = X[vel_idx, :]
             interior = list(range(1, nn - 1))
@@ -507,8 +533,18 @@ class Transcription:
                 ends = [0, nr - 1]
                 dV = (X[vel_idx, :] @ colloc.T) / ca.repmat(half, 3, 1)
                 ddV = (dV @ ca.DM(mm.block_d).T) / ca.repmat(half, 3, 1)
-                add(ca.sum1(ddV[:, ends] ** 2) / j_sc ** 2, 0.0,
-                    (problem.jerk_max_m_s3 / j_sc) ** 2, "J", power=2, block="J at the hover ends")
+                if lifted:
+                    # The row |V''|^2 itself has a Hessian ~degree^8 (3.9e6 at degree-5
+                    # end elements, 7.6e8 at degree 10, planner.diagnostics) and IPOPT
+                    # blew up on degree-10 ends; through Y the polynomial part is linear
+                    # and the quadratic one is |Y|^2, Hessian 2.
+                    add(ddV[:, ends] / j_sc - Yi, 0.0, 0.0, block="V'' = Y at the hover ends")
+                    add(ca.sum1(Yi ** 2), 0.0, (problem.jerk_max_m_s3 / j_sc) ** 2, "J",
+                        power=2, block="J at the hover ends")
+                else:
+                    add(ca.sum1(ddV[:, ends] ** 2) / j_sc ** 2, 0.0,
+                        (problem.jerk_max_m_s3 / j_sc) ** 2, "J", power=2,
+                        block="J at the hover ends")
 
         rate_names = [n for n in model.control_names if n in problem.control_rate_bounds]
         if rate_names:
@@ -658,6 +694,39 @@ class Transcription:
             bound = np.where(lam > 0, self.ubw[sl], self.lbw[sl])
             out[name] = out.get(name, 0.0) - float(np.sum(lam * bound))
         return {k: v * self.st for k, v in out.items()}
+
+    def encode(self, states: FloatArray, control_rows: FloatArray, algebraic: FloatArray,
+               durations_s: FloatArray) -> FloatArray:
+        """The scaled solution vector of node values (decode's inverse), clipped to the box.
+
+        The lifted unknowns are made consistent with the states: s = |V| at the nodes, a
+        and J the derivatives of s and a along each element (a node's a the mean of the
+        element rows that meet there), and V'' at the hover ends when they are lifted.
+        """
+        _, _, nz, nn, _ = self.sizes
+        mm, K = self.mm, self.method.mesh.segments
+        h = np.asarray(durations_s, dtype=float)
+        parts = [(states / self.sx[:, None]).ravel(order="F"),
+                 (control_rows / self.su[:, None]).ravel(order="F"),
+                 (algebraic / self.sz[:, None]).ravel(order="F") if nz else np.zeros(0),
+                 h * K / self.st]
+        if self.kinematic:
+            vs, a_sc, j_sc = self.kin_scales
+            rows_h = 0.5 * h[mm.row_elem]
+            speed = np.linalg.norm(states[self.velocity_rows, :], axis=0)
+            speed[[0, -1]] = 0.0
+            per_row = (mm.colloc @ speed) / rows_h
+            accel = (np.bincount(mm.row_node, per_row, nn)
+                     / np.bincount(mm.row_node, minlength=nn))
+            jerk_rows = (mm.colloc @ accel) / rows_h
+            parts += [speed / vs, accel / a_sc, jerk_rows / j_sc]
+            if self.end_jerk_lifted:
+                ends = end_second_derivative(mm, states[self.velocity_rows, :], h)
+                parts.append((ends / j_sc).ravel(order="F"))
+        w = np.concatenate(parts)
+        if w.size != self.lbw.size:
+            raise ValueError(f"encode built {w.size} values for {self.lbw.size} unknowns")
+        return np.clip(w, self.lbw, self.ubw)
 
     def decode(self, wopt: Any) -> dict[str, Any]:
         """Node values (unscaled) from a solution vector."""

@@ -54,7 +54,8 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     (["--problem", "{dir}/unknown_key.toml"], "unknown key"),
     (["--problem", "{dir}/c1_not_a_list.toml"], "method.c1_states: expected a list"),
     (["--problem", "{dir}/c1_unknown.toml"], "c1_states: theta not a state"),
-    (["--problem", "{dir}/hop.toml", "--degrees", "7,x,7"], "comma-separated integers"),
+    (["--problem", "{dir}/hop.toml", "--degrees", "7,x,7"], "comma-separated degrees or KxD"),
+    (["--problem", "{dir}/hop.toml", "--degrees", "7,0x5,7"], "comma-separated degrees or KxD"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,1,7"], "must be >= 2"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,7", "--segments", "2"],
      "--degrees gives the whole mesh"),
@@ -102,3 +103,10 @@ def test_validate_rejects_a_file_that_is_not_a_plan(tmp_path, capsys):
     bad.write_text("{}")
     assert main(["validate", str(bad)]) == 2
     assert "format" in capsys.readouterr().err
+
+
+def test_degrees_take_k_x_d_for_k_elements_of_degree_d():
+    from planner.cli import hp_mesh_arg
+
+    assert hp_mesh_arg("8,3x5,8").degrees == (8, 5, 5, 5, 8)
+    assert hp_mesh_arg("2x12, 10x5 ,2x12").node_count == 4 * 12 + 10 * 5 + 1

@@ -50,4 +50,4 @@ def test_bad_example_is_one_line_and_exit_2(capsys):
 def test_a_bad_degrees_value_says_what_is_expected(capsys):
     assert main(["--degrees", "8,five,8"]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "--degrees expects comma-separated integers" in err
+    assert "\n" not in err and "--degrees expects comma-separated degrees or KxD" in err
