@@ -167,6 +167,15 @@ def summary(plan: Plan) -> str:
                      f"{100 * worst[1]:.3f} % ({worst[0]}), "
                      f"{sum(1 for x in dense.values() if x > 0)} of {len(dense)} bounds "
                      f"exceeded anywhere")
+        slack = v.get("limit_slack")
+        if slack:
+            spans = slack["intervals_s"]
+            longest = max(spans, key=lambda ab: ab[1] - ab[0], default=None)
+            lines.append(
+                f"  no |V|, a or J limit within {100 * slack['tolerance']:.0f} % for "
+                f"{slack['no_limit_active_s']:.2f} s (where the plan is slower than the "
+                f"bound)" + (f", in {len(spans)} stretches, the longest "
+                             f"{longest[0]:.2f}-{longest[1]:.2f} s" if longest else ""))
         mk = v.get("model_kinematics")
         if mk:
             ex = mk.get("excess", {})

@@ -189,18 +189,25 @@ def model_motion(plan: Plan, model: Any, t_s: ArrayLike
                         plan.controls_at(t, derivative=1), _wind(plan))
 
 
-def _speed_limit_excess(plan: Plan, V: FloatArray, dV: FloatArray,
-                        ddV: FloatArray) -> dict[str, float]:
-    """Excess of |V|, a = d|V|/dt and J = d2|V|/dt2 over the plan's limits, from the
-    velocity and its first two derivatives ((m, 3) each, in any one frame: |V| and its
-    derivatives do not depend on it); a and J are 0 where |V| is."""
-    prob: Mapping[str, Any] = plan.problem
+def speed_derivatives(V: FloatArray, dV: FloatArray, ddV: FloatArray
+                      ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """|V|, a = d|V|/dt and J = d2|V|/dt2 from the velocity and its first two derivatives
+    ((m, 3) each, in any one frame: |V| and its derivatives do not depend on it); a and J
+    are 0 where |V| is."""
     speed = np.linalg.norm(V, axis=1)
     moving = speed > 1e-6
     sp = np.where(moving, speed, 1.0)
     accel = np.where(moving, np.sum(V * dV, axis=1) / sp, 0.0)
     jerk = np.where(moving, (np.sum(dV * dV, axis=1) + np.sum(V * ddV, axis=1)
                              - accel ** 2) / sp, 0.0)
+    return speed, accel, jerk
+
+
+def _speed_limit_excess(plan: Plan, V: FloatArray, dV: FloatArray,
+                        ddV: FloatArray) -> dict[str, float]:
+    """Excess of |V|, a and J (:func:`speed_derivatives`) over the plan's limits."""
+    prob: Mapping[str, Any] = plan.problem
+    speed, accel, jerk = speed_derivatives(V, dV, ddV)
     out: dict[str, float] = {}
     for key, values, limit in (("speed", speed, prob.get("speed_max_m_s")),
                                ("a", accel, prob.get("accel_max_m_s2")),
@@ -232,6 +239,39 @@ def model_kinematics(plan: Plan, model: Any,
     return {"excess": _speed_limit_excess(plan, V, A, J),
             "accel_vector_max_m_s2": float(a_mag[ka]), "accel_vector_max_at_s": float(t_s[ka]),
             "jerk_vector_max_m_s3": float(j_mag[kj]), "jerk_vector_max_at_s": float(t_s[kj])}
+
+
+def limit_slack(plan: Plan, velocity_names: tuple[str, ...],
+                points_per_interval: int = POINTS_PER_INTERVAL,
+                tolerance: float = 0.01) -> dict[str, Any] | None:
+    """Where the plan has none of its |V|, a, J limits active: the time it loses.
+
+    The rest-to-rest motion at the jerk-limited bound has one of them active at every
+    instant (J at +-J_max, or a at +-a_max, or |V| at its limit): a stretch where none
+    is within ``tolerance`` of its limit is where a plan is slower than the bound, and
+    where refining its mesh can buy time back. From the plan's velocity polynomials on
+    a uniform grid of ``points_per_interval`` points per mean node interval. None
+    unless all three limits are set.
+    """
+    prob: Mapping[str, Any] = plan.problem
+    limits = [prob.get(k) for k in ("speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3")]
+    if any(v is None for v in limits) or not all(n in plan.state_names
+                                                 for n in velocity_names):
+        return None
+    vmax, amax, jmax = (float(v) for v in limits)  # type: ignore[arg-type]
+    steps = max(points_per_interval * (plan.node_count - 1), 2)
+    t = np.linspace(0.0, plan.tf_s, steps + 1)
+    V, dV, ddV = (plan.states_at(t, velocity_names, k) for k in range(3))
+    speed, accel, jerk = speed_derivatives(V, dV, ddV)
+    slack = ((speed < (1 - tolerance) * vmax) & (np.abs(accel) < (1 - tolerance) * amax)
+             & (np.abs(jerk) < (1 - tolerance) * jmax))
+    slack[[0, -1]] = False  # the hover instants themselves
+    cell = slack[:-1] & slack[1:]  # grid cells with no limit active at either end
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], cell.astype(int), [0]])))
+    intervals = [[float(t[a]), float(t[b])] for a, b in zip(edges[::2], edges[1::2],
+                                                             strict=True)]
+    return {"no_limit_active_s": float(sum(b - a for a, b in intervals)),
+            "intervals_s": intervals, "tolerance": tolerance}
 
 
 def _wind(plan: Plan) -> FloatArray:
@@ -292,4 +332,8 @@ def validate_plan(plan: Plan, model: Any = None,
     result["dense_points_per_interval"] = points_per_interval
     if model is not None:
         result["model_kinematics"] = model_kinematics(plan, model, points_per_interval)
+        slack = limit_slack(plan, tuple(getattr(model, "velocity_names", ("u", "v", "w"))),
+                            points_per_interval)
+        if slack is not None:
+            result["limit_slack"] = slack
     return result

@@ -5,6 +5,7 @@ import pytest
 import ruckig
 
 from planner import kinematics, lgl
+from planner.cli import summary
 from planner.models.point_mass import PointMassModel
 from planner.plan import load_plan
 from planner.problem import (
@@ -153,6 +154,22 @@ def test_moving_joints_reach_the_jerk_limited_bound_without_excess(point_mass_pl
     v = validate_plan(point_mass_plan)
     assert v["rk_max_position_deviation_m"] < 1e-3
     assert max(v["dense_excess"].values()) < 1e-4
+
+
+def test_a_plan_at_the_bound_has_a_limit_active_everywhere_and_one_above_it_does_not(
+        point_mass_plan):
+    # At the jerk-limited bound one of |V|, a, J is at its limit at every instant; the
+    # seed's one global polynomial (degree 20 here) is above the bound and its slack
+    # stretches are long (measured: 19.096 s, 8.6 s of them).
+    at_bound = validate_plan(point_mass_plan)["limit_slack"]
+    assert at_bound["no_limit_active_s"] == 0.0 and at_bound["intervals_s"] == []
+    global_poly = solve(point_mass_problem(), Method(mesh=Mesh(1, 20), moving_mesh=False))
+    slack = validate_plan(global_poly)["limit_slack"]
+    assert slack["no_limit_active_s"] > 1.0
+    for t0, t1 in slack["intervals_s"]:
+        assert 0.0 < t0 < t1 < global_poly.tf_s
+    assert "no |V|, a or J limit within 1 % for" in summary(global_poly.replace(
+        validation=validate_plan(global_poly)))
 
 
 def test_on_a_straight_line_the_model_motion_is_the_speeds_and_holds_its_limits(
