@@ -20,6 +20,10 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "bench" / "results"
 MODULES = ("planner_bench", "planner_gap_bench", "linear_bound_bench", "sitl_bench",
            "stream_bench", "logs_bench", "e2e_bench")
+# run only by name (`python -m bench.run refine`: about 40 min); their last results are
+# kept in BENCHMARKS.md after the planner's
+BY_NAME = ("refine_bench",)
+ORDER = MODULES[:3] + BY_NAME + MODULES[3:]
 
 
 def machine() -> str:
@@ -75,7 +79,7 @@ def main(names: list[str] | None = None) -> int:
         f"- OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}",
         "",
     ]
-    for name in MODULES:
+    for name in ORDER:
         path = RESULTS / f"{name}.md"
         if path.exists():
             parts += [path.read_text().rstrip(), ""]
