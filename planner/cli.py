@@ -39,6 +39,9 @@ def register(sub: Any) -> None:
                            "(one per element after --split): mesh refinement, README")
     plan.add_argument("--split", metavar="K,...",
                       help="with --refine: halve these segments of the plan (0 = first)")
+    plan.add_argument("--joints", choices=("plan", "bound"),
+                      help="with --refine: hold the joints at the plan's (default) or at "
+                           "the jerk switches of the jerk-limited bound")
     plan.add_argument("--end-jerk-lifted", action="store_true",
                       help="V'' at the hover ends as unknowns (lets finer end elements "
                            "converge; README, Planner, \"Finer ends\")")
@@ -106,10 +109,11 @@ def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
 
 
 def _split_arg(args: argparse.Namespace) -> tuple[int, ...]:
+    if args.refine is None and (args.split is not None or args.joints is not None):
+        raise PlannerCliError("--split and --joints are about the --refine plan's segments; "
+                              "give --refine")
     if args.split is None:
         return ()
-    if args.refine is None:
-        raise PlannerCliError("--split halves segments of the --refine plan; give --refine")
     try:
         return tuple(int(x) for x in args.split.split(","))
     except ValueError:
@@ -220,7 +224,7 @@ def _plan(args: argparse.Namespace) -> int:
                 parent = load_plan(args.refine)
             except PlanFileError as err:
                 raise PlannerCliError(str(err), 2) from None
-            plan = refine(problem, method, parent, split)
+            plan = refine(problem, method, parent, split, args.joints or "plan")
         else:
             plan = solve(problem, method)
     except PlanningInputError as err:

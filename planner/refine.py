@@ -18,60 +18,57 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
 
+from planner import kinematics
+from planner.models.base import FloatArray
 from planner.plan import Plan
 from planner.problem import Method, PlanningInputError, Problem
 from planner.solve import SolveError, package, solver_info, solver_options, stage_report
-from planner.transcription import Transcription
+from planner.transcription import Transcription, phase_fractions
 
 WARM_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-6,
                                 "ipopt.bound_push": 1e-9, "ipopt.bound_frac": 1e-9}
 
 
-def refined_fractions(plan: Plan, split: Sequence[int]) -> tuple[list[tuple[int, float, float]],
-                                                                 np.ndarray]:
-    """The new elements as (plan segment, tau from, tau to), and their duration fractions."""
+def refined_fractions(plan: Plan, split: Sequence[int],
+                      joints: FloatArray | None = None) -> FloatArray:
+    """Duration fractions of the refined mesh: the plan's segments (or ``joints``, one
+    fraction per plan segment), those in ``split`` halved."""
     n = len(plan.segments)
     bad = [k for k in split if not 0 <= k < n]
     if bad or len(set(split)) != len(split):
         raise PlanningInputError(f"split expects distinct segment indices 0..{n - 1} of the "
                                  f"plan, got {list(split)}")
-    pieces: list[tuple[int, float, float]] = []
-    durations: list[float] = []
-    for k, seg in enumerate(plan.segments):
-        h = seg.t1_s - seg.t0_s
-        if k in split:
-            pieces += [(k, -1.0, 0.0), (k, 0.0, 1.0)]
-            durations += [h / 2.0, h / 2.0]
-        else:
-            pieces.append((k, -1.0, 1.0))
-            durations.append(h)
-    d = np.asarray(durations)
-    return pieces, d / d.sum()
+    base = (np.array([seg.t1_s - seg.t0_s for seg in plan.segments]) if joints is None
+            else np.asarray(joints, dtype=float))
+    out: list[float] = []
+    for k, h in enumerate(base):
+        out += [h / 2.0, h / 2.0] if k in split else [float(h)]
+    d = np.asarray(out)
+    return np.asarray(d / d.sum(), dtype=float)
 
 
-def warm_start(tr: Transcription, plan: Plan, pieces: Sequence[tuple[int, float, float]]
-               ) -> np.ndarray:
-    """The scaled unknowns of ``tr`` from the plan's polynomials on ``pieces``."""
+def warm_start(tr: Transcription, plan: Plan) -> FloatArray:
+    """The scaled unknowns of ``tr`` from the plan's polynomials at its node times (the
+    plan's t_f split by the transcription's fractions)."""
     from planner import lgl
 
     model = tr.problem.model
     nx, nu, nz, nn, nr = tr.sizes
     mm = tr.mm
     X, U = np.zeros((nx, nn)), np.zeros((nu, nr))
-    durations = np.empty(len(pieces))
-    for k, (p, lo, hi) in enumerate(pieces):
-        seg = plan.segments[p]
-        tau_new = lgl.nodes(mm.degrees[k])
-        at = lo + (tau_new + 1.0) * (hi - lo) / 2.0
-        m = lgl.interpolation_matrix(seg.tau, at)
-        X[:, mm.element_nodes[k]] = (m @ seg.states).T
-        U[:, mm.element_rows(k)] = (m @ seg.controls).T
-        durations[k] = (seg.t1_s - seg.t0_s) * (hi - lo) / 2.0
+    durations = plan.tf_s * np.asarray(mm.fractions, dtype=float)
+    starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
+    for k, h in enumerate(durations):
+        t = starts[k] + (lgl.nodes(mm.degrees[k]) + 1.0) * h / 2.0
+        X[:, mm.element_nodes[k]] = plan.states_at(t).T
+        # an element's own control rows: just inside it, where a joint's controls jump
+        inside = np.clip(t, starts[k] + 1e-9 * h, starts[k] + (1.0 - 1e-9) * h)
+        U[:, mm.element_rows(k)] = plan.controls_at(inside).T
     Z = np.zeros((nz, nr))
     if nz:
         wind = np.asarray(tr.problem.wind_ned_m_s, dtype=float)
@@ -81,19 +78,36 @@ def warm_start(tr: Transcription, plan: Plan, pieces: Sequence[tuple[int, float,
     return tr.encode(X, U, Z, durations)
 
 
-def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = ()) -> Plan:
+def bound_profile(problem: Problem) -> kinematics.JerkLimitedProfile:
+    """The jerk-limited rest-to-rest motion at the problem's own |V|, a, J limits: the
+    bound, the point mass's optimum (the guess's profile is at 98 % of them)."""
+    limits = (problem.speed_max_m_s, problem.accel_max_m_s2, problem.jerk_max_m_s3)
+    if any(v is None for v in limits):
+        raise PlanningInputError("joints at the bound's switches need |V|, a and J limits; "
+                                 "use the plan's joints")
+    v, a, j = (float(x) for x in limits)  # type: ignore[arg-type]
+    return kinematics.jerk_limited_profile(problem.distance_m, v, a, j)
+
+
+def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = (),
+           joints: Literal["plan", "bound"] = "plan") -> Plan:
     """Solve ``problem`` on ``method.mesh`` warm from ``plan`` with ``split`` segments
-    halved, joints held at the plan's; a Plan only for a certified optimum (else
-    SolveError, as :func:`planner.solve.solve`)."""
+    halved, the joints held at the plan's (``joints="plan"``) or at the jerk switches of
+    the jerk-limited bound for as many segments as the plan has (``"bound"``); a Plan only
+    for a certified optimum (else SolveError, as :func:`planner.solve.solve`)."""
     if plan.model != problem.model.name or tuple(plan.state_names) != tuple(
             problem.model.state_names):
         raise PlanningInputError(f"the plan to refine is for model {plan.model!r}; the "
                                  f"problem's is {problem.model.name!r}")
-    pieces, fractions = refined_fractions(plan, split)
-    if method.mesh.segments != len(pieces):
+    if joints not in ("plan", "bound"):
+        raise PlanningInputError(f"joints must be plan or bound, got {joints!r}")
+    base = (phase_fractions(bound_profile(problem), len(plan.segments))
+            if joints == "bound" else None)
+    fractions = refined_fractions(plan, split, base)
+    if method.mesh.segments != fractions.size:
         raise PlanningInputError(
             f"refining a plan of {len(plan.segments)} segments with {len(split)} split "
-            f"gives {len(pieces)} elements; the mesh has {method.mesh.segments} "
+            f"gives {fractions.size} elements; the mesh has {method.mesh.segments} "
             f"(give one degree per element)")
     t0 = time.perf_counter()
     tr = Transcription(problem, method, fractions)
@@ -101,14 +115,14 @@ def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = 
     if method.solver == "ipopt":
         opts = {**opts, **WARM_OPTIONS}
     nlp = ca.nlpsol("mintraj_refine", plugin, tr.nlp, opts)
-    w0 = warm_start(tr, plan, pieces)
+    w0 = warm_start(tr, plan)
     lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
     lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
     sol = nlp(x0=w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
-    stage = stage_report(nlp, sol, tr, lbg, ubg,
-                         f"held joints, warm from a {len(plan.segments)}-segment plan")
+    stage = stage_report(nlp, sol, tr, lbg, ubg, f"joints held at the {joints}'s, warm "
+                         f"from a {len(plan.segments)}-segment plan")
     if not stage["success"]:
         raise SolveError(
             f"{method.solver} did not converge refining the plan of {problem.name}: "
@@ -118,6 +132,6 @@ def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = 
     info = solver_info(method, plugin, [stage], tr, sol, t_build,
                        time.perf_counter() - t1)
     info["refined_from"] = {"segments": len(plan.segments), "split": list(split),
-                            "tf_s": plan.tf_s}
+                            "joints": joints, "tf_s": plan.tf_s}
     values = tr.decode(np.asarray(sol["x"]).reshape(-1))
     return package(problem, method, tr, values, info)

@@ -7,9 +7,9 @@ import pytest
 from mintraj.cli import main
 from planner.plan import load_plan
 from planner.problem import Mesh, Method, PlanningInputError
-from planner.refine import refine, refined_fractions, warm_start
+from planner.refine import bound_profile, refine, refined_fractions, warm_start
 from planner.solve import solve
-from planner.transcription import Transcription
+from planner.transcription import Transcription, phase_fractions
 from tests.planner.test_transcription import J_MAX, point_mass_problem
 
 LIFTED = Method(mesh=Mesh(12, 5), end_jerk_lifted=True)
@@ -40,9 +40,9 @@ def test_lifting_the_hover_end_jerk_changes_the_nlp_not_its_optimum(lifted_plan)
 def test_encode_is_decode_inverted_at_an_optimum(lifted_plan):
     # The plan's own mesh, nothing split: the warm start is the optimum's unknowns again,
     # the lifted s, a, J and end V'' rebuilt from the states alone.
-    pieces, fractions = refined_fractions(lifted_plan, ())
+    fractions = refined_fractions(lifted_plan, ())
     tr = Transcription(point_mass_problem(), LIFTED, fractions)
-    w = warm_start(tr, lifted_plan, pieces)
+    w = warm_start(tr, lifted_plan)
     rows = np.asarray(ca.Function("g", [tr.w], [tr.nlp["g"]])(w)).reshape(-1)
     violation = np.maximum(tr.lbg - rows, rows - tr.ubg)
     violation[tr.fix_slice] = 0.0
@@ -55,7 +55,7 @@ def test_refining_the_ends_converges_warm_with_the_joints_held(lifted_plan, tmp_
     assert plan.solver["success"] and plan.solver["iterations"] < 200
     assert len(plan.segments) == 14 and plan.node_count == 83
     assert plan.solver["refined_from"] == {"segments": 12, "split": [0, 11],
-                                           "tf_s": lifted_plan.tf_s}
+                                           "joints": "plan", "tf_s": lifted_plan.tf_s}
     # joints held: each new element's share of t_f is the parent's (halved where split)
     parent = np.diff([s.t0_s for s in lifted_plan.segments] + [lifted_plan.tf_s])
     parent = parent / parent.sum()
@@ -65,6 +65,23 @@ def test_refining_the_ends_converges_warm_with_the_joints_held(lifted_plan, tmp_
     # the same optimum, to the solver's tolerance: nothing lost on the way
     assert plan.tf_s == pytest.approx(lifted_plan.tf_s, rel=1e-5)
     assert plan.tf_s >= point_mass_problem().kinematic_bound_s() * (1 - 1e-7)
+
+
+def test_joints_at_the_bounds_switches_give_the_bound(lifted_plan):
+    # For the point mass the bound's jerk switches are the optimum's: held there, the
+    # refined plan is at the bound. (At the guess's, whose profile is at 98 % of the
+    # limits, it is not: 18.8593 s, 0.054 % over, measured 2026-12-17.)
+    problem = point_mass_problem()
+    plan = refine(problem, Method(mesh=FINER_ENDS, end_jerk_lifted=True), lifted_plan,
+                  END_SPLIT, joints="bound")
+    switches = phase_fractions(bound_profile(problem), 12)
+    expect = np.concatenate([[switches[0] / 2] * 2, switches[1:-1], [switches[-1] / 2] * 2])
+    new = np.diff([s.t0_s for s in plan.segments] + [plan.tf_s]) / plan.tf_s
+    assert new == pytest.approx(expect, abs=1e-9)
+    assert plan.solver["refined_from"]["joints"] == "bound"
+    assert plan.tf_s == pytest.approx(problem.kinematic_bound_s(), rel=1e-5)
+    with pytest.raises(PlanningInputError, match="joints must be plan or bound"):
+        refine(problem, LIFTED, lifted_plan, joints="mine")  # type: ignore[arg-type]
 
 
 def test_refine_refuses_a_mesh_that_does_not_match_the_split(lifted_plan):
@@ -85,12 +102,14 @@ def test_cli_refine_writes_a_validated_plan_and_refuses_bad_input(lifted_plan, t
     out = tmp_path / "refined.json"
     base = ["plan", "--problem", str(problem), "--quiet", "--out", str(out)]
     assert main([*base, "--refine", str(parent), "--split", "0,11", "--degrees",
-                 "8,8,10x5,8,8", "--end-jerk-lifted"]) == 0
+                 "8,8,10x5,8,8", "--end-jerk-lifted", "--joints", "bound"]) == 0
     assert "t_f =" in capsys.readouterr().out
     plan = load_plan(out)
     assert plan.node_count == 83 and plan.validation["rk_max_position_deviation_m"] < 1e-3
+    assert plan.solver["refined_from"]["joints"] == "bound"
     out.unlink()
     for tail, message in ((["--split", "0"], "give --refine"),
+                          (["--joints", "bound"], "give --refine"),
                           (["--refine", str(parent)], "--refine needs --degrees"),
                           (["--refine", str(parent), "--split", "a", "--degrees", "5"],
                            "--split expects comma-separated segment indices"),
