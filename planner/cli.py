@@ -39,9 +39,10 @@ def register(sub: Any) -> None:
                            "(one per element after --split): mesh refinement, README")
     plan.add_argument("--split", metavar="K,...",
                       help="with --refine: halve these segments of the plan (0 = first)")
-    plan.add_argument("--joints", choices=("plan", "bound"),
+    plan.add_argument("--joints", choices=("plan", "bound", "free"),
                       help="with --refine: hold the joints at the plan's (default) or at "
-                           "the jerk switches of the jerk-limited bound")
+                           "the jerk switches of the jerk-limited bound, or let them move "
+                           "from the plan's (free)")
     plan.add_argument("--end-jerk-lifted", action="store_true",
                       help="V'' at the hover ends as unknowns (lets finer end elements "
                            "converge; README, Planner, \"Finer ends\")")

@@ -90,17 +90,18 @@ def bound_profile(problem: Problem) -> kinematics.JerkLimitedProfile:
 
 
 def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = (),
-           joints: Literal["plan", "bound"] = "plan") -> Plan:
+           joints: Literal["plan", "bound", "free"] = "plan") -> Plan:
     """Solve ``problem`` on ``method.mesh`` warm from ``plan`` with ``split`` segments
     halved, the joints held at the plan's (``joints="plan"``) or at the jerk switches of
-    the jerk-limited bound for as many segments as the plan has (``"bound"``); a Plan only
+    the jerk-limited bound for as many segments as the plan has (``"bound"``), or moving
+    from the plan's (``"free"``: the element durations unknowns again); a Plan only
     for a certified optimum (else SolveError, as :func:`planner.solve.solve`)."""
     if plan.model != problem.model.name or tuple(plan.state_names) != tuple(
             problem.model.state_names):
         raise PlanningInputError(f"the plan to refine is for model {plan.model!r}; the "
                                  f"problem's is {problem.model.name!r}")
-    if joints not in ("plan", "bound"):
-        raise PlanningInputError(f"joints must be plan or bound, got {joints!r}")
+    if joints not in ("plan", "bound", "free"):
+        raise PlanningInputError(f"joints must be plan, bound or free, got {joints!r}")
     base = (phase_fractions(bound_profile(problem), len(plan.segments))
             if joints == "bound" else None)
     fractions = refined_fractions(plan, split, base)
@@ -117,12 +118,14 @@ def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = 
     nlp = ca.nlpsol("mintraj_refine", plugin, tr.nlp, opts)
     w0 = warm_start(tr, plan)
     lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
-    lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
+    if joints != "free":
+        lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
     sol = nlp(x0=w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
-    stage = stage_report(nlp, sol, tr, lbg, ubg, f"joints held at the {joints}'s, warm "
-                         f"from a {len(plan.segments)}-segment plan")
+    held = "joints moving from the plan's" if joints == "free" else f"joints held at the {joints}'s"
+    stage = stage_report(nlp, sol, tr, lbg, ubg,
+                         f"{held}, warm from a {len(plan.segments)}-segment plan")
     if not stage["success"]:
         raise SolveError(
             f"{method.solver} did not converge refining the plan of {problem.name}: "

@@ -80,7 +80,7 @@ def test_joints_at_the_bounds_switches_give_the_bound(lifted_plan):
     assert new == pytest.approx(expect, abs=1e-9)
     assert plan.solver["refined_from"]["joints"] == "bound"
     assert plan.tf_s == pytest.approx(problem.kinematic_bound_s(), rel=1e-5)
-    with pytest.raises(PlanningInputError, match="joints must be plan or bound"):
+    with pytest.raises(PlanningInputError, match="joints must be plan, bound or free"):
         refine(problem, LIFTED, lifted_plan, joints="mine")  # type: ignore[arg-type]
 
 
