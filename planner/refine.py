@@ -32,6 +32,8 @@ from planner.transcription import Transcription, phase_fractions
 
 WARM_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-6,
                                 "ipopt.bound_push": 1e-9, "ipopt.bound_frac": 1e-9}
+# restarting where a moving-joint solve stopped, already nearer the optimum
+HELD_RESTART_OPTIONS: dict[str, Any] = {**WARM_OPTIONS, "ipopt.mu_init": 1e-7}
 
 
 def refined_fractions(plan: Plan, split: Sequence[int],
@@ -90,12 +92,15 @@ def bound_profile(problem: Problem) -> kinematics.JerkLimitedProfile:
 
 
 def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = (),
-           joints: Literal["plan", "bound", "free"] = "plan") -> Plan:
+           joints: Literal["plan", "bound", "free"] = "plan",
+           moving_iterations: int | None = None) -> Plan:
     """Solve ``problem`` on ``method.mesh`` warm from ``plan`` with ``split`` segments
     halved, the joints held at the plan's (``joints="plan"``) or at the jerk switches of
     the jerk-limited bound for as many segments as the plan has (``"bound"``), or moving
-    from the plan's (``"free"``: the element durations unknowns again); a Plan only
-    for a certified optimum (else SolveError, as :func:`planner.solve.solve`)."""
+    from the plan's (``"free"``: the element durations unknowns again; if that solve
+    does not converge in ``moving_iterations``, default ``method.max_iterations``, the
+    joints are held where it stopped and IPOPT restarts there); a Plan only for a
+    certified optimum (else SolveError, as :func:`planner.solve.solve`)."""
     if plan.model != problem.model.name or tuple(plan.state_names) != tuple(
             problem.model.state_names):
         raise PlanningInputError(f"the plan to refine is for model {plan.model!r}; the "
@@ -115,7 +120,10 @@ def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = 
     plugin, opts = solver_options(method)
     if method.solver == "ipopt":
         opts = {**opts, **WARM_OPTIONS}
-    nlp = ca.nlpsol("mintraj_refine", plugin, tr.nlp, opts)
+    first = dict(opts)
+    if joints == "free" and moving_iterations is not None and method.solver == "ipopt":
+        first["ipopt.max_iter"] = int(moving_iterations)
+    nlp = ca.nlpsol("mintraj_refine", plugin, tr.nlp, first)
     w0 = warm_start(tr, plan)
     lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
     if joints != "free":
@@ -123,16 +131,34 @@ def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = 
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
     sol = nlp(x0=w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
-    held = "joints moving from the plan's" if joints == "free" else f"joints held at the {joints}'s"
-    stage = stage_report(nlp, sol, tr, lbg, ubg,
-                         f"{held}, warm from a {len(plan.segments)}-segment plan")
+    held = ("joints moving from the plan's" if joints == "free"
+            else f"joints held at the {joints}'s")
+    stages = [stage_report(nlp, sol, tr, lbg, ubg,
+                           f"{held}, warm from a {len(plan.segments)}-segment plan")]
+    if joints == "free" and not stages[-1]["success"]:
+        # The moving-joint solve creeps (a degenerate optimum, planner/solve.py): hold
+        # the joints where it stopped and restart IPOPT from its last point. Measured
+        # 2026-12-17 (scratch): paper-2's split degree-8 ends, 1500 moving iterations
+        # unconverged at 18.8703 s, then held: IPOPT's acceptable level in 591, 18.8696 s.
+        w_last = np.asarray(sol["x"]).reshape(-1)
+        h = tr.decode(w_last)["durations_s"]
+        tr = Transcription(problem, method, h / h.sum())
+        nlp = ca.nlpsol("mintraj_refine_held", plugin, tr.nlp,
+                        {**opts, **HELD_RESTART_OPTIONS} if method.solver == "ipopt" else opts)
+        lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
+        lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
+        sol = nlp(x0=np.clip(w_last, tr.lbw, tr.ubw), lbx=tr.lbw, ubx=tr.ubw, lbg=lbg,
+                  ubg=ubg)
+        stages.append(stage_report(nlp, sol, tr, lbg, ubg,
+                                   "joints held where the moving solve stopped"))
+    stage = stages[-1]
     if not stage["success"]:
         raise SolveError(
             f"{method.solver} did not converge refining the plan of {problem.name}: "
-            f"{stage['status']} after {stage['iterations']} iterations (constraint "
-            f"violation {stage['violation']:.2e}); no plan written",
+            f"{stage['status']} after {sum(s['iterations'] for s in stages)} iterations "
+            f"(constraint violation {stage['violation']:.2e}); no plan written",
             {"status": stage["status"], "iterations": stage["iterations"]})
-    info = solver_info(method, plugin, [stage], tr, sol, t_build,
+    info = solver_info(method, plugin, stages, tr, sol, t_build,
                        time.perf_counter() - t1)
     info["refined_from"] = {"segments": len(plan.segments), "split": list(split),
                             "joints": joints, "tf_s": plan.tf_s}

@@ -84,6 +84,17 @@ def test_joints_at_the_bounds_switches_give_the_bound(lifted_plan):
         refine(problem, LIFTED, lifted_plan, joints="mine")  # type: ignore[arg-type]
 
 
+def test_free_joints_that_do_not_converge_are_held_where_they_stopped(lifted_plan):
+    # Three moving iterations cannot converge; the held restart from there must, and
+    # the plan says which stage it came from.
+    problem = point_mass_problem()
+    plan = refine(problem, LIFTED, lifted_plan, joints="free", moving_iterations=3)
+    stages = plan.solver["stages"]
+    assert [s["success"] for s in stages] == [False, True]
+    assert plan.solver["plan_from_stage"] == "joints held where the moving solve stopped"
+    assert plan.tf_s >= problem.kinematic_bound_s() * (1 - 1e-7)
+
+
 def test_refine_refuses_a_mesh_that_does_not_match_the_split(lifted_plan):
     with pytest.raises(PlanningInputError, match="gives 14 elements; the mesh has 12"):
         refine(point_mass_problem(), LIFTED, lifted_plan, END_SPLIT)
