@@ -2,9 +2,10 @@
 
 Not part of `make bench` (about 40 min of one core): `python -m bench.run refine`.
 Stage 0 is `mintraj plan --example paper-2`; each next stage is `mintraj plan --refine`
-of the last one's plan with the joints held (planner.refine): first each end element
-halved and raised to degree 8, then the four end elements raised to degree 12, with the
-hover-end V'' lifted (README, Planner, "Finer ends") and 9 dense points. Per stage: t_f
+of the last one's plan (planner.refine): first each end element halved and raised to
+degree 8 with the joints free (moving from the plan's; held where they stopped if that
+does not converge), then the four end elements raised to degree 12 with the joints held,
+with the hover-end V'' lifted (README, Planner, "Finer ends") and 9 dense points. Per stage: t_f
 and its gap to the jerk-limited bound, IPOPT's iterations and wall time (transcription
 included), the RK deviation, the dense check's worst excess and the time with no
 kinematic limit active (validation.limit_slack).
@@ -23,9 +24,9 @@ from planner.refine import refine
 from planner.solve import SolveError, solve
 from planner.validate import validate_plan
 
-# (label, split of the previous plan's segments, degrees of the refined mesh)
-STAGES = (("ends halved, degree 8", (0, 11), "8,8,10x5,8,8"),
-          ("ends degree 12", (), "12,12,10x5,12,12"))
+# (label, split of the previous plan's segments, degrees of the refined mesh, joints)
+STAGES = (("ends halved, degree 8, joints free", (0, 11), "8,8,10x5,8,8", "free"),
+          ("ends at degree 12, joints held", (), "12,12,10x5,12,12", "plan"))
 
 
 def _row(label: str, plan: Plan, wall_s: float) -> str:
@@ -45,7 +46,7 @@ def run() -> str:
         "### paper-2 by mesh refinement (bench/refine_bench.py)",
         "",
         "Stage 0: `mintraj plan --example paper-2`; then `mintraj plan --refine` of the last "
-        "stage's plan, joints held, hover-end V'' lifted, 9 dense points. Wall: "
+        "stage's plan, hover-end V'' lifted, 9 dense points. Wall: "
         "transcription and solve of that stage. Slack: time with none of |V|, a, J within "
         "1 % of its limit. Bound 18.8491 s; goal 0.1 % (18.8679 s).",
         "",
@@ -58,10 +59,11 @@ def run() -> str:
     lines.append(_row("0: the example, 12 x 5", plan, time.perf_counter() - t0))
     method = replace(Method(mesh=ex.mesh, **ex.method), dense_points=9, end_jerk_lifted=True,
                      max_iterations=2000)
-    for k, (label, split, degrees) in enumerate(STAGES, start=1):
+    for k, (label, split, degrees, joints) in enumerate(STAGES, start=1):
         t0 = time.perf_counter()
         try:
-            plan = refine(problem, replace(method, mesh=hp_mesh_arg(degrees)), plan, split)
+            plan = refine(problem, replace(method, mesh=hp_mesh_arg(degrees)), plan, split,
+                          joints)  # type: ignore[arg-type]
         except SolveError as err:
             lines.append(f"| {k}: {label} | - | did not converge: {err} | | | "
                          f"{time.perf_counter() - t0:.0f} | | | |")
