@@ -41,9 +41,10 @@ def test_paper_2_converges_to_no_less_than_the_bound(paper_2):
     assert paper_2.tf_s <= PAPER_2_BOUND_S * 1.005  # within 0.5 %
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 12 x 5 reaches 0.25 % above the bound "
-                   "with every bound held between nodes")
-def test_paper_2_is_within_a_tenth_of_a_percent_of_the_bound(paper_2):
+@pytest.mark.xfail(strict=True, reason="the example's one solve on 12 x 5 is 0.25 % above "
+                   "the bound; refined (mintraj plan --refine, README) 0.087 %, a 28-min "
+                   "solve that bench/refine_bench.py repeats")
+def test_paper_2_example_alone_is_within_a_tenth_of_a_percent_of_the_bound(paper_2):
     assert paper_2.tf_s <= PAPER_2_BOUND_S * 1.001
 
 
