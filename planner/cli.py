@@ -35,8 +35,8 @@ def register(sub: Any) -> None:
                                         "8,3x5,8); instead of --segments, --degree and "
                                         "--nodes")
     plan.add_argument("--refine", metavar="PLAN",
-                      help="solve warm from this plan file, its joints held, on --degrees "
-                           "(one per element after --split): mesh refinement, README")
+                      help="solve warm from this plan file on --degrees (one per element "
+                           "after --split), joints as --joints says: mesh refinement, README")
     plan.add_argument("--split", metavar="K,...",
                       help="with --refine: halve these segments of the plan (0 = first)")
     plan.add_argument("--joints", choices=("plan", "bound", "free"),
@@ -70,16 +70,14 @@ def hp_mesh_arg(text: str) -> Any:
     degs: list[int] = []
     try:
         for token in text.split(","):
-            count, _, degree = token.strip().rpartition("x")
-            repeat = int(count) if count else 1
+            count, times, degree = token.strip().rpartition("x")
+            repeat = int(count) if times else 1
             if repeat < 1:
                 raise ValueError(token)
             degs += [int(degree)] * repeat
     except ValueError:
         raise PlannerCliError(f"--degrees expects comma-separated degrees or KxD (K elements "
                               f"of degree D) such as 8,10x5,8, got {text!r}") from None
-    if not degs:
-        raise PlannerCliError(f"--degrees needs at least one element, got {text!r}")
     return Mesh.of_degrees(degs)
 
 

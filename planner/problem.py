@@ -198,16 +198,22 @@ class Problem:
     def distance_m(self) -> float:
         return float(np.linalg.norm(self.goal_state[0:3] - self.start_state[0:3]))
 
+    def kinematic_limits(self) -> tuple[float, float, float] | None:
+        """(|V|, a, J) limits when all three are set, else None."""
+        v, a, j = self.speed_max_m_s, self.accel_max_m_s2, self.jerk_max_m_s3
+        if v is None or a is None or j is None:
+            return None
+        return float(v), float(a), float(j)
+
     def kinematic_bound_s(self) -> float | None:
         """The jerk-limited rest-to-rest time over the straight distance (a lower bound on
         t_f when all three limits are set and the ends are hovers), else None."""
         from planner.kinematics import rest_to_rest_time_s
 
-        limits = (self.speed_max_m_s, self.accel_max_m_s2, self.jerk_max_m_s3)
-        if any(v is None for v in limits) or self.distance_m <= 0:
+        limits = self.kinematic_limits()
+        if limits is None or self.distance_m <= 0:
             return None
-        v, a, j = (float(x) for x in limits)  # type: ignore[arg-type]
-        return rest_to_rest_time_s(self.distance_m, v, a, j)
+        return rest_to_rest_time_s(self.distance_m, *limits)
 
     def to_dict(self) -> dict[str, Any]:
         """Bounds and limits as solved (the plan file's ``"problem"``)."""

@@ -28,7 +28,7 @@ TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_ra
             "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method"}
 METHOD_KEYS = {"segments", "degree", "degrees", "transcription", "solver", "smoothing_m_s",
                "dense_points", "max_iterations", "tolerance", "kink_weight", "c1_states",
-               "moving_mesh"}
+               "moving_mesh", "end_jerk_lifted"}
 
 
 def _model(name: Any) -> Any:
@@ -137,12 +137,13 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     for key in ("dense_points", "max_iterations"):
         if key in method_data:
             kwargs[key] = int(_number(f"method.{key}", method_data[key]) or 0)
-    if "moving_mesh" in method_data:
-        moving = method_data["moving_mesh"]
-        if not isinstance(moving, bool):
-            raise PlanningInputError(f"method.moving_mesh: expected true or false, "
-                                     f"got {moving!r}")
-        kwargs["moving_mesh"] = moving
+    for key in ("moving_mesh", "end_jerk_lifted"):
+        if key in method_data:
+            flag = method_data[key]
+            if not isinstance(flag, bool):
+                raise PlanningInputError(f"method.{key}: expected true or false, "
+                                         f"got {flag!r}")
+            kwargs[key] = flag
     if "c1_states" in method_data:
         names = method_data["c1_states"]
         if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):

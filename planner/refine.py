@@ -3,10 +3,10 @@
 GPOPS-II's way (Patterson & Rao, "GPOPS-II", ACM TOMS 41(1), 2014, section 4): each new
 mesh is solved from the last mesh's solution interpolated onto it. Here the refinement
 is given, not estimated: ``split`` halves some of the plan's elements, ``method.mesh``
-gives every new element its degree, and the element durations are held at the plan's
-(the joints stay where its solve put them; t_f is free). Each new element's nodes take
-the plan's polynomials at their times; the lifted unknowns are made consistent with them
-(:meth:`Transcription.encode`).
+gives every new element its degree, and the joints are held at the plan's, held at the
+jerk-limited bound's switches, or free (t_f is free in all three). Each new element's
+nodes take the plan's polynomials at their times; the lifted unknowns are made
+consistent with them (:meth:`Transcription.encode`).
 
 The warm solve starts IPOPT near its end: a monotone barrier from mu 1e-6 and the
 variables pushed 1e-9 (not 1e-2) inside their bounds. Measured 2026-12-17 on paper-2:
@@ -25,9 +25,9 @@ import numpy as np
 
 from planner import kinematics
 from planner.models.base import FloatArray
-from planner.plan import Plan
+from planner.plan import Plan, json_safe
 from planner.problem import Method, PlanningInputError, Problem
-from planner.solve import SolveError, package, solver_info, solver_options, stage_report
+from planner.solve import not_converged, package, solver_info, solver_options, stage_report
 from planner.transcription import Transcription, phase_fractions
 
 WARM_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-6,
@@ -83,12 +83,11 @@ def warm_start(tr: Transcription, plan: Plan) -> FloatArray:
 def bound_profile(problem: Problem) -> kinematics.JerkLimitedProfile:
     """The jerk-limited rest-to-rest motion at the problem's own |V|, a, J limits: the
     bound, the point mass's optimum (the guess's profile is at 98 % of them)."""
-    limits = (problem.speed_max_m_s, problem.accel_max_m_s2, problem.jerk_max_m_s3)
-    if any(v is None for v in limits):
+    limits = problem.kinematic_limits()
+    if limits is None:
         raise PlanningInputError("joints at the bound's switches need |V|, a and J limits; "
                                  "use the plan's joints")
-    v, a, j = (float(x) for x in limits)  # type: ignore[arg-type]
-    return kinematics.jerk_limited_profile(problem.distance_m, v, a, j)
+    return kinematics.jerk_limited_profile(problem.distance_m, *limits)
 
 
 def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = (),
@@ -103,8 +102,17 @@ def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = 
     certified optimum (else SolveError, as :func:`planner.solve.solve`)."""
     if plan.model != problem.model.name or tuple(plan.state_names) != tuple(
             problem.model.state_names):
-        raise PlanningInputError(f"the plan to refine is for model {plan.model!r}; the "
-                                 f"problem's is {problem.model.name!r}")
+        raise PlanningInputError(f"the plan to refine is for model {plan.model!r} with "
+                                 f"states {list(plan.state_names)}; the problem's is "
+                                 f"{problem.model.name!r} with {list(problem.model.state_names)}")
+    mine = problem.to_dict()
+    differs = [k for k in ("start_state", "goal_state", "speed_max_m_s", "accel_max_m_s2",
+                           "jerk_max_m_s3", "state_bounds", "control_bounds",
+                           "control_rate_bounds_per_s", "obstacles")
+               if k in plan.problem and json_safe(plan.problem[k]) != json_safe(mine[k])]
+    if differs:
+        raise PlanningInputError(f"the plan to refine was solved for another problem "
+                                 f"({', '.join(differs)} differ); refine a plan of this one")
     if joints not in ("plan", "bound", "free"):
         raise PlanningInputError(f"joints must be plan, bound or free, got {joints!r}")
     base = (phase_fractions(bound_profile(problem), len(plan.segments))
@@ -140,24 +148,22 @@ def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = 
         # the joints where it stopped and restart IPOPT from its last point. Measured
         # 2026-12-17 (scratch): paper-2's split degree-8 ends, 1500 moving iterations
         # unconverged at 18.8703 s, then held: IPOPT's acceptable level in 591, 18.8696 s.
-        w_last = np.asarray(sol["x"]).reshape(-1)
-        h = tr.decode(w_last)["durations_s"]
+        last = tr.decode(np.asarray(sol["x"]).reshape(-1))
+        h = last["durations_s"]
+        if not (np.all(np.isfinite(h)) and np.all(h > 0)):
+            raise not_converged(method, f"refining the plan of {problem.name}", stages)
         tr = Transcription(problem, method, h / h.sum())
+        # the new transcription's scales come from its own guess: rescale by value
+        w_last = tr.encode(last["states"], last["control_rows"], last["algebraic"], h)
         nlp = ca.nlpsol("mintraj_refine_held", plugin, tr.nlp,
                         {**opts, **HELD_RESTART_OPTIONS} if method.solver == "ipopt" else opts)
         lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
         lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
-        sol = nlp(x0=np.clip(w_last, tr.lbw, tr.ubw), lbx=tr.lbw, ubx=tr.ubw, lbg=lbg,
-                  ubg=ubg)
+        sol = nlp(x0=w_last, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
         stages.append(stage_report(nlp, sol, tr, lbg, ubg,
                                    "joints held where the moving solve stopped"))
-    stage = stages[-1]
-    if not stage["success"]:
-        raise SolveError(
-            f"{method.solver} did not converge refining the plan of {problem.name}: "
-            f"{stage['status']} after {sum(s['iterations'] for s in stages)} iterations "
-            f"(constraint violation {stage['violation']:.2e}); no plan written",
-            {"status": stage["status"], "iterations": stage["iterations"]})
+    if not stages[-1]["success"]:
+        raise not_converged(method, f"refining the plan of {problem.name}", stages)
     info = solver_info(method, plugin, stages, tr, sol, t_build,
                        time.perf_counter() - t1)
     info["refined_from"] = {"segments": len(plan.segments), "split": list(split),

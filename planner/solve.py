@@ -163,16 +163,21 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
         lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
         sol = run(lbg, ubg, "fixed joints")
         if not stages[-1]["success"]:
-            st = stages[-1]
-            raise SolveError(
-                f"{method.solver} did not converge on {problem.name}: {st['status']} after "
-                f"{sum(x['iterations'] for x in stages)} iterations (constraint violation "
-                f"{st['violation']:.2e}); no plan written",
-                {"status": st["status"], "iterations": st["iterations"]})
+            raise not_converged(method, f"on {problem.name}", stages)
         best = sol
     values = tr.decode(np.asarray(best["x"]).reshape(-1))
     info = solver_info(method, plugin, stages, tr, best, t_build, time.perf_counter() - t1)
     return package(problem, method, tr, values, info)
+
+
+def not_converged(method: Method, what: str, stages: list[dict[str, Any]]) -> SolveError:
+    """The SolveError of a solve whose last stage failed (``what``: on which problem)."""
+    st = stages[-1]
+    return SolveError(
+        f"{method.solver} did not converge {what}: {st['status']} after "
+        f"{sum(x['iterations'] for x in stages)} iterations (constraint violation "
+        f"{st['violation']:.2e}); no plan written",
+        {"status": st["status"], "iterations": st["iterations"]})
 
 
 def solver_info(method: Method, plugin: str, stages: list[dict[str, Any]], tr: Transcription,
@@ -213,7 +218,7 @@ def stage_report(solver: Any, sol: Any, tr: Transcription, lbg: Any, ubg: Any,
 
 
 def package(problem: Problem, method: Method, tr: Transcription, values: dict[str, Any],
-            solver_info: dict[str, Any]) -> Plan:
+            record: dict[str, Any]) -> Plan:
     from planner import lgl
 
     mm = tr.mm
@@ -229,7 +234,7 @@ def package(problem: Problem, method: Method, tr: Transcription, values: dict[st
         segments.append(Segment(tau=tau.copy(), t_s=t, states=values["states"][:, idx].T.copy(),
                                 controls=rows.T.copy()))
     bound = problem.kinematic_bound_s()
-    info = dict(solver_info)
+    info = dict(record)
     info["tf_s"] = tf
     if bound is not None:
         info["kinematic_bound_s"] = bound
@@ -245,6 +250,7 @@ def package(problem: Problem, method: Method, tr: Transcription, values: dict[st
         "continuous_controls": tr.continuous_controls,
         "smoothing_m_s": method.smoothing_m_s,
         "c1_states": list(method.c1_states),
+        "end_jerk_lifted": tr.end_jerk_lifted,
         "tolerance": method.tolerance,
     }
     return Plan(model=problem.model.name, state_names=tuple(problem.model.state_names),

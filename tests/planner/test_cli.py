@@ -56,6 +56,10 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     (["--problem", "{dir}/c1_unknown.toml"], "c1_states: theta not a state"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,x,7"], "comma-separated degrees or KxD"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,0x5,7"], "comma-separated degrees or KxD"),
+    (["--problem", "{dir}/hop.toml", "--degrees", "7,x5,7"], "comma-separated degrees or KxD"),
+    (["--problem", "{dir}/hop.toml", "--max-iterations", "0"], "--max-iterations must be >= 1"),
+    (["--problem", "{dir}/lifted_not_a_bool.toml"],
+     "method.end_jerk_lifted: expected true or false"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,1,7"], "must be >= 2"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,7", "--segments", "2"],
      "--degrees gives the whole mesh"),
@@ -78,6 +82,7 @@ def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, m
     (tmp_path / "degrees_and_segments.toml").write_text(POINT_MASS_TOML + "degrees = [7, 5]\n")
     (tmp_path / "segments_not_a_number.toml").write_text(
         POINT_MASS_TOML.replace("segments = 6", 'segments = "6"'))
+    (tmp_path / "lifted_not_a_bool.toml").write_text(POINT_MASS_TOML + 'end_jerk_lifted = 1\n')
     (tmp_path / "moving_not_a_bool.toml").write_text(
         POINT_MASS_TOML.replace("moving_mesh = false", 'moving_mesh = "no"'))
     out = tmp_path / "plan.json"

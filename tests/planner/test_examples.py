@@ -161,6 +161,29 @@ def test_paper_2_holds_j_within_one_percent_by_the_models_equations(paper_2):
     assert paper_2.validation["model_kinematics"]["excess"]["J"] <= 0.01
 
 
+def test_paper_2_warm_start_from_its_own_plan_is_its_optimum_again(paper_2):
+    # planner.refine's warm start on HeLion: the plan's polynomials back at its own
+    # nodes, the inflow unknowns from the model and s, a, J rebuilt from the states,
+    # in HeLion's scaling; every row holds as IPOPT left it (its tolerance 1e-8,
+    # scaled rows; the dense rows' slack was 1e-9 inside).
+    import casadi as ca
+
+    from planner.problem import Method
+    from planner.refine import refined_fractions, warm_start
+    from planner.transcription import Transcription
+
+    ex = EXAMPLES["paper-2"]
+    problem = ex.build()
+    tr = Transcription(problem, Method(mesh=ex.mesh, **ex.method),
+                       refined_fractions(paper_2, ()))
+    w = warm_start(tr, paper_2)
+    rows = np.asarray(ca.Function("g", [tr.w], [tr.nlp["g"]])(w)).reshape(-1)
+    violation = np.maximum(tr.lbg - rows, rows - tr.ubg)
+    violation[tr.fix_slice] = 0.0
+    assert tr.sizes[2] > 0  # HeLion's inflow unknowns are part of it
+    assert np.max(violation) < 1e-5
+
+
 def test_paper_2_plan_file_round_trips_with_its_validation(paper_2):
     back = plan_from_dict(paper_2.to_dict())
     assert back.validation == paper_2.to_dict()["validation"]

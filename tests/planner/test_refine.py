@@ -102,6 +102,16 @@ def test_refine_refuses_a_mesh_that_does_not_match_the_split(lifted_plan):
         refine(point_mass_problem(), LIFTED, lifted_plan, (12,))
 
 
+def test_refine_refuses_a_plan_of_another_problem_and_bound_joints_without_limits(
+        lifted_plan):
+    with pytest.raises(PlanningInputError, match=r"another problem \(goal_state differ\)"):
+        refine(point_mass_problem(distance_m=40.0), LIFTED, lifted_plan)
+    with pytest.raises(PlanningInputError, match=r"another problem \(jerk_max_m_s3 differ\)"):
+        refine(point_mass_problem(jerk_max_m_s3=1.0), LIFTED, lifted_plan)
+    with pytest.raises(PlanningInputError, match="need \\|V\\|, a and J limits"):
+        bound_profile(point_mass_problem(jerk_max_m_s3=None))
+
+
 def test_cli_refine_writes_a_validated_plan_and_refuses_bad_input(lifted_plan, tmp_path,
                                                                   capsys):
     problem = tmp_path / "pm.toml"
