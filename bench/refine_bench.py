@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from typing import Literal
 
 from planner.cli import hp_mesh_arg
 from planner.examples import example
@@ -25,8 +26,11 @@ from planner.solve import SolveError, solve
 from planner.validate import validate_plan
 
 # (label, split of the previous plan's segments, degrees of the refined mesh, joints)
-STAGES = (("ends halved, degree 8, joints free", (0, 11), "8,8,10x5,8,8", "free"),
-          ("ends at degree 12, joints held", (), "12,12,10x5,12,12", "plan"))
+Joints = Literal["plan", "bound", "free"]
+STAGES: tuple[tuple[str, tuple[int, ...], str, Joints], ...] = (
+    ("ends halved, degree 8, joints free", (0, 11), "8,8,10x5,8,8", "free"),
+    ("ends at degree 12, joints held", (), "12,12,10x5,12,12", "plan"),
+)
 
 
 def _row(label: str, plan: Plan, wall_s: float) -> str:
@@ -63,7 +67,7 @@ def run() -> str:
         t0 = time.perf_counter()
         try:
             plan = refine(problem, replace(method, mesh=hp_mesh_arg(degrees)), plan, split,
-                          joints)  # type: ignore[arg-type]
+                          joints)
         except SolveError as err:
             lines.append(f"| {k}: {label} | - | did not converge: {err} | | | "
                          f"{time.perf_counter() - t0:.0f} | | | |")
