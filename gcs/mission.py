@@ -234,6 +234,7 @@ class MissionClient:
         count_msg = mav.mission_count_encode(v.system_id, v.component_id, len(items),
                                              MAV_MISSION_TYPE_MISSION)
         last_sent = count_msg
+        last_out = False  # the last item has been sent: only then is ACCEPTED ours
         silent = 0
         with link.subscribe(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"]) as q:
             link.send(count_msg)
@@ -259,14 +260,15 @@ class MissionClient:
                         raise MissionError(
                             f"mission upload refused by the vehicle: MAV_MISSION_RESULT "
                             f"{MAV_MISSION_RESULT_NAMES.get(msg.type, msg.type)}")
-                    if last_sent is count_msg:
-                        continue  # a stale ACK from an earlier transfer
+                    if not last_out:
+                        continue  # stale (an earlier transfer or clear): ours follows the last item
                     return TransferStats(len(items), resends, link.clock.now_s() - start)
                 seq = int(msg.seq)
                 if not 0 <= seq < len(items):
                     continue
                 silent = 0
                 last_sent = items[seq].encode(mav, v.system_id, v.component_id)
+                last_out = last_out or seq == len(items) - 1
                 link.send(last_sent)
                 deadline = link.clock.now_s() + self.item_timeout_s
 

@@ -2,7 +2,10 @@
 
 Upload: MISSION_COUNT -> we ask MISSION_REQUEST_INT(seq) for each item, re-asking after
 ``RETRY_S`` (wall clock) up to ``RETRIES`` times -> MISSION_ITEM_INT (or the legacy
-MISSION_ITEM) -> MISSION_ACK. Download: MISSION_REQUEST_LIST -> MISSION_COUNT ->
+MISSION_ITEM) -> MISSION_ACK. A repeat of the last item after the ACK (the ACK was lost
+and the ground station sent the item again) is answered with the ACK again, as PX4's
+mavlink_mission.cpp does (handle_mission_item_both, state IDLE, seq == transfer seq - 1);
+without it a lost final ACK fails the upload. Download: MISSION_REQUEST_LIST -> MISSION_COUNT ->
 MISSION_REQUEST_INT / MISSION_REQUEST -> MISSION_ITEM_INT -> (their) MISSION_ACK.
 Fence and rally plans (mission_type 1, 2) are accepted and kept empty.
 MAVLink mission protocol: https://mavlink.io/en/services/mission.html
@@ -90,6 +93,8 @@ class MissionProtocol:
         self._next_seq = -1
         self._asked_at = 0.0
         self._retries = 0
+        # The partner and item count of the last finished upload, to re-ACK its last item.
+        self._finished: tuple[tuple[int, int], int] | None = None
 
     @property
     def uploading(self) -> bool:
@@ -112,6 +117,7 @@ class MissionProtocol:
             if mission_type == 0:
                 self.items = []
                 self._next_seq = -1
+                self._finished = None
                 self.on_new_mission()
             self._ack(src, MAV_MISSION_ACCEPTED, mission_type)
         elif kind == "MISSION_ACK":
@@ -130,11 +136,13 @@ class MissionProtocol:
         if mission_type != 0 or count == 0:
             if mission_type == 0:
                 self.items = []
+                self._finished = None
                 self.on_new_mission()
             self._next_seq = -1
             self._ack(src, MAV_MISSION_ACCEPTED, mission_type)
             return
         self._incoming = []
+        self._finished = None
         self._count = count
         self._partner = src
         self._upload_type = mission_type
@@ -148,9 +156,12 @@ class MissionProtocol:
             self._partner[0], self._partner[1], self._next_seq, self._upload_type))
 
     def _item(self, msg: Any, src: tuple[int, int]) -> None:
+        seq = int(msg.seq)
+        if not self.uploading and self._finished == (src, seq + 1):
+            self._ack(src, MAV_MISSION_ACCEPTED)  # our ACK was lost; they sent the last again
+            return
         if not self.uploading or src != self._partner:
             return
-        seq = int(msg.seq)
         if seq != self._next_seq:
             return  # a duplicate or an old item; the timer asks again for the right one
         item = item_from_message(msg)
@@ -166,6 +177,7 @@ class MissionProtocol:
             self.items = self._incoming
             self._incoming = []
             self._next_seq = -1
+            self._finished = (src, self._count)
             self._ack(src, MAV_MISSION_ACCEPTED)
             self.on_new_mission()
         else:

@@ -49,3 +49,29 @@ def test_mission_upload_with_a_bad_frame_is_refused_and_the_old_mission_kept() -
         assert ack.type == 2  # MAV_MISSION_UNSUPPORTED_FRAME
         assert sim.autopilot.mission.items == []
         assert command(gcs, 300) == 2  # nothing to start: denied
+
+
+@pytest.mark.timeout(30)
+def test_the_last_item_sent_again_after_the_ack_is_acknowledged_again() -> None:
+    # The final MISSION_ACK lost on the way: the ground station sends its last item
+    # again, and only a second ACK lets its upload end (what PX4 does).
+    with sitl_thread(speed=2.0) as (sim, gcs):
+        c = sim.autopilot.config
+        lat, lon, _ = ned_to_global(3.0, 0.0, -4.0, c.home_lat_deg, c.home_lon_deg,
+                                    c.home_alt_m)
+
+        def send_item(seq: int) -> None:
+            gcs.mav.mission_item_int_send(1, 1, seq, 6, 16, 0, 1, 0.0, 0.3, 0.0, math.nan,
+                                          round(lat * 1e7), round(lon * 1e7), 4.0, 0)
+
+        gcs.mav.mission_count_send(1, 1, 2, 0)
+        for _ in range(2):
+            send_item(wait_for(gcs, "MISSION_REQUEST_INT", 5.0).seq)
+        assert wait_for(gcs, "MISSION_ACK", 5.0).type == 0
+        send_item(1)
+        again = wait_for(gcs, "MISSION_ACK", 5.0)
+        assert again.type == 0, f"the repeated last item got MAV_MISSION_RESULT {again.type}"
+        assert len(sim.autopilot.mission.items) == 2
+        send_item(0)  # not the last item: no transfer, so nothing is acknowledged
+        with pytest.raises(AssertionError):
+            wait_for(gcs, "MISSION_ACK", 1.0)
