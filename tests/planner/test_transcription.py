@@ -159,11 +159,12 @@ def test_moving_joints_reach_the_jerk_limited_bound_without_excess(point_mass_pl
 def test_a_plan_at_the_bound_has_a_limit_active_everywhere_and_one_above_it_does_not(
         point_mass_plan):
     # At the jerk-limited bound one of |V|, a, J is at its limit at every instant; the
-    # seed's one global polynomial (degree 20 here) is above the bound and its slack
-    # stretches are long (measured: 19.096 s, 8.6 s of them).
+    # seed's one global polynomial (degree 10 here: a 2 s solve, degree 20 took 40 s) is
+    # above the bound and its slack stretches are long (measured: t_f 19.806 s, 14.66 s
+    # of it in four stretches; degree 20: 19.096 s, 8.6 s).
     at_bound = validate_plan(point_mass_plan)["limit_slack"]
     assert at_bound["no_limit_active_s"] == 0.0 and at_bound["intervals_s"] == []
-    global_poly = solve(point_mass_problem(), Method(mesh=Mesh(1, 20), moving_mesh=False))
+    global_poly = solve(point_mass_problem(), Method(mesh=Mesh(1, 10), moving_mesh=False))
     slack = validate_plan(global_poly)["limit_slack"]
     assert slack["no_limit_active_s"] > 1.0
     for t0, t1 in slack["intervals_s"]:
