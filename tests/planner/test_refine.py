@@ -67,23 +67,6 @@ def test_refining_the_ends_converges_warm_with_the_joints_held(lifted_plan, tmp_
     assert plan.tf_s >= point_mass_problem().kinematic_bound_s() * (1 - 1e-7)
 
 
-def test_joints_at_the_bounds_switches_give_the_bound(lifted_plan):
-    # For the point mass the bound's jerk switches are the optimum's: held there, the
-    # refined plan is at the bound. (At the guess's, whose profile is at 98 % of the
-    # limits, it is not: 18.8593 s, 0.054 % over, measured 2026-12-17.)
-    problem = point_mass_problem()
-    plan = refine(problem, Method(mesh=FINER_ENDS, end_jerk_lifted=True), lifted_plan,
-                  END_SPLIT, joints="bound")
-    switches = phase_fractions(bound_profile(problem), 12)
-    expect = np.concatenate([[switches[0] / 2] * 2, switches[1:-1], [switches[-1] / 2] * 2])
-    new = np.diff([s.t0_s for s in plan.segments] + [plan.tf_s]) / plan.tf_s
-    assert new == pytest.approx(expect, abs=1e-9)
-    assert plan.solver["refined_from"]["joints"] == "bound"
-    assert plan.tf_s == pytest.approx(problem.kinematic_bound_s(), rel=1e-5)
-    with pytest.raises(PlanningInputError, match="joints must be plan, bound or free"):
-        refine(problem, LIFTED, lifted_plan, joints="mine")  # type: ignore[arg-type]
-
-
 def test_free_joints_that_do_not_converge_are_held_where_they_stopped(lifted_plan):
     # Three moving iterations cannot converge; the held restart from there must, and
     # the plan says which stage it came from.
@@ -110,10 +93,12 @@ def test_refine_refuses_a_plan_of_another_problem_and_bound_joints_without_limit
         refine(point_mass_problem(jerk_max_m_s3=1.0), LIFTED, lifted_plan)
     with pytest.raises(PlanningInputError, match="need \\|V\\|, a and J limits"):
         bound_profile(point_mass_problem(jerk_max_m_s3=None))
+    with pytest.raises(PlanningInputError, match="joints must be plan, bound or free"):
+        refine(point_mass_problem(), LIFTED, lifted_plan, joints="mine")  # type: ignore[arg-type]
 
 
-def test_cli_refine_writes_a_validated_plan_and_refuses_bad_input(lifted_plan, tmp_path,
-                                                                  capsys):
+def test_cli_refine_at_the_bounds_switches_gives_the_bound_and_refuses_bad_input(
+        lifted_plan, tmp_path, capsys):
     problem = tmp_path / "pm.toml"
     problem.write_text('model = "point-mass"\nname = "pm"\nstart_ned_m = [0.0, 0.0, -10.0]\n'
                        'goal_ned_m = [50.0, 0.0, -10.0]\nspeed_max_m_s = 3.8\n'
@@ -122,12 +107,21 @@ def test_cli_refine_writes_a_validated_plan_and_refuses_bad_input(lifted_plan, t
     lifted_plan.save(parent)
     out = tmp_path / "refined.json"
     base = ["plan", "--problem", str(problem), "--quiet", "--out", str(out)]
+    # For the point mass the bound's jerk switches are the optimum's: held there, the
+    # refined plan is at the bound. (At the guess's, whose profile is at 98 % of the
+    # limits, it is not: 18.8593 s, 0.054 % over, measured 2026-12-17.)
     assert main([*base, "--refine", str(parent), "--split", "0,11", "--degrees",
                  "8,8,10x5,8,8", "--end-jerk-lifted", "--joints", "bound"]) == 0
     assert "t_f =" in capsys.readouterr().out
     plan = load_plan(out)
     assert plan.node_count == 83 and plan.validation["rk_max_position_deviation_m"] < 1e-3
     assert plan.solver["refined_from"]["joints"] == "bound"
+    pm = point_mass_problem()
+    switches = phase_fractions(bound_profile(pm), 12)
+    expect = np.concatenate([[switches[0] / 2] * 2, switches[1:-1], [switches[-1] / 2] * 2])
+    new = np.diff([s.t0_s for s in plan.segments] + [plan.tf_s]) / plan.tf_s
+    assert new == pytest.approx(expect, abs=1e-9)
+    assert plan.tf_s == pytest.approx(pm.kinematic_bound_s(), rel=1e-5)
     out.unlink()
     for tail, message in ((["--split", "0"], "give --refine"),
                           (["--joints", "bound"], "give --refine"),
