@@ -15,36 +15,79 @@ from typing import Any
 import numpy as np
 
 from planner.examples import EXAMPLES
+from planner.plan import Plan
 from planner.problem import Mesh, Method, Problem
+from planner.refine import refine
 from planner.solve import SolveError, solve
 from planner.validate import validate_plan
 
 NODE_BUDGETS = (20, 40, 60, 80, 120)
 DEGREE = 5
 CAP_S = 120.0
+ITERATIONS = 1000
+# N = 120 from the guess needs more than the cap: paper-1's C0 pass took 2854 iterations
+# and its C1 pass 272 (t_f 19.0825 s, 674 s alone, measured 2026-12-17), so it gets
+# FINE_CAP_S and FINE_ITERATIONS. paper-2's moving-joint solve had not converged after
+# 3000 iterations (18 min; its fixed-joint fallback then stalls in IPOPT's inertia
+# correction, regularization 1e16, MUMPS reallocating), so its cold row keeps the cap and
+# a second row refines its own N = 60 plan, every element halved, the joints held
+# (GPOPS-II's route to a finer mesh; planner/refine.py).
+FINE_NODES = 120
+FINE_CAP_S = 900.0
+FINE_ITERATIONS = 4000
+REFINED_FROM = {"paper-2": 60}
 
 
-def _capped(method: Method) -> Method:
-    return replace(method, max_iterations=1000, max_wall_time_s=CAP_S)
+def _capped(method: Method, cap_s: float = CAP_S, iterations: int = ITERATIONS) -> Method:
+    return replace(method, max_iterations=iterations, max_wall_time_s=cap_s)
 
 
-def _mintraj_row(name: str, nodes: int) -> list[str]:
-    ex = EXAMPLES[name]
-    base = Method(mesh=Mesh(max(1, math.ceil(nodes / DEGREE)), DEGREE), **ex.method)
-    t0 = time.perf_counter()
-    try:
-        plan = solve(ex.build(), _capped(base))
-    except SolveError as err:
-        wall = time.perf_counter() - t0
-        return [name, str(nodes), "-", f"{wall:.1f}", str(err.stats.get("iterations", "?")),
-                "-", "-", "-", f"not converged ({err.stats.get('status', '?')})"]
-    wall = time.perf_counter() - t0
+def _row(name: str, plan: Plan, wall: float, how: str) -> list[str]:
     v = validate_plan(plan)
     worst = max(v["dense_excess"].items(), key=lambda kv: kv[1])
     return [name, str(plan.node_count - 1), f"{plan.tf_s:.4f}", f"{wall:.1f}",
             str(plan.solver["iterations"]), f"{100 * v['rk_max_position_deviation_m']:.1f}",
             f"{100 * v['rk_cubic_spline_deviation_m']:.1f}",
-            f"{100 * worst[1]:.2f} ({worst[0]})", str(plan.solver.get("plan_from_stage"))]
+            f"{100 * worst[1]:.2f} ({worst[0]})", how]
+
+
+def _failed_row(name: str, nodes: int, wall: float, err: SolveError) -> list[str]:
+    return [name, str(nodes), "-", f"{wall:.1f}", str(err.stats.get("iterations", "?")),
+            "-", "-", "-", f"not converged ({err.stats.get('status', '?')})"]
+
+
+def _mesh(nodes: int) -> Mesh:
+    return Mesh(max(1, math.ceil(nodes / DEGREE)), DEGREE)
+
+
+def _mintraj_row(name: str, nodes: int) -> tuple[list[str], Plan | None]:
+    ex = EXAMPLES[name]
+    base = Method(mesh=_mesh(nodes), **ex.method)
+    fine = nodes >= FINE_NODES and name not in REFINED_FROM
+    method = (_capped(base, FINE_CAP_S, FINE_ITERATIONS) if fine else _capped(base))
+    t0 = time.perf_counter()
+    try:
+        plan = solve(ex.build(), method)
+    except SolveError as err:
+        return _failed_row(name, nodes, time.perf_counter() - t0, err), None
+    wall = time.perf_counter() - t0
+    return _row(name, plan, wall, str(plan.solver.get("plan_from_stage"))), plan
+
+
+def _refined_row(name: str, nodes: int, parent: Plan) -> list[str]:
+    """``parent`` refined to ``nodes`` intervals: every element halved, joints held."""
+    ex = EXAMPLES[name]
+    method = _capped(Method(mesh=_mesh(nodes), **ex.method), FINE_CAP_S, FINE_ITERATIONS)
+    split = tuple(range(len(parent.segments)))
+    t0 = time.perf_counter()
+    try:
+        plan = refine(ex.build(), method, parent, split, joints="plan")
+    except SolveError as err:
+        return _failed_row(name, nodes, time.perf_counter() - t0, err)
+    wall = time.perf_counter() - t0
+    return _row(name, plan, wall, f"refined from N = {parent.node_count - 1} (its wall "
+                f"time not counted), every element halved, joints held "
+                f"({plan.solver['status']})")
 
 
 def rockit_solve(problem: Problem, intervals: int, smoothing: float) -> dict[str, Any]:
@@ -62,7 +105,10 @@ def run() -> str:
              "bounds; paper-2 adds the control-rate, |V|, a and J limits. Mesh: "
              f"ceil(N/{DEGREE}) LGL elements of degree {DEGREE} (N intervals, N + 1 nodes), "
              "Galerkin, IPOPT (MUMPS), moving joints with the fixed-joint fallback, "
-             f"1000 iterations or {CAP_S:.0f} s of IPOPT per stage at most. Wall time "
+             f"{ITERATIONS} iterations or {CAP_S:.0f} s of IPOPT per stage at most "
+             f"(N = {FINE_NODES}: {FINE_ITERATIONS} or {FINE_CAP_S:.0f} s; paper-2's is also "
+             f"refined from its N = {REFINED_FROM['paper-2']} plan, every element halved, "
+             "the joints held, as the cold solve does not converge there). Wall time "
              "includes building the NLP. RK: open-loop "
              "exact-model integration under the plan's own control polynomials (RK "
              "cubic: under a cubic spline through the node controls, the seed's choice); "
@@ -74,8 +120,13 @@ def run() -> str:
              "|---|---|---|---|---|---|---|---|---|"]
     bound = EXAMPLES["paper-2"].build().kinematic_bound_s()
     for name in ("paper-2", "paper-1"):
+        plans: dict[int, Plan | None] = {}
         for nodes in NODE_BUDGETS:
-            lines.append("| " + " | ".join(_mintraj_row(name, nodes)) + " |")
+            row, plans[nodes] = _mintraj_row(name, nodes)
+            lines.append("| " + " | ".join(row) + " |")
+            parent = plans.get(REFINED_FROM.get(name, -1))
+            if nodes >= FINE_NODES and parent is not None:
+                lines.append("| " + " | ".join(_refined_row(name, nodes, parent)) + " |")
     lines += ["", f"paper-2 lower bound (jerk-limited rest-to-rest, 50 m, 3.8/0.8/0.85): "
               f"{bound:.4f} s.", "",
               "### mintraj against rockit (same problem, guess, node budget and IPOPT "
