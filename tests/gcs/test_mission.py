@@ -117,3 +117,54 @@ def test_mission_upload_through_ten_percent_loss_completes_and_reads_back_equal(
     assert dropped > 0, "the relay dropped nothing: the test did not test loss"
     print(f"mission of {len(items)} items through 10 % loss: {stats.resends} re-sends, "
           f"{dropped} datagrams dropped, {stats.duration_s:.2f} s vehicle time")
+
+
+@pytest.mark.timeout(30)
+def test_an_ack_before_the_last_item_is_not_taken_for_the_end_of_the_upload():
+    # A stale MISSION_ACK (a clear's or an earlier transfer's, late on a jittery link)
+    # arriving mid-transfer must not end the upload: only the one after the last item
+    # does. The vehicle here is a pymavlink script on a real UDP socket, so that the
+    # stale ACK comes exactly between item 0 and the request for item 1.
+    import threading
+
+    from pymavlink import mavutil
+
+    gcs_port = free_udp_port()
+    items = plan_to_mission(_l_shaped_plan(), ORIGIN, tolerance_m=0.1)[:3]
+    got: list[int] = []
+    with Link(LinkConfig(f"udpin://127.0.0.1:{gcs_port}")) as link:
+        vehicle = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}",
+                                             source_system=1, source_component=1)
+        stop = threading.Event()
+
+        def fly() -> None:
+            while not stop.is_set():
+                vehicle.mav.heartbeat_send(2, 12, 0, 0, 3)  # quadrotor, PX4, standby
+                msg = vehicle.recv_match(type=["MISSION_COUNT", "MISSION_ITEM_INT"],
+                                         blocking=True, timeout=0.2)
+                if msg is None:
+                    continue
+                if msg.get_type() == "MISSION_COUNT":
+                    vehicle.mav.mission_request_int_send(255, 0, 0, 0)
+                    continue
+                if msg.seq in got:
+                    continue
+                got.append(msg.seq)
+                if msg.seq == 0:
+                    vehicle.mav.mission_ack_send(255, 0, 0, 0)  # the stale one
+                if msg.seq + 1 < len(items):
+                    vehicle.mav.mission_request_int_send(255, 0, msg.seq + 1, 0)
+                else:
+                    vehicle.mav.mission_ack_send(255, 0, 0, 0)
+
+        thread = threading.Thread(target=fly, daemon=True)
+        thread.start()
+        try:
+            link.wait_vehicle(5.0)
+            stats = MissionClient(link, item_timeout_s=1.0, retries=3).upload(items)
+        finally:
+            stop.set()
+            thread.join(2.0)
+            vehicle.close()
+    assert got == [0, 1, 2], f"the upload ended after items {got}"
+    assert stats.items == 3
