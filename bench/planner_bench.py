@@ -1,8 +1,9 @@
 """Planner benchmark: convergence in the node budget, and mintraj against rockit.
 
-Run with OMP_NUM_THREADS=1 (the Makefile sets it). Each solve is capped in wall time
-(``CAP_S``) so the whole module stays within ~15 minutes on a loaded 2-core machine; a
-capped or failed solve is reported with its status, never as a result.
+Run with OMP_NUM_THREADS=1 (the Makefile sets it). Each solve is capped (``CAP_S``,
+``ITERATIONS``; at N = 120 ``FINE_CAP_S``, ``FINE_ITERATIONS``): the module took 55 min
+on a 2-core AMD EPYC host (2026-12-17), most of it the N = 120 rows. A capped or failed
+solve is reported with its status, never as a result.
 """
 
 from __future__ import annotations
@@ -11,8 +12,6 @@ import math
 import time
 from dataclasses import replace
 from typing import Any
-
-import numpy as np
 
 from planner.examples import EXAMPLES
 from planner.plan import Plan
@@ -153,4 +152,3 @@ def run() -> str:
 
 if __name__ == "__main__":
     print(run())
-    _ = np  # numpy kept for callers that extend the tables

@@ -1,8 +1,10 @@
 import itertools
 import math
+import threading
 
 import numpy as np
 import pytest
+from pymavlink import mavutil
 
 from gcs.clock import Clock
 from gcs.link import Link, LinkConfig
@@ -125,10 +127,6 @@ def test_an_ack_before_the_last_item_is_not_taken_for_the_end_of_the_upload():
     # arriving mid-transfer must not end the upload: only the one after the last item
     # does. The vehicle here is a pymavlink script on a real UDP socket, so that the
     # stale ACK comes exactly between item 0 and the request for item 1.
-    import threading
-
-    from pymavlink import mavutil
-
     gcs_port = free_udp_port()
     items = plan_to_mission(_l_shaped_plan(), ORIGIN, tolerance_m=0.1)[:3]
     got: list[int] = []
