@@ -60,7 +60,9 @@ from planner.transcription import (
     variable_scales,
 )
 
-CAP_S = 120.0          # IPOPT wall-time cap per solve, as planner_bench gives mintraj
+# IPOPT wall-time cap per solve, for both tools: rockit took up to 10 s an iteration on
+# paper-2 (337 s for 33, 2026-12-17), so a cap in iterations alone would run for hours
+CAP_S = 120.0
 MAX_ITERATIONS = 1000  # as planner_bench gives mintraj
 SUBSTEPS = 20          # RK4 substeps per interval in the validation (points per interval)
 HOVER_SPEED_M_S = 1e-6  # below this |V|, a = 0 and J = |V''| (their limits at hover)
