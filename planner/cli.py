@@ -46,6 +46,12 @@ def register(sub: Any) -> None:
     plan.add_argument("--end-jerk-lifted", action="store_true",
                       help="V'' at the hover ends as unknowns (lets finer end elements "
                            "converge; README, Planner, \"Finer ends\")")
+    plan.add_argument("--c1-controls", action="store_true",
+                      help="control slopes continuous at element joints too (so the "
+                           "model's jerk does not jump there; README, Planner)")
+    plan.add_argument("--node-speed-rows", action="store_true",
+                      help="bound the velocity polynomials' a and J at the element nodes "
+                           "too, not only between them (README, Planner)")
     plan.add_argument("--max-iterations", type=int, metavar="N",
                       help="solver iteration limit (default 1000)")
     plan.add_argument("--dense-points", type=int, metavar="K",
@@ -100,6 +106,10 @@ def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
         changes["solver"] = args.solver
     if args.end_jerk_lifted:
         changes["end_jerk_lifted"] = True
+    if args.c1_controls:
+        changes["c1_controls"] = True
+    if args.node_speed_rows:
+        changes["node_speed_rows"] = True
     if args.max_iterations is not None:
         if args.max_iterations < 1:
             raise PlannerCliError(f"--max-iterations must be >= 1, got {args.max_iterations}")

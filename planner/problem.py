@@ -134,6 +134,12 @@ class Method:
     #                                    continuous at element joints (the velocities'
     #                                    always is); two passes, the second warm from
     #                                    the first (README, Planner)
+    c1_controls: bool = False          # Galerkin, continuous controls: their slopes
+    #                                    continuous at joints too, so that the model's
+    #                                    jerk, which takes (df/du) u', does not jump there
+    #                                    (rows in the second pass, as c1_states')
+    node_speed_rows: bool = False      # the velocity polynomials' a and J bounded at
+    #                                    the element nodes too, not only between them
     end_jerk_lifted: bool = False      # V'' at the hover ends as variables (linear rows
     #                                    and |Y| <= J_max): finer end elements converge
     #                                    (README, Planner, "Finer ends")

@@ -28,7 +28,7 @@ TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_ra
             "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method"}
 METHOD_KEYS = {"segments", "degree", "degrees", "transcription", "solver", "smoothing_m_s",
                "dense_points", "max_iterations", "tolerance", "kink_weight", "c1_states",
-               "moving_mesh", "end_jerk_lifted"}
+               "moving_mesh", "end_jerk_lifted", "c1_controls", "node_speed_rows"}
 
 
 def _model(name: Any) -> Any:
@@ -137,7 +137,7 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     for key in ("dense_points", "max_iterations"):
         if key in method_data:
             kwargs[key] = int(_number(f"method.{key}", method_data[key]) or 0)
-    for key in ("moving_mesh", "end_jerk_lifted"):
+    for key in ("moving_mesh", "end_jerk_lifted", "c1_controls", "node_speed_rows"):
         if key in method_data:
             flag = method_data[key]
             if not isinstance(flag, bool):

@@ -250,6 +250,8 @@ def package(problem: Problem, method: Method, tr: Transcription, values: dict[st
         "continuous_controls": tr.continuous_controls,
         "smoothing_m_s": method.smoothing_m_s,
         "c1_states": list(method.c1_states),
+        "c1_controls": method.c1_controls,
+        "node_speed_rows": method.node_speed_rows,
         "end_jerk_lifted": tr.end_jerk_lifted,
         "tolerance": method.tolerance,
     }

@@ -490,6 +490,40 @@ class Transcription:
             dY = Y @ colloc.T
             return dY[:, left] / ca.repmat(half[left], Y.shape[0], 1) \
                 - dY[:, right] / ca.repmat(half[right], Y.shape[0], 1)
+
+        def speed_rows(V: Any, dV: Any, ddV: Any, fraction: FloatArray, where: str,
+                       lifted: tuple[Any, Any] | None = None) -> None:
+            """a and J of the speed from velocity polynomials (V, V', V'' at points at
+            ``fraction`` of t_f), each within its limit, the division by |V| multiplied
+            out (see the dense rows below); ``lifted``: the lifted a and J at the same
+            points, bounded too, each ahead of its own rows."""
+            Vn, An = V / vs, dV / a_sc
+            qn = ca.sum1(Vn ** 2)
+            speed_g = profile.sample(fraction * profile.duration_s)[1]
+            qg = ca.DM(np.maximum(np.abs(speed_g) / vs, 1e-3) ** 2).T
+            pn = ca.sum1(Vn * An)
+            if problem.accel_max_m_s2 is not None:
+                amax = problem.accel_max_m_s2 / a_sc
+                if lifted is not None:
+                    add(lifted[0], -amax, amax, "a", block=f"lifted a {where}")
+                root_q = ca.sqrt(qn)
+                add((pn - amax * root_q) / ca.sqrt(qg), -inf, 0.0, "a",
+                    -amax * root_q / ca.sqrt(qg), block=f"a <= amax {where}")
+                add((pn + amax * root_q) / ca.sqrt(qg), 0.0, inf, "a",
+                    amax * root_q / ca.sqrt(qg), block=f"a >= -amax {where}")
+            if problem.jerk_max_m_s3 is not None:
+                jmax = problem.jerk_max_m_s3 / j_sc
+                if lifted is not None:
+                    add(lifted[1], -jmax, jmax, "J", block=f"lifted J {where}")
+                Jn = ddV / j_sc
+                c = a_sc ** 2 / (vs * j_sc)
+                num = (c * ca.sum1(An ** 2) + ca.sum1(Vn * Jn)) * qn - c * pn ** 2
+                q32 = qn * ca.sqrt(qn)
+                add((num - jmax * q32) / qg ** 1.5, -inf, 0.0, "J",
+                    -jmax * q32 / qg ** 1.5, block=f"J <= jmax {where}")
+                add((num + jmax * q32) / qg ** 1.5, 0.0, inf, "J",
+                    jmax * q32 / qg ** 1.5, block=f"J >= -jmax {where}")
+
         kink = ca.DM(0.0)
         c1 = c1_state_indices(problem, method)  # a bad name is an error on any mesh
         c1_extra: list[int] = []
@@ -513,6 +547,9 @@ class Transcription:
         continuous = (method.continuous_controls if method.continuous_controls is not None
                       else bool(problem.control_rate_bounds))
         self.continuous_controls = continuous
+        if method.c1_controls and not continuous:
+            raise PlanningInputError("c1_controls needs continuous controls: bound their "
+                                     "rates (control_rate_bounds) or drop c1_controls")
         if continuous and left:
             add(Ui[:, left] - Ui[:, right], 0.0, 0.0, block="controls continuous at joints")
 
@@ -599,32 +636,22 @@ class Transcription:
                 # this the jerk of the velocity polynomials broke its bound by 48 %.
                 Vt = X[vel_idx, :]
                 dh = halves(mm.dense_elem)
-                Vn = Vt @ E.T / vs
-                An = (Vt @ ca.DM(mm.dense_deriv).T) / ca.repmat(dh, 3, 1) / a_sc
-                qn = ca.sum1(Vn ** 2)
-                speed_g = profile.sample(mm.dense_fraction * profile.duration_s)[1]
-                qg = ca.DM(np.maximum(np.abs(speed_g) / vs, 1e-3) ** 2).T
-                pn = ca.sum1(Vn * An)
-                if problem.accel_max_m_s2 is not None:
-                    amax = problem.accel_max_m_s2 / a_sc
-                    add(Ai.T @ E.T, -amax, amax, "a", block="lifted a between nodes")
-                    root_q = ca.sqrt(qn)
-                    add((pn - amax * root_q) / ca.sqrt(qg), -inf, 0.0, "a",
-                        -amax * root_q / ca.sqrt(qg), block="a <= amax between nodes")
-                    add((pn + amax * root_q) / ca.sqrt(qg), 0.0, inf, "a",
-                        amax * root_q / ca.sqrt(qg), block="a >= -amax between nodes")
-                if problem.jerk_max_m_s3 is not None:
-                    jmax = problem.jerk_max_m_s3 / j_sc
-                    add(Ji.T @ ca.DM(mm.dense_elem_rows).T, -jmax, jmax, "J",
-                        block="lifted J between nodes")
-                    Jn = (Vt @ ca.DM(mm.dense_deriv2).T) / ca.repmat(dh ** 2, 3, 1) / j_sc
-                    c = a_sc ** 2 / (vs * j_sc)
-                    num = (c * ca.sum1(An ** 2) + ca.sum1(Vn * Jn)) * qn - c * pn ** 2
-                    q32 = qn * ca.sqrt(qn)
-                    add((num - jmax * q32) / qg ** 1.5, -inf, 0.0, "J",
-                        -jmax * q32 / qg ** 1.5, block="J <= jmax between nodes")
-                    add((num + jmax * q32) / qg ** 1.5, 0.0, inf, "J",
-                        jmax * q32 / qg ** 1.5, block="J >= -jmax between nodes")
+                speed_rows(Vt @ E.T, (Vt @ ca.DM(mm.dense_deriv).T) / ca.repmat(dh, 3, 1),
+                           (Vt @ ca.DM(mm.dense_deriv2).T) / ca.repmat(dh ** 2, 3, 1),
+                           mm.dense_fraction, "between nodes",
+                           (Ai.T @ E.T, Ji.T @ ca.DM(mm.dense_elem_rows).T))
+                if method.node_speed_rows:
+                    # the same rows at the element rows themselves (each element's own
+                    # derivatives, so both sides of a joint), but the two hover ends
+                    rows = list(range(1, nr - 1))
+                    sel = np.zeros((len(rows), nn))
+                    sel[np.arange(len(rows)), mm.row_node[rows]] = 1.0
+                    hr = half[rows]
+                    d1 = mm.colloc[rows]
+                    d2 = (mm.block_d @ mm.colloc)[rows]
+                    speed_rows(Vt @ ca.DM(sel).T, (Vt @ ca.DM(d1).T) / ca.repmat(hr, 3, 1),
+                               (Vt @ ca.DM(d2).T) / ca.repmat(hr ** 2, 3, 1),
+                               mm.node_fraction[mm.row_node[rows]], "at element nodes")
         if problem.obstacles:
             P = X[0:3, :]
             if method.dense_points:
@@ -642,6 +669,11 @@ class Transcription:
         self.nlp_c0 = {"x": w, "f": tf / st + kink, "g": ca.vertcat(*g)}
         if method.transcription == "galerkin" and mesh.segments > 1 and c1_extra:
             add(joint_jumps(Xi[c1_extra, :]), 0.0, 0.0, block="c1_states at joints")
+        if method.c1_controls and continuous and left:
+            dU = Ui @ ca.DM(mm.block_d).T  # controls live on element rows: block d
+            add(dU[:, left] / ca.repmat(half[left], nu, 1)
+                - dU[:, right] / ca.repmat(half[right], nu, 1), 0.0, 0.0,
+                block="control slopes continuous at joints")
         self.w = w
         exprs = [d for (_, _, _, d, _) in self.limit_rows if d is not None]
         self._limit_row_derivatives = ca.Function(

@@ -68,6 +68,11 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     (["--problem", "{dir}/degrees_and_segments.toml"], "not both"),
     (["--problem", "{dir}/segments_not_a_number.toml"], "method.segments: expected a number"),
     (["--problem", "{dir}/moving_not_a_bool.toml"], "method.moving_mesh: expected true or false"),
+    (["--problem", "{dir}/hop.toml", "--c1-controls"], "c1_controls needs continuous controls"),
+    (["--problem", "{dir}/c1_controls_not_a_bool.toml"],
+     "method.c1_controls: expected true or false"),
+    (["--problem", "{dir}/node_rows_not_a_bool.toml"],
+     "method.node_speed_rows: expected true or false"),
 ])
 def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, message):
     (tmp_path / "bad.toml").write_text("model = [")
@@ -83,6 +88,9 @@ def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, m
     (tmp_path / "segments_not_a_number.toml").write_text(
         POINT_MASS_TOML.replace("segments = 6", 'segments = "6"'))
     (tmp_path / "lifted_not_a_bool.toml").write_text(POINT_MASS_TOML + 'end_jerk_lifted = 1\n')
+    (tmp_path / "c1_controls_not_a_bool.toml").write_text(POINT_MASS_TOML + "c1_controls = 1\n")
+    (tmp_path / "node_rows_not_a_bool.toml").write_text(
+        POINT_MASS_TOML + 'node_speed_rows = "yes"\n')
     (tmp_path / "moving_not_a_bool.toml").write_text(
         POINT_MASS_TOML.replace("moving_mesh = false", 'moving_mesh = "no"'))
     out = tmp_path / "plan.json"

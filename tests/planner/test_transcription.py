@@ -1,5 +1,6 @@
 """Transcriptions on the point mass, whose minimum time is known in closed form."""
 
+import casadi as ca
 import numpy as np
 import pytest
 import ruckig
@@ -16,8 +17,8 @@ from planner.problem import (
     hover_to_hover,
 )
 from planner.solve import SolveError, solve
-from planner.transcription import interior_interpolation, mesh_matrices
-from planner.validate import validate_plan
+from planner.transcription import Transcription, interior_interpolation, mesh_matrices
+from planner.validate import speed_derivatives, validate_plan
 
 V_MAX, A_MAX, J_MAX = 3.8, 0.8, 0.85
 
@@ -274,6 +275,75 @@ def test_when_the_warm_c1_pass_fails_the_full_nlp_from_the_guess_gives_the_plan(
     assert plan.tf_s == pytest.approx(stages[-1]["tf_s"], rel=1e-9)
     assert _largest_position_rate_jump_m_s(plan) < 1e-6
     assert plan.tf_s == pytest.approx(point_mass_plan.tf_s, rel=1e-4)
+
+
+def _largest_control_slope_jump(plan):
+    """max |du/dt left - right| over the element joints, in the controls' units per s."""
+    jumps = [0.0]
+    for seg in plan.segments[:-1]:
+        t = seg.t_s[-1]
+        jump = (plan.controls_at([t - 1e-9], derivative=1)
+                - plan.controls_at([t + 1e-9], derivative=1))
+        jumps.append(float(np.max(np.abs(jump))))
+    return max(jumps)
+
+
+def test_c1_controls_make_the_control_slopes_continuous_at_the_joints_in_a_second_pass():
+    # A snap bound (rates of the jerk controls) makes the controls continuous; their
+    # slopes still jump at the joints without c1_controls (measured 2026-12-17 on this
+    # 20 m hop, 4 x 6, held joints: 2.39 m/s^4, t_f 11.1295 s; with it 5e-9 and
+    # 11.1617 s). The C0 pass is that plan, so a missing row would leave the jump.
+    snap = {n: (-2.0, 2.0) for n in ("jx", "jy", "jz")}
+    problem = point_mass_problem(distance_m=20.0, control_rate_bounds=snap)
+    plan = solve(problem, Method(mesh=Mesh(4, 6), moving_mesh=False, c1_controls=True))
+    stages = plan.solver["stages"]
+    assert [(s["stage"], s["success"]) for s in stages] == [
+        ("fixed joints, C0 joints", True), ("fixed joints, C1 joints", True)]
+    assert _largest_control_slope_jump(plan) < 1e-6
+    assert plan.tf_s >= stages[0]["tf_s"] * (1 - 1e-9)  # a stricter problem: no faster
+    assert plan.problem["method"]["c1_controls"] is True
+    with pytest.raises(PlanningInputError, match="c1_controls needs continuous controls"):
+        solve(point_mass_problem(), Method(mesh=Mesh(4, 6), c1_controls=True))
+
+
+def test_node_speed_rows_bound_a_and_j_at_every_element_node_and_keep_the_bound():
+    # The velocity polynomials' a and J, bounded between the nodes by the dense rows, get
+    # the same rows at every element node but the two hover ends (both sides of a joint).
+    # A wrong h/2 power in them fails the sign check below (tried).
+    method = Method(mesh=Mesh(12, 5), node_speed_rows=True)
+    tr = Transcription(point_mass_problem(), method)
+    blocks = {name: (start, n) for name, start, n in tr.row_blocks}
+    # At the guess with its speeds 1.5 times as large, J is 1.47 J_max in the jerk
+    # phases: each J row must be positive exactly where J, computed here from the same
+    # velocity polynomials, is over the limit.
+    w = np.array(tr.w0)
+    vel = [tr.problem.model.state_names.index(n) for n in ("vx", "vy", "vz")]
+    nx, _, _, nn, nr = tr.sizes
+    for i in vel:
+        w[i:nx * nn:nx] *= 1.5
+    g = np.asarray(ca.Function("g", [tr.nlp["x"]], [tr.nlp["g"]])(w)).ravel()
+    values = tr.decode(w)
+    jerk = []
+    d = lgl.LGL.of_degree(5).d
+    for k, idx in enumerate(tr.mm.element_nodes):
+        V = values["states"][vel][:, idx]
+        scale = 2.0 / values["durations_s"][k]
+        jerk.append(speed_derivatives(V.T, (V @ d.T).T * scale,
+                                      (V @ (d @ d).T).T * scale ** 2)[2])
+    jerk = np.concatenate(jerk)[1:-1]  # every element row but the two hover ends
+    start, n = blocks["J <= jmax at element nodes"]
+    assert n == nr - 2 and np.sum(jerk > 1.2 * J_MAX) >= 10 and np.sum(jerk < -1.2 * J_MAX) >= 10
+    clear = np.abs(jerk - J_MAX) > 1e-3
+    assert np.array_equal(g[start:start + n][clear] > 0, jerk[clear] > J_MAX)
+    start, n = blocks["J >= -jmax at element nodes"]
+    clear = np.abs(jerk + J_MAX) > 1e-3
+    assert np.array_equal(g[start:start + n][clear] < 0, jerk[clear] < -J_MAX)
+    assert blocks["a <= amax at element nodes"][1] == nr - 2
+    plan = solve(point_mass_problem(), method)
+    bound = ruckig_rest_to_rest_s(50.0, V_MAX, A_MAX, J_MAX)
+    assert bound * (1 - 1e-7) <= plan.tf_s <= bound * (1 + 1e-4)
+    assert max(validate_plan(plan)["dense_excess"].values()) < 1e-4
+    assert plan.problem["method"]["node_speed_rows"] is True
 
 
 def test_an_unknown_c1_state_is_a_one_line_input_error_before_any_solve():
