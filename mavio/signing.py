@@ -102,6 +102,9 @@ def holds_a_fresh_signed_frame(mav: Any, datagram: bytes) -> bool:
     start of a MAVLink 2 frame (10-byte header, payload, 2-byte CRC, then the 13-byte
     signature when incompat flag 0x01 is set), so whatever frame pymavlink's robust
     parser could find and accept is found here too; MAVLink 1 frames are never signed.
+    pymavlink also hands back frames of message ids its dialect lacks (MAVLink_unknown,
+    before any CRC or signature check); they carry nothing a vehicle acts on, and this
+    gate turns them away with the rest.
     """
     n = len(datagram)
     i = datagram.find(0xFD)

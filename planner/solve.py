@@ -105,8 +105,9 @@ def solve(problem: Problem, method: Method | None = None) -> Plan:
 
     With ``method.moving_mesh`` the element durations are unknowns; if that solve does not
     converge, the same NLP is solved again with the durations held at the guess's
-    phase-aligned split (more robust, a little slower plan). With ``method.c1_states``
-    each of these is two passes: without their joint rows (C0), then with them, warm from
+    phase-aligned split (more robust, a little slower plan). With ``method.c1_states`` or
+    ``method.c1_controls`` each of these is two passes: without their joint rows (C0),
+    then with them, warm from
     the first pass (from the kinematic guess IPOPT did not converge on paper-1 with them);
     if either pass fails, the full NLP once more from the kinematic guess.
     Only a certified optimum becomes a plan; ``solver.stages`` records what ran.

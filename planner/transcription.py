@@ -663,8 +663,8 @@ class Transcription:
                 add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]]) / ob.radius_m ** 2, 0.0, inf,
                     block="obstacle clearance")
 
-        # c1_states rows last, so that the NLP without them is a prefix of this one:
-        # solve.solve starts from its optimum, multipliers and all
+        # c1_states and control-slope rows last, so that the NLP without them is a
+        # prefix of this one: solve.solve starts from its optimum, multipliers and all
         self.c0_rows = sum(int(e.shape[0]) for e in g)
         self.nlp_c0 = {"x": w, "f": tf / st + kink, "g": ca.vertcat(*g)}
         if method.transcription == "galerkin" and mesh.segments > 1 and c1_extra:

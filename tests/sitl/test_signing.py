@@ -7,7 +7,7 @@ import socket
 import time
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -105,6 +105,11 @@ PIECES = ("genuine", "replay", "unsigned", "wrong key", "truncated", "noise")
 
 @settings(max_examples=150, deadline=None)
 @given(st.lists(st.sampled_from(PIECES), min_size=1, max_size=4), st.binary(max_size=12))
+# Found by this test in CI (2026-12-17): a MAVLink 1 header of id 56 whose two CRC bytes
+# are the replay's first two. pymavlink hands back a frame of an id its dialect lacks
+# as MAVLink_unknown before any CRC or signature check, so even on a signed link it
+# "takes" it; the vehicle acts on no such message, and the gate is right to drop it.
+@example(pieces=["noise", "replay"], noise=b"\xfe\x00\x00\x00\x008")
 def test_the_gate_before_the_parser_keeps_everything_the_parser_would_accept(
         pieces: list[str], noise: bytes) -> None:
     """``holds_a_fresh_signed_frame`` runs before pymavlink's parser on a signed vehicle, so
@@ -122,7 +127,8 @@ def test_the_gate_before_the_parser_keeps_everything_the_parser_would_accept(
     gate = holds_a_fresh_signed_frame(vehicle, datagram)
     vehicle.buf, vehicle.buf_index = bytearray(), 0  # one datagram, one parse (as the SITL)
     vehicle.expected_length = mavlink.HEADER_LEN_V1 + 2
-    taken = [m for m in vehicle.parse_buffer(datagram) or [] if m.get_type() != "BAD_DATA"]
+    taken = [m for m in vehicle.parse_buffer(datagram) or []
+             if m.get_type() != "BAD_DATA" and not isinstance(m, mavlink.MAVLink_unknown)]
     if taken:
         assert gate, f"the gate dropped a datagram the parser accepts: {pieces}"
     if "genuine" not in pieces:
