@@ -3,7 +3,7 @@
 Run with OMP_NUM_THREADS=1 (the Makefile sets it). Each IPOPT stage is capped in
 iterations (``ITERATIONS``; at N = 120 ``FINE_ITERATIONS``), so that the table says the
 same on a slow host as on a fast one; the wall-time caps (``SAFETY_S``, ``FINE_SAFETY_S``)
-are only there against a stalled host. The module took about 55 min on a 2-core AMD EPYC
+are only there against a stalled host. The module took 51 min on a 2-core AMD EPYC
 host (2026-12-17), most of it the N = 120 rows. A capped or failed solve is reported with
 its status, never as a result.
 """
