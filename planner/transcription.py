@@ -644,12 +644,11 @@ class Transcription:
                     # the same rows at the element rows themselves (each element's own
                     # derivatives, so both sides of a joint), but the two hover ends
                     rows = list(range(1, nr - 1))
-                    sel = np.zeros((len(rows), nn))
-                    sel[np.arange(len(rows)), mm.row_node[rows]] = 1.0
                     hr = half[rows]
                     d1 = mm.colloc[rows]
                     d2 = (mm.block_d @ mm.colloc)[rows]
-                    speed_rows(Vt @ ca.DM(sel).T, (Vt @ ca.DM(d1).T) / ca.repmat(hr, 3, 1),
+                    speed_rows(Vt[:, list(mm.row_node[rows])],
+                               (Vt @ ca.DM(d1).T) / ca.repmat(hr, 3, 1),
                                (Vt @ ca.DM(d2).T) / ca.repmat(hr ** 2, 3, 1),
                                mm.node_fraction[mm.row_node[rows]], "at element nodes")
         if problem.obstacles:
