@@ -52,6 +52,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--lead-s", default="auto", metavar="auto|S",
                    help="send each setpoint this early, to arrive current; 'auto' (default) "
                         "measures the one-way link delay by TIMESYNC (pymavlink backend)")
+    p.add_argument("--autopilot-component", default="1", metavar="N|any",
+                   help="the vehicle's MAVLink component to follow as its autopilot (its "
+                        "heartbeat must name PX4 or ArduPilot; companions, cameras and "
+                        "gimbals are ignored); 'any': the first that does (default 1)")
     p.add_argument("--quiet", action="store_true", help="no live progress")
     p.set_defaults(handler=run)
 
@@ -68,6 +72,16 @@ def parse_lead(text: str) -> float | None:
         raise UsageError(f"--lead-s {text!r}: expected 'auto' or seconds in [0, "
                          f"{MAX_LEAD_S:g}]")
     return value
+
+
+def parse_component(text: str) -> int | None:
+    """``--autopilot-component``: "any" (None) or a MAVLink component id 1..255."""
+    if text.strip().lower() == "any":
+        return None
+    if text.strip().isdigit() and 1 <= int(text) <= 255:
+        return int(text)
+    raise UsageError(f"--autopilot-component {text!r}: expected 'any' or a component id "
+                     "1..255 (the autopilot is 1)")
 
 
 def _offset(text: str | None) -> tuple[float, float, float] | None:
@@ -129,6 +143,7 @@ def _run(args: argparse.Namespace) -> int:
         origin_offset_ned_m=_offset(args.origin), takeoff_altitude_m=args.takeoff_altitude_m,
         signing_key=key, fence=fence, log_path=args.log,
         connect_timeout_s=args.connect_timeout_s, lead_s=parse_lead(args.lead_s),
+        autopilot_component=parse_component(args.autopilot_component),
         progress=None if args.quiet else _printer(sys.stderr))
     if args.mission:
         if args.backend != "pymavlink":

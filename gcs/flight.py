@@ -41,7 +41,7 @@ import numpy as np
 from gcs.checks import Fence, check_plan
 from gcs.clock import Clock
 from gcs.latency import MAX_LEAD_S, LatencyProbe
-from gcs.link import Link, LinkConfig, LinkError, LinkTimeout
+from gcs.link import MAV_COMP_ID_AUTOPILOT1, Link, LinkConfig, LinkError, LinkTimeout
 from gcs.setpoints import Setpoint, hold_at, origin_offset_ned_m, sample_plan
 from gcs.stream import SetpointStreamer
 from gcs.telemetry import (
@@ -124,6 +124,9 @@ class FlightConfig:
     progress_period_s: float = 0.5
     system_id: int = 255
     realtime: bool = True  # stream thread at SCHED_RR when permitted (gcs.stream)
+    # the vehicle's component whose heartbeat is the autopilot's (gcs.link.LinkConfig);
+    # None: the first that names a real autopilot
+    autopilot_component: int | None = MAV_COMP_ID_AUTOPILOT1
 
     def __post_init__(self) -> None:
         if self.backend not in ("pymavlink", "mavsdk"):
@@ -213,10 +216,14 @@ def run_on_link(plan: Plan, config: FlightConfig, recorder: Any | None,
     try:
         with Link(LinkConfig(config.connect, system_id=config.system_id,
                              signing_key=config.signing_key, clock=config.clock(),
-                             realtime=config.realtime)) as link:
+                             realtime=config.realtime,
+                             autopilot_component=config.autopilot_component)) as link:
             if recorder is not None:
                 _wire_recorder(link, recorder, plan)
-            return procedure(link, recorder)
+            try:
+                return procedure(link, recorder)
+            finally:
+                _note_other_components(link, recorder)
     finally:
         if owned is not None:
             owned.close()
@@ -232,6 +239,15 @@ def _open_recorder(config: FlightConfig, plan: Plan) -> Any:
         "abort_error_m": config.abort_error_m}}, vehicle_clock_rate=config.speed)
     rec.attach_plan(plan)
     return rec
+
+
+def _note_other_components(link: Link, recorder: Any) -> None:
+    """One log event per other component of the vehicle that the link ignored."""
+    if recorder is None:
+        return
+    for seen in link.other_components:
+        with contextlib.suppress(Exception):
+            recorder.event("info", f"also heard the vehicle's {seen.describe()}")
 
 
 def _wire_recorder(link: Link, recorder: Any, plan: Plan) -> None:
@@ -262,7 +278,15 @@ class _Flight:
         latest = self.link.latest("HEARTBEAT")
         if latest is None:
             raise LinkTimeout(f"no HEARTBEAT from the vehicle on {self.link.spec}")
-        return VehicleStatus.from_heartbeat(latest[1])
+        return self.decode(latest[1])
+
+    def decode(self, hb: Any) -> VehicleStatus:
+        """The autopilot's heartbeat decoded; one that stops naming PX4 or ArduPilot is a
+        FlightError (exit 2), never a traceback."""
+        try:
+            return VehicleStatus.from_heartbeat(hb)
+        except ValueError as err:
+            raise FlightError(f"vehicle on {self.link.spec}: {err}") from None
 
     def position(self) -> tuple[float, LocalPosition] | None:
         latest = self.link.latest("LOCAL_POSITION_NED")
@@ -278,8 +302,8 @@ class _Flight:
         if ok(now):
             return now
         msg = self.link.wait_message(["HEARTBEAT"], what, timeout_s,
-                                     lambda m: ok(VehicleStatus.from_heartbeat(m)))
-        return VehicleStatus.from_heartbeat(msg)
+                                     lambda m: ok(self.decode(m)))
+        return self.decode(msg)
 
     def set_mode(self, custom_mode: int, timeout_s: float | None = None,
                  also_accept: tuple[int, ...] = ()) -> VehicleStatus:
@@ -340,10 +364,7 @@ class _Flight:
         cfg, link = self.config, self.link
         hb = link.wait_vehicle(cfg.connect_timeout_s)
         self.t["connected_s"] = self.clock.now_s()
-        try:
-            self.autopilot = VehicleStatus.from_heartbeat(hb).autopilot
-        except ValueError as err:
-            raise FlightError(f"vehicle on {link.spec}: {err}") from None
+        self.autopilot = self.decode(hb).autopilot
         self._event("info", f"connected to a {self.autopilot} vehicle on {link.spec}")
         with contextlib.suppress(LinkError):  # a vehicle may stream at its own rate
             link.command_long(MAV_CMD_SET_MESSAGE_INTERVAL,
@@ -500,7 +521,7 @@ class _Flight:
         heartbeat_timeout_s = max(5.0, 5 * self.config.telemetry_timeout_s)
         if hb is None or self.clock.silent_too_long(now - hb[0], heartbeat_timeout_s):
             return f"telemetry lost: no HEARTBEAT for {heartbeat_timeout_s:g} s"
-        status = VehicleStatus.from_heartbeat(hb[1])
+        status = self.decode(hb[1])
         if not same_mode(self.autopilot, status.custom_mode, target_mode):
             return f"vehicle left {mode_name(self.autopilot, target_mode)} for {status.mode}"
         if self.streamer is not None and self.streamer.error is not None:

@@ -14,6 +14,7 @@ with its raw bytes, for the flight recorder.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import queue
 import threading
@@ -22,18 +23,21 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from pymavlink.dialects.v20 import common as _M
+
 import mavio  # noqa: F401  (MAVLINK20 before pymavlink loads)
 from gcs.clock import Clock
 from mavio.connection import ConnectionSpec, open_connection, parse_connection
 from mavio.signing import enable_signing
 
-# MAVLink common enums (mavlink.io/en/messages/common.html).
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
-MAV_STATE_ACTIVE = 4
-MAV_COMP_ID_MISSIONPLANNER = 190
-MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
-                    4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
+# MAVLink common enums (mavlink.io/en/messages/common.html), by pymavlink's names.
+MAV_TYPE_GCS = _M.MAV_TYPE_GCS
+MAV_AUTOPILOT_INVALID = _M.MAV_AUTOPILOT_INVALID
+MAV_STATE_ACTIVE = _M.MAV_STATE_ACTIVE
+MAV_COMP_ID_MISSIONPLANNER = _M.MAV_COMP_ID_MISSIONPLANNER
+MAV_COMP_ID_AUTOPILOT1 = _M.MAV_COMP_ID_AUTOPILOT1
+MAV_RESULT_NAMES = {v: e.name.removeprefix("MAV_RESULT_")
+                    for v, e in _M.enums["MAV_RESULT"].items() if e.name != "MAV_RESULT_ENUM_END"}
 
 Listener = Callable[[Any, str, int], None]
 """``fn(msg, direction, wall_time_ns)``; direction ``"tx"`` or ``"rx"``; raw bytes are
@@ -73,6 +77,28 @@ class LinkConfig:
     #: best effort), below a real-time setpoint stream: a thread preempted by CPU-bound
     #: processes while it holds Python's GIL would otherwise stall the stream behind it.
     realtime: bool = False
+    #: The vehicle's component to follow: its heartbeat must name a real autopilot (not
+    #: MAV_AUTOPILOT_INVALID, as a companion computer, camera or gimbal sends). None: the
+    #: first component whose heartbeat does. Other components of the vehicle are heard and
+    #: counted (``Link.other_components``), never taken for the autopilot.
+    autopilot_component: int | None = MAV_COMP_ID_AUTOPILOT1
+
+
+@dataclass(frozen=True)
+class ComponentSeen:
+    """Another component of the vehicle's system (MAV_TYPE and MAV_AUTOPILOT of its
+    heartbeat, if it sent one) and how many messages the link ignored from it."""
+
+    component_id: int
+    mav_type: int | None
+    autopilot: int | None
+    messages: int
+
+    def describe(self) -> str:
+        kind = "no heartbeat" if self.mav_type is None else (
+            f"{_enum_name('MAV_TYPE', self.mav_type)}, "
+            f"{_enum_name('MAV_AUTOPILOT', self.autopilot)}")
+        return f"component {self.component_id} ({kind}): {self.messages} messages ignored"
 
 
 @dataclass(frozen=True)
@@ -98,6 +124,7 @@ class Link:
         self._threads: list[threading.Thread] = []
         self.vehicle: VehicleAddress | None = None
         self._first_autopilot: Any = None
+        self._others: dict[int, ComponentSeen] = {}
         self.rx_count = 0
         self.tx_count = 0
         self._boot_wall_s = time.monotonic()
@@ -196,13 +223,20 @@ class Link:
             kind = msg.get_type()
             if kind == "BAD_DATA":
                 continue
-            if self.vehicle is not None and msg.get_srcSystem() != self.vehicle.system_id:
+            vehicle = self.vehicle
+            if vehicle is not None and msg.get_srcSystem() != vehicle.system_id:
+                continue
+            if vehicle is not None and msg.get_srcComponent() != vehicle.component_id:
+                # a companion computer, camera or gimbal of the same vehicle: not the
+                # autopilot, whose heartbeat and answers are the only ones we act on
+                self._note_other(msg)
                 continue
             self.rx_count += 1
             now = self.clock.now_s()
             with self._state_lock:
                 self._latest[kind] = (now, msg)
-                if kind == "HEARTBEAT" and _is_autopilot(msg) and self._first_autopilot is None:
+                if kind == "HEARTBEAT" and self._first_autopilot is None and \
+                        self._follows(msg):
                     self._first_autopilot = msg
                 subscribers = list(self._subscribers)
             # Answers addressed to another ground station on the same vehicle (an ACK,
@@ -213,6 +247,25 @@ class Link:
                     if kinds is None or kind in kinds:
                         q.put((now, msg))
             self._notify(msg, "rx")
+
+    def _note_other(self, msg: Any) -> None:
+        comp = msg.get_srcComponent()
+        with self._state_lock:
+            seen = self._others.get(comp, ComponentSeen(comp, None, None, 0))
+            if msg.get_type() == "HEARTBEAT":
+                seen = ComponentSeen(comp, int(msg.type), int(msg.autopilot), seen.messages)
+            self._others[comp] = dataclasses.replace(seen, messages=seen.messages + 1)
+
+    @property
+    def other_components(self) -> tuple[ComponentSeen, ...]:
+        """The vehicle's other components heard since it was bound (ignored)."""
+        with self._state_lock:
+            return tuple(self._others.values())
+
+    def _follows(self, hb: Any) -> bool:
+        """Is this heartbeat from the autopilot we are to follow?"""
+        wanted = self.config.autopilot_component
+        return _is_autopilot(hb) and (wanted is None or hb.get_srcComponent() == wanted)
 
     def _notify(self, msg: Any, direction: str) -> None:
         now_ns = time.time_ns()
@@ -274,17 +327,22 @@ class Link:
 
     # ---- the vehicle --------------------------------------------------------------
     def wait_vehicle(self, timeout_s: float) -> Any:
-        """Wait for an autopilot's HEARTBEAT (not a GCS's); bind the link to it."""
+        """Wait for an autopilot's HEARTBEAT (not a GCS's, not a companion's: one that
+        names a real autopilot, from ``config.autopilot_component``); bind the link to
+        its system and component."""
         with self._state_lock:
             hb = self._first_autopilot  # one that came before anybody waited
         if hb is None:
+            wanted = self.config.autopilot_component
+            which = "" if wanted is None else f" component {wanted}"
             hb = self.wait_message(
-                ["HEARTBEAT"], "HEARTBEAT from an autopilot (is the vehicle running and "
-                "sending to this address?)", timeout_s, _is_autopilot)
-        self.vehicle = VehicleAddress(hb.get_srcSystem(), hb.get_srcComponent())
-        with self._state_lock:  # forget what other systems said before we chose
+                ["HEARTBEAT"], f"HEARTBEAT from an autopilot{which} (is the vehicle running "
+                "and sending to this address?)", timeout_s, self._follows)
+        vehicle = self.vehicle = VehicleAddress(hb.get_srcSystem(), hb.get_srcComponent())
+        with self._state_lock:  # forget what others said before we chose
             self._latest = {k: v for k, v in self._latest.items()
-                            if v[1].get_srcSystem() == self.vehicle.system_id}
+                            if (v[1].get_srcSystem(), v[1].get_srcComponent())
+                            == (vehicle.system_id, vehicle.component_id)}
         return hb
 
     def target(self) -> VehicleAddress:
@@ -324,3 +382,8 @@ class Link:
 
 def _is_autopilot(hb: Any) -> bool:
     return bool(hb.type != MAV_TYPE_GCS and hb.autopilot != MAV_AUTOPILOT_INVALID)
+
+
+def _enum_name(enum: str, value: int | None) -> str:
+    entry = _M.enums[enum].get(value) if value is not None else None
+    return entry.name if entry is not None else f"{enum} {value}"

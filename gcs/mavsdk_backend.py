@@ -26,6 +26,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,7 +39,7 @@ from gcs.flight import (
     FlightTimings,
     Progress,
 )
-from gcs.link import LinkError, LinkTimeout
+from gcs.link import MAV_COMP_ID_AUTOPILOT1, LinkError, LinkTimeout
 from gcs.setpoints import (
     Setpoint,
     SetpointStream,
@@ -48,6 +49,8 @@ from gcs.setpoints import (
 )
 from mavio.connection import parse_connection
 from planner.plan import Plan
+
+AUTOPILOT_TYPE_WAIT_S = 2.5  # > one 1 Hz heartbeat period of the autopilot, wall time
 
 
 class MavsdkFlightError(LinkError):
@@ -66,6 +69,10 @@ class _Latest:
 
 
 def fly_plan_mavsdk(plan: Plan, config: FlightConfig, recorder: Any | None = None) -> FlightResult:
+    if config.autopilot_component not in (None, MAV_COMP_ID_AUTOPILOT1):
+        raise FlightError(f"the mavsdk backend follows MAVSDK's own autopilot (component "
+                          f"{MAV_COMP_ID_AUTOPILOT1}); for component "
+                          f"{config.autopilot_component} use --backend pymavlink")
     owned = None
     if recorder is None and config.log_path:
         from gcs.flight import _open_recorder
@@ -162,6 +169,7 @@ class _MavsdkFlight:
 
     async def run(self) -> FlightResult:
         import mavsdk
+        from mavsdk.asyncio import Autopilot as MavsdkAutopilot
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
         from mavsdk.asyncio.plugins.action import ActionAsync
         from mavsdk.asyncio.plugins.offboard import OffboardAsync
@@ -186,8 +194,7 @@ class _MavsdkFlight:
                 raise LinkTimeout(f"no autopilot heartbeat on {spec} within "
                                   f"{cfg.connect_timeout_s:g} s (MAVSDK)")
             self.t["connected_s"] = self.clock.now_s()
-            from mavsdk.asyncio import Autopilot as MavsdkAutopilot
-            kind = await system.autopilot_type()
+            kind = await self._autopilot_type(system)
             if kind != MavsdkAutopilot.PX4:
                 raise FlightError(f"the mavsdk backend flies PX4 offboard; this vehicle is "
                                   f"{getattr(kind, 'name', kind)}: use --backend pymavlink")
@@ -202,6 +209,23 @@ class _MavsdkFlight:
                 for task in tasks:
                     task.cancel()
                 await asyncio.gather(*tasks, return_exceptions=True)
+
+    async def _autopilot_type(self, system: Any) -> Any:
+        """MAVSDK's autopilot type, once the autopilot's own heartbeat has set it.
+
+        A companion computer's heartbeat (MAV_AUTOPILOT_INVALID) heard first makes MAVSDK
+        4.1 report GENERIC until the autopilot's next heartbeat (seen here: component 191
+        at 5 Hz, GENERIC for the first second): wait up to AUTOPILOT_TYPE_WAIT_S (wall
+        time, MAVSDK's clock) for PX4 or ArduPilot before judging."""
+        from mavsdk.asyncio import Autopilot as MavsdkAutopilot
+
+        deadline = time.monotonic() + AUTOPILOT_TYPE_WAIT_S
+        kind = await system.autopilot_type()
+        while kind not in (MavsdkAutopilot.PX4, MavsdkAutopilot.ARDUPILOT) and \
+                time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+            kind = await system.autopilot_type()
+        return kind
 
     def _on_ground(self) -> bool:
         if self.latest.landed is not None and self.latest.landed != self.LandedState.UNKNOWN:

@@ -21,7 +21,6 @@ import numpy as np
 from gcs.checks import check_plan
 from gcs.flight import (
     FlightConfig,
-    FlightError,
     FlightResult,
     Progress,
     _Flight,
@@ -87,11 +86,7 @@ class _MissionFlight(_Flight):
     def fly(self) -> FlightResult:
         cfg, link = self.config, self.link
         hb = link.wait_vehicle(cfg.connect_timeout_s)
-        from gcs.telemetry import VehicleStatus
-        try:
-            self.autopilot = VehicleStatus.from_heartbeat(hb).autopilot
-        except ValueError as err:
-            raise FlightError(f"vehicle on {link.spec}: {err}") from None
+        self.autopilot = self.decode(hb).autopilot
         self.t["connected_s"] = self.clock.now_s()
         start_pos = self._wait_local_position()
         grounded = self.on_ground()
