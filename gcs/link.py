@@ -351,33 +351,70 @@ class Link:
         return self.vehicle
 
     def command_long(self, command: int, params: tuple[float, ...] = (), what: str = "",
-                     timeout_s: float = 1.0, retries: int = 3) -> Any:
+                     timeout_s: float = 1.0, retries: int = 3,
+                     deadline_s: float | None = None) -> Any:
         """COMMAND_LONG, retried (confirmation counting up) until a COMMAND_ACK for it.
 
-        IN_PROGRESS keeps the wait open; anything but ACCEPTED raises CommandRefused.
+        ACKs for other commands are ignored. IN_PROGRESS stops the retries and keeps the
+        wait open, but never past the command's overall deadline: ``deadline_s``, else
+        ``command_deadline_s(command)``, and never less than the retries take. Then
+        LinkTimeout; anything but ACCEPTED raises CommandRefused.
         """
         vehicle = self.target()
         p = tuple(float(x) for x in params) + (0.0,) * (7 - len(params))
         label = what or f"MAV_CMD {command}"
-        for attempt in range(retries + 1):
-            with self.subscribe(["COMMAND_ACK"]) as q:
-                self.send(self.mav.command_long_encode(vehicle.system_id, vehicle.component_id,
-                                                       command, attempt, *p))
-                deadline = self.clock.now_s() + timeout_s
+        overall_s = max(deadline_s if deadline_s is not None else command_deadline_s(command),
+                        (retries + 1) * timeout_s)
+        give_up = self.clock.now_s() + overall_s
+        in_progress = 0
+        with self.subscribe(["COMMAND_ACK"]) as q:
+            for attempt in range(retries + 1):
+                if in_progress == 0:
+                    self.send(self.mav.command_long_encode(
+                        vehicle.system_id, vehicle.component_id, command, attempt, *p))
+                deadline = min(give_up, self.clock.now_s() + timeout_s)
                 while True:
                     ack = self.next_message(q, deadline)
                     if ack is None:
                         break
                     if ack.command != command:
                         continue
-                    if ack.result == 5:  # IN_PROGRESS: the final answer follows
-                        deadline = self.clock.now_s() + timeout_s
+                    if ack.result == _M.MAV_RESULT_IN_PROGRESS:  # the final answer follows
+                        in_progress += 1
+                        deadline = min(give_up, self.clock.now_s() + timeout_s)
                         continue
-                    if ack.result != 0:
+                    if ack.result != _M.MAV_RESULT_ACCEPTED:
                         raise CommandRefused(label, ack.result)
                     return ack
+                if self.clock.now_s() >= give_up:
+                    break
+        if in_progress:
+            raise LinkTimeout(f"no final COMMAND_ACK for {label} on {self.spec} within its "
+                              f"{overall_s:g} s deadline: the vehicle answered IN_PROGRESS "
+                              f"{in_progress} times")
         raise LinkTimeout(f"no COMMAND_ACK for {label} on {self.spec} after "
                           f"{retries + 1} tries of {timeout_s:g} s")
+
+
+# Overall deadline of each command the ground station sends, vehicle seconds, IN_PROGRESS
+# answers included (docs/ground-station.md): arming, mode changes, take-off and landing
+# are answered at once by PX4 and ArduPilot (the change itself is watched in the
+# heartbeat, with its own timeout); message requests likewise.
+COMMAND_DEADLINES_S = {
+    _M.MAV_CMD_COMPONENT_ARM_DISARM: 5.0,
+    _M.MAV_CMD_DO_SET_MODE: 5.0,
+    _M.MAV_CMD_NAV_TAKEOFF: 5.0,
+    _M.MAV_CMD_NAV_LAND: 5.0,
+    _M.MAV_CMD_MISSION_START: 5.0,
+    _M.MAV_CMD_SET_MESSAGE_INTERVAL: 4.0,
+    _M.MAV_CMD_REQUEST_MESSAGE: 4.0,
+}
+DEFAULT_COMMAND_DEADLINE_S = 5.0
+
+
+def command_deadline_s(command: int) -> float:
+    """The overall deadline of ``command`` (COMMAND_DEADLINES_S, else the default)."""
+    return COMMAND_DEADLINES_S.get(command, DEFAULT_COMMAND_DEADLINE_S)
 
 
 def _is_autopilot(hb: Any) -> bool:

@@ -1,0 +1,482 @@
+"""A scripted fake vehicle on real UDP that misbehaves on purpose: a ground station's test.
+
+Beside the fault relay (which moves datagrams and knows no MAVLink), this one speaks it:
+a minimal PX4 on component 1 (HEARTBEAT with PX4 custom modes, LOCAL_POSITION_NED,
+ATTITUDE, EXTENDED_SYS_STATE, SYS_STATUS, HOME_POSITION, AUTOPILOT_VERSION, TIMESYNC,
+COMMAND_ACK, the mission protocol) that flies every setpoint at once (its position *is*
+the last setpoint's), with a :class:`Script` saying where it lies, stalls or goes quiet::
+
+    with HostileVehicle("udpout://127.0.0.1:14540", Script(commands="in_progress")) as v:
+        ...   # point a ground station at udpin://127.0.0.1:14540; v.phase, v.log
+
+Everything it sends is built by pymavlink (its enums and PX4 mode numbers too, from
+``pymavlink.mavutil``), none of it from mintraj's ground station or SITL, so it is an
+independent party to whatever it tests. Vehicle time runs ``speed`` times the wall clock,
+as a SITL started with ``--speed``. Only loopback and test addresses should be targets.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import math
+import random
+import select
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink import mavutil  # after mavio/__init__ set MAVLINK20 (package first)
+from pymavlink.dialects.v20 import common as mavlink
+
+from mavio.connection import ConnectionSpec, parse_connection
+
+_PX4_LOITER = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO << 16) | \
+    (mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LOITER << 24)
+_PX4_MISSION = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO << 16) | \
+    (mavutil.PX4_CUSTOM_SUB_MODE_AUTO_MISSION << 24)
+_PX4_LAND = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO << 16) | \
+    (mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LAND << 24)
+_PX4_OFFBOARD = mavutil.PX4_CUSTOM_MAIN_MODE_OFFBOARD << 16
+COMPANION_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+OFFBOARD_LOSS_S = 1.0  # PX4's COM_OF_LOSS_T default
+_IGNORE_POSITION = 0b111  # POSITION_TARGET_TYPEMASK x, y, z ignore bits
+_IGNORE_VELOCITY = 0b111000
+_RATES_HZ = {"heartbeat": 1.0, "position": 30.0, "attitude": 10.0, "extended": 2.0,
+             "status": 1.0, "home": 0.5}
+
+
+class Phase(enum.IntEnum):
+    """How far a flight has come, as the vehicle sees it (ordered)."""
+
+    BOOT = 0        # before any ground station was heard
+    CONNECTED = 1   # a ground station's heartbeat arrived
+    ARMED = 2
+    OFFBOARD = 3    # in OFFBOARD (or AUTO.MISSION)
+    STREAMING = 4   # a moving setpoint (the plan itself) arrived
+    HOLDING = 5     # back in hold (or landing) after OFFBOARD
+
+
+COMMAND_BEHAVIOURS = ("answer", "in_progress", "wrong_command", "deny", "ignore")
+TELEMETRY = ("true", "nan", "huge")
+MISSION_REQUESTS = ("answer", "absurd", "repeat_first")
+
+
+@dataclass(frozen=True)
+class Script:
+    """Where the vehicle misbehaves. The defaults fly a plan as a good vehicle would.
+
+    ``commands``: "answer" (ACCEPTED, and act), "in_progress" (IN_PROGRESS every 0.2 s,
+    never a final answer), "wrong_command" (ACCEPTED, but for another command id),
+    "deny" (DENIED) or "ignore" (no ACK at all), for ``command_ids`` (None: every command
+    that is not a message request or interval). ``telemetry`` from ``telemetry_from``
+    on: "true", "nan" (every LOCAL_POSITION_NED field NaN) or "huge" (1e30 m, m/s).
+    ``silent_from``: from this phase on the vehicle sends nothing at all. ``companion_hz``:
+    heartbeats of a companion computer (component 191, MAV_TYPE_ONBOARD_CONTROLLER,
+    MAV_AUTOPILOT_INVALID). ``mission_requests``: "absurd" answers MISSION_COUNT with
+    requests for items that do not exist (and the legacy MISSION_REQUEST), forever;
+    "repeat_first" requests item 0 again and again. ``noise_datagrams``: random
+    datagrams (some starting like MAVLink 2 frames) sent from the vehicle's own socket
+    once the plan streams.
+    """
+
+    commands: str = "answer"
+    command_ids: frozenset[int] | None = None
+    telemetry: str = "true"
+    telemetry_from: Phase = Phase.BOOT
+    silent_from: Phase | None = None
+    companion_hz: float = 0.0
+    mission_requests: str = "answer"
+    noise_datagrams: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("commands", COMMAND_BEHAVIOURS), ("telemetry", TELEMETRY),
+                              ("mission_requests", MISSION_REQUESTS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"Script.{name} {getattr(self, name)!r}: expected one of "
+                                 f"{', '.join(allowed)}")
+
+
+@dataclass
+class _State:
+    position_ned_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    velocity_ned_m_s: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    yaw_rad: float = 0.0
+    armed: bool = False
+    custom_mode: int = _PX4_LOITER
+    setpoint_s: float = -math.inf
+    mission: list[Any] = field(default_factory=list)
+    upload_count: int = 0
+    mission_seq: int = 0
+
+
+class HostileVehicle:
+    """The fake vehicle (system 1, component 1). Context manager; a thread of its own."""
+
+    def __init__(self, connect: str | ConnectionSpec, script: Script | None = None,
+                 speed: float = 1.0) -> None:
+        spec = parse_connection(connect) if isinstance(connect, str) else connect
+        if spec.scheme != "udpout":
+            raise ValueError(f"the hostile vehicle sends to a ground station: expected "
+                             f"udpout://HOST:PORT, got {spec}")
+        self.script = script or Script()
+        self.speed = speed
+        self.destination = (spec.host, spec.port)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.companion = mavlink.MAVLink(None, srcSystem=1, srcComponent=COMPANION_COMPONENT)
+        self.parser = mavlink.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.state = _State()
+        self.phase = Phase.BOOT
+        self.log: list[str] = []  # what it did, one line each (for a test's message)
+        self.received: dict[str, int] = {}
+        self.noise_sent = 0
+        self._rng = random.Random(self.script.seed)
+        self._pending: dict[int, tuple[int, int]] = {}  # in-progress command -> requester
+        self._due: dict[str, float] = dict.fromkeys(_RATES_HZ, 0.0)
+        self._due["companion"] = 0.0
+        self._due["in_progress"] = 0.0
+        self._due["mission"] = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="hostile-vehicle", daemon=True)
+        self._t0 = time.monotonic()
+
+    # ---- life cycle ---------------------------------------------------------------
+    @property
+    def port(self) -> int:
+        return int(self.sock.getsockname()[1])
+
+    def now_s(self) -> float:
+        """Vehicle time (s since start, ``speed`` x the wall clock)."""
+        return (time.monotonic() - self._t0) * self.speed
+
+    def __enter__(self) -> HostileVehicle:
+        self._t0 = time.monotonic()
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(3.0)
+        self.sock.close()
+
+    # ---- output -------------------------------------------------------------------
+    def _silent(self) -> bool:
+        after = self.script.silent_from
+        return after is not None and self.phase >= after
+
+    def _send(self, msg: Any, mav: Any = None) -> None:
+        if self._silent():
+            return
+        self._raw(bytes(msg.pack(mav or self.mav)))
+
+    def _raw(self, data: bytes) -> None:
+        with contextlib.suppress(OSError):  # nobody listening yet: UDP drops
+            self.sock.sendto(data, self.destination)
+
+    def _reach(self, phase: Phase) -> None:
+        if phase > self.phase:
+            self.phase = phase
+            self.log.append(f"t {self.now_s():.2f} s: phase {phase.name}")
+
+    # ---- the loop -----------------------------------------------------------------
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            select.select([self.sock], [], [], 0.002)
+            for _ in range(256):
+                try:
+                    data = self.sock.recv(65535)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    break
+                self._datagram(data)
+            now = self.now_s()
+            self._periodic(now)
+            self._offboard_loss(now)
+            if self.script.noise_datagrams and self.phase >= Phase.STREAMING and \
+                    self.noise_sent < self.script.noise_datagrams:
+                for _ in range(min(50, self.script.noise_datagrams - self.noise_sent)):
+                    self._raw(self._noise())
+                    self.noise_sent += 1
+
+    def _noise(self) -> bytes:
+        rng = self._rng
+        data = bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 280)))
+        if data and rng.random() < 0.5:
+            data = b"\xfd" + data[1:]  # looks like a MAVLink 2 frame start
+        return data
+
+    def _datagram(self, data: bytes) -> None:
+        p = self.parser
+        p.buf, p.buf_index = bytearray(), 0
+        p.expected_length = mavlink.HEADER_LEN_V1 + 2
+        try:
+            messages = p.parse_buffer(data) or []
+        except Exception:
+            return
+        for msg in messages:
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
+                continue
+            self.received[kind] = self.received.get(kind, 0) + 1
+            try:
+                self._handle(msg, (msg.get_srcSystem(), msg.get_srcComponent()))
+            except Exception as err:  # a bug here must not end the vehicle
+                self.log.append(f"error handling {kind}: {err}")
+
+    def _periodic(self, now: float) -> None:
+        for name, rate in _RATES_HZ.items():
+            if now >= self._due[name]:
+                self._due[name] = now + 1.0 / rate
+                if name == "heartbeat":
+                    self._send(self._heartbeat())
+                elif name == "position":
+                    self._send(self._local_position(now))
+                elif name == "attitude":
+                    self._send(self.mav.attitude_encode(self._boot_ms(now), 0.0, 0.0,
+                                                        self.state.yaw_rad, 0.0, 0.0, 0.0))
+                elif name == "extended":
+                    self._send(self.mav.extended_sys_state_encode(
+                        mavlink.MAV_VTOL_STATE_UNDEFINED, self._landed_state()))
+                elif name == "status":
+                    sensors = 0x3FFFFFFF
+                    self._send(self.mav.sys_status_encode(sensors, sensors, sensors, 300,
+                                                          12000, -1, -1, 0, 0, 0, 0, 0, 0))
+                elif name == "home":
+                    self._send(self._home())
+        if self.script.companion_hz > 0 and now >= self._due["companion"]:
+            self._due["companion"] = now + 1.0 / self.script.companion_hz
+            self._send(self.companion.heartbeat_encode(
+                mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                mavlink.MAV_STATE_ACTIVE), self.companion)
+        if self._pending and now >= self._due["in_progress"]:
+            self._due["in_progress"] = now + 0.2
+            for command, dst in self._pending.items():
+                self._send(self.mav.command_ack_encode(
+                    command, mavlink.MAV_RESULT_IN_PROGRESS, 0, 0, dst[0], dst[1]))
+        if self.script.mission_requests != "answer" and self.state.upload_count and \
+                now >= self._due["mission"]:
+            self._due["mission"] = now + 0.05
+            self._absurd_request()
+        if self.state.custom_mode == _PX4_MISSION and now >= self._due["mission"]:
+            self._due["mission"] = now + 0.2
+            self._mission_step()
+
+    def _offboard_loss(self, now: float) -> None:
+        st = self.state
+        if st.custom_mode == _PX4_OFFBOARD and now - st.setpoint_s > OFFBOARD_LOSS_S:
+            self.log.append(f"t {now:.2f} s: offboard lost, holding")
+            self._set_mode(_PX4_LOITER)
+
+    # ---- messages -----------------------------------------------------------------
+    def _boot_ms(self, now: float) -> int:
+        return int(now * 1000) & 0xFFFFFFFF
+
+    def _heartbeat(self) -> Any:
+        st = self.state
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+            mavlink.MAV_MODE_FLAG_SAFETY_ARMED if st.armed else 0)
+        return self.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base, st.custom_mode,
+            mavlink.MAV_STATE_ACTIVE if st.armed else mavlink.MAV_STATE_STANDBY)
+
+    def _local_position(self, now: float) -> Any:
+        p, v = list(self.state.position_ned_m), list(self.state.velocity_ned_m_s)
+        if self.phase >= self.script.telemetry_from:
+            if self.script.telemetry == "nan":
+                p = v = [math.nan] * 3
+            elif self.script.telemetry == "huge":
+                p = v = [1e30] * 3
+        return self.mav.local_position_ned_encode(self._boot_ms(now), *p, *v)
+
+    def _landed_state(self) -> int:
+        if self.state.position_ned_m[2] > -0.05:
+            return mavlink.MAV_LANDED_STATE_ON_GROUND
+        return mavlink.MAV_LANDED_STATE_IN_AIR
+
+    def _home(self) -> Any:
+        return self.mav.home_position_encode(473977420, 85455940, 488000, 0.0, 0.0, 0.0,
+                                             [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+
+    def _set_mode(self, custom_mode: int) -> None:
+        st = self.state
+        was_offboard = st.custom_mode in (_PX4_OFFBOARD, _PX4_MISSION)
+        st.custom_mode = custom_mode
+        if custom_mode in (_PX4_OFFBOARD, _PX4_MISSION):
+            self._reach(Phase.OFFBOARD)
+        elif was_offboard:
+            self._reach(Phase.HOLDING)
+        if custom_mode == _PX4_LAND:
+            st.position_ned_m[2] = 0.0
+            st.velocity_ned_m_s = [0.0, 0.0, 0.0]
+            st.armed = False
+        if custom_mode == _PX4_MISSION:
+            st.mission_seq = 0
+        if custom_mode != _PX4_OFFBOARD:
+            st.velocity_ned_m_s = [0.0, 0.0, 0.0]  # holding where it is
+        self._send(self._heartbeat())  # the change shows at once, as PX4 does
+
+    def _handle(self, msg: Any, src: tuple[int, int]) -> None:
+        kind = msg.get_type()
+        if src[0] != 1:
+            self._reach(Phase.CONNECTED)  # a ground station (any other system) spoke
+        if kind == "HEARTBEAT":
+            return
+        if kind == "TIMESYNC":
+            if msg.tc1 == 0:
+                self._send(self.mav.timesync_encode(max(1, int(self.now_s() * 1e9)), msg.ts1))
+            return
+        if getattr(msg, "target_system", 1) not in (0, 1):
+            return
+        if kind == "COMMAND_LONG":
+            self._command(msg, src)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self._setpoint(msg)
+        elif kind.startswith("MISSION_"):
+            self._mission(msg, src)
+
+    def _setpoint(self, msg: Any) -> None:
+        st, mask = self.state, int(msg.type_mask)
+        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        if not all(math.isfinite(v) and abs(v) < 1e5 for v in values):
+            return
+        st.setpoint_s = self.now_s()
+        if st.custom_mode != _PX4_OFFBOARD or not st.armed:
+            return  # PX4 flies setpoints in OFFBOARD only (they arrive before, as they must)
+        if not mask & _IGNORE_POSITION:
+            st.position_ned_m = [float(msg.x), float(msg.y), float(msg.z)]
+        st.velocity_ned_m_s = [0.0, 0.0, 0.0] if mask & _IGNORE_VELOCITY else \
+            [float(msg.vx), float(msg.vy), float(msg.vz)]
+        if math.isfinite(msg.yaw):
+            st.yaw_rad = float(msg.yaw)
+        if math.hypot(*st.velocity_ned_m_s) > 1e-3:
+            self._reach(Phase.STREAMING)
+
+    def _misbehaves(self, command: int) -> bool:
+        if command in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL):
+            return self.script.command_ids is not None and command in self.script.command_ids
+        return self.script.command_ids is None or command in self.script.command_ids
+
+    def _command(self, msg: Any, src: tuple[int, int]) -> None:
+        command = int(msg.command)
+        behaviour = self.script.commands if self._misbehaves(command) else "answer"
+        if behaviour == "ignore":
+            return
+        if behaviour == "in_progress":
+            self._pending[command] = src
+            self._send(self.mav.command_ack_encode(command, mavlink.MAV_RESULT_IN_PROGRESS,
+                                                   0, 0, src[0], src[1]))
+            return
+        if behaviour == "deny":
+            self._ack(command, mavlink.MAV_RESULT_DENIED, src)
+            return
+        if behaviour == "wrong_command":
+            self._ack((command + 1) & 0xFFFF, mavlink.MAV_RESULT_ACCEPTED, src)
+            return
+        result, after = self._act(command, msg)
+        self._ack(command, result, src)
+        for reply in after:
+            self._send(reply)
+
+    def _ack(self, command: int, result: int, dst: tuple[int, int]) -> None:
+        self._send(self.mav.command_ack_encode(command, result, 0, 0, dst[0], dst[1]))
+
+    def _act(self, command: int, msg: Any) -> tuple[int, list[Any]]:
+        st = self.state
+        if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            st.armed = msg.param1 > 0.5
+            if st.armed:
+                self._reach(Phase.ARMED)
+            return mavlink.MAV_RESULT_ACCEPTED, [self._heartbeat()]
+        if command == mavlink.MAV_CMD_DO_SET_MODE:
+            mode = (int(msg.param2) << 16) | (int(msg.param3) << 24)
+            if mode == _PX4_OFFBOARD and self.now_s() - st.setpoint_s > OFFBOARD_LOSS_S:
+                return mavlink.MAV_RESULT_DENIED, []
+            if mode == _PX4_MISSION and not st.mission:
+                return mavlink.MAV_RESULT_DENIED, []
+            self._set_mode(mode)
+            return mavlink.MAV_RESULT_ACCEPTED, []
+        if command == mavlink.MAV_CMD_NAV_LAND:
+            self._set_mode(_PX4_LAND)
+            return mavlink.MAV_RESULT_ACCEPTED, []
+        if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            if int(msg.param1) == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+                return mavlink.MAV_RESULT_ACCEPTED, [self._home()]
+            if int(msg.param1) == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+                return mavlink.MAV_RESULT_ACCEPTED, [self._version()]
+            return mavlink.MAV_RESULT_ACCEPTED, []
+        if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return mavlink.MAV_RESULT_ACCEPTED, [self._version()]
+        if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return mavlink.MAV_RESULT_ACCEPTED, []
+        return mavlink.MAV_RESULT_UNSUPPORTED, []
+
+    def _version(self) -> Any:
+        caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+        return self.mav.autopilot_version_encode(caps, 0, 0, 0, 0, [0] * 8, [0] * 8,
+                                                 [0] * 8, 0, 0, 1, [0] * 18)
+
+    # ---- missions -------------------------------------------------------------------
+    def _mission(self, msg: Any, src: tuple[int, int]) -> None:
+        kind, st, m = msg.get_type(), self.state, self.mav
+        if kind == "MISSION_COUNT":
+            st.upload_count = int(msg.count)
+            st.mission = []
+            if self.script.mission_requests == "answer":
+                self._send(m.mission_request_int_encode(src[0], src[1], 0, 0))
+        elif kind == "MISSION_ITEM_INT" and self.script.mission_requests == "answer":
+            if int(msg.seq) != len(st.mission) or len(st.mission) >= st.upload_count:
+                return
+            st.mission.append(msg)
+            if len(st.mission) < st.upload_count:
+                self._send(m.mission_request_int_encode(src[0], src[1], len(st.mission), 0))
+            else:
+                self._send(m.mission_ack_encode(src[0], src[1],
+                                                mavlink.MAV_MISSION_ACCEPTED, 0))
+                st.upload_count = 0
+        elif kind == "MISSION_REQUEST_LIST":
+            self._send(m.mission_count_encode(src[0], src[1], len(st.mission), 0))
+        elif kind == "MISSION_REQUEST_INT" and 0 <= int(msg.seq) < len(st.mission):
+            item = st.mission[int(msg.seq)]
+            self._send(m.mission_item_int_encode(
+                src[0], src[1], item.seq, item.frame, item.command, 0, item.autocontinue,
+                item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z, 0))
+        elif kind == "MISSION_CLEAR_ALL":
+            st.mission = []
+            self._send(m.mission_ack_encode(src[0], src[1], mavlink.MAV_MISSION_ACCEPTED, 0))
+
+    def _absurd_request(self) -> None:
+        m, rng, n = self.mav, self._rng, self.state.upload_count
+        if self.script.mission_requests == "repeat_first":
+            self._send(m.mission_request_int_encode(255, 0, 0, 0))
+            return
+        seq = rng.choice([n, n + 1, 65535, 30000])
+        if rng.random() < 0.5:
+            self._send(m.mission_request_int_encode(255, 0, seq, rng.choice([0, 1, 2, 255])))
+        else:
+            self._send(m.mission_request_encode(255, 0, seq, 0))
+
+    def _mission_step(self) -> None:
+        st = self.state
+        if st.mission_seq >= len(st.mission):
+            self._set_mode(_PX4_LOITER)
+            return
+        item = st.mission[st.mission_seq]
+        if item.frame == mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT and \
+                item.command == mavlink.MAV_CMD_NAV_WAYPOINT:
+            lat0, lon0 = 47.397742, 8.545594
+            north = math.radians(item.x * 1e-7 - lat0) * 6378137.0
+            east = math.radians(item.y * 1e-7 - lon0) * 6378137.0 * math.cos(math.radians(lat0))
+            st.position_ned_m = [north, east, -float(item.z)]
+        self._send(self.mav.mission_current_encode(st.mission_seq))
+        self._send(self.mav.mission_item_reached_encode(st.mission_seq))
+        st.mission_seq += 1
