@@ -116,9 +116,7 @@ class _MavsdkFlight:
         except TimeoutError:
             raise LinkTimeout(f"MAVSDK {what} did not return within {timeout_s:g} s") from None
         except MavsdkError as err:
-            result = getattr(err, "_result", None) or getattr(err, "result", None)
-            name = getattr(result, "result", result)
-            raise MavsdkFlightError(f"MAVSDK {what} failed: {name or err}") from None
+            raise MavsdkFlightError(mavsdk_failure(what, err)) from None
 
     def _record(self, msg: Any, direction: str) -> None:
         if self.recorder is None:
@@ -440,6 +438,21 @@ class _MavsdkFlight:
             final_mode=getattr(self.latest.mode, "name", "unknown"), lead_s=self.lead_s,
             timings=FlightTimings(**{k: v for k, v in self.t.items()
                                      if k in FlightTimings.__dataclass_fields__}))
+
+
+# What each MAVSDK call does, for the one line that says it failed.
+_DOING = {"action.arm()": "arming", "action.hold()": "switching to HOLD",
+          "action.land()": "landing", "offboard.start()": "switching to OFFBOARD"}
+
+
+def mavsdk_failure(what: str, err: Exception) -> str:
+    """One line for a failed MAVSDK call: the call, its result enum's name, and what it
+    was doing ("action.arm() failed: COMMAND_DENIED (arming)"). MAVSDK's errors carry
+    ``result`` (an IntEnum: formatted as a number, hence the name) and ``origin``."""
+    result = getattr(err, "result", None)
+    name = getattr(result, "name", None) or str(err) or type(err).__name__
+    doing = _DOING.get(what)
+    return f"MAVSDK {what} failed: {name}" + (f" ({doing})" if doing else "")
 
 
 def _dist(a: tuple[float, ...], b: tuple[float, ...]) -> float:

@@ -34,7 +34,9 @@ class Case:
     name: str
     script: Script
     exit_code: int
-    says: str  # a regular expression the last line (stderr, or stdout when 0) matches
+    # a regular expression the last line (stderr; stdout when 0 or 1) matches, or one
+    # for each backend (pymavlink, mavsdk)
+    says: str | tuple[str, str]
     backends: tuple[str, ...] = BOTH
     options: tuple[str, ...] = field(default=())
     budget_s: float = 40.0  # wall seconds: beyond this it counts as a hang
@@ -43,6 +45,9 @@ class Case:
 CASES = (
     Case("a good vehicle", Script(), 0, r"completed"),
     Case("companion heartbeats at 5 Hz", Script(companion_hz=5.0), 0, r"completed"),
+    Case("arming denied", Script(commands="deny", command_ids=frozenset({400})), 2,
+         (r"arm refused by the vehicle: MAV_RESULT DENIED$",
+          r"MAVSDK action\.arm\(\) failed: COMMAND_DENIED \(arming\)$")),
 )
 
 
@@ -71,8 +76,8 @@ def run_upload(plan: Path, script: Script, backend: str, options: tuple[str, ...
         return done, time.monotonic() - start, vehicle
 
 
-def check_outcome(case: Case, done: subprocess.CompletedProcess[str], vehicle: HostileVehicle
-                  ) -> None:
+def check_outcome(case: Case, done: subprocess.CompletedProcess[str], vehicle: HostileVehicle,
+                  backend: str) -> None:
     err = [line for line in done.stderr.splitlines() if line.strip()]
     context = f"{case.name}: exit {done.returncode}\nstderr {done.stderr}\nstdout {done.stdout}" \
               f"\nvehicle {vehicle.log}"
@@ -81,7 +86,8 @@ def check_outcome(case: Case, done: subprocess.CompletedProcess[str], vehicle: H
     # clear lines: every line on stderr is one of ours, whole
     assert all(line.startswith("mintraj") for line in err), context
     last = done.stdout.strip().splitlines()[-1] if case.exit_code in (0, 1) else err[-1]
-    assert re.search(case.says, last), context
+    says = case.says if isinstance(case.says, str) else case.says[BOTH.index(backend)]
+    assert re.search(says, last), context
 
 
 @pytest.mark.parametrize("backend", BOTH)
@@ -94,7 +100,7 @@ def test_a_hostile_vehicle_gets_a_clear_line_and_a_documented_exit_code(
                                        case.budget_s)
     print(f"{case.name} [{backend}]: exit {done.returncode} in {took_s:.1f} s: "
           f"{(done.stderr or done.stdout).strip().splitlines()[-1:]}")
-    check_outcome(case, done, vehicle)
+    check_outcome(case, done, vehicle, backend)
 
 
 def test_the_script_refuses_what_it_does_not_know() -> None:
