@@ -64,6 +64,9 @@ from mavio.vehicle_clock import VehicleClock
 from planner.plan import Plan
 
 PROOF_ATTEMPTS = 2  # a command whose heartbeat proof does not come is sent once more
+# After Ctrl-C the vehicle is left holding in one attempt of at most this (vehicle
+# seconds) for the command and as much for its heartbeat proof; a second Ctrl-C ends it.
+INTERRUPTED_STEP_S = 2.0
 
 # MAVLink common MAV_CMD values.
 MAV_CMD_DO_SET_MODE = 176
@@ -306,9 +309,9 @@ class _Flight:
         return self.decode(msg)
 
     def set_mode(self, custom_mode: int, timeout_s: float | None = None,
-                 also_accept: tuple[int, ...] = ()) -> VehicleStatus:
+                 also_accept: tuple[int, ...] = (), hurry: bool = False) -> VehicleStatus:
         """DO_SET_MODE, then wait for the heartbeat to show ``custom_mode`` (or one of
-        ``also_accept``)."""
+        ``also_accept``); ``hurry`` (after Ctrl-C): once, INTERRUPTED_STEP_S each."""
         ap = self.autopilot
         name = mode_name(ap, custom_mode)
         accepted = (custom_mode, *also_accept)
@@ -321,7 +324,7 @@ class _Flight:
             MAV_CMD_DO_SET_MODE, params, f"mode change to {name}",
             f"HEARTBEAT showing mode {name}",
             lambda s: any(same_mode(ap, s.custom_mode, m) for m in accepted),
-            timeout_s or self.config.mode_timeout_s)
+            timeout_s or self.config.mode_timeout_s, hurry)
 
     def arm(self) -> None:
         self._command_with_proof(MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm",
@@ -331,20 +334,27 @@ class _Flight:
 
     def _command_with_proof(self, command: int, params: tuple[float, ...], label: str,
                             proof: str, ok: Callable[[VehicleStatus], bool],
-                            timeout_s: float) -> VehicleStatus:
+                            timeout_s: float, hurry: bool = False) -> VehicleStatus:
         """The command (ACKed, with the link's retries), then a heartbeat showing it took.
 
         A vehicle heartbeats at 1 Hz and once or twice right after a change, so over a
         link losing 20 % each way the 3 s wait sees about four, all lost 0.2 % of the
         time (it happened: tests/e2e, 2026-12-16). If none shows it, the command goes once
         more (it is idempotent; the vehicle answers it with a fresh heartbeat) before the
-        flight gives up."""
-        for attempt in range(PROOF_ATTEMPTS):
-            self.link.command_long(command, params, label, self.config.command_timeout_s)
+        flight gives up. ``hurry`` (after Ctrl-C): once, INTERRUPTED_STEP_S each."""
+        attempts = 1 if hurry else PROOF_ATTEMPTS
+        if hurry:
+            timeout_s = min(timeout_s, INTERRUPTED_STEP_S)
+        for attempt in range(attempts):
+            if hurry:
+                self.link.command_long(command, params, label, self.config.command_timeout_s,
+                                       retries=1, deadline_s=INTERRUPTED_STEP_S)
+            else:
+                self.link.command_long(command, params, label, self.config.command_timeout_s)
             try:
                 return self.wait_status(proof, ok, timeout_s)
             except LinkTimeout:
-                if attempt + 1 == PROOF_ATTEMPTS:
+                if attempt + 1 == attempts:
                     raise
                 self._event("warning", f"no {proof} within {timeout_s:g} s after the ACK; "
                             f"sending the {label} again")
@@ -384,8 +394,8 @@ class _Flight:
             self.probe = LatencyProbe(link).start()
         try:
             return self._fly(stream, grounded)
-        except BaseException:
-            self._leave_safe()
+        except BaseException as err:
+            self._leave_safe(hurry=isinstance(err, KeyboardInterrupt))
             raise
         finally:
             if self.probe is not None:
@@ -597,15 +607,16 @@ class _Flight:
             return [PX4_HOLD]
         return [ARDU_BRAKE, ARDU_LOITER]
 
-    def _command_hold(self) -> bool:
-        """Command the autopilot's hold mode; True once the heartbeat shows it."""
+    def _command_hold(self, hurry: bool = False) -> bool:
+        """Command the autopilot's hold mode; True once the heartbeat shows it. ``hurry``
+        (after Ctrl-C): the first hold mode only, once, INTERRUPTED_STEP_S each."""
         holds = tuple(self._hold_mode())
-        for mode in holds:
+        for mode in holds[:1] if hurry else holds:
             if self.t.get("hold_commanded_s") is None:
                 self.t["hold_commanded_s"] = self.clock.now_s()
             try:
                 # ArduCopter's BRAKE ends in LOITER by itself; either one is holding.
-                self.set_mode(mode, also_accept=holds)
+                self.set_mode(mode, also_accept=holds, hurry=hurry)
                 self.t["hold_confirmed_s"] = self.clock.now_s()
                 return True
             except LinkError as err:
@@ -647,9 +658,10 @@ class _Flight:
             raise FlightError("the vehicle did not confirm its hold mode after the plan; it is "
                               "still being streamed the final point")
 
-    def _leave_safe(self) -> None:
+    def _leave_safe(self, hurry: bool = False) -> None:
         """After an error: a flying vehicle in our offboard mode is put into hold while the
-        stream still runs; a vehicle armed on the ground by us is disarmed."""
+        stream still runs; a vehicle armed on the ground by us is disarmed. ``hurry``
+        (Ctrl-C): bounded by INTERRUPTED_STEP_S per step, one attempt each."""
         if self.streamer is None or not self.streamer.running:
             return
         try:
@@ -657,11 +669,13 @@ class _Flight:
             if same_mode(self.autopilot, status.custom_mode, self.offboard_mode()):
                 with contextlib.suppress(Exception):
                     self.streamer.hold(self._here_hold())
-                self._command_hold()
+                self._command_hold(hurry)
             elif status.armed and self.on_ground() and self.t.get("armed_s") is not None:
                 with contextlib.suppress(LinkError):
                     self.link.command_long(MAV_CMD_COMPONENT_ARM_DISARM, (0.0,), "disarm",
-                                           self.config.command_timeout_s)
+                                           self.config.command_timeout_s,
+                                           retries=1 if hurry else 3,
+                                           deadline_s=INTERRUPTED_STEP_S if hurry else None)
         except LinkError as err:
             print(f"mintraj: could not leave the vehicle holding: {err}", file=sys.stderr)
 

@@ -33,13 +33,22 @@ from typing import Any
 import numpy as np
 
 from gcs.flight import (
+    INTERRUPTED_STEP_S,
     FlightConfig,
     FlightError,
     FlightResult,
     FlightTimings,
     Progress,
 )
-from gcs.link import MAV_COMP_ID_AUTOPILOT1, LinkError, LinkTimeout
+from gcs.link import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_NAV_LAND,
+    MAV_COMP_ID_AUTOPILOT1,
+    LinkError,
+    LinkTimeout,
+    command_deadline_s,
+)
 from gcs.setpoints import (
     Setpoint,
     SetpointStream,
@@ -51,6 +60,9 @@ from mavio.connection import parse_connection
 from planner.plan import Plan
 
 AUTOPILOT_TYPE_WAIT_S = 2.5  # > one 1 Hz heartbeat period of the autopilot, wall time
+# MAVSDK's own wait for a COMMAND_ACK (3 retries of 0.5 s, its Configuration defaults)
+# and then some: a deadline shorter than that would pre-empt MAVSDK's own TIMEOUT result.
+MAVSDK_RETRIES_S = 3.0
 
 
 class MavsdkFlightError(LinkError):
@@ -108,15 +120,41 @@ class _MavsdkFlight:
             with contextlib.suppress(Exception):
                 self.recorder.event(level, text)
 
-    async def _call(self, what: str, coro: Any, timeout_s: float = 10.0) -> Any:
-        """Await a MAVSDK call with a (wall) timeout; its errors become one line."""
-        from mavsdk.asyncio import MavsdkError
+    async def _call(self, what: str, plugin: Any, command: int, hurry: bool = False) -> None:
+        """One MAVSDK action (``what``: "action.arm()"...) that the vehicle must answer,
+        awaited up to the command's deadline (gcs.link.command_deadline_s, vehicle time,
+        and never less than MAVSDK's own ~2 s of retries; ``hurry``, after Ctrl-C:
+        INTERRUPTED_STEP_S); failures become one line.
+
+        Through the C library's ``*_async`` form (``plugin`` is the asyncio wrapper's
+        synchronous plugin): the asyncio wrappers of MAVSDK 4.1 run the blocking call in
+        the loop's executor, and a vehicle answering IN_PROGRESS for ever kept that
+        thread, and with it the exit of ``asyncio.run``, waiting for ever (measured: no
+        exit in 90 s). An abandoned ``*_async`` call holds no thread.
+        """
+        loop = asyncio.get_running_loop()
+        answer: asyncio.Future[Any] = loop.create_future()
+
+        def settle(result: Any) -> None:
+            if not answer.done():
+                answer.set_result(result)
+
+        def done(result: Any, _user_data: Any) -> None:  # on a MAVSDK thread
+            with contextlib.suppress(RuntimeError):  # the loop is gone: nobody waits
+                loop.call_soon_threadsafe(settle, result)
+
+        getattr(plugin._plugin, what.split(".")[1].removesuffix("()") + "_async")(done)
+        deadline_s = INTERRUPTED_STEP_S if hurry else command_deadline_s(command)
+        timeout_s = self.clock.wall_s(deadline_s) if hurry else \
+            max(self.clock.wall_s(deadline_s), MAVSDK_RETRIES_S)
         try:
-            return await asyncio.wait_for(coro, timeout_s)
+            result = await asyncio.wait_for(answer, timeout_s)
         except TimeoutError:
-            raise LinkTimeout(f"MAVSDK {what} did not return within {timeout_s:g} s") from None
-        except MavsdkError as err:
-            raise MavsdkFlightError(mavsdk_failure(what, err)) from None
+            raise LinkTimeout(f"MAVSDK {what} got no final answer within its {deadline_s:g} s "
+                              f"deadline on {self.config.connect} (a vehicle answering "
+                              "IN_PROGRESS for ever, or none)") from None
+        if result.name != "SUCCESS":
+            raise MavsdkFlightError(mavsdk_failure(what, result))
 
     def _record(self, msg: Any, direction: str) -> None:
         if self.recorder is None:
@@ -277,11 +315,11 @@ class _MavsdkFlight:
         try:
             await asyncio.sleep(self.clock.wall_s(cfg.prestream_s))
             if not self.latest.armed:
-                await self._call("action.arm()", action.arm())
+                await self._call("action.arm()", action, MAV_CMD_COMPONENT_ARM_DISARM)
                 await self._wait("armed in telemetry", lambda: bool(self.latest.armed),
                                  cfg.mode_timeout_s)
                 self.t["armed_s"] = self.clock.now_s()
-            await self._call("offboard.start()", off.start())
+            await self._call("offboard.start()", off, MAV_CMD_DO_SET_MODE)
             await self._wait("flight mode OFFBOARD in the heartbeat",
                              lambda: self.latest.mode == self.FlightMode.OFFBOARD,
                              cfg.mode_timeout_s)
@@ -305,7 +343,7 @@ class _MavsdkFlight:
                 return await self._abort(action, reason)
             self.t["stream_end_s"] = self.clock.now_s()
             if cfg.land:
-                await self._call("action.land()", action.land())
+                await self._call("action.land()", action, MAV_CMD_NAV_LAND)
                 await self._wait("flight mode LAND", lambda: self.latest.mode
                                  == self.FlightMode.LAND, cfg.mode_timeout_s)
                 pump.cancel()
@@ -315,25 +353,27 @@ class _MavsdkFlight:
             else:
                 await self._hold(action)
             return self._result(True, False, "completed")
-        except BaseException:
+        except BaseException as err:
             if self.latest.mode == self.FlightMode.OFFBOARD:
                 with contextlib.suppress(Exception):
                     self.hold_sp = Setpoint(0.0, *self._pos(), 0, 0, 0, 0, 0, 0, start.yaw_rad,
                                             0.0).holding()
                     self.stream_obj = None
-                    await self._hold(action)
+                    # Ctrl-C (asyncio.run cancels us): one bounded try, as gcs.flight does
+                    await self._hold(action, hurry=isinstance(err, asyncio.CancelledError))
             raise
         finally:
             pump.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await pump
 
-    async def _hold(self, action: Any) -> None:
+    async def _hold(self, action: Any, hurry: bool = False) -> None:
         self.t.setdefault("hold_commanded_s", self.clock.now_s())
-        await self._call("action.hold()", action.hold())
+        await self._call("action.hold()", action, MAV_CMD_DO_SET_MODE, hurry)
         await self._wait("flight mode HOLD in the heartbeat",
                          lambda: self.latest.mode == self.FlightMode.HOLD,
-                         self.config.mode_timeout_s)
+                         min(self.config.mode_timeout_s, INTERRUPTED_STEP_S) if hurry
+                         else self.config.mode_timeout_s)
         self.t["hold_confirmed_s"] = self.clock.now_s()
 
     async def _pump(self, send: Any) -> None:
@@ -445,12 +485,13 @@ _DOING = {"action.arm()": "arming", "action.hold()": "switching to HOLD",
           "action.land()": "landing", "offboard.start()": "switching to OFFBOARD"}
 
 
-def mavsdk_failure(what: str, err: Exception) -> str:
+def mavsdk_failure(what: str, result: Any) -> str:
     """One line for a failed MAVSDK call: the call, its result enum's name, and what it
-    was doing ("action.arm() failed: COMMAND_DENIED (arming)"). MAVSDK's errors carry
-    ``result`` (an IntEnum: formatted as a number, hence the name) and ``origin``."""
-    result = getattr(err, "result", None)
-    name = getattr(result, "name", None) or str(err) or type(err).__name__
+    was doing ("action.arm() failed: COMMAND_DENIED (arming)"). The result is MAVSDK's
+    ActionResult/OffboardResult (an IntEnum, which formats as a bare number: hence the
+    name), or a MavsdkError carrying one."""
+    result = getattr(result, "result", result)
+    name = getattr(result, "name", None) or str(result) or type(result).__name__
     doing = _DOING.get(what)
     return f"MAVSDK {what} failed: {name}" + (f" ({doing})" if doing else "")
 

@@ -71,8 +71,9 @@ class Script:
     ``commands``: "answer" (ACCEPTED, and act), "in_progress" (IN_PROGRESS every 0.2 s,
     never a final answer), "wrong_command" (ACCEPTED, but for another command id),
     "deny" (DENIED) or "ignore" (no ACK at all), for ``command_ids`` (None: every command
-    that is not a message request or interval). ``telemetry`` from ``telemetry_from``
-    on: "true", "nan" (every LOCAL_POSITION_NED field NaN) or "huge" (1e30 m, m/s).
+    that is not a message request or interval), from phase ``commands_from`` on.
+    ``telemetry`` from ``telemetry_from`` on: "true", "nan" (every LOCAL_POSITION_NED
+    field NaN) or "huge" (1e30 m, m/s).
     ``silent_from``: from this phase on the vehicle sends nothing at all. ``companion_hz``:
     heartbeats of a companion computer (component 191, MAV_TYPE_ONBOARD_CONTROLLER,
     MAV_AUTOPILOT_INVALID). ``mission_requests``: "absurd" answers MISSION_COUNT with
@@ -84,6 +85,7 @@ class Script:
 
     commands: str = "answer"
     command_ids: frozenset[int] | None = None
+    commands_from: Phase = Phase.BOOT
     telemetry: str = "true"
     telemetry_from: Phase = Phase.BOOT
     silent_from: Phase | None = None
@@ -360,6 +362,8 @@ class HostileVehicle:
             self._reach(Phase.STREAMING)
 
     def _misbehaves(self, command: int) -> bool:
+        if self.phase < self.script.commands_from:
+            return False
         if command in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL):
             return self.script.command_ids is not None and command in self.script.command_ids
         return self.script.command_ids is None or command in self.script.command_ids

@@ -10,6 +10,7 @@ traceback, no hang.
 from __future__ import annotations
 
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -45,6 +46,21 @@ class Case:
 CASES = (
     Case("a good vehicle", Script(), 0, r"completed"),
     Case("companion heartbeats at 5 Hz", Script(companion_hz=5.0), 0, r"completed"),
+    Case("IN_PROGRESS for ever, every command", Script(commands="in_progress"), 2,
+         (r"no final COMMAND_ACK for arm .* within its 5 s deadline: the vehicle answered "
+          r"IN_PROGRESS \d+ times$",
+          r"MAVSDK action\.arm\(\) got no final answer within its 5 s deadline")),
+    Case("IN_PROGRESS for ever, mode changes", Script(commands="in_progress",
+                                                     command_ids=frozenset({176})), 2,
+         (r"no final COMMAND_ACK for mode change to OFFBOARD .* IN_PROGRESS \d+ times$",
+          # MAVSDK 4.1 reads IN_PROGRESS to its mode change as UNKNOWN, and says so
+          r"MAVSDK offboard\.start\(\) failed: UNKNOWN \(switching to OFFBOARD\)$")),
+    Case("ACKs for the wrong command", Script(commands="wrong_command"), 2,
+         (r"no COMMAND_ACK for arm on .* after 4 tries of 1 s$",
+          r"MAVSDK action\.arm\(\) failed: TIMEOUT \(arming\)$")),
+    Case("no ACK at all", Script(commands="ignore"), 2,
+         (r"no COMMAND_ACK for arm on .* after 4 tries of 1 s$",
+          r"MAVSDK action\.arm\(\) failed: TIMEOUT \(arming\)$")),
     Case("arming denied", Script(commands="deny", command_ids=frozenset({400})), 2,
          (r"arm refused by the vehicle: MAV_RESULT DENIED$",
           r"MAVSDK action\.arm\(\) failed: COMMAND_DENIED \(arming\)$")),
@@ -109,3 +125,40 @@ def test_the_script_refuses_what_it_does_not_know() -> None:
     with pytest.raises(ValueError, match="udpout"):
         HostileVehicle("udpin://127.0.0.1:14540")
     assert Phase.STREAMING > Phase.OFFBOARD
+
+
+@pytest.mark.parametrize("backend", BOTH)
+def test_ctrl_c_during_an_endless_in_progress_exits_130_at_once(backend: str,
+                                                                plan_file: Path) -> None:
+    """Mid-stream Ctrl-C; the vehicle then answers IN_PROGRESS to everything, the hold
+    included: the ground station tries once, bounded (gcs.flight.INTERRUPTED_STEP_S for
+    the command and for its proof), and exits 130. Real time (speed 1): the bound is in
+    wall seconds here."""
+    port = free_udp_port()
+    script = Script(commands="in_progress", commands_from=Phase.STREAMING)
+    with HostileVehicle(f"udpout://127.0.0.1:{port}", script, speed=1.0) as vehicle:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "mintraj", "upload", str(plan_file), "--connect",
+             f"udpin://127.0.0.1:{port}", "--quiet", "--backend", backend], cwd=ROOT,
+            env=SUBPROCESS_ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + 30
+            while vehicle.phase < Phase.STREAMING and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert vehicle.phase == Phase.STREAMING, vehicle.log
+            time.sleep(0.3)
+            proc.send_signal(signal.SIGINT)
+            sent = time.monotonic()
+            _, err = proc.communicate(timeout=20)
+            took_s = time.monotonic() - sent
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    print(f"{backend}: exit {proc.returncode} {took_s:.2f} s after Ctrl-C: {err.strip()!r}")
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err, err
+    assert err.strip().splitlines()[-1] == "mintraj upload: interrupted", err
+    assert vehicle.received.get("COMMAND_LONG", 0) >= 1
+    # two bounded steps of 2 s (the hold command, then its proof), and the exit
+    assert took_s < 2 * 2.0 + 1.5, took_s

@@ -91,6 +91,47 @@ def test_refused_command_raises_with_the_result_name():
     assert info.value.exit_code == 2
 
 
+def _in_progress_then(peer, final, count, period_s, duration_s):
+    """Answer the first COMMAND_LONG with IN_PROGRESS ``count`` times, ``period_s`` apart,
+    then with ``final`` (None: IN_PROGRESS goes on for the whole ``duration_s``)."""
+    import time as _time
+
+    m = peer.pump(duration_s, until=lambda m: m.get_type() == "COMMAND_LONG")
+    end = _time.monotonic() + duration_s
+    sent = 0
+    while m is not None and _time.monotonic() < end and (final is None or sent < count):
+        peer.conn.mav.command_ack_send(m.command, 5)  # MAV_RESULT_IN_PROGRESS
+        sent += 1
+        _time.sleep(period_s)
+    if m is not None and final is not None:
+        peer.conn.mav.command_ack_send(m.command, final)
+
+
+@pytest.mark.parametrize("final", [0, None])
+def test_in_progress_keeps_a_command_open_but_never_past_its_deadline(final):
+    import threading
+
+    port = free_udp_port()
+    with Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(5.0))) as link:
+        peer = Peer(f"udpout://127.0.0.1:{port}")
+        peer.heartbeat()
+        link.wait_vehicle(2.0)
+        # 12 IN_PROGRESS 0.1 wall s apart: 6 vehicle s, past 4 tries of 1 s but inside 8
+        t = threading.Thread(target=_in_progress_then, args=(peer, final, 12, 0.1, 4.0))
+        t.start()
+        start = link.clock.now_s()
+        if final == 0:
+            ack = link.command_long(400, (1.0,), "arm", timeout_s=1.0, deadline_s=8.0)
+            assert ack.result == 0 and link.clock.now_s() - start > 4.0
+        else:
+            with pytest.raises(LinkTimeout, match=r"no final COMMAND_ACK for arm .* within "
+                               r"its 8 s deadline: the vehicle answered IN_PROGRESS"):
+                link.command_long(400, (1.0,), "arm", timeout_s=1.0, deadline_s=8.0)
+            assert 8.0 <= link.clock.now_s() - start < 9.5
+        t.join()
+        peer.close()
+
+
 def test_signed_link_rejects_unsigned_and_wrong_key_vehicles():
     key = key_from_passphrase("mintraj test")
     for peer_key, accepted in ((key, True), (None, False),
