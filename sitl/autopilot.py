@@ -28,6 +28,11 @@ from sitl.telemetry import Telemetry
 from sitl.vehicles import SimVehicle
 
 TICK_S = 0.02
+# A setpoint stamped this much (its sender's time_boot_ms) before the newest from the same
+# sender, or arriving this long after it, starts a new stream instead of being dropped as
+# reordered: link jitter reorders by tens of ms, a restarted sender jumps back seconds.
+RESTART_MARGIN_MS = 1000
+MAX_SETPOINT_SENDERS = 64  # (system, component) pairs remembered for that ordering
 MAX_POSITION_M = 1.0e5
 MAX_SPEED_M_S = 100.0
 MAX_ACCEL_M_S2 = 50.0
@@ -133,15 +138,15 @@ class Autopilot(Telemetry):
         # when (wall clock, monotonic) it came.
         self.newest_setpoint_ms = 0
         self.newest_setpoint_wall_s = -math.inf
-        # Per sender, the time_boot_ms of the newest setpoint taken: an older one that
-        # arrives after it (a link that reorders) is dropped, not flown.
-        self._setpoint_stamp_ms: dict[tuple[int, int], int] = {}
+        # Per sender, the time_boot_ms of the newest setpoint taken and when (vehicle s):
+        # an older one that arrives after it (a link that reorders) is dropped, not flown.
+        self._setpoint_stamp_ms: dict[tuple[int, int], tuple[int, float]] = {}
         self.rates_hz = dict(DEFAULT_RATES_HZ)
         self._next_due = dict.fromkeys(self.rates_hz, 0.0)
         self._last_text: dict[str, float] = {}
         self.counters = {"datagrams": 0, "messages": 0, "bad_data": 0, "rejected_setpoints": 0,
                          "handler_errors": 0, "ignored_target": 0, "stale_setpoints": 0,
-                         "telemetry_errors": 0}
+                         "setpoint_streams_restarted": 0, "telemetry_errors": 0}
         self._hold_here()
 
     # ---- output -----------------------------------------------------------------------
@@ -521,15 +526,27 @@ class Autopilot(Telemetry):
 
         A deliberate difference from PX4, which flies whatever arrived last: over a link
         with 50 ms of jitter a reordered setpoint is ~40 ms stale, 15 cm at 3.8 m/s. The
-        sender's own time_boot_ms orders them; a stamp more than 10 s older is a sender
-        that restarted (or wrapped), and starts the order afresh.
+        sender's own time_boot_ms orders them. A reordered setpoint is late by the link's
+        jitter; one stamped more than RESTART_MARGIN_MS before the newest, or arriving
+        more than RESTART_MARGIN_MS (vehicle time) after it, is none: it is a new stream
+        (a ground station that restarted, its clock begun again; another program with
+        the same ids), and starts the order afresh, so no leftover stamp locks a fresh
+        ground station out.
         """
         stamp = int(msg.time_boot_ms)
+        now = self.vehicle.time_s
         last = self._setpoint_stamp_ms.get(src)
-        if last is not None and last - 10_000 < stamp < last:
+        if last is not None and last[0] - RESTART_MARGIN_MS <= stamp < last[0] and \
+                now - last[1] <= RESTART_MARGIN_MS / 1000.0:
             self.counters["stale_setpoints"] += 1
             return True
-        self._setpoint_stamp_ms[src] = stamp
+        if last is not None and stamp < last[0]:
+            self.counters["setpoint_streams_restarted"] += 1
+        if len(self._setpoint_stamp_ms) >= MAX_SETPOINT_SENDERS and src not in \
+                self._setpoint_stamp_ms:  # a flood of sender ids: forget the oldest
+            del self._setpoint_stamp_ms[next(iter(self._setpoint_stamp_ms))]
+        self._setpoint_stamp_ms.pop(src, None)
+        self._setpoint_stamp_ms[src] = (stamp, now)
         return False
 
     def _setpoint(self, msg: Any) -> None:

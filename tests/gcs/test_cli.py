@@ -160,41 +160,69 @@ def test_upload_as_a_mission_flies_every_waypoint(capsys, tmp_path):
 
 @pytest.mark.timeout(120)
 def test_ctrl_c_mid_flight_leaves_the_vehicle_holding(plan_file):
-    import os
-    import signal
-    import subprocess
-    import sys
     import time
 
     from gcs.clock import Clock
     from gcs.link import Link, LinkConfig
     from gcs.telemetry import VehicleStatus
-    from tests.gcs.rig import ROOT
 
     port = free_udp_port()
     with Tap(port) as tap, SitlProcess(tap.port, speed=2.0):
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "mintraj", "upload", str(plan_file), "--connect",
-             f"udpin://127.0.0.1:{port}", "--speed", "2", "--quiet"], cwd=ROOT,
-            env=dict(os.environ, MAVLINK20="1"), stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:  # wait until the plan itself is streaming
-            # type_mask: payload offset 48 (after time_boot_ms and 11 floats), 0 = the plan
-            if sum(1 for _, d in tap.arrivals(84)[-50:] if d[58:60] == b"\x00\x00") > 20:
-                break
-            time.sleep(0.05)
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
+        returncode, err = _interrupt_when_streaming(
+            ["upload", str(plan_file), "--connect", f"udpin://127.0.0.1:{port}", "--speed",
+             "2", "--quiet"], tap)
         interrupted_at = time.monotonic()
         with Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(2.0))) as link:
             link.wait_vehicle(5.0)
             hb = link.wait_message(["HEARTBEAT"], "vehicle heartbeat", 5.0,
                                    lambda m: m.autopilot == 12)
-    assert proc.returncode == 130, err
+    assert returncode == 130, err
     assert "interrupted" in err
     assert VehicleStatus.from_heartbeat(hb).mode == "AUTO.LOITER"
     hold = [t for t, d in tap.to_vehicle_commands(176)]
     last_sp = tap.arrivals(84)
     assert hold and last_sp[-1][0] >= hold[-1] - 0.05  # streamed until the hold was sent
     assert interrupted_at - hold[-1] < 30
+
+
+def _interrupt_when_streaming(argv, tap, timeout_s=60.0):
+    """Run ``mintraj ARGV`` as its own process; Ctrl-C it once the plan itself streams."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.gcs.rig import ROOT
+
+    proc = subprocess.Popen([sys.executable, "-m", "mintraj", *argv], cwd=ROOT,
+                            env=dict(os.environ, MAVLINK20="1"), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        # type_mask: payload offset 48 (after time_boot_ms and 11 floats), 0 = the plan
+        if sum(1 for _, d in tap.arrivals(84)[-50:] if d[58:60] == b"\x00\x00") > 20:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    return proc.returncode, err
+
+
+@pytest.mark.timeout(120)
+def test_two_uploads_back_to_back_both_fly(capsys, plan_file, tmp_path):
+    """The second ground station's setpoints (its clock starting again near 0) are a new
+    stream to the vehicle, not stale ones. The first upload is cut short (Ctrl-C once its
+    plan streams, its last setpoint stamped a few seconds in): the vehicle's old ordering
+    took the next one's for reordering and refused OFFBOARD (DENIED, 'no setpoint
+    stream'); now the second flies, from where the first left the vehicle holding."""
+    port = free_udp_port()
+    argv = ["upload", str(plan_file), "--connect", f"udpin://127.0.0.1:{port}", "--speed",
+            "4", "--quiet"]
+    with Tap(port) as tap, SitlProcess(tap.port, speed=4.0):
+        first, err_first = _interrupt_when_streaming(argv, tap)
+        second = main(argv)
+        out_second = capsys.readouterr()
+    assert first == 130, err_first
+    assert second == 0, out_second.err
+    assert "completed" in out_second.out

@@ -154,7 +154,9 @@ def test_a_setpoint_older_than_one_already_taken_is_dropped_not_flown() -> None:
         assert sim.autopilot.setpoint is not None
         assert sim.autopilot.setpoint.position_ned_m is not None
         assert sim.autopilot.setpoint.position_ned_m[0] == 3.0
-        # A sender that restarted (its clock far behind) is taken afresh.
+        # Within the restart margin (1 s) of the newest it is reordering: dropped.
+        send(1200, 1, 1, 1, POSITION_ONLY_MASK, -8.0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
+        # A sender that restarted (its clock more than the margin behind) is taken afresh.
         send(500, 1, 1, 1, POSITION_ONLY_MASK, 4.0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
         send(30000, 1, 1, 1, POSITION_ONLY_MASK, 5.0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
         send(15000, 1, 1, 1, POSITION_ONLY_MASK, 6.0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
@@ -162,4 +164,23 @@ def test_a_setpoint_older_than_one_already_taken_is_dropped_not_flown() -> None:
         while time.monotonic() < deadline and sim.autopilot.setpoint.position_ned_m[0] != 6.0:
             time.sleep(0.01)
         assert sim.autopilot.setpoint.position_ned_m[0] == 6.0
-        assert sim.autopilot.counters["stale_setpoints"] == 2  # the 500 after the 2000
+        assert sim.autopilot.counters["stale_setpoints"] == 2  # the 1980 and the 1200
+        assert sim.autopilot.counters["setpoint_streams_restarted"] == 2  # 500, 15000
+
+
+@pytest.mark.timeout(30)
+def test_one_leftover_setpoint_stamped_later_does_not_lock_the_next_stream_out() -> None:
+    """A stray setpoint stamped 9 s from the ground station's own ids (a previous run, a
+    script), then a fresh stream whose clock starts near 0: OFFBOARD is granted and the
+    new stream is flown (it was refused as 'no setpoint stream' for every stamp < 9 s)."""
+    with sitl_thread(speed=SPEED) as (sim, gcs):
+        send = gcs.mav.set_position_target_local_ned_send
+        send(9000, 1, 1, 1, POSITION_ONLY_MASK, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+        end = time.monotonic() + 1.5 / SPEED
+        stamp = 100
+        while time.monotonic() < end:
+            send(stamp, 1, 1, 1, POSITION_ONLY_MASK, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+            stamp += 50
+            time.sleep(0.05 / SPEED)
+        assert command(gcs, 176, 1, 6, 0) == 0  # OFFBOARD
+        assert sim.autopilot.counters["stale_setpoints"] == 0
