@@ -7,12 +7,21 @@ The defect (pymavlink 2.4.x ``MAVLink.check_signature``): it records the stream'
 timestamp *before* it verifies the HMAC, so one forged packet stamped in the future
 makes every genuine packet after it look like a replay. ``enable_signing`` installs a
 check that verifies first and only then stores the timestamp.
+
+Replay protection across restarts (``SigningState``): the newest timestamp of every
+stream (link id, system, component) and our own are kept in a file beside the key
+(``KEY.timestamps``), written every ``STATE_SAVE_PERIOD_S`` while they change and on
+exit, and read back at start, as ArduPilot keeps its signing timestamp in storage
+(GCS_Signing.cpp: every 30 s and on GPS time; ArduPilot keeps one timestamp, not one per
+stream, so a packet less than a minute old passes its new-stream rule after a reboot).
 """
 
 from __future__ import annotations
 
 import hashlib
 import hmac
+import json
+import os
 import struct
 import time
 import types
@@ -25,6 +34,8 @@ from typing import Any
 _EPOCH_2015_S = 1420070400
 _ONE_MINUTE_TICKS = 6000 * 1000
 _UNPACK_TS = struct.Struct("<IH")
+STATE_SAVE_PERIOD_S = 1.0  # wall seconds between writes of the timestamps, while they change
+STATE_FORMAT = "mintraj-signing-timestamps/1"
 
 
 class SigningKeyError(ValueError):
@@ -142,3 +153,79 @@ def enable_signing_mav(mav: Any, key: bytes, sign_outgoing: bool = True,
     mav.signing.link_id = link_id
     mav.signing.timestamp = now_ticks()
     mav.check_signature = types.MethodType(_verified_first, mav)
+
+
+def signing_state_path(key_path: str | Path) -> Path:
+    """Where the timestamps of ``key_path``'s links are kept: beside it, ``KEY.timestamps``."""
+    p = Path(key_path)
+    return p.with_name(p.name + ".timestamps")
+
+
+class SigningState:
+    """The replay state of one signed MAVLink object, kept in a file across restarts.
+
+    ``load()`` at start (a missing file is a first start; an unreadable one is refused:
+    starting without it would let old packets replay), ``maybe_save()`` as often as
+    convenient (it writes at most every STATE_SAVE_PERIOD_S, and only when something
+    changed), ``save()`` on exit. Writes go to a temporary file renamed over the old one,
+    so a crash leaves the previous state whole. What is not protected: a stream first
+    heard, or packets taken, in the last save period before a crash (SIGKILL, power
+    loss) may be replayed after the restart, within the MAVLink new-stream minute.
+    """
+
+    def __init__(self, mav: Any, path: str | Path) -> None:
+        self.mav = mav
+        self.path = Path(path)
+        self._saved: tuple[int, tuple[tuple[int, int, int, int], ...]] | None = None
+        self._last_save_s = -float("inf")
+
+    def _snapshot(self) -> tuple[int, tuple[tuple[int, int, int, int], ...]]:
+        signing = self.mav.signing
+        streams = tuple(sorted((int(k[0]), int(k[1]), int(k[2]), int(v))
+                               for k, v in signing.stream_timestamps.items()))
+        return int(signing.timestamp), streams
+
+    def load(self) -> int:
+        """Restore the timestamps (ours: never behind the wall clock); returns how many
+        streams came back. SigningKeyError (exit 2) for a file that cannot be read."""
+        try:
+            raw = self.path.read_text()
+        except FileNotFoundError:
+            return 0
+        except OSError as err:
+            raise SigningKeyError(f"cannot read signing timestamps {self.path}: "
+                                  f"{err.strerror or err}") from None
+        try:
+            data = json.loads(raw)
+            if data.get("format") != STATE_FORMAT:
+                raise ValueError(f"format {data.get('format')!r}")
+            stored = int(data["timestamp"])
+            streams = {(int(a), int(b), int(c)): int(t) for a, b, c, t in data["streams"]}
+        except (ValueError, KeyError, TypeError) as err:
+            raise SigningKeyError(
+                f"signing timestamps {self.path} unreadable ({err}): expected "
+                f"{STATE_FORMAT}; remove the file only if replays of old packets are "
+                "acceptable") from None
+        signing = self.mav.signing
+        signing.timestamp = max(int(signing.timestamp), stored, now_ticks())
+        for key, stamp in streams.items():
+            signing.stream_timestamps[key] = max(stamp, signing.stream_timestamps.get(key, 0))
+        self._saved = self._snapshot()
+        return len(streams)
+
+    def save(self) -> None:
+        """Write the timestamps now (atomically: a temporary file, then a rename)."""
+        snapshot = self._snapshot()
+        self._last_save_s = time.monotonic()
+        if snapshot == self._saved:
+            return
+        text = json.dumps({"format": STATE_FORMAT, "timestamp": snapshot[0],
+                           "streams": [list(s) for s in snapshot[1]]})
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, self.path)
+        self._saved = snapshot
+
+    def maybe_save(self) -> None:
+        if time.monotonic() - self._last_save_s >= STATE_SAVE_PERIOD_S:
+            self.save()

@@ -8,7 +8,7 @@ import sys
 from typing import Any
 
 from mavio.connection import ConnectionStringError, parse_connection
-from mavio.signing import SigningKeyError, load_key
+from mavio.signing import SigningKeyError, load_key, signing_state_path
 from sitl.environment import EnvironmentConfig, wind_from
 from sitl.runner import AUTOPILOTS, VEHICLES, Sitl, SitlConfig, SitlConfigError
 
@@ -46,7 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of gusts and noise")
     p.add_argument("--signing-key", metavar="FILE",
                    help="MAVLink 2 signing key file (passphrase, 64 hex digits or 32 bytes); "
-                        "unsigned, wrong-key and replayed packets are then rejected")
+                        "unsigned, wrong-key and replayed packets are then rejected; the "
+                        "replay timestamps are kept beside it in FILE.timestamps")
     p.add_argument("--log", metavar="TRUTH.MCAP", help="write the ground truth to MCAP")
     p.add_argument("--plan", metavar="PLAN.JSON",
                    help="feed the plan's controls forward (HeLion), aligned with the start "
@@ -65,7 +66,9 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         raise SitlUsageError(f"--mavlink: the SITL speaks UDP; expected udpin:// or "
                              f"udpout://, got {args.mavlink!r}")
     key = None
+    state_path = None
     if args.signing_key:
+        state_path = str(signing_state_path(args.signing_key))
         try:
             key = load_key(args.signing_key)
         except SigningKeyError as err:
@@ -78,7 +81,7 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         return SitlConfig(vehicle=args.vehicle, mavlink=str(spec), autopilot=args.autopilot,
                           speed=args.speed, environment=env, signing_key=key,
                           log_path=args.log, plan_path=args.plan, test_hooks=args.test_hooks,
-                          system_id=args.sysid)
+                          system_id=args.sysid, signing_state_path=state_path)
     except SitlConfigError:
         raise
     except ValueError as err:

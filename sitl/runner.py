@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from mavio.signing import SigningKeyError, SigningState
 from sitl.autopilot import TICK_S, Autopilot, AutopilotConfig
 from sitl.environment import Environment, EnvironmentConfig
 from sitl.link import UdpLink
@@ -72,6 +73,9 @@ class SitlConfig:
     plan_path: str | None = None
     test_hooks: bool = False
     system_id: int = 1
+    # With a signing key: the file its links' replay timestamps are kept in across
+    # restarts (mavio.signing.SigningState; the CLI uses KEY.timestamps). None: none kept.
+    signing_state_path: str | None = None
 
     def __post_init__(self) -> None:
         if self.vehicle not in VEHICLES:
@@ -144,6 +148,14 @@ class Sitl:
             AutopilotConfig(ardupilot=config.autopilot == "ardupilot",
                             system_id=config.system_id, test_hooks=config.test_hooks,
                             signing_key=config.signing_key), feed_forward=ff)
+        self.signing_state: SigningState | None = None
+        if config.signing_key is not None and config.signing_state_path is not None:
+            self.signing_state = SigningState(self.autopilot.mav, config.signing_state_path)
+            try:
+                self.signing_state.load()
+            except SigningKeyError as err:
+                self.link.close()
+                raise SitlConfigError(str(err)) from None
         self._sinks: list[Callable[[TruthSample], None]] = []
         if truth_sink is not None:
             self._sinks.append(truth_sink)
@@ -182,6 +194,8 @@ class Sitl:
         self.close()
 
     def close(self) -> None:
+        if self.signing_state is not None:
+            self.signing_state.save()  # on exit, as well as every second of the run
         self.link.close()
         if self._recorder is not None:
             self._recorder.close()
@@ -227,6 +241,8 @@ class Sitl:
                     ap.handle_datagram(data)
                 if len(batch) < RX_BATCH or time.monotonic() > rx_deadline:
                     break
+            if self.signing_state is not None:
+                self.signing_state.maybe_save()
             now = time.monotonic()
             target = sim0 + (now - wall0) * speed
             if lockstep and now - ap.newest_setpoint_wall_s < LOCKSTEP_IDLE_S:

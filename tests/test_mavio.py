@@ -26,3 +26,35 @@ def test_serial_parses_device_and_baud():
 def test_malformed_connection_strings_name_the_grammar(text):
     with pytest.raises(ConnectionStringError, match=r"udpin|range|destination|serial"):
         parse_connection(text)
+
+
+def test_signing_state_round_trips_and_refuses_a_damaged_file(tmp_path):
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from mavio.signing import (
+        SigningKeyError,
+        SigningState,
+        enable_signing_mav,
+        key_from_passphrase,
+        now_ticks,
+        signing_state_path,
+    )
+
+    key = key_from_passphrase("state")
+    path = signing_state_path(tmp_path / "vehicle.key")
+    assert path.name == "vehicle.key.timestamps"
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    enable_signing_mav(mav, key)
+    ahead = now_ticks() + 10 * 6_000_000  # a stream ten minutes ahead of the clock
+    mav.signing.stream_timestamps[(0, 255, 190)] = ahead
+    SigningState(mav, path).save()
+    fresh = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    enable_signing_mav(fresh, key)
+    assert SigningState(fresh, path).load() == 1
+    assert fresh.signing.stream_timestamps[(0, 255, 190)] == ahead
+    assert fresh.signing.timestamp >= mav.signing.timestamp
+    assert SigningState(fresh, tmp_path / "none.timestamps").load() == 0  # a first start
+    path.write_text('{"format": "mintraj-signing-timestamps/1", "timestamp": ')
+    with pytest.raises(SigningKeyError, match="unreadable") as err:
+        SigningState(fresh, path).load()
+    assert err.value.exit_code == 2 and "\n" not in str(err.value)

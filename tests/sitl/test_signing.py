@@ -133,3 +133,66 @@ def test_the_gate_before_the_parser_keeps_everything_the_parser_would_accept(
         assert gate, f"the gate dropped a datagram the parser accepts: {pieces}"
     if "genuine" not in pieces:
         assert not gate, f"the gate passed a datagram with no fresh signed frame: {pieces}"
+
+
+def _signed_arm(key: bytes, arm: bool) -> bytes:
+    """A signed COMPONENT_ARM_DISARM from GCS 255/190, link 0, stamped now."""
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    enable_signing_mav(mav, key)
+    return bytes(mav.command_long_encode(1, 1, 400, 0, 1.0 if arm else 0.0, 0, 0, 0, 0, 0, 0)
+                 .pack(mav))
+
+
+def _armed_after(gcs, raw: socket.socket, port: int, datagram: bytes) -> tuple[int, bool]:  # type: ignore[no-untyped-def]
+    """(ACKs for ARM_DISARM, armed in the next heartbeat) after sending ``datagram``."""
+    while gcs.recv_match(blocking=False) is not None:
+        pass
+    raw.sendto(datagram, ("127.0.0.1", port))
+    acks = 0
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        m = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+        acks += m is not None and m.command == 400
+    hb = wait_for(gcs, "HEARTBEAT", 5.0, lambda m: m.get_srcComponent() == 1)
+    return acks, bool(hb.base_mode & 128)
+
+
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize("stop", ["clean", "sigkill"])
+def test_a_signed_arm_replayed_after_a_vehicle_restart_is_refused(tmp_path, stop: str) -> None:  # type: ignore[no-untyped-def]
+    """A genuine signed ARM captured off the wire, replayed within a minute of a vehicle
+    restart (clean exit, or SIGKILL after the once-a-second save): refused, and the
+    vehicle stays disarmed; a fresh signed command still works. Before the timestamps
+    were kept beside the key (KEY.timestamps) the replay armed the vehicle."""
+    import signal
+
+    from tests.gcs.rig import SitlProcess
+
+    key_file = tmp_path / "vehicle.key"
+    key_file.write_text("mintraj sitl test key")
+    port = free_udp_port()
+    gcs = open_connection(f"udpin://127.0.0.1:{port}", 255, 190)
+    enable_signing(gcs, KEY, sign_outgoing=True)
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    raw.bind(("127.0.0.1", 0))
+    captured = _signed_arm(KEY, True)
+    signed = ("--signing-key", str(key_file))
+    try:
+        with SitlProcess(port, extra=signed) as sitl:
+            wait_for(gcs, "HEARTBEAT", 10.0)
+            assert _armed_after(gcs, raw, sitl.port, captured) == (1, True)
+            assert _armed_after(gcs, raw, sitl.port, _signed_arm(KEY, False)) == (1, False)
+            if stop == "sigkill":
+                time.sleep(1.5)  # past one periodic save
+                assert sitl.proc is not None
+                sitl.proc.send_signal(signal.SIGKILL)
+                sitl.proc.wait(5)
+        assert (tmp_path / "vehicle.key.timestamps").exists()
+        with SitlProcess(port, extra=signed) as sitl:
+            wait_for(gcs, "HEARTBEAT", 10.0)
+            assert _armed_after(gcs, raw, sitl.port, captured) == (0, False), \
+                "the captured ARM armed the vehicle after its restart"
+            assert _armed_after(gcs, raw, sitl.port, _signed_arm(KEY, True)) == (1, True)
+    finally:
+        raw.close()
+        gcs.close()
