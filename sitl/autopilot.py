@@ -357,7 +357,8 @@ class Autopilot(Telemetry):
         if mode == Mode.OFFBOARD and not self.config.ardupilot:
             sp = self.setpoint
             if sp is None or now - sp.received_s > self.params_loss_s():
-                self.text(SEV_WARNING, "Offboard denied: no setpoint stream", "ob", 1.0)
+                self.text(SEV_WARNING, f"Offboard denied: no setpoint in "
+                          f"{self.params_loss_s():g} s", "ob", 1.0)
                 return DENIED
         if mode == Mode.MISSION and not self.mission.items:
             self.text(SEV_WARNING, "Mission denied: no mission uploaded", "mis", 1.0)

@@ -2,7 +2,13 @@
 
 PX4 names for the PX4 face, ArduCopter names for the ArduPilot face (defaults are the
 autopilots' own unless marked "SITL"; meanings from the PX4 and ArduPilot parameter
-references). Parameter values travel in PARAM_VALUE's float field: PX4 packs INT32
+references). Ranges are the autopilots' own metadata (PX4's @min/@max in its
+*_params.c, ArduPilot's Range) unless marked "SITL range"; a PARAM_SET outside its
+range, or not finite, is refused with a STATUSTEXT and the old value echoed in
+PARAM_VALUE (PX4 answers every PARAM_SET with the value it now holds). PX4's firmware
+itself does not enforce its metadata; where a value inside it would disable what it
+configures, the SITL refuses it too and says so (COM_OF_LOSS_T = 0).
+Parameter values travel in PARAM_VALUE's float field: PX4 packs INT32
 values bytewise into it (MAVSDK expects this from PX4: MAV_PROTOCOL_CAPABILITY_PARAM_
 ENCODE_BYTEWISE), ArduPilot casts them to float (PARAM_ENCODE_C_CAST).
 """
@@ -28,21 +34,26 @@ class ParamSpec:
 
 
 PX4_PARAMS = (
-    ParamSpec("COM_OF_LOSS_T", 1.0, REAL32, 0.0, 60.0,
+    # PX4: @min 0 @max 60 @increment 0.01. At 0 PX4 never finds a setpoint recent
+    # (offboardCheck.cpp: now < timestamp + COM_OF_LOSS_T), so OFFBOARD is denied for
+    # good: refused here below one increment.
+    ParamSpec("COM_OF_LOSS_T", 1.0, REAL32, 0.01, 60.0,
               "s without offboard setpoints before the offboard-loss failsafe"),
     ParamSpec("COM_OBL_RC_ACT", 5, INT32, 0, 7,
               "offboard-loss action: 0 position, 1 altitude, 2 manual (all: hold here), "
               "3 return, 4 land, 5 hold, 6 terminate, 7 disarm (SITL default 5: hold)"),
     ParamSpec("COM_DISARM_LAND", 2.0, REAL32, -1.0, 20.0,
-              "s on the ground after landing before auto-disarm (<= 0: never)"),
-    ParamSpec("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.0, 100.0, "takeoff altitude above home, m"),
+              "s on the ground after landing before auto-disarm (<= 0: never; SITL range)"),
+    ParamSpec("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.0, 100.0,
+              "takeoff altitude above home, m (PX4 @min 0; maximum: SITL range)"),
     ParamSpec("NAV_ACC_RAD", 0.5, REAL32, 0.05, 200.0,
               "waypoint acceptance radius, m (SITL default; PX4's is 10)"),
-    ParamSpec("MPC_XY_CRUISE", 5.0, REAL32, 0.5, 20.0, "cruise speed in auto modes, m/s"),
+    ParamSpec("MPC_XY_CRUISE", 5.0, REAL32, 3.0, 20.0, "cruise speed in auto modes, m/s"),
     ParamSpec("MPC_Z_V_AUTO_UP", 2.0, REAL32, 0.5, 8.0, "climb speed in auto modes, m/s"),
     ParamSpec("MPC_Z_V_AUTO_DN", 1.5, REAL32, 0.5, 4.0, "descent speed in auto modes, m/s"),
-    ParamSpec("MPC_ACC_HOR", 3.0, REAL32, 0.5, 10.0, "horizontal acceleration, auto, m/s^2"),
-    ParamSpec("MPC_LAND_SPEED", 0.7, REAL32, 0.2, 3.0, "landing descent speed, m/s"),
+    ParamSpec("MPC_ACC_HOR", 3.0, REAL32, 2.0, 15.0, "horizontal acceleration, auto, m/s^2"),
+    ParamSpec("MPC_LAND_SPEED", 0.7, REAL32, 0.6, 3.0,
+              "landing descent speed, m/s (PX4 @min 0.6; maximum: SITL range)"),
     ParamSpec("RTL_RETURN_ALT", 10.0, REAL32, 0.0, 150.0,
               "return altitude above home, m (SITL default; PX4's is 60)"),
     ParamSpec("MAV_SYS_ID", 1, INT32, 1, 250, "system id (takes effect on restart)"),

@@ -39,6 +39,30 @@ def test_parameter_list_read_set_and_refusals() -> None:
 
 
 @pytest.mark.timeout(30)
+def test_out_of_range_parameters_are_refused_with_the_old_value_echoed() -> None:
+    """PX4's own ranges: COM_OF_LOSS_T 0 and -0.0 (inside PX4's metadata, but at 0 no
+    setpoint is ever recent and OFFBOARD is denied for good), MPC_XY_CRUISE under PX4's
+    3 m/s: each refused, the old value echoed, a STATUSTEXT naming the range; and
+    OFFBOARD still comes up afterwards."""
+    from tests.sitl.helpers import POSITION_ONLY_MASK
+
+    with sitl_thread(speed=2.0) as (sim, gcs):
+        gcs.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 0.0, 9)
+        text = wait_for(gcs, "STATUSTEXT", 5.0, lambda m: "COM_OF_LOSS_T" in m.text)
+        assert "expected 0.01..60, got 0" in text.text
+        for name, bad, old in (("COM_OF_LOSS_T", 0.0, 1.0), ("COM_OF_LOSS_T", -0.0, 1.0),
+                               ("COM_OF_LOSS_T", 60.5, 1.0), ("MPC_XY_CRUISE", 1.0, 5.0)):
+            gcs.mav.param_set_send(1, 1, name.encode(), bad, 9)
+            echo = wait_for(gcs, "PARAM_VALUE", 5.0, lambda m, n=name: m.param_id == n)
+            assert echo.param_value == old, (name, bad)
+            assert sim.autopilot.params[name] == old
+        for _ in range(10):
+            gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, POSITION_ONLY_MASK, 0, 0, 0,
+                                                       0, 0, 0, 0, 0, 0, 0, 0)
+        assert command(gcs, 176, 1, 6, 0) == 0  # OFFBOARD
+
+
+@pytest.mark.timeout(30)
 @pytest.mark.parametrize("hooks", [True, False])
 def test_user_1_teleports_only_with_test_hooks(hooks: bool) -> None:
     with sitl_thread(speed=2.0, test_hooks=hooks) as (_sim, gcs):
