@@ -1,11 +1,14 @@
-"""FlightRecorder: one crash-safe MCAP file per flight (topics in logs/topics.py).
+"""FlightRecorder: one crash-safe MCAP file per flight (topics in logs/topics.py), and the
+same messages to any live sinks (logs/live.py: a Foxglove WebSocket server).
 
 Use::
 
     from logs.recorder import FlightRecorder
 
     with FlightRecorder("flight.mcap", metadata={"setup": {"vehicle": "sitl"}}) as rec:
-        rec.attach_plan(plan)                  # attachment + /plan/path + "planner" metadata
+        rec.attach_plan(plan)                  # attachment, /plan/path, /scene/plan, metadata
+        rec.origin_offset((n, e, d))           # local_ned = plan_ned + this (on /tf)
+        rec.phase("arm", "arming")             # /flight/phase, when the procedure moves on
         rec.mavlink(msg, "tx")                 # every MAVLink message sent ...
         rec.mavlink(msg, "rx")                 # ... and received (pymavlink MAVLink_message)
         rec.reference(t_plan_s=..., position_ned_m=..., velocity_ned_m_s=...,
@@ -47,6 +50,21 @@ do not bias it.
 Until the first vehicle stamp arrives, the estimate is the host time elapsed since the
 recorder was opened. Methods taking ``vehicle_time_s`` use it as given.
 
+Channels: one description, logs/topics.py, for the file and the sinks. A channel is
+declared (Schema and Channel records, written before the chunk holding its first message)
+when its first message is written, so a file declares only topics it has messages on.
+``FlightRecorder(None, sinks=[...])`` writes no file, only to the sinks. A sink's
+``write(topic, log_time_ns, data, latch)`` is called under the recorder's lock and must
+not block (the live server queues and drops); ``latch`` names messages a viewer joining
+later still needs (the static frames, the plan's scene, the trail so far).
+
+Frames (logs/topics.py): the static ``/tf`` world -> local_ned at open, local_ned ->
+plan_ned by ``origin_offset()``, local_ned -> body_frd with each LOCAL_POSITION_NED
+(oriented by the latest ATTITUDE). The plan's path and scene are in plan_ned; telemetry,
+setpoints and references in local_ned; the vehicle arrow in body_frd; the flown trail
+(``/scene/trail``, one segment per second of vehicle time, points 0.1 s apart) in
+local_ned.
+
 Crash safety: chunks are small (``chunk_size`` bytes, default 32 KiB) and the open chunk
 is written out at least every ``flush_interval_s`` (default 0.25 s; a background thread
 does it while the recorder is idle), so a process killed with SIGKILL loses at most the
@@ -71,13 +89,14 @@ import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
+from logs import scene
 from logs import topics as T
 from logs.mcap_file import McapFileWriter
 from mavio.vehicle_clock import VehicleClock
 from planner.plan import Plan
 from planner.plan import json_safe as _json_safe
 
-__all__ = ["FlightRecorder", "RecorderClosedError"]
+__all__ = ["FlightRecorder", "MessageSink", "RecorderClosedError"]
 
 LIBRARY = "mintraj-logs/1"
 _MAV_TYPE_GCS = 6
@@ -89,6 +108,9 @@ _F32X6 = struct.Struct("<6f")
 _SENDER_CLOCK = frozenset({"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT",
                            "SET_ATTITUDE_TARGET"})
 _IDENTITY_Q = '{"x":0.0,"y":0.0,"z":0.0,"w":1.0}'
+_LATCH_STATIC_TF = "tf/static"
+TRAIL_STEP_NS = 100_000_000  # a trail point every 0.1 s of vehicle time ...
+TRAIL_SEGMENT_NS = 1_000_000_000  # ... and a segment every second
 
 
 class MavlinkMessage(Protocol):
@@ -97,6 +119,13 @@ class MavlinkMessage(Protocol):
     def get_type(self) -> str: ...
     def get_msgbuf(self) -> bytes | bytearray: ...
     def get_msgId(self) -> int: ...
+
+
+class MessageSink(Protocol):
+    """Where else the recorder's messages go (logs/live.py); ``write`` must not block."""
+
+    def write(self, topic: T.Topic, log_time_ns: int, data: bytes, latch: str | None) -> None:
+        ...
 
 
 class RecorderClosedError(RuntimeError):
@@ -164,33 +193,28 @@ def _metadata_strings(values: Mapping[str, Any]) -> dict[str, str]:
 class FlightRecorder:
     """Writes one flight to ``path`` (see the module docstring for topics and times)."""
 
-    def __init__(self, path: str | Path, metadata: Mapping[str, Mapping[str, Any]] | None = None,
+    def __init__(self, path: str | Path | None,
+                 metadata: Mapping[str, Mapping[str, Any]] | None = None,
                  *, chunk_size: int = 32 * 1024, flush_interval_s: float = 0.25,
-                 compression: str = "zstd", vehicle_clock_rate: float = 1.0) -> None:
+                 compression: str = "zstd", vehicle_clock_rate: float = 1.0,
+                 sinks: Sequence[MessageSink] = ()) -> None:
         if compression not in ("zstd", "lz4", "none"):
             raise ValueError(f"compression must be zstd, lz4 or none, got {compression!r}")
         if flush_interval_s <= 0:
             raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s}")
-        self.path = Path(path)
+        self.path = None if path is None else Path(path)
+        self._sinks = tuple(sinks)
         self._lock = threading.Lock()
         self._closed = False
-        self._file = open(self.path, "wb")  # noqa: SIM115  (closed in close())
-        self._writer = McapFileWriter(self._file, chunk_size=chunk_size,
-                                      compression="" if compression == "none" else compression)
-        self._writer.start(profile=T.PROFILE, library=LIBRARY)
+        self._file: Any = None
+        self._writer: McapFileWriter | None = None
+        if self.path is not None:
+            self._file = open(self.path, "wb")  # noqa: SIM115  (closed in close())
+            self._writer = McapFileWriter(
+                self._file, chunk_size=chunk_size,
+                compression="" if compression == "none" else compression)
+            self._writer.start(profile=T.PROFILE, library=LIBRARY)
         self._channels: dict[str, int] = {}
-        for topic in T.ALL_TOPICS:
-            schema_id = self._writer.register_schema(topic.schema_name, T.SCHEMA_ENCODING,
-                                                     topic.schema_bytes)
-            self._channels[topic.name] = self._writer.register_channel(
-                topic.name, T.MESSAGE_ENCODING, schema_id)
-        self._ch_raw = self._channels[T.MAVLINK_RAW.name]
-        self._ch_setpoint = self._channels[T.SETPOINT.name]
-        self._ch_local = self._channels[T.LOCAL_POSITION.name]
-        self._ch_pose = self._channels[T.VEHICLE_POSE.name]
-        self._ch_att = self._channels[T.ATTITUDE.name]
-        self._ch_mode = self._channels[T.MODE.name]
-        self._ch_events = self._channels[T.EVENTS.name]
 
         self._flush_interval_ns = int(flush_interval_s * 1e9)
         self._wall0_ns = time.time_ns()
@@ -204,25 +228,30 @@ class FlightRecorder:
         self._modes: dict[int, tuple[int, int]] = {}
         self._packer = mavlink2.MAVLink(None, srcSystem=0, srcComponent=0)
         self.message_count = 0
+        self.origin_offset_ned_m: tuple[float, float, float] | None = None
+        self._phase = ""
+        self._vehicle_drawn = False
+        self._trail: list[tuple[float, float, float]] = []
+        self._trail_last_ns = -TRAIL_STEP_NS
+        self._trail_start_ns = 0
+        self._trail_segments = 0
 
-        self._writer.add_metadata(T.METADATA_RECORDER, {
+        self._add_metadata(T.METADATA_RECORDER, {
             "library": LIBRARY, "opened_unix_ns": str(self._wall0_ns),
-            "frames": "ned: local NED (m); world: ENU, Z up",
+            "frames": "world (ENU, Z up) > local_ned (vehicle local NED, m) > plan_ned "
+                      "(the plan's NED, translated by the origin offset), body_frd",
             "times": "log_time: host wall clock ns; publish_time and timestamp: vehicle time",
         })
         for name, values in (metadata or {}).items():
-            self._writer.add_metadata(str(name), _metadata_strings(values))
-        x, y, z, w = T.NED_IN_ENU_QUATERNION_XYZW
-        self._write(self._channels[T.TF.name], self._log_time(None), 0, (
-            f'{{"timestamp":{_stamp(0)},"parent_frame_id":"{T.FRAME_WORLD_ENU}",'
-            f'"child_frame_id":"{T.FRAME_NED}",'
-            f'"translation":{{"x":0.0,"y":0.0,"z":0.0}},'
-            f'"rotation":{{"x":{x!r},"y":{y!r},"z":{z!r},"w":{w!r}}}}}'))
-        self._flush_locked(time.monotonic_ns())
+            self._add_metadata(str(name), _metadata_strings(values))
+        self._static_frames(self._log_time(None))
+        if self._writer is not None:
+            self._flush_locked(time.monotonic_ns())
 
         self._stop = threading.Event()
         self._flusher = threading.Thread(target=self._flush_loop, name="mcap-flush", daemon=True)
-        self._flusher.start()
+        if self._writer is not None:
+            self._flusher.start()
 
     # ---- context manager -----------------------------------------------------------
     def __enter__(self) -> FlightRecorder:
@@ -251,19 +280,39 @@ class FlightRecorder:
         return self._vehicle_clock.now(log_ns)
 
     # ---- writing -------------------------------------------------------------------
-    def _write(self, channel: int, log_ns: int, vehicle_ns: int, data: str) -> None:
+    def _write(self, topic: T.Topic, log_ns: int, vehicle_ns: int, data: str,
+               latch: str | None = None) -> None:
         if self._closed:
-            raise RecorderClosedError(f"recorder for {self.path} is closed")
-        self._writer.add_message(channel, log_ns, data.encode(), vehicle_ns)
+            raise RecorderClosedError(f"recorder for {self.path or 'the live view'} is closed")
+        raw = data.encode()
+        writer = self._writer
+        if writer is not None:
+            channel = self._channels.get(topic.name)
+            if channel is None:
+                schema_id = writer.register_schema(topic.schema_name, T.SCHEMA_ENCODING,
+                                                   topic.schema_bytes)
+                channel = self._channels[topic.name] = writer.register_channel(
+                    topic.name, T.MESSAGE_ENCODING, schema_id)
+            writer.add_message(channel, log_ns, raw, vehicle_ns)
+            self._dirty = True
+        for sink in self._sinks:
+            sink.write(topic, log_ns, raw, latch)
         self.message_count += 1
-        self._dirty = True
+
+    def _add_metadata(self, name: str, values: dict[str, str]) -> None:
+        if self._writer is not None:
+            self._writer.add_metadata(name, values)
 
     def _maybe_flush(self) -> None:
+        if self._writer is None:
+            return
         mono = time.monotonic_ns()
         if mono - self._last_flush_mono_ns >= self._flush_interval_ns:
             self._flush_locked(mono)
 
     def _flush_locked(self, mono_ns: int) -> None:
+        if self._writer is None:
+            return
         self._writer.flush()
         self._last_flush_mono_ns = mono_ns
         self._dirty = False
@@ -289,18 +338,24 @@ class FlightRecorder:
         with self._lock:
             if self._closed:
                 return
+            if self._trail:
+                self._trail_flush(self._last_log_ns)
             self._closed = True
             try:
-                self._writer.finish()
+                if self._writer is not None:
+                    self._writer.finish()
             finally:
-                self._file.close()
-        if self._flusher is not threading.current_thread():
+                if self._file is not None:
+                    self._file.close()
+        if self._flusher.is_alive() and self._flusher is not threading.current_thread():
             self._flusher.join(timeout=5)
 
     # ---- plan ----------------------------------------------------------------------
     def attach_plan(self, plan: Plan, *, path_step_s: float = 0.1,
-                    log_time_ns: int | None = None) -> None:
-        """Plan JSON as attachment, its path as ``/plan/path``, its settings as metadata."""
+                    log_time_ns: int | None = None) -> tuple[str, ...]:
+        """Plan JSON as attachment, its path as ``/plan/path`` and its scene (path,
+        start, goal, waypoints, obstacles) as ``/scene/plan``, both in ``plan_ned``; its
+        settings as metadata. Returns notes on what the scene could not draw."""
         text = plan.to_json()
         times = np.unique(np.append(np.arange(0.0, plan.tf_s, path_step_s), plan.tf_s))
         positions = plan.position_ned_m(times)
@@ -314,17 +369,94 @@ class FlightRecorder:
             "segment_count": len(plan.segments), "converged": plan.converged,
             "problem": plan.problem, "solver": plan.solver, "validation": plan.validation,
         }
+        plan_scene, notes = scene.plan_scene(plan)
         with self._lock:
             log_ns = self._log_time(log_time_ns)
             vehicle_ns = self._vehicle_now(log_ns)
-            self._writer.add_attachment(create_time=self._wall0_ns, log_time=log_ns,
-                                        name=T.PLAN_ATTACHMENT_NAME,
-                                        media_type=T.PLAN_MEDIA_TYPE, data=text.encode())
-            self._writer.add_metadata(T.METADATA_PLANNER, _metadata_strings(settings))
-            self._write(self._channels[T.PLAN_PATH.name], log_ns, vehicle_ns,
-                        f'{{"timestamp":{_stamp(vehicle_ns)},"frame_id":"{T.FRAME_NED}",'
-                        f'"poses":[{poses}]}}')
+            if self._writer is not None:
+                self._writer.add_attachment(create_time=self._wall0_ns, log_time=log_ns,
+                                            name=T.PLAN_ATTACHMENT_NAME,
+                                            media_type=T.PLAN_MEDIA_TYPE, data=text.encode())
+            self._add_metadata(T.METADATA_PLANNER, _metadata_strings(settings))
+            self._write(T.PLAN_PATH, log_ns, vehicle_ns,
+                        f'{{"timestamp":{_stamp(vehicle_ns)},"frame_id":"{T.FRAME_PLAN_NED}",'
+                        f'"poses":[{poses}]}}', latch=T.PLAN_PATH.name)
+            self._write(T.SCENE_PLAN, log_ns, vehicle_ns, plan_scene, latch=T.SCENE_PLAN.name)
+            for note in notes:
+                self._write_log(log_ns, vehicle_ns, T.LOG_LEVELS["warning"], f"scene: {note}",
+                                "mintraj")
             self._flush_locked(time.monotonic_ns())
+        return notes
+
+    # ---- frames and phases ----------------------------------------------------------
+    def _static_frames(self, log_ns: int) -> None:
+        """``/tf`` world -> local_ned, and local_ned -> plan_ned once the offset is known."""
+        x, y, z, w = T.NED_IN_ENU_QUATERNION_XYZW
+        zero = _stamp(0)
+        transforms = [
+            f'{{"timestamp":{zero},"parent_frame_id":"{T.FRAME_WORLD_ENU}",'
+            f'"child_frame_id":"{T.FRAME_LOCAL_NED}","translation":{{"x":0.0,"y":0.0,'
+            f'"z":0.0}},"rotation":{{"x":{x!r},"y":{y!r},"z":{z!r},"w":{w!r}}}}}']
+        if self.origin_offset_ned_m is not None:
+            n, e, d = self.origin_offset_ned_m
+            transforms.append(
+                f'{{"timestamp":{zero},"parent_frame_id":"{T.FRAME_LOCAL_NED}",'
+                f'"child_frame_id":"{T.FRAME_PLAN_NED}","translation":{{"x":{_n(n)},'
+                f'"y":{_n(e)},"z":{_n(d)}}},"rotation":{_IDENTITY_Q}}}')
+        self._write(T.TF, log_ns, 0, f'{{"transforms":[{",".join(transforms)}]}}',
+                    latch=_LATCH_STATIC_TF)
+
+    def origin_offset(self, offset_ned_m: Sequence[float],
+                      log_time_ns: int | None = None) -> None:
+        """The plan's place in the vehicle's frame, as the ground station measured it:
+        local_ned = plan_ned + ``offset_ned_m`` (m), written to ``/tf`` (static)."""
+        n, e, d = (float(v) for v in offset_ned_m)
+        if not all(math.isfinite(v) for v in (n, e, d)):
+            raise ValueError(f"origin offset must be three finite numbers, got {offset_ned_m}")
+        with self._lock:
+            self.origin_offset_ned_m = (n, e, d)
+            self._static_frames(self._log_time(log_time_ns))
+            self._maybe_flush()
+
+    def phase(self, name: str, detail: str = "", vehicle_time_s: float | None = None,
+              log_time_ns: int | None = None) -> None:
+        """The flight procedure entering phase ``name`` (``/flight/phase``, once per change)."""
+        with self._lock:
+            if name == self._phase:
+                return
+            self._phase = name
+            log_ns = self._log_time(log_time_ns)
+            vns = self._vehicle_ns(vehicle_time_s, log_ns)
+            self._write(T.PHASE, log_ns, vns, (
+                f'{{"timestamp":{_stamp(vns)},"phase":{json.dumps(name)},'
+                f'"detail":{json.dumps(detail)}}}'), latch=T.PHASE.name)
+            self._maybe_flush()
+
+    def _trail_point(self, log_ns: int, vehicle_ns: int, x: float, y: float, z: float) -> None:
+        if not self._vehicle_drawn:
+            self._vehicle_drawn = True
+            self._write(T.SCENE_VEHICLE, log_ns, vehicle_ns, scene.vehicle_scene(vehicle_ns),
+                        latch=T.SCENE_VEHICLE.name)
+        if vehicle_ns - self._trail_last_ns < TRAIL_STEP_NS and vehicle_ns >= self._trail_last_ns:
+            return
+        self._trail_last_ns = vehicle_ns
+        if not self._trail:
+            self._trail_start_ns = vehicle_ns
+        self._trail.append((x, y, z))
+        if vehicle_ns - self._trail_start_ns >= TRAIL_SEGMENT_NS:
+            self._trail_flush(log_ns, vehicle_ns)
+
+    def _trail_flush(self, log_ns: int, vehicle_ns: int | None = None) -> None:
+        """The points gathered as one segment; the next one starts at its last point."""
+        points = self._trail
+        if len(points) >= 2:
+            k = self._trail_segments
+            self._trail_segments += 1
+            stamp = self._trail_last_ns if vehicle_ns is None else vehicle_ns
+            self._write(T.SCENE_TRAIL, log_ns, stamp,
+                        scene.trail_segment(k, np.asarray(points), stamp), latch=f"trail/{k}")
+        self._trail = points[-1:]
+        self._trail_start_ns = self._trail_last_ns
 
     # ---- MAVLink -------------------------------------------------------------------
     def mavlink(self, msg: MavlinkMessage, direction: str, log_time_ns: int | None = None) -> None:
@@ -346,7 +478,7 @@ class FlightRecorder:
             else:
                 vehicle_ns = self._vehicle_now(log_ns)
             stamp = _stamp(vehicle_ns)
-            self._write(self._ch_raw, log_ns, vehicle_ns,
+            self._write(T.MAVLINK_RAW, log_ns, vehicle_ns,
                         f'{{"timestamp":{stamp},"direction":"{direction}",'
                         f'"msgid":{msgid},"name":"{name}","data_base64":"{b64}"}}')
             if name == "SET_POSITION_TARGET_LOCAL_NED":
@@ -366,8 +498,9 @@ class FlightRecorder:
         # The wire carries float32: record the values as sent, not the sender's float64.
         values = _F32X11.unpack(_F32X11.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy,
                                              m.afz, m.yaw, m.yaw_rate))
-        self._write(self._ch_setpoint, log_ns, vehicle_ns, (
-            f'{{"timestamp":{stamp},"direction":"{direction}","sequence":{m.get_seq()},'
+        self._write(T.SETPOINT, log_ns, vehicle_ns, (
+            f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_LOCAL_NED}",'
+            f'"direction":"{direction}","sequence":{m.get_seq()},'
             f'"system_id":{m.get_srcSystem()},'
             f'"component_id":{m.get_srcComponent()},"time_boot_ms":{int(m.time_boot_ms)},'
             f'"target_system":{int(m.target_system)},'
@@ -377,13 +510,23 @@ class FlightRecorder:
 
     def _local_position(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
         values = _F32X6.unpack(_F32X6.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz))  # float32
-        self._write(self._ch_local, log_ns, vehicle_ns, (
-            f'{{"timestamp":{stamp},"time_boot_ms":{int(m.time_boot_ms)},'
+        self._write(T.LOCAL_POSITION, log_ns, vehicle_ns, (
+            f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_LOCAL_NED}",'
+            f'"time_boot_ms":{int(m.time_boot_ms)},'
             + _floats_json(_LOCAL_FIELDS, values) + "}"))
-        x, y, z = (v if v - v == 0.0 else 0.0 for v in values[:3])
-        self._write(self._ch_pose, log_ns, vehicle_ns, (
-            f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_NED}","pose":{{"position":'
-            f'{{"x":{x!r},"y":{y!r},"z":{z!r}}},"orientation":{self._attitude_q}}}}}'))
+        finite = sum(values[:3])
+        if finite - finite != 0.0:
+            return  # no pose, body frame or trail point where the position is not a number
+        x, y, z = values[:3]
+        position = f'{{"x":{x!r},"y":{y!r},"z":{z!r}}}'
+        self._write(T.VEHICLE_POSE, log_ns, vehicle_ns, (
+            f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_LOCAL_NED}","pose":{{"position":'
+            f'{position},"orientation":{self._attitude_q}}}}}'))
+        self._write(T.TF, log_ns, vehicle_ns, (
+            f'{{"transforms":[{{"timestamp":{stamp},"parent_frame_id":"{T.FRAME_LOCAL_NED}",'
+            f'"child_frame_id":"{T.FRAME_BODY_FRD}","translation":{position},'
+            f'"rotation":{self._attitude_q}}}]}}'))
+        self._trail_point(log_ns, vehicle_ns, x, y, z)
 
     def _attitude(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
         values = _F32X6.unpack(_F32X6.pack(m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed,
@@ -391,8 +534,9 @@ class FlightRecorder:
         r, p, y = values[:3]
         if math.isfinite(r + p + y):
             self._attitude_q = _q_json(_quaternion_xyzw(r, p, y))
-        self._write(self._ch_att, log_ns, vehicle_ns, (
-            f'{{"timestamp":{stamp},"time_boot_ms":{int(m.time_boot_ms)},'
+        self._write(T.ATTITUDE, log_ns, vehicle_ns, (
+            f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_LOCAL_NED}",'
+            f'"time_boot_ms":{int(m.time_boot_ms)},'
             + _floats_json(_ATTITUDE_FIELDS, values) + "}"))
 
     def _heartbeat(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
@@ -406,7 +550,7 @@ class FlightRecorder:
         mode = mavutil.mode_string_v10(m)
         armed = bool(key[0] & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
         text = f"{mode} {'armed' if armed else 'disarmed'}"
-        self._write(self._ch_mode, log_ns, vehicle_ns, (
+        self._write(T.MODE, log_ns, vehicle_ns, (
             f'{{"timestamp":{stamp},"mode":{json.dumps(mode)},'
             f'"armed":{"true" if armed else "false"},"text":{json.dumps(text)},'
             f'"base_mode":{key[0]},"custom_mode":{key[1]},"autopilot":{int(m.autopilot)}}}'))
@@ -417,7 +561,7 @@ class FlightRecorder:
                         text.rstrip("\x00"), f"vehicle {m.get_srcSystem()}")
 
     def _write_log(self, log_ns: int, vehicle_ns: int, level: int, text: str, name: str) -> None:
-        self._write(self._ch_events, log_ns, vehicle_ns, (
+        self._write(T.EVENTS, log_ns, vehicle_ns, (
             f'{{"timestamp":{_stamp(vehicle_ns)},"level":{level},"message":{json.dumps(text)},'
             f'"name":{json.dumps(name)},"file":"","line":0}}'))
 
@@ -440,8 +584,9 @@ class FlightRecorder:
         with self._lock:
             log_ns = self._log_time(log_time_ns)
             vns = self._vehicle_ns(vehicle_time_s, log_ns) + round(lead_s * 1e9)
-            self._write(self._channels[T.PLAN_REFERENCE.name], log_ns, vns, (
-                f'{{"timestamp":{_stamp(vns)},"t_plan_s":{_n(t_plan_s)},'
+            self._write(T.PLAN_REFERENCE, log_ns, vns, (
+                f'{{"timestamp":{_stamp(vns)},"frame_id":"{T.FRAME_LOCAL_NED}",'
+                f'"t_plan_s":{_n(t_plan_s)},'
                 f'"position_ned_m":{_v3(position_ned_m)},'
                 f'"velocity_ned_m_s":{_v3(velocity_ned_m_s)},'
                 f'"accel_ned_m_s2":{_v3(accel_ned_m_s2)},"yaw_rad":{_n(yaw_rad)},'
@@ -455,8 +600,9 @@ class FlightRecorder:
         with self._lock:
             log_ns = self._log_time(log_time_ns)
             vns = self._vehicle_ns(vehicle_time_s, log_ns)
-            self._write(self._channels[T.TRACKING_ERROR.name], log_ns, vns, (
-                f'{{"timestamp":{_stamp(vns)},"error_ned_m":{_v3(e)},'
+            self._write(T.TRACKING_ERROR, log_ns, vns, (
+                f'{{"timestamp":{_stamp(vns)},"frame_id":"{T.FRAME_LOCAL_NED}",'
+                f'"error_ned_m":{_v3(e)},'
                 f'"error_norm_m":{_n(math.sqrt(e[0]**2 + e[1]**2 + e[2]**2))}}}'))
             self._maybe_flush()
 
@@ -487,8 +633,9 @@ class FlightRecorder:
             log_ns = self._log_time(log_time_ns)
             vns = self._vehicle_ns(vehicle_time_s, log_ns)
             self._vehicle_clock.observe(log_ns, vns)
-            self._write(self._channels[T.TRUTH.name], log_ns, vns, (
-                f'{{"timestamp":{_stamp(vns)},"position_ned_m":{_v3(position_ned_m)},'
+            self._write(T.TRUTH, log_ns, vns, (
+                f'{{"timestamp":{_stamp(vns)},"frame_id":"{T.FRAME_LOCAL_NED}",'
+                f'"position_ned_m":{_v3(position_ned_m)},'
                 f'"velocity_ned_m_s":{_v3(velocity_ned_m_s)},'
                 f'"attitude_rpy_rad":{_v3(attitude_rpy_rad)},'
                 f'"angular_rate_frd_rad_s":{rate},"extra":{{{more}}}}}'))

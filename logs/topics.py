@@ -8,9 +8,18 @@ recognise it; the field names follow the schema definitions published in
 foxglove/foxglove-sdk ``schemas/jsonschema/*.json`` (fields we never fill, such as
 ``message_id`` and ``lineage``, are left out of our copies: they are optional there).
 
-Frames: ``ned`` is the vehicle's local NED frame (x north, y east, z down, metres);
-``world`` is ENU (x east, y north, z up), the Z-up frame Foxglove's 3-D panel expects. A
-static ``foxglove.FrameTransform`` world -> ned on ``/tf`` lets the panel draw NED data.
+Frames: one tree on ``/tf`` (``foxglove.FrameTransforms``), and every message that
+places something in space names its frame (``frame_id``)::
+
+    world (ENU: x east, y north, z up; the Z-up frame Foxglove's 3-D panel expects)
+    └── local_ned   the vehicle's local NED (x north, y east, z down, m): telemetry, setpoints
+        ├── plan_ned    the plan's NED: local_ned = plan_ned + the origin offset the ground
+        │               station measured (it flies the plan from where the vehicle stands)
+        └── body_frd    the vehicle body (x forward, y right, z down), moving with each pose
+
+world -> local_ned is a half turn (NED to ENU) and local_ned -> plan_ned a translation;
+both are static (timestamp 0). local_ned -> body_frd follows LOCAL_POSITION_NED and
+ATTITUDE.
 
 Times: every message's own ``timestamp`` (``{sec, nsec}``) is the vehicle's time (its
 ``time_boot_ms`` clock), the same as the MCAP publish_time; the MCAP log_time is the
@@ -26,8 +35,11 @@ from typing import Any
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 
-FRAME_NED = "ned"
 FRAME_WORLD_ENU = "world"
+FRAME_LOCAL_NED = "local_ned"
+FRAME_PLAN_NED = "plan_ned"
+FRAME_BODY_FRD = "body_frd"
+FRAMES = (FRAME_WORLD_ENU, FRAME_LOCAL_NED, FRAME_PLAN_NED, FRAME_BODY_FRD)
 
 # MCAP metadata record names and the plan attachment.
 METADATA_SETUP = "setup"
@@ -100,7 +112,12 @@ def _int(description: str) -> dict[str, Any]:
     return {"type": "integer", "description": description}
 
 
-def _object(title: str, description: str, properties: dict[str, Any]) -> dict[str, Any]:
+def _object(title: str, description: str, properties: dict[str, Any],
+            framed: bool = False) -> dict[str, Any]:
+    """A mintraj message: vehicle ``timestamp``, and ``frame_id`` when ``framed``."""
+    if framed:
+        properties = {"frame_id": {"type": "string", "description": "the frame of its "
+                                   "vectors (a frame on /tf)"}, **properties}
     return {
         "title": title,
         "description": description,
@@ -179,8 +196,89 @@ LOG = {
     "required": ["timestamp", "level", "message", "name", "file", "line"],
 }
 
-TF = Topic("/tf", "foxglove.FrameTransform", FRAME_TRANSFORM)
+FRAME_TRANSFORMS = {
+    "title": "foxglove.FrameTransforms",
+    "description": "An array of FrameTransform messages",
+    "type": "object",
+    "properties": {"transforms": {"type": "array", "items": FRAME_TRANSFORM}},
+    "required": ["transforms"],
+}
+
+
+def _color() -> dict[str, Any]:
+    return {"title": "foxglove.Color", "type": "object",
+            "properties": {k: {"type": "number"} for k in "rgba"}, "required": list("rgba")}
+
+
+def _primitive(title: str, fields: dict[str, Any]) -> dict[str, Any]:
+    return {"title": title, "type": "object",
+            "properties": {"pose": _pose(), **fields, "color": _color()},
+            "required": ["pose", *fields, "color"]}
+
+
+_NUMBER = {"type": "number"}
+_DURATION = {"type": "object", "title": "duration",
+             "properties": {"sec": {"type": "integer"},
+                            "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
+# foxglove.SceneUpdate with the primitives mintraj draws (triangles and models left out:
+# optional there). Enums (LinePrimitive.type, SceneEntityDeletion.type) as integers.
+SCENE_ENTITY = {
+    "title": "foxglove.SceneEntity",
+    "description": "A visual element in a 3D scene",
+    "type": "object",
+    "properties": {
+        "timestamp": _time("Timestamp of the entity"),
+        "frame_id": {"type": "string"},
+        "id": {"type": "string"},
+        "lifetime": _DURATION,
+        "frame_locked": {"type": "boolean"},
+        "metadata": {"type": "array", "items": {
+            "title": "foxglove.KeyValuePair", "type": "object",
+            "properties": {"key": {"type": "string"}, "value": {"type": "string"}}}},
+        "arrows": {"type": "array", "items": _primitive("foxglove.ArrowPrimitive", {
+            "shaft_length": _NUMBER, "shaft_diameter": _NUMBER, "head_length": _NUMBER,
+            "head_diameter": _NUMBER})},
+        "cubes": {"type": "array", "items": _primitive("foxglove.CubePrimitive", {
+            "size": _vector3()})},
+        "spheres": {"type": "array", "items": _primitive("foxglove.SpherePrimitive", {
+            "size": _vector3()})},
+        "cylinders": {"type": "array", "items": _primitive("foxglove.CylinderPrimitive", {
+            "size": _vector3(), "bottom_scale": _NUMBER, "top_scale": _NUMBER})},
+        "lines": {"type": "array", "items": _primitive("foxglove.LinePrimitive", {
+            "type": {"type": "integer", "description": "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST"},
+            "thickness": _NUMBER, "scale_invariant": {"type": "boolean"},
+            "points": {"type": "array", "items": {
+                "title": "foxglove.Point3", "type": "object",
+                "properties": {k: _NUMBER for k in "xyz"}, "required": list("xyz")}},
+            "colors": {"type": "array", "items": _color()},
+            "indices": {"type": "array", "items": {"type": "integer"}}})},
+        "texts": {"type": "array", "items": _primitive("foxglove.TextPrimitive", {
+            "billboard": {"type": "boolean"}, "font_size": _NUMBER,
+            "scale_invariant": {"type": "boolean"}, "text": {"type": "string"}})},
+    },
+    "required": ["timestamp", "frame_id", "id", "lifetime", "frame_locked", "metadata",
+                 "arrows", "cubes", "spheres", "cylinders", "lines", "texts"],
+}
+SCENE_UPDATE = {
+    "title": "foxglove.SceneUpdate",
+    "description": "An update to the entities displayed in a 3D scene",
+    "type": "object",
+    "properties": {
+        "deletions": {"type": "array", "items": {
+            "title": "foxglove.SceneEntityDeletion", "type": "object",
+            "properties": {"timestamp": _time("Only entities earlier than this are deleted"),
+                           "type": {"type": "integer", "description": "0 MATCHING_ID, 1 ALL"},
+                           "id": {"type": "string"}}}},
+        "entities": {"type": "array", "items": SCENE_ENTITY},
+    },
+    "required": ["deletions", "entities"],
+}
+
+TF = Topic("/tf", "foxglove.FrameTransforms", FRAME_TRANSFORMS)
 PLAN_PATH = Topic("/plan/path", "foxglove.PosesInFrame", POSES_IN_FRAME)
+SCENE_PLAN = Topic("/scene/plan", "foxglove.SceneUpdate", SCENE_UPDATE)
+SCENE_VEHICLE = Topic("/scene/vehicle", "foxglove.SceneUpdate", SCENE_UPDATE)
+SCENE_TRAIL = Topic("/scene/trail", "foxglove.SceneUpdate", SCENE_UPDATE)
 VEHICLE_POSE = Topic("/vehicle/pose", "foxglove.PoseInFrame", POSE_IN_FRAME)
 EVENTS = Topic("/events", "foxglove.Log", LOG)
 
@@ -195,7 +293,7 @@ PLAN_REFERENCE = Topic("/plan/reference", "mintraj.PlanReference", _object(
         "yaw_rad": _num("heading, rad, 0 = north"),
         "lead_s": _num("how early the setpoint carrying this sample was sent, s; the "
                        "record's timestamp is when it is due (gcs.latency)"),
-    }))
+    }, framed=True))
 
 SETPOINT = Topic("/setpoint", "mintraj.SetPositionTargetLocalNed", _object(
     "mintraj.SetPositionTargetLocalNed",
@@ -216,7 +314,7 @@ SETPOINT = Topic("/setpoint", "mintraj.SetPositionTargetLocalNed", _object(
             ("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
             ("afx", "m/s^2"), ("afy", "m/s^2"), ("afz", "m/s^2"), ("yaw", "rad"),
             ("yaw_rate", "rad/s"))},
-    }))
+    }, framed=True))
 
 LOCAL_POSITION = Topic("/vehicle/local_position", "mintraj.LocalPositionNed", _object(
     "mintraj.LocalPositionNed",
@@ -225,7 +323,7 @@ LOCAL_POSITION = Topic("/vehicle/local_position", "mintraj.LocalPositionNed", _o
         "time_boot_ms": _int("vehicle time_boot_ms"),
         "position_ned_m": _triple("m"),
         "velocity_ned_m_s": _triple("m/s"),
-    }))
+    }, framed=True))
 
 ATTITUDE = Topic("/vehicle/attitude", "mintraj.Attitude", _object(
     "mintraj.Attitude",
@@ -235,7 +333,7 @@ ATTITUDE = Topic("/vehicle/attitude", "mintraj.Attitude", _object(
         "roll_rad": _num("rad"), "pitch_rad": _num("rad"), "yaw_rad": _num("rad"),
         "rollspeed_rad_s": _num("rad/s"), "pitchspeed_rad_s": _num("rad/s"),
         "yawspeed_rad_s": _num("rad/s"),
-    }))
+    }, framed=True))
 
 MODE = Topic("/vehicle/mode", "mintraj.ModeChange", _object(
     "mintraj.ModeChange",
@@ -252,7 +350,7 @@ MODE = Topic("/vehicle/mode", "mintraj.ModeChange", _object(
 TRACKING_ERROR = Topic("/tracking_error", "mintraj.TrackingError", _object(
     "mintraj.TrackingError",
     "Vehicle position minus plan reference, as the ground station computed it live",
-    {"error_ned_m": _triple("m"), "error_norm_m": _num("m")}))
+    {"error_ned_m": _triple("m"), "error_norm_m": _num("m")}, framed=True))
 
 TRUTH = Topic("/sitl/truth", "mintraj.GroundTruth", _object(
     "mintraj.GroundTruth",
@@ -266,7 +364,7 @@ TRUTH = Topic("/sitl/truth", "mintraj.GroundTruth", _object(
         "extra": {"type": "object", "properties": {},
                   "additionalProperties": {"type": "number"},
                   "description": "further named values (numbers), SI units"},
-    }))
+    }, framed=True))
 
 MAVLINK_RAW = Topic("/mavlink/raw", "mintraj.MavlinkFrame", _object(
     "mintraj.MavlinkFrame",
@@ -280,12 +378,20 @@ MAVLINK_RAW = Topic("/mavlink/raw", "mintraj.MavlinkFrame", _object(
                         "description": "the frame's bytes, base64"},
     }))
 
+PHASE = Topic("/flight/phase", "mintraj.FlightPhase", _object(
+    "mintraj.FlightPhase",
+    "The flight procedure entering a phase (connect, arm, climb, settle, stream, mission, "
+    "hold, land, done, abort); written when it changes",
+    {"phase": {"type": "string", "description": "phase name"},
+     "detail": {"type": "string", "description": "what it waits for or does"}}))
+
 ALL_TOPICS: tuple[Topic, ...] = (
-    TF, PLAN_PATH, PLAN_REFERENCE, SETPOINT, LOCAL_POSITION, VEHICLE_POSE, ATTITUDE, MODE,
-    TRACKING_ERROR, TRUTH, EVENTS, MAVLINK_RAW,
+    TF, PLAN_PATH, SCENE_PLAN, SCENE_VEHICLE, SCENE_TRAIL, PLAN_REFERENCE, SETPOINT,
+    LOCAL_POSITION, VEHICLE_POSE, ATTITUDE, MODE, TRACKING_ERROR, PHASE, TRUTH, EVENTS,
+    MAVLINK_RAW,
 )
-WELL_KNOWN_SCHEMAS = {TF.name: TF.schema_name, PLAN_PATH.name: PLAN_PATH.schema_name,
-                      VEHICLE_POSE.name: VEHICLE_POSE.schema_name, EVENTS.name: EVENTS.schema_name}
+WELL_KNOWN_SCHEMAS = {t.name: t.schema_name for t in ALL_TOPICS
+                      if t.schema_name.startswith("foxglove.")}
 
 # NED -> ENU: (n, e, d) maps to (e, n, -d), a half turn about (1, 1, 0)/sqrt(2).
 NED_IN_ENU_QUATERNION_XYZW = (0.7071067811865476, 0.7071067811865476, 0.0, 0.0)

@@ -18,8 +18,9 @@ from logs.recorder import FlightRecorder, RecorderClosedError
 from planner.plan import Plan, plan_from_dict
 
 WELL_KNOWN = {
-    "/tf": "foxglove.FrameTransform",
+    "/tf": "foxglove.FrameTransforms",
     "/plan/path": "foxglove.PosesInFrame",
+    "/scene/plan": "foxglove.SceneUpdate",
     "/vehicle/pose": "foxglove.PoseInFrame",
     "/events": "foxglove.Log",
 }
@@ -65,14 +66,16 @@ def test_recorded_flight_reads_back_with_mcap_alone(flight_mcap: Path, plan: Pla
     assert len(rows) == summary.statistics.message_count
     for topic, _, msg in rows:
         body = _strict_json(msg.data)
+        if topic in ("/tf", "/scene/plan", "/scene/vehicle", "/scene/trail"):
+            continue  # stamped per transform and per entity, not at the top
         stamp = body["timestamp"]
         assert stamp["sec"] * 1_000_000_000 + stamp["nsec"] == msg.publish_time, topic
     pose = next(_strict_json(m.data) for t, _, m in rows if t == "/vehicle/pose")
     assert set(pose) == {"timestamp", "frame_id", "pose"}
     assert set(pose["pose"]) == {"position", "orientation"}
-    tf = next(_strict_json(m.data) for t, _, m in rows if t == "/tf")
-    assert (tf["parent_frame_id"], tf["child_frame_id"]) == ("world", "ned")
-    q = tf["rotation"]
+    tf = next(_strict_json(m.data) for t, _, m in rows if t == "/tf")["transforms"]
+    assert [(x["parent_frame_id"], x["child_frame_id"]) for x in tf] == [("world", "local_ned")]
+    q = tf[0]["rotation"]
     assert math.isclose(q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2, 1.0)
 
 
