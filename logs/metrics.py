@@ -4,12 +4,14 @@ Alignment: plan time 0 is the start of the setpoint stream (the vehicle time of 
 setpoint sent), unless the flight recorded ``/plan/reference`` samples, which say for each
 setpoint which plan time it carried (then t0 = median(vehicle time - plan time) over the
 samples strictly inside (0, tf); exact also when a ground station streams hold setpoints
-before and after the plan), or the caller gives ``plan_start_s``.
+before and after the plan), or the caller gives ``plan_start_s``. A mission flight sends
+no setpoints: t0 is then its start, the ``mission`` phase on ``/flight/phase``.
 
 Origin: a ground station flies the plan shifted so that it starts where the vehicle stands
-(vehicle local NED = plan NED + offset, gcs.setpoints.sample_plan). The offset is read off
-the setpoints (median of setpoint minus plan over the plan's span) unless given; the plan
-is compared in the vehicle's frame, shifted by it.
+(vehicle local NED = plan NED + offset, gcs.setpoints.sample_plan). The offset is the one
+the ground station measured (``/tf``, local_ned -> plan_ned), or, in logs without it, read
+off the plan references or the setpoints (median of setpoint minus plan over the plan's
+span), unless given; the plan is compared in the vehicle's frame, shifted by it.
 
 Errors are vehicle minus plan, local NED, over the vehicle samples whose plan time lies in
 [0, tf]. Lag is the delay that maximises the cross-correlation of flown and planned
@@ -45,10 +47,10 @@ class Alignment:
     ``source`` and ``offset_source`` say what set each."""
 
     plan_start_vehicle_s: float
-    source: str  # "setpoints", "reference" or "given"
+    source: str  # "setpoints", "reference", "mission start" or "given"
     setpoint_stream_start_s: float | None
     origin_offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    offset_source: str = "none"  # "reference", "setpoints", "given" or "none"
+    offset_source: str = "none"  # "ground station", "reference", "setpoints", "given", "none"
     setpoint_lead_s: float = 0.0  # setpoints were sent this early (plan references say)
 
     def planned_ned_m(self, plan: Plan, t_plan_s: FloatArray, derivative: int = 0) -> FloatArray:
@@ -116,9 +118,13 @@ def align(flight: FlightLog, plan: Plan, plan_start_s: float | None = None,
         source = "reference"
     elif stream_start is not None:
         t0, source = stream_start, "setpoints"
+    elif any(p.name == "mission" for p in flight.phases):
+        t0 = next(p.t_s for p in flight.phases if p.name == "mission")
+        source = "mission start"
     else:
         raise LogReadError(f"{flight.source.name}: no setpoints (SET_POSITION_TARGET_LOCAL_NED "
-                           "sent) to align the plan with; pass --plan-start VEHICLE_TIME_S")
+                           "sent) and no mission start recorded to align the plan with; pass "
+                           "--plan-start VEHICLE_TIME_S")
     # The offset from the ground station's own plan samples where the log has them: a
     # setpoint compared with the plan at its send time is off by v * lead when the
     # ground station led its stream by the link delay (gcs.latency), 8 cm at 3.8 m/s.
@@ -128,6 +134,9 @@ def align(flight: FlightLog, plan: Plan, plan_start_s: float | None = None,
     if origin_offset_ned_m is not None:
         offset = tuple(float(v) for v in origin_offset_ned_m)
         return Alignment(t0, source, stream_start, (offset[0], offset[1], offset[2]), "given",
+                         lead_s)
+    if flight.frame_offset_ned_m is not None:
+        return Alignment(t0, source, stream_start, flight.frame_offset_ned_m, "ground station",
                          lead_s)
     if len(ref_pos) == len(ref):
         use_ref = ok & np.all(np.isfinite(ref_pos), axis=1)
@@ -272,6 +281,38 @@ def path_distance_m(plan: Plan, points_ned_m: FloatArray, spacing_m: float = 0.0
         closest = a + np.clip(s, 0.0, 1.0)[:, None] * ab
         best = np.minimum(best, np.linalg.norm(points_ned_m - closest, axis=1))
     return best
+
+
+# A plan that starts this far from the vehicle, or lasts this much longer or shorter than
+# what was streamed, is not the plan that was flown (a clean SITL flight: 0.1 m, 0 s).
+START_MISMATCH_M = 1.0
+DURATION_MISMATCH_S = 0.5
+DURATION_MISMATCH_FRACTION = 0.05
+
+
+def plan_fit_warnings(flight: FlightLog, plan: Plan, alignment: Alignment) -> list[str]:
+    """Say by how much a plan does not fit the flight: its start against where the
+    vehicle was when the plan began, its duration against the plan time streamed."""
+    out: list[str] = []
+    track = flight.track
+    t0 = alignment.plan_start_vehicle_s
+    if len(track) and track.t_s[0] <= t0 <= track.t_s[-1]:
+        here = np.array([np.interp(t0, track.t_s, track.position_ned_m[:, k]) for k in range(3)])
+        start = alignment.planned_ned_m(plan, np.array([0.0]))[0]
+        d = float(np.linalg.norm(here - start))
+        if d > START_MISMATCH_M:
+            out.append(f"the plan starts {d:.2f} m from where the vehicle was when it began "
+                       f"(vehicle time {t0:.2f} s; offset {alignment.offset_source}): is this "
+                       "the plan that was flown?")
+    streamed = flight.reference_t_plan_s[np.isfinite(flight.reference_t_plan_s)]
+    if streamed.size:
+        flown_tf = float(streamed.max())
+        off = plan.tf_s - flown_tf
+        if abs(off) > max(DURATION_MISMATCH_S, DURATION_MISMATCH_FRACTION * plan.tf_s):
+            out.append(f"the plan lasts {plan.tf_s:.2f} s but the flight streamed "
+                       f"{flown_tf:.2f} s of plan ({off:+.2f} s): is this the plan that was "
+                       "flown?")
+    return out
 
 
 def _setpoint_deviation(flight: FlightLog, plan: Plan, alignment: Alignment) -> float | None:

@@ -14,10 +14,11 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Patch
+from matplotlib.patches import Circle, Patch, Rectangle
 from numpy.typing import NDArray
 
 from logs.metrics import Alignment, Comparison
+from logs.obstacles import BOX, plan_obstacles
 from logs.reader import FlightLog, ModeChange
 from planner.plan import Plan
 
@@ -79,6 +80,7 @@ def _horizontal(flight: FlightLog, plan: Plan, alignment: Alignment, path: Path)
     ax.plot(p[k, 1], p[k, 0], **FLOWN_STYLE)  # type: ignore[arg-type]
     ax.plot(planned[0, 1], planned[0, 0], "k^", ms=8, label="plan start")
     ax.plot(planned[-1, 1], planned[-1, 0], "ks", ms=8, label="plan end")
+    _obstacles(ax, plan, alignment)
     ax.set_xlabel("east y (m)")
     ax.set_ylabel("north x (m)")
     ax.set_aspect("equal", adjustable="datalim")
@@ -87,6 +89,33 @@ def _horizontal(flight: FlightLog, plan: Plan, alignment: Alignment, path: Path)
     ax.set_title("Horizontal path (map view, north up)")
     fig.subplots_adjust(left=0.11, right=0.97, top=0.93, bottom=0.09)
     return _save(fig, path)
+
+
+def _footprint(kind: str, e: float, n: float, radius_m: float,
+               size_ned_m: tuple[float, float, float], grow_m: float) -> Patch:
+    if kind == BOX:
+        de, dn = size_ned_m[1] + 2 * grow_m, size_ned_m[0] + 2 * grow_m
+        return Rectangle((e - de / 2, n - dn / 2), de, dn)
+    return Circle((e, n), radius_m + grow_m)
+
+
+def _obstacles(ax: Axes, plan: Plan, alignment: Alignment) -> None:
+    """Each obstacle's footprint (a sphere's widest circle), its margin dashed, numbered."""
+    shift = np.asarray(alignment.origin_offset_ned_m)
+    shells = 0
+    for k, ob in enumerate(plan_obstacles(plan.problem)[0]):
+        n, e = (np.asarray(ob.centre_ned_m) + shift)[:2]
+        body = _footprint(ob.kind, e, n, ob.radius_m, ob.size_ned_m, 0.0)
+        body.set(facecolor="tab:red", edgecolor="tab:red", alpha=0.35,
+                 label="obstacle" if k == 0 else None)
+        ax.add_patch(body)
+        if ob.clearance_m > 0:
+            shell = _footprint(ob.kind, e, n, ob.radius_m, ob.size_ned_m, ob.clearance_m)
+            shell.set(fill=False, linestyle="--", edgecolor="tab:red",
+                      label="clearance margin" if shells == 0 else None)
+            shells += 1
+            ax.add_patch(shell)
+        ax.annotate(str(ob.index), (e, n), ha="center", va="center", fontsize=8)
 
 
 def _series(flown: FloatArray, sent: FloatArray, planned: FloatArray, t_flown: FloatArray,

@@ -97,6 +97,15 @@ class Event:
     text: str
 
 
+@dataclass(frozen=True)
+class Phase:
+    """The flight procedure entering ``name`` at vehicle time ``t_s`` (/flight/phase)."""
+
+    t_s: float
+    name: str
+    detail: str
+
+
 @dataclass(frozen=True, eq=False)
 class FlightLog:
     """What a flight file holds, in vehicle time (s) and local NED."""
@@ -120,6 +129,9 @@ class FlightLog:
     # (n,) how early the setpoint carrying each reference sample was sent (0 in logs
     # written before the ground station led its stream)
     reference_lead_s: FloatArray = field(default_factory=lambda: np.zeros(0))
+    # local_ned = plan_ned + this, as the ground station measured it (/tf); None: not said
+    frame_offset_ned_m: tuple[float, float, float] | None = None
+    phases: tuple[Phase, ...] = ()
 
 
 def read_flight(path: str | Path) -> FlightLog:
@@ -146,7 +158,7 @@ class _Collector:
         self.topics: dict[int, str] = {}
         self.rows: dict[str, list[tuple[int, int, bytes]]] = {
             t.name: [] for t in (T.LOCAL_POSITION, T.SETPOINT, T.MODE, T.EVENTS,
-                                 T.PLAN_REFERENCE, T.TRUTH)}
+                                 T.PLAN_REFERENCE, T.TRUTH, T.TF, T.PHASE)}
         self.count = 0
         self.plan_text: bytes | None = None
         self.complete = False  # the footer was read
@@ -322,7 +334,7 @@ def _read_mcap(path: Path, data: bytes) -> FlightLog:
         warnings.append(f"{path.name}: no LOCAL_POSITION_NED recorded; comparing the SITL "
                         "ground truth (/sitl/truth) instead")
     first = (anchor_rows[0][0], anchor_rows[0][1]) if anchor_rows else None
-    for name in (T.SETPOINT.name, T.MODE.name, T.EVENTS.name):
+    for name in (T.SETPOINT.name, T.MODE.name, T.EVENTS.name, T.PHASE.name):
         col.rows[name] = _before_first_stamp(col.rows[name], first)
     ref = [json.loads(d) for _, _, d in col.rows[T.PLAN_REFERENCE.name]]
     ref_t = np.array([t for _, t, _ in col.rows[T.PLAN_REFERENCE.name]], dtype=float) / 1e9
@@ -330,6 +342,8 @@ def _read_mcap(path: Path, data: bytes) -> FlightLog:
     ref_lead = np.array([r.get("lead_s") or 0.0 for r in ref], float)
     ref_pos = np.array([[np.nan if v is None else v for v in r["position_ned_m"]] for r in ref],
                        float).reshape(-1, 3)
+    phases = tuple(Phase(t / 1e9, str(b["phase"]), str(b["detail"])) for t, b in
+                   ((t, json.loads(d)) for _, t, d in col.rows[T.PHASE.name]))
     modes = tuple(ModeChange(t / 1e9, b["mode"], bool(b["armed"])) for t, b in
                   ((t, json.loads(d)) for _, t, d in col.rows[T.MODE.name]))
     events = tuple(Event(t / 1e9, int(b["level"]), str(b["message"])) for t, b in
@@ -339,7 +353,22 @@ def _read_mcap(path: Path, data: bytes) -> FlightLog:
                      modes=modes, events=events, reference_t_s=ref_t,
                      reference_t_plan_s=ref_plan, plan=plan, message_count=col.count,
                      metadata=col.metadata, warnings=tuple(warnings),
-                     reference_position_ned_m=ref_pos, reference_lead_s=ref_lead)
+                     reference_position_ned_m=ref_pos, reference_lead_s=ref_lead,
+                     frame_offset_ned_m=_plan_frame_offset(col.rows[T.TF.name]),
+                     phases=phases)
+
+
+def _plan_frame_offset(rows: list[tuple[int, int, bytes]]) -> tuple[float, float, float] | None:
+    """The last local_ned -> plan_ned translation on /tf (logs/topics.py), if any."""
+    for _, _, data in reversed(rows):
+        if T.FRAME_PLAN_NED.encode() not in data:  # the body transforms, most of /tf
+            continue
+        for t in json.loads(data).get("transforms", []):
+            if (t.get("parent_frame_id"), t.get("child_frame_id")) == (T.FRAME_LOCAL_NED,
+                                                                        T.FRAME_PLAN_NED):
+                v = t["translation"]
+                return (float(v["x"]), float(v["y"]), float(v["z"]))
+    return None
 
 
 def _before_first_stamp(rows: list[tuple[int, int, bytes]],
