@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from typing import Any
@@ -56,6 +57,9 @@ def register(subparsers: Any) -> None:
                    help="the vehicle's MAVLink component to follow as its autopilot (its "
                         "heartbeat must name PX4 or ArduPilot; companions, cameras and "
                         "gimbals are ignored); 'any': the first that does (default 1)")
+    p.add_argument("--live", nargs="?", const="8765", metavar="[HOST:]PORT",
+                   help="serve the flight live to Foxglove on ws://HOST:PORT (default "
+                        "127.0.0.1:8765): the same channels as --log")
     p.add_argument("--quiet", action="store_true", help="no live progress")
     p.set_defaults(handler=run)
 
@@ -96,20 +100,23 @@ def _offset(text: str | None) -> tuple[float, float, float] | None:
     return (values[0], values[1], values[2])
 
 
-def _printer(stream: Any) -> Any:
+def progress_printer(stream: Any) -> Any:
+    """Progress on a terminal: one updating line, a new one at each phase; in a file, a
+    line at each phase change and every 2 s within a phase."""
     tty = stream.isatty()
-    last = [-1e9]
+    last_phase, last_t_s = "", -1e9
 
     def show(p: Progress) -> None:
-        of = f" / {p.duration_s:.2f}" if p.duration_s > 0 else ""
-        line = (f"t {p.t_s:6.2f}{of} s   tracking error {p.error_m:5.2f} m   "
-                f"NED ({p.position_ned_m[0]:7.2f}, {p.position_ned_m[1]:7.2f}, "
-                f"{p.position_ned_m[2]:7.2f})   {p.mode}")
+        nonlocal last_phase, last_t_s
+        changed = p.phase != last_phase
         if tty:
-            print("\r" + line, end="", file=stream, flush=True)
-        elif p.t_s - last[0] >= 2.0:
-            last[0] = p.t_s
-            print(line, file=stream, flush=True)
+            if changed and last_phase:
+                print(file=stream)
+            print("\r" + p.line() + "\x1b[K", end="", file=stream, flush=True)
+        elif changed or p.t_s - last_t_s >= 2.0 or p.t_s < last_t_s:
+            last_t_s = p.t_s
+            print(p.line(), file=stream, flush=True)
+        last_phase = p.phase
     return show
 
 
@@ -137,6 +144,11 @@ def _run(args: argparse.Namespace) -> int:
     key = None
     if args.signing_key:
         key = load_key(args.signing_key)
+    live = None
+    if args.live is not None:
+        from logs.live import parse_address
+        address = parse_address(args.live)  # its LiveAddressError has exit code 2
+    printer = None if args.quiet else progress_printer(sys.stderr)
     config = FlightConfig(
         connect=args.connect, backend=args.backend, rate_hz=args.rate_hz,
         abort_error_m=args.abort_error_m, land=args.land, speed=args.speed,
@@ -144,14 +156,24 @@ def _run(args: argparse.Namespace) -> int:
         signing_key=key, fence=fence, log_path=args.log,
         connect_timeout_s=args.connect_timeout_s, lead_s=parse_lead(args.lead_s),
         autopilot_component=parse_component(args.autopilot_component),
-        progress=None if args.quiet else _printer(sys.stderr))
-    if args.mission:
-        if args.backend != "pymavlink":
-            raise UsageError("--mission flies with the pymavlink backend only")
-        from gcs.mission_flight import fly_mission
-        result: FlightResult = fly_mission(plan, config)
-    else:
-        result = fly_plan(plan, config)
+        progress=printer, phase_progress=printer)
+    if args.mission and args.backend != "pymavlink":
+        raise UsageError("--mission flies with the pymavlink backend only")
+    if args.live is not None:
+        from logs.live import LiveView
+        live = LiveView(address)
+        config = dataclasses.replace(config, log_sinks=(live,))
+        print(f"mintraj upload: live view on {live.address.url} (Foxglove: Open connection, "
+              "Foxglove WebSocket)", file=sys.stderr)
+    try:
+        if args.mission:
+            from gcs.mission_flight import fly_mission
+            result: FlightResult = fly_mission(plan, config)
+        else:
+            result = fly_plan(plan, config)
+    finally:
+        if live is not None:
+            live.close()
     if config.progress is not None and sys.stderr.isatty():
         print(file=sys.stderr)
     print(f"mintraj upload: {result.summary()}")

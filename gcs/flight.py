@@ -32,7 +32,7 @@ from __future__ import annotations
 import contextlib
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -81,15 +81,42 @@ class FlightError(LinkError):
     """The flight could not start (refusal, bad state): exit code 2."""
 
 
+PHASES = ("connect", "arm", "takeoff", "climb", "settle", "stream", "mission", "hold", "land",
+          "done", "abort")
+
+
 @dataclass(frozen=True)
 class Progress:
-    """Live progress while streaming (plan time, vehicle-reported position, error)."""
+    """Live progress: the procedure's ``phase`` (one of PHASES) and where the vehicle is.
+
+    Streaming (``phase`` "stream" or "mission"): ``t_s`` is plan time (of ``duration_s``;
+    0 when a mission has none) and ``error_m`` the tracking error. Other phases: ``t_s``
+    is the time spent in the phase, ``error_m`` the distance to where it is going
+    (the plan's start while climbing and settling, the ground while landing; NaN when
+    there is none), ``detail`` what it waits for. Position NaN until one is known.
+    """
 
     t_s: float
     duration_s: float
     error_m: float
     position_ned_m: tuple[float, float, float]
     mode: str
+    phase: str = "stream"
+    detail: str = ""
+
+    def line(self) -> str:
+        """One terminal line, phase first."""
+        n, e, d = self.position_ned_m
+        where = "" if math.isnan(n) else f"   NED ({n:7.2f}, {e:7.2f}, {d:7.2f})"
+        if self.phase in ("stream", "mission") and not math.isnan(self.error_m):
+            of = f" / {self.duration_s:.2f}" if self.duration_s > 0 else ""
+            return (f"{self.phase:<8} t {self.t_s:6.2f}{of} s   tracking error "
+                    f"{self.error_m:5.2f} m{where}   {self.mode}")
+        to_go = "" if math.isnan(self.error_m) else f"   {self.error_m:6.2f} m to go"
+        return f"{self.phase:<8} {self.t_s:6.1f} s{to_go}{where}   {self.mode}   {self.detail}"
+
+
+NO_POSITION = (math.nan, math.nan, math.nan)
 
 
 @dataclass(frozen=True)
@@ -123,8 +150,15 @@ class FlightConfig:
     signing_key: bytes | None = None
     fence: Fence | None = None
     log_path: str | None = None
-    progress: Callable[[Progress], None] | None = None
+    progress: Callable[[Progress], None] | None = None  # while streaming (or on a mission)
+    phase_progress: Callable[[Progress], None] | None = None  # before and after it
     progress_period_s: float = 0.5
+    # further sinks for the flight recorder's messages (logs/live.py: the live view); with
+    # these and no log_path, the recorder writes to them alone
+    log_sinks: tuple[Any, ...] = ()
+    # more metadata records for the flight log, name -> {key: value} (e.g. the flight
+    # test's "conditions": wind, gusts, seed, link faults, which a replay reports)
+    log_metadata: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     system_id: int = 255
     realtime: bool = True  # stream thread at SCHED_RR when permitted (gcs.stream)
     # the vehicle's component whose heartbeat is the autopilot's (gcs.link.LinkConfig);
@@ -214,7 +248,7 @@ def run_on_link(plan: Plan, config: FlightConfig, recorder: Any | None,
     """Open the link (and the recorder, if ``config.log_path`` asks for one we were not
     given), wire them together, run ``procedure(link, recorder)``, close both."""
     owned = None
-    if recorder is None and config.log_path:
+    if recorder is None and (config.log_path or config.log_sinks):
         owned = recorder = _open_recorder(config, plan)
     try:
         with Link(LinkConfig(config.connect, system_id=config.system_id,
@@ -235,11 +269,12 @@ def run_on_link(plan: Plan, config: FlightConfig, recorder: Any | None,
 def _open_recorder(config: FlightConfig, plan: Plan) -> Any:
     from logs.recorder import FlightRecorder  # optional: logs/ may be absent
 
-    assert config.log_path is not None
-    rec = FlightRecorder(config.log_path, metadata={"setup": {
+    rec = FlightRecorder(config.log_path or None, metadata={"setup": {
         "tool": "mintraj upload", "backend": config.backend, "connect": config.connect,
         "rate_hz": config.rate_hz, "speed": config.speed,
-        "abort_error_m": config.abort_error_m}}, vehicle_clock_rate=config.speed)
+        "abort_error_m": config.abort_error_m}, **config.log_metadata},
+        vehicle_clock_rate=config.speed,
+        sinks=config.log_sinks)
     rec.attach_plan(plan)
     return rec
 
@@ -270,12 +305,45 @@ class _Flight:
         self.offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.lead_s = 0.0
         self.probe: LatencyProbe | None = None
+        self.phase_name = ""
+        self.phase_s = 0.0
+        self.next_progress_s = -math.inf
 
     # ---- helpers ------------------------------------------------------------------
     def _event(self, level: str, text: str) -> None:
         if self.recorder is not None:
             with contextlib.suppress(Exception):
                 self.recorder.event(level, text)
+
+    def _phase(self, name: str, detail: str) -> None:
+        """Enter a phase: in the log (/flight/phase) and on the terminal (phase_progress)."""
+        if name == self.phase_name:
+            return
+        self.phase_name, self.phase_s = name, self.clock.now_s()
+        if self.recorder is not None:
+            with contextlib.suppress(Exception):
+                self.recorder.phase(name, detail)
+        self.next_progress_s = -math.inf
+        self._phase_progress(math.nan, None, detail)
+
+    def _phase_progress(self, to_go_m: float, pos: LocalPosition | None, detail: str = "") -> None:
+        """Progress outside the stream, at most every ``progress_period_s``."""
+        now = self.clock.now_s()
+        show = self.config.phase_progress
+        if show is None or now < self.next_progress_s:
+            return
+        self.next_progress_s = now + self.config.progress_period_s
+        try:
+            mode = self.status().mode
+        except LinkError:
+            mode = "-"
+        show(Progress(now - self.phase_s, 0.0, to_go_m,
+                      pos.position_ned_m if pos else NO_POSITION, mode, self.phase_name, detail))
+
+    def _offset_measured(self) -> None:
+        if self.recorder is not None:
+            with contextlib.suppress(Exception):
+                self.recorder.origin_offset(self.offset)
 
     def status(self) -> VehicleStatus:
         latest = self.link.latest("HEARTBEAT")
@@ -372,6 +440,7 @@ class _Flight:
     # ---- the procedure ------------------------------------------------------------
     def run(self) -> FlightResult:
         cfg, link = self.config, self.link
+        self._phase("connect", f"waiting for the vehicle's heartbeat on {link.spec}")
         hb = link.wait_vehicle(cfg.connect_timeout_s)
         self.t["connected_s"] = self.clock.now_s()
         self.autopilot = self.decode(hb).autopilot
@@ -389,6 +458,7 @@ class _Flight:
             anchor_down = start_pos.down_m - (cfg.takeoff_altitude_m if grounded else 0.0)
             self.offset = origin_offset_ned_m(self.plan, (start_pos.north_m, start_pos.east_m,
                                                           anchor_down))
+        self._offset_measured()
         stream = sample_plan(self.plan, cfg.rate_hz, self.offset)
         if cfg.lead_s is None:  # round trips timed from here to the stream's start
             self.probe = LatencyProbe(link).start()
@@ -404,6 +474,7 @@ class _Flight:
                 self.streamer.stop()
 
     def _wait_local_position(self) -> LocalPosition:
+        self._event("info", "waiting for a valid local position")
         deadline = self.clock.now_s() + self.config.position_timeout_s
         good = 0
         with self.link.subscribe(["LOCAL_POSITION_NED"]) as q:
@@ -439,6 +510,8 @@ class _Flight:
         cfg = self.config
         start = stream.start_hold
         target_mode = self.offboard_mode()
+        offboard = mode_name(self.autopilot, target_mode)
+        self._phase("arm", f"arming and switching to {offboard}")
         if self.autopilot == Autopilot.PX4:
             self._start_streamer(start)
             self.clock.sleep(cfg.prestream_s)
@@ -451,6 +524,7 @@ class _Flight:
                 if not self.status().armed:
                     self.arm()
                 takeoff_alt = -(start.down_m - self._home_down())
+                self._phase("takeoff", f"MAV_CMD_NAV_TAKEOFF to {takeoff_alt:.1f} m")
                 self.link.command_long(MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan,
                                                              math.nan, takeoff_alt),
                                        f"take-off to {takeoff_alt:.1f} m",
@@ -463,10 +537,19 @@ class _Flight:
         self.t["mode_confirmed_s"] = self.clock.now_s()
         self._event("info", f"{mode_name(self.autopilot, target_mode)} confirmed; going to the "
                     "plan's start")
-        self._wait_until(lambda p: _dist(p.position_ned_m, start.position_ned_m)
-                         <= cfg.start_tolerance_m
-                         and math.hypot(p.north_m_s, p.east_m_s, p.down_m_s)
-                         <= cfg.start_settle_m_s,
+        def at_start(p: LocalPosition) -> bool:
+            to_go = _dist(p.position_ned_m, start.position_ned_m)
+            # climb until within the tolerance; an overshoot while settling stays "settle"
+            if to_go > (3.0 if self.phase_name == "settle" else 1.0) * cfg.start_tolerance_m:
+                self._phase("climb", "going to the plan's start")
+            else:
+                self._phase("settle", f"within {cfg.start_tolerance_m:g} m of the start, "
+                            f"waiting for < {cfg.start_settle_m_s:g} m/s")
+            self._phase_progress(to_go, p)
+            speed = math.hypot(p.north_m_s, p.east_m_s, p.down_m_s)
+            return to_go <= cfg.start_tolerance_m and speed <= cfg.start_settle_m_s
+
+        self._wait_until(at_start,
                          f"the vehicle settled at the plan's start (within "
                          f"{cfg.start_tolerance_m:g} m, below {cfg.start_settle_m_s:g} m/s)",
                          cfg.reach_start_timeout_s, watch_mode=target_mode)
@@ -477,6 +560,7 @@ class _Flight:
             return self._abort(reason)
         self.t["stream_end_s"] = self.clock.now_s()
         self._finish()
+        self._phase("done", "the plan was flown")
         return self._result(completed=True, aborted=False, reason="completed")
 
     def _lead(self, stream: Any) -> Any:
@@ -558,6 +642,7 @@ class _Flight:
         cfg, plan = self.config, self.plan
         assert self.streamer is not None
         offset = np.asarray(self.offset)
+        self._phase("stream", f"{len(stream)} setpoints at {cfg.rate_hz:g} Hz")
         start_s = self.streamer.play(stream)
         self.t["stream_start_s"] = start_s
         self._event("info", f"streaming {len(stream)} setpoints at {cfg.rate_hz:g} Hz")
@@ -597,7 +682,8 @@ class _Flight:
                         if cfg.progress is not None and now >= next_progress:
                             next_progress = now + cfg.progress_period_s
                             cfg.progress(Progress(min(t_plan, stream.duration_s),
-                                                  stream.duration_s, err, p.position_ned_m, mode))
+                                                  stream.duration_s, err, p.position_ned_m, mode,
+                                                  "stream"))
                 reason = self._check_flight(target_mode)
                 if reason:
                     return reason
@@ -626,6 +712,7 @@ class _Flight:
     def _abort(self, reason: str) -> FlightResult:
         self.t["abort_detected_s"] = self.clock.now_s()
         self._event("error", f"abort: {reason}")
+        self._phase("abort", reason)
         if self.streamer is not None:
             with contextlib.suppress(AssertionError, LinkError):
                 # keep a stream alive (at where the vehicle is) until the hold is confirmed
@@ -647,16 +734,37 @@ class _Flight:
     def _finish(self) -> None:
         cfg = self.config
         if cfg.land:
+            self._phase("land", "landing; done when the vehicle disarms")
             self.set_mode(PX4_LAND if self.autopilot == Autopilot.PX4 else ARDU_LAND)
             assert self.streamer is not None
             self.streamer.stop()
-            self.wait_status("HEARTBEAT showing the vehicle landed and disarmed",
-                             lambda s: not s.armed, cfg.land_timeout_s)
+            self._wait_landed()
             self.t["landed_s"] = self.clock.now_s()
             return
+        self._phase("hold", "switching to the autopilot's hold mode")
         if not self._command_hold():
             raise FlightError("the vehicle did not confirm its hold mode after the plan; it is "
                               "still being streamed the final point")
+
+    def _wait_landed(self) -> None:
+        """Until a heartbeat shows the vehicle disarmed, showing the descent meanwhile."""
+        cfg = self.config
+        what = "HEARTBEAT showing the vehicle landed and disarmed"
+        if not self.status().armed:
+            return
+        deadline = self.clock.now_s() + cfg.land_timeout_s
+        home_down = self._home_down()
+        with self.link.subscribe(["HEARTBEAT", "LOCAL_POSITION_NED"]) as q:
+            while True:
+                msg = self.link.next_message(q, deadline)
+                if msg is None:
+                    raise LinkTimeout(f"waited {cfg.land_timeout_s:g} s on {self.link.spec} "
+                                      f"for {what}")
+                if msg.get_type() == "LOCAL_POSITION_NED":
+                    p = LocalPosition.from_message(msg)
+                    self._phase_progress(max(0.0, home_down - p.down_m), p)
+                elif not self.decode(msg).armed:
+                    return
 
     def _leave_safe(self, hurry: bool = False) -> None:
         """After an error: a flying vehicle in our offboard mode is put into hold while the

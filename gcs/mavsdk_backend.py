@@ -86,7 +86,7 @@ def fly_plan_mavsdk(plan: Plan, config: FlightConfig, recorder: Any | None = Non
                           f"{MAV_COMP_ID_AUTOPILOT1}); for component "
                           f"{config.autopilot_component} use --backend pymavlink")
     owned = None
-    if recorder is None and config.log_path:
+    if recorder is None and (config.log_path or config.log_sinks):
         from gcs.flight import _open_recorder
         owned = recorder = _open_recorder(config, plan)
     try:
@@ -287,6 +287,9 @@ class _MavsdkFlight:
         else:
             self.offset = origin_offset_ned_m(self.plan, (
                 here[0], here[1], here[2] - (cfg.takeoff_altitude_m if grounded else 0.0)))
+        if self.recorder is not None:
+            with contextlib.suppress(Exception):
+                self.recorder.origin_offset(self.offset)
         stream = sample_plan(self.plan, cfg.rate_hz, self.offset)
         start = stream.start_hold
 

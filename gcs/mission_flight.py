@@ -85,6 +85,7 @@ class _MissionFlight(_Flight):
 
     def fly(self) -> FlightResult:
         cfg, link = self.config, self.link
+        self._phase("connect", f"waiting for the vehicle's heartbeat on {link.spec}")
         hb = link.wait_vehicle(cfg.connect_timeout_s)
         self.autopilot = self.decode(hb).autopilot
         self.t["connected_s"] = self.clock.now_s()
@@ -96,6 +97,7 @@ class _MissionFlight(_Flight):
             self.offset = origin_offset_ned_m(self.plan, (
                 start_pos.north_m, start_pos.east_m,
                 start_pos.down_m - (cfg.takeoff_altitude_m if grounded else 0.0)))
+        self._offset_measured()
         origin = self.home()
         items = plan_to_mission(self.plan, origin, self.offset, autopilot=self.autopilot)
         if grounded:
@@ -105,10 +107,13 @@ class _MissionFlight(_Flight):
             at = 1 if self.autopilot == Autopilot.ARDUPILOT else 0
             items = [*items[:at], takeoff, *items[at:]]
             items = [dataclasses.replace(it, seq=k) for k, it in enumerate(items)]
+        # the item whose arrival puts the vehicle at the plan's start: the take-off's
+        start_seq = at if grounded else -1
         client = MissionClient(link, item_timeout_s=cfg.command_timeout_s)
         client.upload_and_verify(items)
         self.t["mission_verified_s"] = self.clock.now_s()
         mission_mode = PX4_MISSION if self.autopilot == Autopilot.PX4 else ARDU_AUTO
+        self._phase("arm", f"arming and switching to {mode_name(self.autopilot, mission_mode)}")
         if not self.status().armed:
             self.arm()
         self.set_mode(mission_mode)
@@ -116,18 +121,23 @@ class _MissionFlight(_Flight):
             link.command_long(MAV_CMD_MISSION_START, (0, len(items) - 1), "mission start",
                               cfg.command_timeout_s)
         self.t["mode_confirmed_s"] = self.t["stream_start_s"] = self.clock.now_s()
-        reason = self._follow(len(items) - 1, mission_mode)
+        if grounded:
+            self._phase("takeoff", f"the mission's take-off (item {start_seq})")
+        reason = self._follow(len(items) - 1, mission_mode, start_seq)
         if reason:
             return self._abort(reason)
         self.t["stream_end_s"] = self.clock.now_s()
         if cfg.land:
+            self._phase("land", "landing; done when the vehicle disarms")
             self.set_mode(PX4_LAND if self.autopilot == Autopilot.PX4 else ARDU_LAND)
-            self.wait_status("HEARTBEAT showing the vehicle disarmed after landing",
-                             lambda s: not s.armed, cfg.land_timeout_s)
+            self._wait_landed()
             self.t["landed_s"] = self.clock.now_s()
+        self._phase("done", "the mission was flown")
         return self._result(completed=True, aborted=False, reason="mission completed")
 
-    def _follow(self, last_seq: int, mission_mode: int) -> str:
+    def _follow(self, last_seq: int, mission_mode: int, start_seq: int) -> str:
+        """Watch the mission to its last item. Phase "mission" (the replay's plan time 0)
+        begins once item ``start_seq`` is reached (at once for -1)."""
         cfg = self.config
         t = np.linspace(0.0, self.plan.tf_s, max(int(self.plan.tf_s * 10), 2))
         path = self.plan.position_ned_m(t) + np.asarray(self.offset)[None, :]
@@ -137,6 +147,9 @@ class _MissionFlight(_Flight):
         reached = -1
         with self.link.subscribe(["MISSION_ITEM_REACHED", "LOCAL_POSITION_NED"]) as q:
             while reached < last_seq:
+                if reached >= start_seq:
+                    self._phase("mission", f"following the plan's {last_seq - start_seq} "
+                                "remaining items")
                 now = self.clock.now_s()
                 if now > deadline:
                     return (f"mission not finished: item {reached} of {last_seq} reached after "
@@ -153,7 +166,8 @@ class _MissionFlight(_Flight):
                         next_progress = now + cfg.progress_period_s
                         cfg.progress(Progress(now - start_s, 0.0, err,
                                               p.position_ned_m, mode_name(self.autopilot,
-                                                                          mission_mode)))
+                                                                          mission_mode),
+                                              self.phase_name or "mission"))
                 reason = self._check_flight(mission_mode)
                 if reason and not (reached >= last_seq):
                     # PX4 switches to AUTO.LOITER by itself after the last item

@@ -10,6 +10,7 @@ import pytest
 
 from gcs.setpoints import MASK_TRAJECTORY
 from logs.reader import read_flight
+from logs.replay import replay
 from mintraj.cli import main
 from planner.kinematics import straight_line_plan
 from tests.gcs.rig import SitlProcess, Tap, free_udp_port
@@ -101,8 +102,9 @@ def test_no_vehicle_answering(capsys, plan_file):
     port = free_udp_port()
     code, err = _run(capsys, [str(plan_file), "--connect", f"udpin://127.0.0.1:{port}",
                               "--connect-timeout-s", "1"])
-    assert code == 2 and len(err) == 1
-    assert "no HEARTBEAT from an autopilot" in err[0] and str(port) in err[0]
+    # the phase it was in (progress), then the one line of what went wrong
+    assert code == 2 and len(err) == 2 and err[0].startswith("connect "), err
+    assert "no HEARTBEAT from an autopilot" in err[1] and str(port) in err[1]
 
 
 @pytest.mark.timeout(120)
@@ -147,15 +149,29 @@ def test_upload_as_a_mission_flies_every_waypoint(capsys, tmp_path):
     plan_path = tmp_path / "plan.json"
     straight_line_plan((0, 0, -5), (30, 10, -8), 3.8, 0.8, 0.85).save(plan_path)
     port = free_udp_port()
+    log = tmp_path / "mission.mcap"
     with Tap(port) as tap, SitlProcess(tap.port, speed=6.0):
         code = main(["upload", str(plan_path), "--connect", f"udpin://127.0.0.1:{port}",
-                     "--speed", "6", "--mission", "--quiet"])
+                     "--speed", "6", "--mission", "--quiet", "--log", str(log)])
     out = capsys.readouterr()
     assert code == 0, out.err
     assert "completed" in out.out and "mission" in out.out, out.out
     items = tap.arrivals(73)  # MISSION_ITEM_INT, answered requests
     assert len(items) >= 4  # takeoff, start, speed change, end
     assert not tap.arrivals(84), "a mission flight sends no setpoints"
+    # The log says where the mission started and where the plan was put: a replay needs
+    # neither --plan-start nor --origin.
+    flight = read_flight(log)
+    started = [p.t_s for p in flight.phases if p.name == "mission"]
+    assert len(started) == 1
+    result = replay(log, tmp_path / "replay", plots=False)
+    assert result.alignment.source == "mission start"
+    assert result.alignment.plan_start_vehicle_s == started[0]
+    assert result.alignment.offset_source == "ground station"
+    # it starts at the take-off's end: at the plan's start, so no "is this the plan" warning
+    assert not result.warnings, result.warnings
+    # a mission keeps the path, not the timing, and blends the climb (gcs/mission_flight.py)
+    assert result.metrics.max_path_distance_m < 3.0
 
 
 @pytest.mark.timeout(120)
