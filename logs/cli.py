@@ -1,4 +1,5 @@
-"""`mintraj replay`: a thin shell over logs.replay.replay."""
+"""`mintraj replay` (a thin shell over logs.replay.replay) and `mintraj layout` (the
+Foxglove layout of logs/layout.py on stdout)."""
 
 from __future__ import annotations
 
@@ -26,6 +27,20 @@ def register(subparsers: Any) -> None:
                         "the setpoints")
     p.add_argument("--no-plots", action="store_true", help="metrics and report only")
     p.set_defaults(handler=_replay)
+    lay = subparsers.add_parser(
+        "layout", help="print the Foxglove layout for mintraj flights (JSON)",
+        description="Print a Foxglove layout (3-D view of plan, obstacles, vehicle and "
+                    "trail; tracking error; position and setpoints; phase and mode; events) "
+                    "for live views and flight logs: mintraj layout > mintraj.json, then in "
+                    "Foxglove: Layouts, Import from file.")
+    lay.set_defaults(handler=_layout)
+
+
+def _layout(args: argparse.Namespace) -> int:
+    from logs.layout import layout_json
+
+    print(layout_json())
+    return 0
 
 
 def _triple(text: str) -> tuple[float, float, float]:

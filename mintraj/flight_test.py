@@ -3,7 +3,10 @@
 plan (or load) -> start the SITL as its own process on a free loopback port -> fly the
 plan with the ground station while it records MCAP -> stop the SITL -> replay the log
 against the plan -> ``plan.json``, ``flight.mcap``, ``truth.mcap``, ``metrics.json``,
-plots and ``report.md`` in the output folder, and a one-screen summary.
+plots and ``report.md`` in the output folder, and a one-screen summary. The flight log
+carries the conditions flown (metadata ``conditions``: vehicle, wind, gusts, seed, link
+faults), so its report says them; ``flight-test.json`` holds the config, the result
+and the SITL's process id (``sitl_pid``).
 
 Time base: the SITL runs ``speed`` times faster than the wall clock and the ground
 station's clock is scaled by the same factor, so every figure is in vehicle seconds and
@@ -81,6 +84,7 @@ class FlightTestConfig:
     start_tolerance_m: float = 0.15
     lead_s: float | None = None  # setpoint lead (gcs.latency); None: measured by TIMESYNC
     quiet: bool = False
+    live: str | None = None  # "[HOST:]PORT": serve the flight to Foxglove (logs/live.py)
 
     def __post_init__(self) -> None:
         for name in ("speed", "rate_hz", "abort_error_m"):
@@ -92,6 +96,12 @@ class FlightTestConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise FlightTestError(f"--{name.replace('_', '-')} must be >= 0, got {value}")
+        if self.live is not None:
+            from logs.live import LiveAddressError, parse_address
+            try:
+                parse_address(self.live)
+            except LiveAddressError as err:
+                raise FlightTestError(str(err)) from None
 
 
 @dataclass(frozen=True)
@@ -113,6 +123,8 @@ class FlightTestResult:
     wall_time_s: float
     notes: tuple[str, ...] = field(default_factory=tuple)
     lead_s: float = 0.0  # how early the ground station sent each setpoint
+    plan_source: str = ""  # where the plan came from, in words
+    sitl_pid: int | None = None  # the SITL's process (stopped by the time this exists)
 
     @property
     def passed(self) -> bool:
@@ -122,6 +134,32 @@ class FlightTestResult:
 def _say(cfg: FlightTestConfig, text: str) -> None:
     if not cfg.quiet:
         print(text, file=sys.stderr, flush=True)
+
+
+def plan_source(cfg: FlightTestConfig) -> str:
+    if cfg.plan_path is not None:
+        return f"--plan {cfg.plan_path}"
+    return f"example {cfg.example}, solved for this flight"
+
+
+def conditions(cfg: FlightTestConfig) -> dict[str, Any]:
+    """What the flight was flown in, for the log's metadata and so for its report."""
+    out: dict[str, Any] = {"vehicle": cfg.vehicle, "autopilot": cfg.autopilot,
+                           "backend": cfg.backend, "speed": cfg.speed,
+                           "wind_m_s": cfg.wind_m_s, "gust_m_s": cfg.gust_m_s, "seed": cfg.seed,
+                           "plan": plan_source(cfg)}
+    lf = cfg.link_faults
+    if lf is None:
+        out["link_faults"] = "none"
+    else:
+        parts = []
+        for way, f in (("to vehicle", lf.to_vehicle), ("to ground station", lf.to_gcs)):
+            parts.append(f"{way}: loss {f.loss:g}, delay {f.delay_s:g} s, jitter "
+                         f"{f.jitter_s:g} s, duplicate {f.duplicate:g}, reorder {f.reorder:g}")
+        if lf.cut_at_s is not None:
+            parts.append(f"cut at plan time {lf.cut_at_s:g} s for {lf.cut_duration_s:g} s")
+        out["link_faults"] = "; ".join(parts) + f" (seed {lf.seed})"
+    return out
 
 
 def make_plan(cfg: FlightTestConfig, out: Path) -> Any:
@@ -201,17 +239,26 @@ def run_flight_test(cfg: FlightTestConfig,
                            to_source=lf.scaled(lf.to_vehicle, cfg.speed), seed=lf.seed,
                            tap=relay_tap)
         vehicle_port = relay.port
-    progress = _with_cut(cfg, relay, on_progress or (None if cfg.quiet else _progress_line))
-    sitl = Child("sitl", sitl_argv(cfg, vehicle_port, out, plan_path),
-                 log_path=out / "sitl.log")
-    (out / "sitl.pid").write_text(f"{sitl.proc.pid}\n")  # for whoever must prove it gone
+    from gcs.cli import progress_printer
+
+    printer = None if cfg.quiet or on_progress else progress_printer(sys.stderr)
+    progress = _with_cut(cfg, relay, on_progress or printer)
+    live = _open_live(cfg)
+    try:
+        sitl = Child("sitl", sitl_argv(cfg, vehicle_port, out, plan_path),
+                     log_path=out / "sitl.log")
+    except BaseException:
+        if live is not None:
+            live.close()
+        raise
     notes: list[str] = []
     try:
         if relay is not None:
             relay.start()
         with supervised(sitl):
             sitl.wait_ready(SITL_READY, timeout_s=60.0)
-            _say(cfg, f"flight-test: SITL {cfg.vehicle}/{cfg.autopilot} at x{cfg.speed:g} "
+            _say(cfg, f"flight-test: SITL {cfg.vehicle}/{cfg.autopilot} (pid {sitl.proc.pid}) "
+                      f"at x{cfg.speed:g} "
                       f"sending to udp 127.0.0.1:{vehicle_port}"
                       f"{' (fault relay)' if relay else ''}; flying {plan.model} plan of "
                       f"{plan.tf_s:.3f} s with the {cfg.backend} backend")
@@ -219,7 +266,10 @@ def run_flight_test(cfg: FlightTestConfig,
                 connect=f"udpin://127.0.0.1:{gcs_port}", backend=cfg.backend,
                 rate_hz=cfg.rate_hz, abort_error_m=cfg.abort_error_m, land=cfg.land,
                 speed=cfg.speed, signing_key=key, log_path=str(flight_log),
-                progress=progress, start_tolerance_m=cfg.start_tolerance_m, lead_s=cfg.lead_s)
+                progress=progress, phase_progress=printer,
+                start_tolerance_m=cfg.start_tolerance_m, lead_s=cfg.lead_s,
+                log_metadata={"conditions": conditions(cfg)},
+                log_sinks=() if live is None else (live,))
             result = fly_plan(plan, flight_cfg)
             if not sitl.alive:
                 notes.append(f"the SITL died during the flight: {sitl.last_lines(3)}")
@@ -227,12 +277,15 @@ def run_flight_test(cfg: FlightTestConfig,
         if relay is not None:
             relay.stop()
             notes.append(_relay_note(relay))
-    if not cfg.quiet and progress is _progress_line and sys.stderr.isatty():
+        if live is not None:
+            live.close()
+            notes.append(_live_note(live))
+    if printer is not None and sys.stderr.isatty():
         print(file=sys.stderr)
     metrics_path = report_path = None
     rms = max_err = None
     try:
-        rep = replay(flight_log, out, plan)
+        rep = replay(flight_log, out, plan, plan_source=plan_source(cfg))
         metrics_path, report_path = rep.metrics_path, rep.report_path
         rms, max_err = rep.metrics.rms_position_error_m, rep.metrics.max_position_error_m
     except Exception as err:  # a flight too short to compare still leaves its log
@@ -246,9 +299,13 @@ def run_flight_test(cfg: FlightTestConfig,
         report_path=report_path, tf_s=plan.tf_s, completed=result.completed,
         aborted=result.aborted, reason=result.reason, rms_position_error_m=rms,
         max_position_error_m=max_err, wall_time_s=time.monotonic() - started,
-        notes=tuple(notes), lead_s=result.lead_s)
+        notes=tuple(notes), lead_s=result.lead_s, plan_source=plan_source(cfg),
+        sitl_pid=sitl.proc.pid)
+    config = asdict(cfg)
+    if cfg.plan_path is not None:
+        config["example"] = None  # not flown: --plan was
     (out / "flight-test.json").write_text(json.dumps(
-        {"config": _jsonable(asdict(cfg)), "result": _jsonable(asdict(res)),
+        {"config": _jsonable(config), "result": _jsonable(asdict(res)),
          "flight": _jsonable(asdict(result))}, indent=1, allow_nan=False) + "\n")
     return res
 
@@ -274,6 +331,25 @@ def _with_cut(cfg: FlightTestConfig, relay: FaultRelay | None,
     return on_progress
 
 
+def _open_live(cfg: FlightTestConfig) -> Any:
+    if cfg.live is None:
+        return None
+    from logs.live import LiveAddressError, LiveView, parse_address
+    try:
+        view = LiveView(parse_address(cfg.live))
+    except LiveAddressError as err:
+        raise FlightTestError(str(err)) from None
+    _say(cfg, f"flight-test: live view on {view.address.url} (Foxglove: Open connection, "
+              "Foxglove WebSocket)")
+    return view
+
+
+def _live_note(live: Any) -> str:
+    s = live.stats()
+    return (f"live view {live.address.url}: {s.published} of {s.queued} messages served, "
+            f"{s.dropped} dropped, {s.subscriptions} subscriptions")
+
+
 def _relay_note(relay: FaultRelay) -> str:
     up, down = relay.stats.to_source, relay.stats.to_target
     return (f"fault relay: to vehicle {up.forwarded}/{up.received} forwarded "
@@ -295,19 +371,6 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-_last_line_s = [-math.inf]
-
-
-def _progress_line(p: Any) -> None:
-    """One updating line on a terminal; a line every 2 s of flight in a log file."""
-    text = f"  t {p.t_s:6.2f}/{p.duration_s:.2f} s  error {p.error_m:5.2f} m  {p.mode:<10}"
-    if sys.stderr.isatty():
-        print("\r" + text, end="", file=sys.stderr, flush=True)
-    elif p.t_s - _last_line_s[0] >= 2.0 or p.t_s < _last_line_s[0] or p.t_s >= p.duration_s:
-        _last_line_s[0] = p.t_s
-        print(text, file=sys.stderr, flush=True)
-
-
 def summary(res: FlightTestResult) -> str:
     def f(v: float | None) -> str:
         return "n/a" if v is None else f"{v:.3f} m"
@@ -316,7 +379,7 @@ def summary(res: FlightTestResult) -> str:
                                              else "NOT COMPLETED: " + res.reason)
     lines = [
         f"flight test {state}",
-        f"  plan        t_f {res.tf_s:.4f} s  ({res.plan_path})",
+        f"  plan        t_f {res.tf_s:.4f} s  ({res.plan_source}; {res.plan_path})",
         f"  tracking    RMS {f(res.rms_position_error_m)}  max {f(res.max_position_error_m)}",
         f"  setpoints   sent {1000 * res.lead_s:.1f} ms ahead (the link delay they made up for)",
         f"  flight log  {res.flight_log}",
@@ -365,6 +428,9 @@ def register(sub: Any) -> None:
                         help="cut the link at plan time T s ...")
     faults.add_argument("--link-cut-s", type=float, default=3.0, metavar="D",
                         help="... for D s (default 3)")
+    p.add_argument("--live", nargs="?", const="8765", metavar="[HOST:]PORT",
+                   help="serve the flight live to Foxglove on ws://HOST:PORT (default "
+                        "127.0.0.1:8765): the same channels as flight.mcap")
     p.add_argument("--quiet", action="store_true", help="only the summary")
     p.set_defaults(handler=_handle)
 
@@ -396,7 +462,7 @@ def _handle(args: argparse.Namespace) -> int:
         gust_m_s=args.gust_m_s, seed=args.seed, speed=args.speed, out_dir=args.out,
         max_rms_m=args.max_rms_m, abort_error_m=args.abort_error_m,
         signing_key_path=args.signing_key, land=not args.no_land, quiet=args.quiet,
-        link_faults=_link_faults(args), lead_s=_lead(args.lead_s))
+        link_faults=_link_faults(args), lead_s=_lead(args.lead_s), live=args.live)
     try:
         res = run_flight_test(cfg)
     except ChildError as err:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -34,7 +35,11 @@ def test_flight_test_leaves_every_artifact_and_a_one_screen_summary(tmp_path, pa
         summary_rec = reader.get_summary()
         assert summary_rec is not None and summary_rec.statistics.message_count > 1000
         assert any(a.name.endswith(".json") for a in reader.iter_attachments())
-    assert not pid_alive(int((out / "sitl.pid").read_text()))
+    assert not (out / "sitl.pid").exists()
+    record = json.loads((out / "flight-test.json").read_text())
+    assert not pid_alive(record["result"]["sitl_pid"])
+    assert record["config"]["example"] is None  # --plan was flown, not the example
+    assert record["result"]["plan_source"] == f"--plan {paper2_plan_path}"
 
 
 def test_flight_test_with_more_rms_than_allowed_exits_non_zero(tmp_path, paper2_plan_path):
@@ -56,7 +61,8 @@ def test_ctrl_c_mid_flight_stops_the_sitl_and_leaves_a_readable_log(tmp_path, pa
         assert proc.stderr is not None
         for line in proc.stderr:
             lines.append(line)
-            if line.strip().startswith("t ") and float(line.split()[1].split("/")[0]) >= 4.0:
+            words = line.split()
+            if words[:2] == ["stream", "t"] and float(words[2]) >= 4.0:
                 streaming.set()
 
     reader = threading.Thread(target=read, daemon=True)
@@ -73,7 +79,8 @@ def test_ctrl_c_mid_flight_stops_the_sitl_and_leaves_a_readable_log(tmp_path, pa
     err = "".join(lines)
     assert proc.returncode == 130, err[-2000:]
     assert "interrupted" in err
-    assert not pid_alive(int((out / "sitl.pid").read_text()))
+    sitl_pid = int(re.search(r"\(pid (\d+)\)", err).group(1))
+    assert not pid_alive(sitl_pid)
     replayed = mintraj("replay", str(log), "--out", str(tmp_path / "replay"), "--no-plots")
     assert replayed.returncode == 0, replayed.stderr
     assert json.loads((tmp_path / "replay" / "metrics.json").read_text())["position_samples"] > 10
