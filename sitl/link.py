@@ -4,7 +4,10 @@
 not loopback) and send to HOST:PORT, like PX4 SITL to a ground station on 14540.
 ``udpin://HOST:PORT``: listen there; send to everyone who has sent to us recently.
 In both cases every address that sent a datagram within ``PEER_TIMEOUT_S`` (wall clock)
-also gets our traffic, so a second client (a pymavlink script, a router) can join.
+also gets our traffic, so a second client (a pymavlink script, a router) can join. At
+most ``MAX_PEERS`` are kept, the one heard from longest ago forgotten first, so a flood
+from many source ports cannot make the vehicle send all its telemetry to each of them
+(the configured ``udpout`` destination is never forgotten).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import time
 from mavio.connection import ConnectionSpec, parse_connection
 
 PEER_TIMEOUT_S = 10.0
+MAX_PEERS = 8
 MAX_DATAGRAM = 65535
 
 
@@ -48,9 +52,11 @@ class UdpLink:
             self.sock.close()
             raise LinkError(f"cannot open {spec}: {err.strerror or err}") from None
         self.sock.setblocking(False)
+        # address -> wall time last heard, least recently heard first
         self.peers: dict[tuple[str, int], float] = {}
         self.datagrams_in = 0
         self.send_errors = 0
+        self.peers_forgotten = 0
 
     @property
     def local_port(self) -> int:
@@ -72,7 +78,11 @@ class UdpLink:
                 if err.errno in (errno.ECONNREFUSED, errno.ECONNRESET):
                     continue  # an ICMP "port unreachable" from an earlier send
                 break
-            self.peers[addr] = now
+            peers = self.peers
+            if peers.pop(addr, None) is None and len(peers) >= MAX_PEERS:
+                del peers[next(iter(peers))]  # the one heard from longest ago
+                self.peers_forgotten += 1
+            peers[addr] = now
             out.append(data)
         self.datagrams_in += len(out)
         return out

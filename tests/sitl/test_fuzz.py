@@ -161,3 +161,46 @@ def test_12000_bad_datagrams_then_the_vehicle_still_flies() -> None:
             arrived = math.dist((m.x, m.y, m.z), (3.0, -2.0, -4.0)) < 0.2
             time.sleep(0.02)
         assert arrived, "the vehicle did not fly to (3, -2, -4) after the fuzz"
+
+
+@pytest.mark.timeout(120)
+def test_a_flood_from_2000_source_ports_keeps_the_peer_list_bounded_and_the_clock() -> None:
+    """One datagram from each of 2000 source ports in about a second: the vehicle keeps at
+    most MAX_PEERS addresses to send to (it would otherwise have sent every telemetry
+    message to all 2000 for 10 s, and its clock slipped), its heartbeat reaches the
+    ground station on time, and it flies afterwards."""
+    from sitl.link import MAX_PEERS
+
+    with sitl_thread(speed=1.0) as (sim, gcs):
+        t0_ms = latest(gcs, "ATTITUDE").time_boot_ms
+        beats: list[float] = []
+        for _batch in range(10):
+            socks = []
+            for _ in range(200):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                s.bind(("127.0.0.1", 0))
+                s.sendto(b"\xfd\x09junk", ("127.0.0.1", sim.port))
+                socks.append(s)
+            while (m := gcs.recv_match(type="HEARTBEAT", blocking=False)) is not None:
+                beats.append(time.monotonic())
+            time.sleep(0.1)
+            for s in socks:
+                s.close()
+            assert len(sim.link.peers) <= MAX_PEERS
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end:
+            m = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.1)
+            if m is not None:
+                beats.append(time.monotonic())
+        assert sim.error is None
+        assert sim.link.peers_forgotten >= 1900, sim.link.peers_forgotten
+        assert sim.link.datagrams_in >= 1900
+        assert sim.stats["max_lag_s"] < 0.1, sim.stats
+        gaps = np.diff(beats)
+        assert gaps.size >= 3 and gaps.max() < 1.5, gaps
+        t1_ms = latest(gcs, "ATTITUDE").time_boot_ms
+        assert t1_ms > t0_ms
+        for _ in range(5):
+            gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, POSITION_ONLY_MASK, 0, 0, 0,
+                                                       0, 0, 0, 0, 0, 0, 0, 0)
+        assert command(gcs, 176, 1, 6, 0) == 0  # OFFBOARD: it still takes commands
