@@ -34,6 +34,7 @@ import numpy as np
 
 from gcs.flight import (
     INTERRUPTED_STEP_S,
+    NO_POSITION,
     FlightConfig,
     FlightError,
     FlightResult,
@@ -114,6 +115,17 @@ class _MavsdkFlight:
         if recorder is not None:
             self._event("warning", "mavsdk backend: MAVLink in this log is re-encoded from "
                         "MAVSDK's telemetry and our setpoints, not captured from the wire")
+
+    def _phase(self, name: str, detail: str) -> None:
+        """Enter a phase: in the log (/flight/phase) and on the terminal (phase_progress)."""
+        if self.recorder is not None:
+            with contextlib.suppress(Exception):
+                self.recorder.phase(name, detail)
+        show = self.config.phase_progress
+        if show is not None:
+            pos = self._pos() if self.latest.position is not None else NO_POSITION
+            mode = getattr(self.latest.mode, "name", "-") if self.latest.mode else "-"
+            show(Progress(0.0, 0.0, math.nan, pos, mode, name, detail))
 
     def _event(self, level: str, text: str) -> None:
         if self.recorder is not None:
@@ -225,6 +237,7 @@ class _MavsdkFlight:
                 await sdk.add_any_connection(str(spec))
             except Exception as err:
                 raise LinkError(f"MAVSDK cannot open {spec}: {err}") from None
+            self._phase("connect", f"waiting for an autopilot on {spec} (MAVSDK)")
             system = await sdk.first_autopilot(timeout_s=self.clock.wall_s(cfg.connect_timeout_s))
             if system is None:
                 raise LinkTimeout(f"no autopilot heartbeat on {spec} within "
@@ -316,6 +329,7 @@ class _MavsdkFlight:
         self.play_start_s: float | None = None
         pump = asyncio.create_task(self._pump(send))
         try:
+            self._phase("arm", "arming and offboard.start()")
             await asyncio.sleep(self.clock.wall_s(cfg.prestream_s))
             if not self.latest.armed:
                 await self._call("action.arm()", action, MAV_CMD_COMPONENT_ARM_DISARM)
@@ -327,6 +341,7 @@ class _MavsdkFlight:
                              lambda: self.latest.mode == self.FlightMode.OFFBOARD,
                              cfg.mode_timeout_s)
             self.t["mode_confirmed_s"] = self.clock.now_s()
+            self._phase("climb", "going to the plan's start and settling there")
             await self._wait("the vehicle settled at the plan's start",
                              lambda: (_dist(self._pos(), start.position_ned_m)
                                       <= cfg.start_tolerance_m
@@ -341,11 +356,14 @@ class _MavsdkFlight:
             self.lead_s = min(cfg.lead_s or 0.0, 0.5 * self.plan.tf_s)
             if self.lead_s > 0.0:
                 stream = sample_plan(self.plan, cfg.rate_hz, self.offset, self.lead_s)
+            self._phase("stream", f"{len(stream)} setpoints at {cfg.rate_hz:g} Hz")
             reason = await self._stream(stream)
             if reason:
+                self._phase("abort", reason)
                 return await self._abort(action, reason)
             self.t["stream_end_s"] = self.clock.now_s()
             if cfg.land:
+                self._phase("land", "landing; done when the vehicle disarms")
                 await self._call("action.land()", action, MAV_CMD_NAV_LAND)
                 await self._wait("flight mode LAND", lambda: self.latest.mode
                                  == self.FlightMode.LAND, cfg.mode_timeout_s)
@@ -354,7 +372,9 @@ class _MavsdkFlight:
                                  lambda: self.latest.armed is False, cfg.land_timeout_s)
                 self.t["landed_s"] = self.clock.now_s()
             else:
+                self._phase("hold", "switching to the autopilot's hold mode")
                 await self._hold(action)
+            self._phase("done", "the plan was flown")
             return self._result(True, False, "completed")
         except BaseException as err:
             if self.latest.mode == self.FlightMode.OFFBOARD:
