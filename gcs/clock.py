@@ -5,12 +5,21 @@ ground station flying it must run its stream and its timeouts on the same time b
 a 50 Hz stream arrives at 50/F Hz of vehicle time. Every duration in gcs/ (stream
 periods, timeouts, pre-stream, abort latencies) is in *vehicle seconds* and goes through
 one ``Clock``; ``speed=1`` is a real vehicle.
+
+The link and the stream wait through their clock (``next_entry``, ``wait_until``) and
+hand it their threads and their receiver (``adopt``, ``bind``): here these are the plain
+waits they always were; gcs/lockstep.py's clock, whose time the flight itself advances,
+uses them to run the ground station in step with a SITL in lockstep.
 """
 
 from __future__ import annotations
 
+import queue
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 # A silence shorter than this much *wall* time is not taken as a lost link: faster than
 # real time, one vehicle second can be a quarter of a wall second, which a loaded machine
@@ -25,6 +34,8 @@ class Clock:
 
     speed: float = 1.0
     _origin_wall_s: float = field(default_factory=time.monotonic, compare=False)
+    #: ``now_s()`` is the vehicle's own clock (its time_boot_ms), not a host's
+    is_vehicle_clock: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         if not (self.speed > 0 and self.speed < 1e6):
@@ -49,13 +60,48 @@ class Clock:
         if vehicle_s > 0:
             time.sleep(vehicle_s / self.speed)
 
-    def sleep_until(self, deadline_s: float) -> float:
+    def sleep_until(self, deadline_s: float, stop: threading.Event | None = None) -> float:
         """Sleep until the absolute vehicle time ``deadline_s``; returns the lateness (s).
 
         An absolute deadline is what keeps a stream drift-free: the time the loop body
         takes is absorbed, not added, as a sleep(dt) loop would add it every period.
+        ``stop`` is for clocks that can wait forever (gcs.lockstep); this one cannot.
         """
         remaining = deadline_s - self.now_s()
         if remaining > 0:
             time.sleep(remaining / self.speed)
         return self.now_s() - deadline_s
+
+    def wait_until(self, deadline_s: float, stop: threading.Event) -> bool:
+        """Wait until ``deadline_s`` unless ``stop`` is set first; False when stopped."""
+        remaining = deadline_s - self.now_s()
+        if remaining > 0:
+            stop.wait(remaining / self.speed)
+        return not stop.is_set()
+
+    def next_entry(self, q: queue.Queue[Any], deadline_s: float) -> Any | None:
+        """The next item of ``q`` before the vehicle time ``deadline_s``, or None."""
+        remaining = deadline_s - self.now_s()
+        if remaining <= 0:
+            try:
+                return q.get_nowait()
+            except queue.Empty:
+                return None
+        try:
+            return q.get(timeout=remaining / self.speed)
+        except queue.Empty:
+            return None
+
+    def log_time_ns(self) -> int:
+        """The time to log a message under (ns): the host's wall clock."""
+        return time.time_ns()
+
+    def adopt(self, thread: threading.Thread) -> None:
+        """``thread`` (not started yet) will wait on this clock."""
+
+    def bind(self, link: Any, conn: Any) -> Callable[..., Any]:
+        """The receive call for ``link``'s rx thread: ``conn.recv_match`` itself."""
+        return conn.recv_match
+
+    def unbind(self) -> None:
+        """The link is closing."""

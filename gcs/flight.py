@@ -24,7 +24,10 @@ backend):
    mode, and only then stop streaming: the vehicle is never left in OFFBOARD/GUIDED
    without a stream.
 
-All durations are vehicle seconds on ``config.clock`` (a SITL at ``--speed F``).
+All durations are vehicle seconds on ``config.clock`` (a SITL at ``--speed F``). With
+``lockstep`` the clock is the vehicle's own, advanced by the flight (gcs/lockstep.py, a
+SITL at ``--speed 0 --strict-lockstep``): the procedure's decisions then fall at the same
+vehicle times however loaded the machine is.
 """
 
 from __future__ import annotations
@@ -164,6 +167,7 @@ class FlightConfig:
     # the vehicle's component whose heartbeat is the autopilot's (gcs.link.LinkConfig);
     # None: the first that names a real autopilot
     autopilot_component: int | None = MAV_COMP_ID_AUTOPILOT1
+    lockstep: bool = False  # the vehicle's clock, advanced by the flight (gcs.lockstep)
 
     def __post_init__(self) -> None:
         if self.backend not in ("pymavlink", "mavsdk"):
@@ -176,11 +180,21 @@ class FlightConfig:
                                             and 0.0 <= self.lead_s <= MAX_LEAD_S):
             raise FlightError(f"lead_s must be in [0, {MAX_LEAD_S:g}] s or None (measure "
                               f"it), got {self.lead_s}")
+        if self.lockstep and self.backend != "pymavlink":
+            raise FlightError("lockstep needs the pymavlink backend (MAVSDK paces its own "
+                              "offboard stream on the wall clock)")
+        if self.lockstep and self.lead_s not in (None, 0.0):
+            raise FlightError(f"lockstep: the link has no delay in vehicle time, so no "
+                              f"setpoint lead; got lead_s {self.lead_s}")
         if self.prestream_s < 1.0:
             raise FlightError(f"prestream_s must be >= 1 s (PX4 needs setpoints before "
                               f"OFFBOARD), got {self.prestream_s}")
 
     def clock(self) -> Clock:
+        if self.lockstep:
+            from gcs.lockstep import STEP_S, LockstepClock
+
+            return LockstepClock(step_s=min(STEP_S, 1.0 / self.rate_hz))
         return Clock(self.speed)
 
 
@@ -313,7 +327,7 @@ class _Flight:
     def _event(self, level: str, text: str) -> None:
         if self.recorder is not None:
             with contextlib.suppress(Exception):
-                self.recorder.event(level, text)
+                self.recorder.event(level, text, log_time_ns=self.clock.log_time_ns())
 
     def _phase(self, name: str, detail: str) -> None:
         """Enter a phase: in the log (/flight/phase) and on the terminal (phase_progress)."""
@@ -460,7 +474,8 @@ class _Flight:
                                                           anchor_down))
         self._offset_measured()
         stream = sample_plan(self.plan, cfg.rate_hz, self.offset)
-        if cfg.lead_s is None:  # round trips timed from here to the stream's start
+        if cfg.lead_s is None and not cfg.lockstep:  # round trips timed from here to the
+            # stream's start
             self.probe = LatencyProbe(link).start()
         try:
             return self._fly(stream, grounded)
@@ -494,14 +509,18 @@ class _Flight:
         if self.recorder is not None:
             rec = self.recorder
 
+            clock = self.clock
+
             def on_sent(sp: Setpoint, now_s: float) -> None:
                 # The setpoint itself is recorded from the wire (tx); this is the plan
-                # sample behind it. Vehicle time: the recorder's estimate from rx stamps.
+                # sample behind it. Vehicle time: the recorder's estimate from rx stamps,
+                # unless this clock is the vehicle's.
                 with contextlib.suppress(Exception):
                     rec.reference(sp.t_s, sp.position_ned_m,
                                   (sp.north_m_s, sp.east_m_s, sp.down_m_s),
-                                  (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2), sp.yaw_rad, None,
-                                  lead_s=self.lead_s)
+                                  (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2), sp.yaw_rad,
+                                  now_s if clock.is_vehicle_clock else None,
+                                  log_time_ns=clock.log_time_ns(), lead_s=self.lead_s)
         self.streamer = SetpointStreamer(self.link, self.config.rate_hz, on_sent,
                                          realtime=self.config.realtime)
         return self.streamer.start(first)
@@ -566,8 +585,8 @@ class _Flight:
     def _lead(self, stream: Any) -> Any:
         """The stream resampled to leave early by the link delay (config, or measured)."""
         cfg = self.config
-        if cfg.lead_s is not None:
-            self.lead_s = cfg.lead_s
+        if cfg.lead_s is not None or cfg.lockstep:
+            self.lead_s = cfg.lead_s or 0.0
             how = "as configured"
         else:
             assert self.probe is not None
@@ -675,7 +694,9 @@ class _Flight:
                         self.errors.append(err)
                         if self.recorder is not None:
                             with contextlib.suppress(Exception):
-                                self.recorder.tracking_error(stamp_ns / 1e9, err_ned)
+                                self.recorder.tracking_error(
+                                    stamp_ns / 1e9, err_ned,
+                                    log_time_ns=self.clock.log_time_ns())
                         if err > cfg.abort_error_m:
                             return (f"tracking error {err:.2f} m over the {cfg.abort_error_m:g} m "
                                     f"threshold at t = {t_plan:.2f} s")

@@ -141,15 +141,21 @@ class Link:
             raise LinkError(f"cannot open {self.spec}: {err.strerror or err}") from None
         if self.config.signing_key is not None:
             enable_signing(self._conn, self.config.signing_key)
+        # The opener and the heartbeat wait on the clock; the receiver may be its own.
+        self.clock.adopt(threading.current_thread())
+        self._recv = self.clock.bind(self, self._conn)
         for target, name in ((self._receive_loop, "mavlink-rx"),
                              (self._heartbeat_loop, "mavlink-heartbeat")):
             thread = threading.Thread(target=target, name=name, daemon=True)
+            if target == self._heartbeat_loop:
+                self.clock.adopt(thread)
             thread.start()
             self._threads.append(thread)
         return self
 
     def close(self) -> None:
         self._stop.set()
+        self.clock.unbind()
         for thread in self._threads:
             thread.join(timeout=2.0)
         self._threads.clear()
@@ -179,8 +185,9 @@ class Link:
         return int(self.clock.now_s() * 1000) & 0xFFFFFFFF
 
     # ---- sending ------------------------------------------------------------------
-    def send(self, msg: Any) -> None:
-        """Encode, sign if enabled, write; listeners see it as ``"tx"``."""
+    def send(self, msg: Any, notify: bool = True) -> None:
+        """Encode, sign if enabled, write; listeners see it as ``"tx"`` (unless not to
+        ``notify``: a lockstep clock's own traffic is the simulation's, not the flight's)."""
         if self._conn is None:
             raise LinkError(f"link {self.spec} is not open")
         with self._send_lock:
@@ -189,7 +196,8 @@ class Link:
             except OSError as err:
                 raise LinkError(f"cannot send on {self.spec}: {err.strerror or err}") from None
             self.tx_count += 1
-        self._notify(msg, "tx")
+        if notify:
+            self._notify(msg, "tx")
 
     def _raise_priority(self) -> None:
         if self.config.realtime:
@@ -200,20 +208,19 @@ class Link:
         self._raise_priority()
         period_s = 1.0 / self.config.heartbeat_rate_hz
         deadline = self.clock.now_s()
-        while not self._stop.is_set():
+        while self.clock.wait_until(deadline, self._stop):
             with contextlib.suppress(LinkError, OSError):
                 self.send(self.mav.heartbeat_encode(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0,
                                                     MAV_STATE_ACTIVE))
             deadline += period_s
-            self._stop.wait(max(0.0, self.clock.wall_s(deadline - self.clock.now_s())))
 
     # ---- receiving ----------------------------------------------------------------
     def _receive_loop(self) -> None:
         self._raise_priority()
-        conn = self._conn
+        recv = self._recv
         while not self._stop.is_set():
             try:
-                msg = conn.recv_match(blocking=True, timeout=0.2)
+                msg = recv(blocking=True, timeout=0.2)
             except (OSError, ValueError):
                 if self._stop.is_set():
                     return
@@ -271,7 +278,7 @@ class Link:
         return _is_autopilot(hb) and (wanted is None or hb.get_srcComponent() == wanted)
 
     def _notify(self, msg: Any, direction: str) -> None:
-        now_ns = time.time_ns()
+        now_ns = self.clock.log_time_ns()
         for fn in self._listeners:
             with contextlib.suppress(Exception):  # a recorder must never stop the link
                 fn(msg, direction, now_ns)
@@ -304,16 +311,7 @@ class Link:
 
     def next_entry(self, q: queue.Queue[Any], deadline_s: float) -> tuple[float, Any] | None:
         """(receipt time, message): the next from ``q`` before ``deadline_s``, or None."""
-        remaining = deadline_s - self.clock.now_s()
-        if remaining <= 0:
-            try:
-                return q.get_nowait()
-            except queue.Empty:
-                return None
-        try:
-            return q.get(timeout=self.clock.wall_s(remaining))
-        except queue.Empty:
-            return None
+        return self.clock.next_entry(q, deadline_s)
 
     def wait_message(self, kinds: Iterable[str], what: str, timeout_s: float,
                      condition: Callable[[Any], bool] | None = None) -> Any:

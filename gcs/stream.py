@@ -111,6 +111,7 @@ class SetpointStreamer:
         self.hold(first)
         self._t0 = self.link.clock.now_s()
         self._thread = threading.Thread(target=self._run, name="setpoint-stream", daemon=True)
+        self.link.clock.adopt(self._thread)
         self._thread.start()
         return self
 
@@ -161,7 +162,9 @@ class SetpointStreamer:
         tick = 0
         while not self._stop.is_set():
             deadline = self._t0 + tick * self.period_s
-            lateness = clock.sleep_until(deadline)
+            lateness = clock.sleep_until(deadline, self._stop)
+            if self._stop.is_set():
+                break
             if lateness > self._skip_after_s:  # overslept whole periods: skip, not burst
                 missed = int(lateness / self.period_s)
                 self.skipped += missed

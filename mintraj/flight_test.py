@@ -8,16 +8,16 @@ carries the conditions flown (metadata ``conditions``: vehicle, wind, gusts, see
 faults), so its report says them; ``flight-test.json`` holds the config, the result
 and the SITL's process id (``sitl_pid``).
 
-Time base: the SITL runs ``speed`` times faster than the wall clock and the ground
-station's clock is scaled by the same factor, so every figure is in vehicle seconds and
-does not depend on the factor (beyond scheduling noise).
+The flight itself (SITL, ground station, recording, replay) is mintraj/runner.py's, which
+campaigns fly too; this module adds the plan, the interactive progress and the command
+line. Time base: the SITL runs ``speed`` times faster than the wall clock and the ground
+station's clock is scaled by the same factor (see the runner).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import shutil
 import sys
 import time
@@ -26,38 +26,22 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mavio.relay import FaultRelay, Faults, Tap
-from mintraj.supervise import Child, ChildError, free_udp_port, python_module_argv, supervised
+from mavio.relay import Faults, Tap
+from mintraj.runner import (
+    DEFAULT_SPEED,
+    FlightSpec,
+    LinkFaults,
+    RunError,
+    fly,
+    jsonable,
+)
+from mintraj.runner import conditions as flight_conditions
+from mintraj.supervise import ChildError
 
-DEFAULT_SPEED = 4.0
-SITL_READY = "sitl: ready"
+__all__ = ["DEFAULT_SPEED", "FlightTestConfig", "FlightTestError", "FlightTestResult",
+           "LinkFaults", "run_flight_test", "summary"]
 
-
-class FlightTestError(RuntimeError):
-    """Bad input to the flight test (exit 2)."""
-
-    exit_code = 2
-
-
-@dataclass(frozen=True)
-class LinkFaults:
-    """Faults on the link, injected by a relay between vehicle and ground station.
-
-    Times are vehicle seconds (the relay's wall-clock figures are divided by the speed
-    factor). ``cut_at_s`` is plan time: the link is cut for ``cut_duration_s`` once the
-    stream has reached that point.
-    """
-
-    to_vehicle: Faults = field(default_factory=Faults)
-    to_gcs: Faults = field(default_factory=Faults)
-    cut_at_s: float | None = None
-    cut_duration_s: float = 0.0
-    seed: int = 0
-
-    def scaled(self, faults: Faults, speed: float) -> Faults:
-        return Faults(loss=faults.loss, delay_s=faults.delay_s / speed,
-                      jitter_s=faults.jitter_s / speed, duplicate=faults.duplicate,
-                      reorder=faults.reorder, reorder_hold_s=faults.reorder_hold_s / speed)
+FlightTestError = RunError  # bad input to the flight test (exit 2)
 
 
 @dataclass(frozen=True)
@@ -87,21 +71,24 @@ class FlightTestConfig:
     live: str | None = None  # "[HOST:]PORT": serve the flight to Foxglove (logs/live.py)
 
     def __post_init__(self) -> None:
-        for name in ("speed", "rate_hz", "abort_error_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise FlightTestError(f"--{name.replace('_', '-')} must be a positive number, "
-                                      f"got {value}")
-        for name in ("wind_m_s", "gust_m_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise FlightTestError(f"--{name.replace('_', '-')} must be >= 0, got {value}")
+        self.flight_spec()  # the runner checks the flight's values
         if self.live is not None:
             from logs.live import LiveAddressError, parse_address
             try:
                 parse_address(self.live)
             except LiveAddressError as err:
                 raise FlightTestError(str(err)) from None
+
+
+    def flight_spec(self) -> FlightSpec:
+        """The flight this configuration asks for (what the shared runner flies)."""
+        return FlightSpec(
+            vehicle=self.vehicle, autopilot=self.autopilot, backend=self.backend,
+            wind_m_s=self.wind_m_s, gust_m_s=self.gust_m_s, seed=self.seed, speed=self.speed,
+            abort_error_m=self.abort_error_m, rate_hz=self.rate_hz, land=self.land,
+            signing_key_path=self.signing_key_path, sitl_extra_args=self.sitl_extra_args,
+            link_faults=self.link_faults, start_tolerance_m=self.start_tolerance_m,
+            lead_s=self.lead_s)
 
 
 @dataclass(frozen=True)
@@ -144,22 +131,7 @@ def plan_source(cfg: FlightTestConfig) -> str:
 
 def conditions(cfg: FlightTestConfig) -> dict[str, Any]:
     """What the flight was flown in, for the log's metadata and so for its report."""
-    out: dict[str, Any] = {"vehicle": cfg.vehicle, "autopilot": cfg.autopilot,
-                           "backend": cfg.backend, "speed": cfg.speed,
-                           "wind_m_s": cfg.wind_m_s, "gust_m_s": cfg.gust_m_s, "seed": cfg.seed,
-                           "plan": plan_source(cfg)}
-    lf = cfg.link_faults
-    if lf is None:
-        out["link_faults"] = "none"
-    else:
-        parts = []
-        for way, f in (("to vehicle", lf.to_vehicle), ("to ground station", lf.to_gcs)):
-            parts.append(f"{way}: loss {f.loss:g}, delay {f.delay_s:g} s, jitter "
-                         f"{f.jitter_s:g} s, duplicate {f.duplicate:g}, reorder {f.reorder:g}")
-        if lf.cut_at_s is not None:
-            parts.append(f"cut at plan time {lf.cut_at_s:g} s for {lf.cut_duration_s:g} s")
-        out["link_faults"] = "; ".join(parts) + f" (seed {lf.seed})"
-    return out
+    return flight_conditions(cfg.flight_spec(), plan_source(cfg))
 
 
 def make_plan(cfg: FlightTestConfig, out: Path) -> Any:
@@ -191,144 +163,45 @@ def make_plan(cfg: FlightTestConfig, out: Path) -> Any:
     return plan
 
 
-def sitl_argv(cfg: FlightTestConfig, port: int, out: Path, plan_path: Path) -> list[str]:
-    argv = python_module_argv(
-        "sitl", "--vehicle", cfg.vehicle, "--autopilot", cfg.autopilot,
-        "--mavlink", f"udpout://127.0.0.1:{port}", "--speed", f"{cfg.speed:g}",
-        "--wind-m-s", f"{cfg.wind_m_s:g}", "--gust-m-s", f"{cfg.gust_m_s:g}",
-        "--seed", str(cfg.seed), "--log", str(out / "truth.mcap"))
-    if cfg.vehicle == "helion":
-        argv += ["--plan", str(plan_path)]  # the plan's controls as feed-forward
-    if cfg.signing_key_path is not None:
-        argv += ["--signing-key", str(cfg.signing_key_path)]
-    return argv + list(cfg.sitl_extra_args)
-
-
 def run_flight_test(cfg: FlightTestConfig,
                     on_progress: Callable[[Any], None] | None = None,
                     relay_tap: Tap | None = None) -> FlightTestResult:
-    """Plan, fly in SITL, record, replay. Every process it starts, it stops.
+    """Plan, fly in SITL, record, replay (mintraj.runner.fly). Every process it starts, it
+    stops.
 
     ``on_progress`` gets the ground station's live progress; ``relay_tap`` sees every
     datagram crossing the fault relay (only with ``cfg.link_faults``).
     """
-    from gcs.flight import FlightConfig, fly_plan
-    from logs.replay import replay
-
     started = time.monotonic()
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plan = make_plan(cfg, out)
     plan_path = out / "plan.json"
-    flight_log = out / "flight.mcap"
-    gcs_port = free_udp_port()
-    key = None
-    if cfg.signing_key_path is not None:
-        from mavio.signing import SigningKeyError, load_key
-        try:
-            key = load_key(cfg.signing_key_path)
-        except SigningKeyError as err:
-            raise FlightTestError(str(err)) from None
-
-    relay = None
-    vehicle_port = gcs_port  # where the SITL sends: the ground station, or the relay
-    if cfg.link_faults is not None:
-        lf = cfg.link_faults
-        # The SITL is the relay's source; the ground station its target.
-        relay = FaultRelay(("127.0.0.1", gcs_port), to_target=lf.scaled(lf.to_gcs, cfg.speed),
-                           to_source=lf.scaled(lf.to_vehicle, cfg.speed), seed=lf.seed,
-                           tap=relay_tap)
-        vehicle_port = relay.port
     from gcs.cli import progress_printer
 
     printer = None if cfg.quiet or on_progress else progress_printer(sys.stderr)
-    progress = _with_cut(cfg, relay, on_progress or printer)
-    live = _open_live(cfg)
-    try:
-        sitl = Child("sitl", sitl_argv(cfg, vehicle_port, out, plan_path),
-                     log_path=out / "sitl.log")
-    except BaseException:
-        if live is not None:
-            live.close()
-        raise
-    notes: list[str] = []
-    try:
-        if relay is not None:
-            relay.start()
-        with supervised(sitl):
-            sitl.wait_ready(SITL_READY, timeout_s=60.0)
-            _say(cfg, f"flight-test: SITL {cfg.vehicle}/{cfg.autopilot} (pid {sitl.proc.pid}) "
-                      f"at x{cfg.speed:g} "
-                      f"sending to udp 127.0.0.1:{vehicle_port}"
-                      f"{' (fault relay)' if relay else ''}; flying {plan.model} plan of "
-                      f"{plan.tf_s:.3f} s with the {cfg.backend} backend")
-            flight_cfg = FlightConfig(
-                connect=f"udpin://127.0.0.1:{gcs_port}", backend=cfg.backend,
-                rate_hz=cfg.rate_hz, abort_error_m=cfg.abort_error_m, land=cfg.land,
-                speed=cfg.speed, signing_key=key, log_path=str(flight_log),
-                progress=progress, phase_progress=printer,
-                start_tolerance_m=cfg.start_tolerance_m, lead_s=cfg.lead_s,
-                log_metadata={"conditions": conditions(cfg)},
-                log_sinks=() if live is None else (live,))
-            result = fly_plan(plan, flight_cfg)
-            if not sitl.alive:
-                notes.append(f"the SITL died during the flight: {sitl.last_lines(3)}")
-    finally:
-        if relay is not None:
-            relay.stop()
-            notes.append(_relay_note(relay))
-        if live is not None:
-            live.close()
-            notes.append(_live_note(live))
+    flown = fly(plan, plan_path, cfg.flight_spec(), out, plan_source=plan_source(cfg),
+                say=None if cfg.quiet else (lambda text: _say(cfg, text)),
+                on_progress=on_progress or printer, phase_progress=printer,
+                relay_tap=relay_tap, live=_open_live(cfg))
     if printer is not None and sys.stderr.isatty():
         print(file=sys.stderr)
-    metrics_path = report_path = None
-    rms = max_err = None
-    try:
-        rep = replay(flight_log, out, plan, plan_source=plan_source(cfg))
-        metrics_path, report_path = rep.metrics_path, rep.report_path
-        rms, max_err = rep.metrics.rms_position_error_m, rep.metrics.max_position_error_m
-    except Exception as err:  # a flight too short to compare still leaves its log
-        if getattr(err, "exit_code", None) is None:
-            raise
-        notes.append(f"replay: {err}")
-    truth = out / "truth.mcap"
     res = FlightTestResult(
-        out_dir=out, plan_path=plan_path, flight_log=flight_log,
-        truth_log=truth if truth.exists() else None, metrics_path=metrics_path,
-        report_path=report_path, tf_s=plan.tf_s, completed=result.completed,
-        aborted=result.aborted, reason=result.reason, rms_position_error_m=rms,
-        max_position_error_m=max_err, wall_time_s=time.monotonic() - started,
-        notes=tuple(notes), lead_s=result.lead_s, plan_source=plan_source(cfg),
-        sitl_pid=sitl.proc.pid)
+        out_dir=out, plan_path=plan_path, flight_log=flown.flight_log,
+        truth_log=flown.truth_log, metrics_path=flown.metrics_path,
+        report_path=flown.report_path, tf_s=plan.tf_s, completed=flown.completed,
+        aborted=flown.aborted, reason=flown.reason,
+        rms_position_error_m=flown.rms_position_error_m,
+        max_position_error_m=flown.max_position_error_m,
+        wall_time_s=time.monotonic() - started, notes=flown.notes, lead_s=flown.lead_s,
+        plan_source=plan_source(cfg), sitl_pid=flown.sitl_pid)
     config = asdict(cfg)
     if cfg.plan_path is not None:
         config["example"] = None  # not flown: --plan was
     (out / "flight-test.json").write_text(json.dumps(
-        {"config": _jsonable(config), "result": _jsonable(asdict(res)),
-         "flight": _jsonable(asdict(result))}, indent=1, allow_nan=False) + "\n")
+        {"config": jsonable(config), "result": jsonable(asdict(res)),
+         "flight": jsonable(asdict(flown.flight))}, indent=1, allow_nan=False) + "\n")
     return res
-
-
-def _with_cut(cfg: FlightTestConfig, relay: FaultRelay | None,
-              progress: Callable[[Any], None] | None) -> Callable[[Any], None] | None:
-    """Wrap the progress callback so that it cuts the link when the plan reaches cut_at_s."""
-    lf = cfg.link_faults
-    if relay is None or lf is None or lf.cut_at_s is None:
-        return progress
-    done = [False]
-    cut_at_s, wall_s = lf.cut_at_s, lf.cut_duration_s / cfg.speed
-
-    def on_progress(p: Any) -> None:
-        if not done[0] and p.t_s >= cut_at_s:
-            done[0] = True
-            relay.cut(wall_s)
-            _say(cfg, f"flight-test: link cut for {lf.cut_duration_s:g} s at plan time "
-                      f"{p.t_s:.2f} s")
-        if progress is not None:
-            progress(p)
-
-    return on_progress
 
 
 def _open_live(cfg: FlightTestConfig) -> Any:
@@ -342,33 +215,6 @@ def _open_live(cfg: FlightTestConfig) -> Any:
     _say(cfg, f"flight-test: live view on {view.address.url} (Foxglove: Open connection, "
               "Foxglove WebSocket)")
     return view
-
-
-def _live_note(live: Any) -> str:
-    s = live.stats()
-    return (f"live view {live.address.url}: {s.published} of {s.queued} messages served, "
-            f"{s.dropped} dropped, {s.subscriptions} subscriptions")
-
-
-def _relay_note(relay: FaultRelay) -> str:
-    up, down = relay.stats.to_source, relay.stats.to_target
-    return (f"fault relay: to vehicle {up.forwarded}/{up.received} forwarded "
-            f"({up.dropped} lost, {up.cut} cut, {up.duplicated} duplicated); to ground "
-            f"station {down.forwarded}/{down.received} ({down.dropped} lost, {down.cut} cut)")
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, bytes):
-        return "<redacted>"
-    return value
 
 
 def summary(res: FlightTestResult) -> str:

@@ -138,6 +138,10 @@ class Autopilot(Telemetry):
         # when (wall clock, monotonic) it came.
         self.newest_setpoint_ms = 0
         self.newest_setpoint_wall_s = -math.inf
+        # For the runner's strict lockstep: how far the ground station lets the clock run
+        # (SYSTEM_TIME.time_boot_ms it sent), and how many such releases came.
+        self.release_ms = 0
+        self.releases = 0
         # Per sender, the time_boot_ms of the newest setpoint taken and when (vehicle s):
         # an older one that arrives after it (a link that reorders) is dropped, not flown.
         self._setpoint_stamp_ms: dict[tuple[int, int], tuple[int, float]] = {}
@@ -206,7 +210,11 @@ class Autopilot(Telemetry):
     def _dispatch(self, msg: Any) -> None:
         kind = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        if kind in ("HEARTBEAT", "PING", "RADIO_STATUS", "SYSTEM_TIME"):
+        if kind == "SYSTEM_TIME":
+            self.release_ms = int(msg.time_boot_ms)
+            self.releases += 1
+            return
+        if kind in ("HEARTBEAT", "PING", "RADIO_STATUS"):
             return
         if kind == "TIMESYNC":
             if msg.tc1 == 0:
@@ -345,6 +353,10 @@ class Autopilot(Telemetry):
             self._disarm("Disarmed by external command")
         self.send(self._heartbeat())
         return ACCEPTED
+
+    def announce(self) -> None:
+        """A heartbeat now, outside the telemetry schedule (a paused vehicle's hello)."""
+        self.send(self._heartbeat())
 
     def _disarm(self, why: str) -> None:
         self.armed = False

@@ -35,6 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float, default=1.0,
                    help="vehicle clock / wall clock (physics, timers, telemetry rates); 0: "
                         "lockstep, as fast as the setpoints' time_boot_ms allow")
+    p.add_argument("--strict-lockstep", action="store_true",
+                   help="with --speed 0: the clock moves only as far as the ground station's "
+                        "SYSTEM_TIME releases it, never on its own (sitl/runner.py)")
     p.add_argument("--wind-m-s", type=float, default=0.0, help="steady wind speed, m/s")
     p.add_argument("--wind-from-deg", type=float, default=0.0,
                    help="direction the steady wind blows from, deg (0 = north)")
@@ -81,7 +84,8 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         return SitlConfig(vehicle=args.vehicle, mavlink=str(spec), autopilot=args.autopilot,
                           speed=args.speed, environment=env, signing_key=key,
                           log_path=args.log, plan_path=args.plan, test_hooks=args.test_hooks,
-                          system_id=args.sysid, signing_state_path=state_path)
+                          system_id=args.sysid, signing_state_path=state_path,
+                          strict_lockstep=args.strict_lockstep)
     except SitlConfigError:
         raise
     except ValueError as err:
@@ -99,7 +103,8 @@ def handle(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, stop)
     print(f"sitl: ready {config.vehicle} ({config.autopilot}, sysid {config.system_id}) on "
           f"udp 127.0.0.1:{sim.port}, sending to {config.mavlink}, speed {config.speed:g}"
-          f"{' (lockstep)' if config.speed == 0 else ''}"
+          f"{' (strict lockstep)' if config.strict_lockstep else ''}"
+          f"{' (lockstep)' if config.speed == 0 and not config.strict_lockstep else ''}"
           f"{', signed' if config.signing_key else ''}", file=sys.stderr, flush=True)
     try:
         sim.run()

@@ -15,7 +15,16 @@ the next one when the telemetry shows the vehicle got there, drives the simulati
 full speed; at most ``LOCKSTEP_LEAD_S`` beyond the vehicle time at its arrival, so a
 setpoint stamped on another clock cannot run the vehicle away). When no setpoint came
 for ``LOCKSTEP_IDLE_S`` of wall time (connecting, arming, after the stream), it runs in
-real time, so timers (the offboard-loss failsafe too) keep working. The physics is the same
+real time, so timers (the offboard-loss failsafe too) keep working.
+
+Strict lockstep (``speed == 0`` and ``strict_lockstep``): the vehicle clock moves only as
+far as the ground station releases it, by the ``time_boot_ms`` of the SYSTEM_TIME it
+sends (at most ``LOCKSTEP_LEAD_S`` beyond the vehicle time when that came), and never on
+its own: a run is then a function of the messages alone, however loaded the machine.
+Datagrams are handled only between physics runs, so whatever arrives while the vehicle
+waits acts at that very vehicle time. Until it hears anything it repeats its heartbeat
+once per wall second (its clock still at 0), so that a ground station can find it; the
+ground station's side is gcs/lockstep.py. The physics is the same
 at every speed: a fixed step (sitl/vehicles.py) per ``spec.dt_s`` of vehicle time. If the
 machine cannot keep up, the vehicle clock falls behind (``Sitl.stats`` says by how much);
 it never takes bigger steps.
@@ -76,6 +85,7 @@ class SitlConfig:
     # With a signing key: the file its links' replay timestamps are kept in across
     # restarts (mavio.signing.SigningState; the CLI uses KEY.timestamps). None: none kept.
     signing_state_path: str | None = None
+    strict_lockstep: bool = False  # with speed 0: the clock moves only when released
 
     def __post_init__(self) -> None:
         if self.vehicle not in VEHICLES:
@@ -88,6 +98,8 @@ class SitlConfig:
                                                or self.speed == 0)):
             raise SitlConfigError(f"speed must be a factor in 0.01..10000 (or 0: lockstep), "
                                   f"got {self.speed}")
+        if self.strict_lockstep and self.speed != 0:
+            raise SitlConfigError(f"strict lockstep needs speed 0, got {self.speed}")
         if not 1 <= self.system_id <= 255:
             raise SitlConfigError(f"system id must be 1..255, got {self.system_id}")
 
@@ -225,13 +237,16 @@ class Sitl:
         dt = v.spec.dt_s
         steps_per_tick = max(1, round(TICK_S / dt))
         lockstep = self.config.speed == 0
+        strict = lockstep and self.config.strict_lockstep
         speed = 1.0 if lockstep else self.config.speed
         arrival_s = -math.inf  # vehicle time when the newest setpoint came (lockstep)
         seen_wall = -math.inf
+        seen_releases = 0
         ap.tick()
         self.ready.set()
         wall0 = time.monotonic()
         sim0 = v.time_s
+        announced_wall = wall0
         k = 0
         while not self._stop.is_set():
             rx_deadline = time.monotonic() + RX_BUDGET_S
@@ -245,7 +260,14 @@ class Sitl:
                 self.signing_state.maybe_save()
             now = time.monotonic()
             target = sim0 + (now - wall0) * speed
-            if lockstep and now - ap.newest_setpoint_wall_s < LOCKSTEP_IDLE_S:
+            if strict:
+                if ap.releases != seen_releases:
+                    seen_releases, arrival_s = ap.releases, v.time_s
+                target = max(v.time_s, min(ap.release_ms / 1000.0, arrival_s + LOCKSTEP_LEAD_S))
+                if ap.counters["datagrams"] == 0 and now - announced_wall >= 1.0:
+                    announced_wall = now
+                    ap.announce()
+            elif lockstep and now - ap.newest_setpoint_wall_s < LOCKSTEP_IDLE_S:
                 if ap.newest_setpoint_wall_s != seen_wall:
                     seen_wall, arrival_s = ap.newest_setpoint_wall_s, v.time_s
                 target = max(v.time_s, min(ap.newest_setpoint_ms / 1000.0,

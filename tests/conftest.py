@@ -32,7 +32,9 @@ OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py",
            "tests/logs/test_scene.py",
            "tests/gcs/test_setpoints.py", "tests/gcs/test_telemetry.py",
            "tests/gcs/test_clock_silence.py", "tests/sitl/test_models.py",
-           "tests/sitl/test_type_mask.py", "tests/test_hostwatch.py")
+           "tests/sitl/test_type_mask.py", "tests/test_hostwatch.py",
+           # lockstep flights: no wall-clock pacing; one loads the machine on purpose
+           "tests/test_runner.py")
 # The slowest offline files, longest first (clean-clone run of 2026-12-16, beside the
 # real-time run): paper-2's solve 226 s, paper-1's 178, the rest of the transcription
 # tests about 230 in all, the obstacles 130, rockit 62, the CLI's solves 60.
