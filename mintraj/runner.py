@@ -24,7 +24,13 @@ from pathlib import Path
 from typing import Any
 
 from mavio.relay import FaultRelay, Faults, Tap
-from mintraj.supervise import Child, free_udp_port, python_module_argv, supervised
+from mintraj.supervise import (
+    Child,
+    dying_with_parent,
+    free_udp_port,
+    python_module_argv,
+    supervised,
+)
 
 DEFAULT_SPEED = 4.0
 SITL_READY = "sitl: ready"
@@ -170,7 +176,8 @@ def sitl_argv(spec: FlightSpec, port: int, out: Path, plan_path: Path) -> list[s
         argv += ["--plan", str(plan_path)]  # the plan's controls as feed-forward
     if spec.signing_key_path is not None:
         argv += ["--signing-key", str(spec.signing_key_path)]
-    return argv + list(spec.sitl_extra_args)
+    # the SITL dies with us even if we are SIGKILLed (a campaign worker, a timeout)
+    return dying_with_parent(argv + list(spec.sitl_extra_args))
 
 
 def _load_key(spec: FlightSpec) -> bytes | None:

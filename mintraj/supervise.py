@@ -133,6 +133,26 @@ def supervised(*children: Child) -> Iterator[tuple[Child, ...]]:
             signal.signal(signal.SIGTERM, previous)
 
 
+# Run in front of a child's own argv (then exec'd away): the kernel SIGKILLs the child
+# when the thread that started it ends (Linux PR_SET_PDEATHSIG, kept across exec), so a
+# parent killed with SIGKILL, which no handler sees, leaves no orphan behind.
+_DIE_WITH_PARENT = (
+    "import ctypes, os, signal, sys\n"
+    "parent = int(sys.argv[1])\n"
+    "ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))\n"
+    "if os.getppid() != parent:\n"
+    "    os._exit(137)\n"
+    "os.execv(sys.argv[2], sys.argv[2:])\n")
+
+
+def dying_with_parent(argv: Sequence[str]) -> list[str]:
+    """``argv`` run so that the child dies with the thread that starts it (Linux; other
+    systems get ``argv`` as it is). ``argv[0]`` must be a path, as ``sys.executable``."""
+    if not sys.platform.startswith("linux"):
+        return list(argv)
+    return [sys.executable, "-c", _DIE_WITH_PARENT, str(os.getpid()), *argv]
+
+
 def python_module_argv(module: str, *args: str) -> list[str]:
     """argv that runs ``python -m module args`` with this interpreter."""
     return [sys.executable, "-m", module, *args]

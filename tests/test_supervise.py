@@ -45,3 +45,33 @@ def test_a_child_that_never_gets_ready_times_out_naming_the_marker():
     with pytest.raises(ChildError, match="printed no 'sitl: ready'"), supervised(child):
         child.wait_ready("sitl: ready", timeout_s=0.5)
     assert not child.alive
+
+
+def test_a_child_started_dying_with_its_parent_dies_when_the_parent_is_sigkilled(tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    pid_file = tmp_path / "grandchild.pid"
+    parent = textwrap.dedent(f"""
+        import sys, time
+        from mintraj.supervise import dying_with_parent
+        import subprocess
+        child = subprocess.Popen(dying_with_parent([sys.executable, "-c",
+                                 "import time; time.sleep(60)"]))
+        open({str(pid_file)!r}, "w").write(str(child.pid))
+        time.sleep(60)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", parent])
+    end = time.monotonic() + 20
+    while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < end:
+        time.sleep(0.05)
+    grandchild = int(pid_file.read_text())
+    time.sleep(0.3)  # the trampoline has exec'd the sleeper by now
+    assert not _gone(grandchild)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(5)
+    end = time.monotonic() + 5
+    while not _gone(grandchild) and time.monotonic() < end:
+        time.sleep(0.05)
+    assert _gone(grandchild), "the grandchild outlived its SIGKILLed parent"
