@@ -4,11 +4,14 @@ MAVLink telemetry log (``.tlog``, as MAVProxy and QGroundControl write them).
 ``read_flight(path) -> FlightLog``. All times are the vehicle's clock in seconds
 (``time_boot_ms`` / 1000); positions and velocities local NED (m, m/s).
 
-MCAP: read sequentially, record by record (records decoded with mcap's own record classes,
-chunks decompressed and CRC-checked by mcap), so a file without summary or footer still
-yields every message of every complete chunk; the first record that cannot be read ends
-the file, and FlightLog.warnings says so once.
-reference/mavlink-notes.md: ``make_reader`` reads garbage as the footer of a cut file.
+MCAP: a whole file is read by its summary (each chunk where its ChunkIndex says); a file
+without one (cut short, still being written, or its summary damaged) record by record
+(records decoded with mcap's own record classes, chunks decompressed and CRC-checked), so
+it still yields every message of every complete chunk. Damage (a flipped byte: a chunk
+that fails its CRC, a length that leads nowhere) costs the records it hits: the reader
+goes on at the next intact record (logs.mcap_recover) and FlightLog.skipped and one
+warning say what was skipped (bytes, why, how many messages by the indexes).
+(mcap's own ``make_reader`` reads garbage as the footer of a cut file.)
 
 tlog: each MAVLink frame is preceded by the host's receive time, 8-byte big-endian
 microseconds since the Unix epoch (the format MAVProxy and QGroundControl write);
@@ -19,6 +22,7 @@ received before them, as the recorder does.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import struct
@@ -30,11 +34,31 @@ from typing import Any
 import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata
-from mcap.stream_reader import get_chunk_data_stream
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    Footer,
+    Message,
+    Metadata,
+    MetadataIndex,
+)
 from numpy.typing import NDArray
 
 from logs import topics as T
+from logs.mcap_recover import (
+    ChunkDamaged,
+    Skipped,
+    Summary,
+    attachment_intact,
+    chunk_records,
+    intact_at,
+    next_intact_record,
+    read_summary,
+    record_at,
+)
 from planner.plan import Plan, PlanFileError, plan_from_dict
 
 FloatArray = NDArray[np.float64]
@@ -132,6 +156,8 @@ class FlightLog:
     # local_ned = plan_ned + this, as the ground station measured it (/tf); None: not said
     frame_offset_ned_m: tuple[float, float, float] | None = None
     phases: tuple[Phase, ...] = ()
+    # stretches of a damaged file that were not read (byte range, why, messages held)
+    skipped: tuple[Skipped, ...] = ()
 
 
 def read_flight(path: str | Path) -> FlightLog:
@@ -141,7 +167,7 @@ def read_flight(path: str | Path) -> FlightLog:
         data = p.read_bytes()
     except OSError as err:
         raise LogReadError(f"cannot read {p}: {err.strerror or err}") from None
-    if data.startswith(MCAP_MAGIC):
+    if _mcap_magic(data):
         return _read_mcap(p, data)
     if _looks_like_tlog(data):
         return _read_tlog(p)
@@ -151,6 +177,13 @@ def read_flight(path: str | Path) -> FlightLog:
 
 
 # ---- MCAP --------------------------------------------------------------------------
+def _mcap_magic(data: bytes) -> bool:
+    """MCAP by its leading magic; or, a byte or two of it damaged, by most of it, or by
+    the magic at the end of a whole file."""
+    if data.startswith(MCAP_MAGIC) or (len(data) > 16 and data.endswith(MCAP_MAGIC)):
+        return True
+    return len(data) >= 8 and sum(a == b for a, b in zip(data[:8], MCAP_MAGIC, strict=True)) >= 6
+
 class _Collector:
     """Gathers the decoded topics replay needs; skips the rest without parsing JSON."""
 
@@ -165,6 +198,7 @@ class _Collector:
         self.metadata: dict[str, dict[str, str]] = {}
 
         self.by_channel: dict[int, list[tuple[int, int, bytes]]] = {}
+        self.skipped: list[Skipped] = []  # stretches of a damaged file that were not read
 
     def handle(self, record: object) -> None:
         if isinstance(record, Message):
@@ -233,93 +267,214 @@ def _take_indexed(chunk: bytes, indexes: dict[int, tuple[int, int]],
     MessageIndex (spec): channel_id u16, then an array (u32 byte length) of (log_time u64,
     offset u64), offset into the decompressed chunk. Jumping to the wanted messages skips
     the loop over the raw-frame and pose messages, most of a flight. A chunk whose index
-    names a channel not seen yet (channels written inside chunks) is walked in full.
+    names a channel not seen yet (channels written inside chunks), or whose index does not
+    match it (a damaged index: the chunk itself is CRC-checked), is walked in full.
     """
     if not indexes or any(ch not in col.topics for ch in indexes):
         _scan(chunk, col, outer=False)
         return
     head, msg_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
-    for channel, (start, n) in indexes.items():
-        col.count += n
-        rows = col.by_channel.get(channel)
-        if rows is None:
-            continue
-        entries = struct.unpack_from(f"<{2 * n}Q", file_data, start)
-        for offset in entries[1::2]:
-            opcode, length = head(chunk, offset)
-            ch, _, log_time, publish_time = msg_head(chunk, offset + 9)
-            if opcode != Opcode.MESSAGE or ch != channel:
-                raise ValueError(f"message index of channel {channel} points at byte "
-                                 f"{offset}, which holds no message of that channel")
-            rows.append((log_time, publish_time, chunk[offset + 31:offset + 9 + length]))
+    taken: list[tuple[list[tuple[int, int, bytes]], tuple[int, int, bytes]]] = []
+    count = 0
+    try:
+        for channel, (start, n) in indexes.items():
+            count += n
+            rows = col.by_channel.get(channel)
+            if rows is None:
+                continue
+            entries = struct.unpack_from(f"<{2 * n}Q", file_data, start)
+            for offset in entries[1::2]:
+                opcode, length = head(chunk, offset)
+                ch, _, log_time, publish_time = msg_head(chunk, offset + 9)
+                if opcode != Opcode.MESSAGE or ch != channel or \
+                        offset + 9 + length > len(chunk):
+                    raise ValueError(f"message index of channel {channel} points at byte "
+                                     f"{offset}, which holds no message of that channel")
+                taken.append((rows, (log_time, publish_time,
+                                     chunk[offset + 31:offset + 9 + length])))
+    except (ValueError, struct.error, OverflowError):  # a damaged index: walk the chunk
+        _scan(chunk, col, outer=False)
+        return
+    col.count += count
+    for rows, row in taken:
+        rows.append(row)
 
 
-def _scan_file(data: bytes | memoryview, col: _Collector) -> None:
+def _scan_file(data: bytes | memoryview, col: _Collector) -> str:
     """Walk the file's top-level records; chunks through their indexes where complete.
 
     A chunk is read through its MessageIndex records only once the record after them has
     been read whole (so the index run is complete); a chunk at the very end of a cut file
-    is walked in full instead.
+    is walked in full instead. A record that cannot be read (a damaged chunk, a length
+    that runs past the end) is skipped to the next intact record (logs.mcap_recover), and
+    the stretch goes to ``col.skipped``; when no intact record follows, the file was cut
+    there and the reason is returned ("" when the footer was read).
     """
     size = len(data)
     pos = len(MCAP_MAGIC)
-    head, msg_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
     pending: bytes | None = None  # a decompressed chunk waiting for its message indexes
     indexes: dict[int, tuple[int, int]] = {}
-    try:
-        while pos < size:
-            if pos + 9 > size:
-                raise EOFError(f"record header cut at byte {pos}")
-            opcode, length = head(data, pos)
-            body = pos + 9
-            end = body + length
-            if end > size:
-                raise EOFError(f"record at byte {pos} ({length} bytes) runs past the end")
-            if opcode == Opcode.MESSAGE_INDEX and pending is not None:
+    lost: Skipped | None = None  # a damaged chunk whose message indexes may follow
+
+    def flush_pending(complete_index: bool) -> None:
+        """The pending chunk's messages: through its indexes once the record after them
+        was read whole, else (a cut or damaged index run) by walking the chunk."""
+        nonlocal pending
+        if pending is not None:
+            if complete_index:
+                _take_indexed(pending, indexes, data, col)
+            else:
+                _scan(pending, col, outer=False)
+            pending = None
+
+    while pos < size:
+        found = record_at(data, pos)
+        try:
+            if found is None:
+                raise EOFError(f"record at byte {pos} runs past the end" if pos + 9 <= size
+                               else f"record header cut at byte {pos}")
+            opcode, body, end = found
+            if opcode != Opcode.CHUNK and not intact_at(data, pos):
+                # No record begins where this one ends: this one's length is damaged (and
+                # would carry the walk into the middle of what follows) if an intact
+                # record starts inside it; else the damage is in the next one.
+                resumed = next_intact_record(data, pos + 1)
+                if resumed is not None and resumed < end:
+                    raise ValueError(f"record at byte {pos} runs over the next intact one")
+            if opcode == Opcode.MESSAGE_INDEX:
                 channel, array_bytes = _INDEX_HEAD.unpack_from(data, body)
-                if 6 + array_bytes > length or array_bytes % 16:
+                if 6 + array_bytes > end - body or array_bytes % 16:
                     raise ValueError(f"malformed message index at byte {pos}")
-                indexes[channel] = (body + 6, array_bytes // 16)
+                if pending is not None:
+                    indexes[channel] = (body + 6, array_bytes // 16)
+                elif lost is not None:  # the index of a chunk that was skipped
+                    lost = dataclasses.replace(lost, messages=(lost.messages or 0)
+                                               + array_bytes // 16)
+                    col.skipped[-1] = lost
                 pos = end
                 continue
-            if pending is not None:
-                _take_indexed(pending, indexes, data, col)
-                pending = None
-            if opcode == Opcode.MESSAGE:
+            flush_pending(complete_index=True)
+            lost = None
+            if opcode == Opcode.CHUNK:
+                try:
+                    pending, indexes = chunk_records(data, pos), {}
+                except ChunkDamaged as err:
+                    pos = _resync(data, pos, str(err), col)
+                    lost = col.skipped[-1] if col.skipped else None
+                    continue
+            elif opcode == Opcode.MESSAGE:
                 col.count += 1
-                channel, _, log_time, publish_time = msg_head(data, body)
+                channel, _, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, body)
                 rows = col.by_channel.get(channel)
                 if rows is not None:
                     rows.append((log_time, publish_time, bytes(data[body + 22:end])))
+            elif opcode == Opcode.ATTACHMENT and not attachment_intact(data, body, end):
+                raise ValueError("attachment CRC mismatch")
             elif opcode in _OUTER_READERS:
                 record = _OUTER_READERS[opcode](ReadDataStream(io.BytesIO(data[body:end])))
-                if isinstance(record, Chunk):
-                    stream, length = get_chunk_data_stream(record, validate_crc=True)
-                    pending, indexes = stream.read(length), {}
-                elif isinstance(record, Footer):
+                if isinstance(record, Footer):
                     col.complete = True
-                    return
-                else:
-                    col.handle(record)
+                    return ""
+                col.handle(record)
             pos = end
-    finally:
-        if pending is not None:
-            _scan(pending, col, outer=False)
+        except Exception as err:  # this record is unreadable: damage, or the cut
+            flush_pending(complete_index=False)
+            why = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+            resumed = next_intact_record(data, pos + 1)
+            if resumed is None:
+                return why
+            pos = _resync(data, pos, why, col, resumed)
+    flush_pending(complete_index=False)
+    return "file ends early"
+
+
+def _resync(data: bytes | memoryview, pos: int, why: str, col: _Collector,
+            resumed: int | None = None) -> int:
+    """Skip from the damaged record at ``pos`` to the next intact one (or the end)."""
+    if resumed is None:
+        resumed = next_intact_record(data, pos + 1)
+    end = len(data) if resumed is None else resumed
+    col.skipped.append(Skipped(pos, end, why))
+    return end
+
+
+def _read_by_summary(data: bytes | memoryview, summary: Summary, col: _Collector) -> None:
+    """Read what the summary indexes, each chunk where its ChunkIndex says: damage in one
+    costs that one only (and its messages are counted from its MessageIndex records)."""
+    for channel in summary.channels:
+        col.handle(channel)
+    indexed: tuple[AttachmentIndex | MetadataIndex, ...] = (*summary.attachments,
+                                                            *summary.metadata)
+    for index in indexed:
+        found = record_at(data, index.offset)
+        kind = "attachment" if isinstance(index, AttachmentIndex) else "metadata"
+        try:
+            if found is None or found[2] - index.offset != index.length:
+                raise ValueError(f"no {kind} record where the summary says")
+            opcode, body, end = found
+            if opcode == Opcode.ATTACHMENT and not attachment_intact(data, body, end):
+                raise ValueError("attachment CRC mismatch")
+            if opcode not in (Opcode.ATTACHMENT, Opcode.METADATA):
+                raise ValueError(f"no {kind} record where the summary says")
+            col.handle(_OUTER_READERS[opcode](ReadDataStream(io.BytesIO(data[body:end]))))
+        except Exception as err:
+            col.skipped.append(Skipped(index.offset, index.offset + index.length,
+                                       f"{kind} {index.name!r}: {err}"))
+    for chunk in summary.chunks:
+        start, end = chunk.chunk_start_offset, chunk.chunk_start_offset + chunk.chunk_length
+        indexes = _chunk_indexes(data, chunk)
+        try:
+            found = record_at(data, start)
+            if found is None or found[2] != end:
+                raise ChunkDamaged("chunk record not where the summary says")
+            raw = chunk_records(data, start)
+        except ChunkDamaged as err:
+            held = None if indexes is None else sum(n for _, n in indexes.values())
+            col.skipped.append(Skipped(start, end, str(err), held))
+            continue
+        if indexes is None:
+            _scan(raw, col, outer=False)
+        else:
+            _take_indexed(raw, indexes, data, col)
+    col.complete = True
+
+
+def _chunk_indexes(data: bytes | memoryview, chunk: ChunkIndex
+                   ) -> dict[int, tuple[int, int]] | None:
+    """The chunk's MessageIndex arrays, {channel: (array start, entries)}; None when one
+    of them is not where the ChunkIndex says, or not whole."""
+    out = {}
+    for channel, offset in chunk.message_index_offsets.items():
+        found = record_at(data, offset)
+        if found is None or found[0] != Opcode.MESSAGE_INDEX:
+            return None
+        _, body, end = found
+        ch, array_bytes = _INDEX_HEAD.unpack_from(data, body)
+        if ch != channel or 6 + array_bytes != end - body or array_bytes % 16:
+            return None
+        out[channel] = (body + 6, array_bytes // 16)
+    return out
 
 
 def _read_mcap(path: Path, data: bytes) -> FlightLog:
     col = _Collector()
+    if not data.startswith(MCAP_MAGIC):
+        col.skipped.append(Skipped(0, len(MCAP_MAGIC), "MCAP magic damaged"))
+    view = memoryview(data)
+    summary, no_summary = read_summary(view)
     failure = ""
-    try:
-        _scan_file(memoryview(data), col)
-    except Exception as err:  # any unreadable record ends a cut file; say which, once
-        failure = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+    if summary is not None and summary.chunks:
+        _read_by_summary(view, summary, col)
+    else:
+        failure = _scan_file(view, col)
     complete = col.complete
     warnings: list[str] = []
     if not complete:
         warnings.append(f"{path.name}: no MCAP footer ({failure or 'file ends early'}): the "
                         f"file was cut short or is still being written; recovered "
                         f"{col.count} complete messages and report on those")
+    if col.skipped:
+        warnings.append(_damage_warning(path, col, no_summary if summary is None else ""))
     plan = None
     if col.plan_text is not None:
         try:
@@ -355,7 +510,20 @@ def _read_mcap(path: Path, data: bytes) -> FlightLog:
                      metadata=col.metadata, warnings=tuple(warnings),
                      reference_position_ned_m=ref_pos, reference_lead_s=ref_lead,
                      frame_offset_ned_m=_plan_frame_offset(col.rows[T.TF.name]),
-                     phases=phases)
+                     phases=phases, skipped=tuple(col.skipped))
+
+
+def _damage_warning(path: Path, col: _Collector, no_summary: str) -> str:
+    """One line: what was skipped (where, why, how many messages by the indexes)."""
+    held = [s.messages for s in col.skipped if s.messages is not None]
+    lost = f", {sum(held)} messages by their indexes" if held else ""
+    where = "; ".join(s.describe() for s in col.skipped[:4])
+    more = f"; and {len(col.skipped) - 4} more" if len(col.skipped) > 4 else ""
+    how = f" (summary not used: {no_summary})" if no_summary else " (read by the summary)"
+    size = sum(s.end - s.start for s in col.skipped)
+    return (f"{path.name}: damaged: skipped {len(col.skipped)} unreadable "
+            f"{'stretch' if len(col.skipped) == 1 else 'stretches'} ({size} bytes{lost}) "
+            f"and read on{how}: {where}{more}; recovered {col.count} messages")
 
 
 def _plan_frame_offset(rows: list[tuple[int, int, bytes]]) -> tuple[float, float, float] | None:

@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py",
            "tests/test_supervise.py", "tests/test_vehicle_clock.py", "tests/logs/test_recorder.py",
            "tests/logs/test_replay.py", "tests/logs/test_tlog.py", "tests/logs/test_mcap_file.py",
+           "tests/logs/test_damage.py",
            "tests/logs/test_scene.py",
            "tests/gcs/test_setpoints.py", "tests/gcs/test_telemetry.py",
            "tests/gcs/test_clock_silence.py", "tests/sitl/test_models.py",
