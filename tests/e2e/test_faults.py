@@ -148,13 +148,10 @@ def test_killing_the_ground_station_leaves_the_vehicle_holding_and_the_log_repla
 
         def read() -> None:
             assert gcs.stderr is not None
-            for line in gcs.stderr:
-                if "OFFBOARD" in line and " t " in f" {line}":
-                    try:
-                        if float(line.split("t", 1)[1].split("/")[0]) >= 5.0:
-                            streaming.set()
-                    except ValueError:
-                        pass
+            for line in gcs.stderr:  # "stream   t   5.02 / 18.87 s   tracking error ..."
+                words = line.split()
+                if words[:2] == ["stream", "t"] and float(words[2]) >= 5.0:
+                    streaming.set()
 
         threading.Thread(target=read, daemon=True).start()
         try:
