@@ -53,6 +53,8 @@ from gcs.telemetry import (
     ARDU_LAND,
     ARDU_LOITER,
     LANDED_ON_GROUND,
+    MAX_PLAUSIBLE_POSITION_M,
+    MAX_PLAUSIBLE_SPEED_M_S,
     PX4_HOLD,
     PX4_LAND,
     PX4_OFFBOARD,
@@ -497,11 +499,12 @@ class _Flight:
                 msg = self.link.next_message(q, deadline)
                 if msg is None:
                     raise LinkTimeout(
-                        f"no valid local position (LOCAL_POSITION_NED) from the vehicle on "
-                        f"{self.link.spec} within {self.config.position_timeout_s:g} s: is its "
-                        "position estimate ready?")
+                        f"no valid local position (LOCAL_POSITION_NED: finite, within "
+                        f"{MAX_PLAUSIBLE_POSITION_M:g} m and {MAX_PLAUSIBLE_SPEED_M_S:g} m/s) "
+                        f"from the vehicle on {self.link.spec} within "
+                        f"{self.config.position_timeout_s:g} s: is its position estimate ready?")
                 pos = LocalPosition.from_message(msg)
-                good = good + 1 if pos.is_finite() else 0
+                good = good + 1 if pos.is_plausible() else 0
         return pos
 
     def _start_streamer(self, first: Setpoint) -> SetpointStreamer:
@@ -610,12 +613,19 @@ class _Flight:
         return float(home[1].z) if home is not None else 0.0
 
     def _here_hold(self) -> Setpoint:
+        """Hold where the vehicle is; where it was last sent, if what it reports is not a
+        possible position (NaN, 1e30 m: nothing to hold at)."""
         pos = self.position()
         yaw = 0.0
         att = self.link.latest("ATTITUDE")
         if att is not None and math.isfinite(att[1].yaw):
             yaw = float(att[1].yaw)
-        assert pos is not None
+        if pos is None or not pos[1].is_plausible():
+            last = self.streamer.last_sent if self.streamer is not None else None
+            if last is None:
+                raise FlightError("no position to hold at: the vehicle reports none that "
+                                  "is possible, and no setpoint was sent yet")
+            return last
         p = pos[1]
         return hold_at(p.north_m, p.east_m, p.down_m, yaw)
 
@@ -687,10 +697,10 @@ class _Flight:
                     if t_plan >= 0:
                         expected = plan.position_ned_m(t_plan)[0] + offset
                         p = LocalPosition.from_message(msg)
+                        if not p.is_plausible():
+                            return f"vehicle reported an impossible state: {p.describe()}"
                         err_ned = np.asarray(p.position_ned_m) - expected
                         err = float(np.linalg.norm(err_ned))
-                        if not math.isfinite(err):
-                            return "vehicle reported a non-finite position"
                         self.errors.append(err)
                         if self.recorder is not None:
                             with contextlib.suppress(Exception):
@@ -764,8 +774,9 @@ class _Flight:
             return
         self._phase("hold", "switching to the autopilot's hold mode")
         if not self._command_hold():
-            raise FlightError("the vehicle did not confirm its hold mode after the plan; it is "
-                              "still being streamed the final point")
+            raise FlightError("the vehicle did not confirm its hold mode after the plan; it was "
+                              "streamed the final point until now, and its offboard-loss "
+                              "failsafe takes over")
 
     def _wait_landed(self) -> None:
         """Until a heartbeat shows the vehicle disarmed, showing the descent meanwhile."""

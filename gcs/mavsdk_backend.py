@@ -57,6 +57,7 @@ from gcs.setpoints import (
     sample_plan,
     set_position_target_args,
 )
+from gcs.telemetry import MAX_PLAUSIBLE_POSITION_M, MAX_PLAUSIBLE_SPEED_M_S, plausible_ned
 from mavio.connection import parse_connection
 from planner.plan import Plan
 
@@ -105,6 +106,9 @@ class _MavsdkFlight:
         self.latest = _Latest()
         self.errors: list[float] = []
         self.sent = 0
+        self.last_sent: Setpoint | None = None
+        self.hold_sp: Setpoint  # what the pump sends between streams (set before it runs)
+        self.stream_obj: SetpointStream | None = None
         self.skipped = 0
         self.max_lateness_s = 0.0
         self.offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -211,9 +215,25 @@ class _MavsdkFlight:
         p = self.latest.position.position
         return (float(p.north_m), float(p.east_m), float(p.down_m))
 
-    def _speed_m_s(self) -> float:
+    def _vel(self) -> tuple[float, float, float]:
         v = self.latest.position.velocity
-        return math.hypot(float(v.north_m_s), float(v.east_m_s), float(v.down_m_s))
+        return (float(v.north_m_s), float(v.east_m_s), float(v.down_m_s))
+
+    def _speed_m_s(self) -> float:
+        return math.hypot(*self._vel())
+
+    def _hold_here(self, yaw_rad: float) -> None:
+        """The pump holds where the vehicle is; where it was last sent, if what it reports
+        is not a possible position (NaN, 1e30 m: nothing to hold at)."""
+        if self._plausible():
+            self.hold_sp = Setpoint(0.0, *self._pos(), 0, 0, 0, 0, 0, 0, yaw_rad, 0.0).holding()
+        elif self.last_sent is not None:
+            self.hold_sp = self.last_sent.holding()
+        self.stream_obj = None
+
+    def _plausible(self) -> bool:
+        """The latest position is finite and possible (gcs.telemetry.plausible_ned)."""
+        return self.latest.position is not None and plausible_ned(self._pos(), self._vel())
 
     async def run(self) -> FlightResult:
         import mavsdk
@@ -288,9 +308,9 @@ class _MavsdkFlight:
             VelocityNedYaw,
         )
         cfg = self.config
-        await self._wait("a valid local position (position_velocity_ned)",
-                         lambda: self.latest.position is not None
-                         and all(math.isfinite(v) for v in self._pos()), cfg.position_timeout_s)
+        await self._wait(f"a valid local position (position_velocity_ned: finite, within "
+                         f"{MAX_PLAUSIBLE_POSITION_M:g} m and {MAX_PLAUSIBLE_SPEED_M_S:g} m/s)",
+                         self._plausible, cfg.position_timeout_s)
         await self._wait("armed and landed state", lambda: self.latest.armed is not None, 5.0)
         self.t["position_valid_s"] = self.clock.now_s()
         grounded = self._on_ground()
@@ -313,6 +333,7 @@ class _MavsdkFlight:
                 VelocityNedYaw(sp.north_m_s, sp.east_m_s, sp.down_m_s, yaw_deg),
                 AccelerationNed(sp.north_m_s2, sp.east_m_s2, sp.down_m_s2))
             self.sent += 1
+            self.last_sent = sp
             if self.recorder is not None:
                 self._record(self._mav_tx.set_position_target_local_ned_encode(
                     *set_position_target_args(sp, int(self.clock.now_s() * 1000), 1, 1)), "tx")
@@ -322,8 +343,8 @@ class _MavsdkFlight:
                                             (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2),
                                             sp.yaw_rad, None, lead_s=self.lead_s)
 
-        self.hold_sp: Setpoint = start
-        self.stream_obj: SetpointStream | None = None
+        self.hold_sp = start
+        self.stream_obj = None
         self.play_tick: int | None = None
         self.tick = 0
         self.play_start_s: float | None = None
@@ -379,9 +400,7 @@ class _MavsdkFlight:
         except BaseException as err:
             if self.latest.mode == self.FlightMode.OFFBOARD:
                 with contextlib.suppress(Exception):
-                    self.hold_sp = Setpoint(0.0, *self._pos(), 0, 0, 0, 0, 0, 0, start.yaw_rad,
-                                            0.0).holding()
-                    self.stream_obj = None
+                    self._hold_here(start.yaw_rad)
                     # Ctrl-C (asyncio.run cancels us): one bounded try, as gcs.flight does
                     await self._hold(action, hurry=isinstance(err, asyncio.CancelledError))
             raise
@@ -458,6 +477,10 @@ class _MavsdkFlight:
             t_plan = last_seen - self.play_start_s
             if t_plan < 0:
                 continue
+            if not self._plausible():
+                p, v = self._pos(), self._vel()
+                return (f"vehicle reported an impossible state: NED ({p[0]:.4g}, {p[1]:.4g}, "
+                        f"{p[2]:.4g}) m, ({v[0]:.4g}, {v[1]:.4g}, {v[2]:.4g}) m/s")
             err_ned = np.asarray(self._pos()) - (self.plan.position_ned_m(t_plan)[0] + offset)
             err = float(np.linalg.norm(err_ned))
             self.errors.append(err)
@@ -478,7 +501,7 @@ class _MavsdkFlight:
         self._event("error", f"abort: {reason}")
         self.stream_obj = None
         with contextlib.suppress(Exception):
-            self.hold_sp = Setpoint(0.0, *self._pos(), 0, 0, 0, 0, 0, 0, 0.0, 0.0).holding()
+            self._hold_here(0.0)
         try:
             if self.latest.mode != self.FlightMode.HOLD:
                 await self._hold(action)

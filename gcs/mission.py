@@ -41,6 +41,7 @@ MAV_MISSION_RESULT_NAMES = {0: "ACCEPTED", 1: "ERROR", 2: "UNSUPPORTED_FRAME",
                             3: "UNSUPPORTED", 4: "NO_SPACE", 5: "INVALID", 6: "INVALID_PARAM1",
                             13: "INVALID_SEQUENCE", 14: "DENIED", 15: "OPERATION_CANCELLED"}
 EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius
+MAX_MISSION_ITEMS = 1000  # plan_to_mission: at most 200 waypoints, a speed item each
 
 
 class MissionError(LinkError):
@@ -236,24 +237,37 @@ class MissionClient:
         last_sent = count_msg
         last_out = False  # the last item has been sent: only then is ACCEPTED ours
         silent = 0
+        requests = ignored = 0
+        overall_s = self.overall_s(len(items))
+        give_up = start + overall_s
         with link.subscribe(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"]) as q:
             link.send(count_msg)
             deadline = link.clock.now_s() + self.item_timeout_s
             while True:
-                msg = link.next_message(q, deadline)
+                if link.clock.now_s() >= give_up:
+                    raise MissionError(
+                        f"mission upload to {link.spec} not done within its {overall_s:g} s "
+                        f"deadline ({len(items)} items): the vehicle requested items "
+                        f"{requests} times ({ignored} for items that do not exist)")
+                msg = link.next_message(q, min(deadline, give_up))
                 if msg is None:
+                    if link.clock.now_s() >= give_up:
+                        continue
                     silent += 1
                     if silent > self.retries:
+                        seq = getattr(last_sent, "seq", None)
                         raise MissionError(
                             f"mission upload to {link.spec}: no MISSION_REQUEST_INT or "
                             f"MISSION_ACK after {self.retries} re-sends of "
-                            f"{self.item_timeout_s:g} s each ({last_sent.get_type()} "
-                            f"{getattr(last_sent, 'seq', '')} was the last sent)")
+                            f"{self.item_timeout_s:g} s each ({last_sent.get_type()}"
+                            f"{'' if seq is None else f' {seq}'} was the last sent; "
+                            f"{ignored} requests for items that do not exist ignored)")
                     link.send(last_sent)
                     resends += 1
                     deadline = link.clock.now_s() + self.item_timeout_s
                     continue
                 if getattr(msg, "mission_type", 0) != MAV_MISSION_TYPE_MISSION:
+                    ignored += msg.get_type() != "MISSION_ACK"
                     continue
                 if msg.get_type() == "MISSION_ACK":
                     if msg.type != MAV_MISSION_ACCEPTED:
@@ -264,13 +278,20 @@ class MissionClient:
                         continue  # stale (an earlier transfer or clear): ours follows the last item
                     return TransferStats(len(items), resends, link.clock.now_s() - start)
                 seq = int(msg.seq)
+                requests += 1
                 if not 0 <= seq < len(items):
+                    ignored += 1
                     continue
                 silent = 0
                 last_sent = items[seq].encode(mav, v.system_id, v.component_id)
                 last_out = last_out or seq == len(items) - 1
                 link.send(last_sent)
                 deadline = link.clock.now_s() + self.item_timeout_s
+
+    def overall_s(self, items: int) -> float:
+        """A transfer's overall deadline, vehicle seconds: three item timeouts per item
+        and the retries (a vehicle that requests item 0 for ever cannot hold it open)."""
+        return (3 * items + self.retries + 1) * self.item_timeout_s
 
     def _request(self, make: Any, kinds: list[str], accept: Any, what: str) -> Any:
         link = self.link
@@ -295,8 +316,16 @@ class MissionClient:
                                                     MAV_MISSION_TYPE_MISSION),
             ["MISSION_COUNT"], lambda m: getattr(m, "mission_type", 0) == 0,
             "MISSION_COUNT answering MISSION_REQUEST_LIST").count
+        if count > MAX_MISSION_ITEMS:
+            raise MissionError(f"mission download from {link.spec}: the vehicle reports "
+                               f"{count} items, more than the {MAX_MISSION_ITEMS} a mission "
+                               "of ours can hold")
+        give_up = link.clock.now_s() + self.overall_s(count)
         items = []
         for seq in range(count):
+            if link.clock.now_s() >= give_up:
+                raise MissionError(f"mission download from {link.spec} not done within its "
+                                   f"{self.overall_s(count):g} s deadline ({count} items)")
             msg = self._request(
                 lambda s=seq: mav.mission_request_int_encode(v.system_id, v.component_id, s,
                                                              MAV_MISSION_TYPE_MISSION),

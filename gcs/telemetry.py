@@ -125,6 +125,29 @@ class LocalPosition:
         return all(math.isfinite(v) for v in (self.north_m, self.east_m, self.down_m,
                                               self.north_m_s, self.east_m_s, self.down_m_s))
 
+    def is_plausible(self) -> bool:
+        """Finite, and inside what a local frame and a multirotor can hold
+        (``plausible_ned``): a vehicle reporting 1e30 m is lying or broken."""
+        return plausible_ned(self.position_ned_m, (self.north_m_s, self.east_m_s,
+                                                    self.down_m_s))
+
+    def describe(self) -> str:
+        return (f"NED ({self.north_m:.4g}, {self.east_m:.4g}, {self.down_m:.4g}) m, "
+                f"({self.north_m_s:.4g}, {self.east_m_s:.4g}, {self.down_m_s:.4g}) m/s")
+
+
+# A local NED position further than this from its origin, or a speed above this, is not
+# a measurement: no local frame spans 100 km, no multirotor flies 300 m/s.
+MAX_PLAUSIBLE_POSITION_M = 1.0e5
+MAX_PLAUSIBLE_SPEED_M_S = 300.0
+
+
+def plausible_ned(position_ned_m: tuple[float, float, float],
+                  velocity_ned_m_s: tuple[float, float, float]) -> bool:
+    return (all(math.isfinite(v) and abs(v) <= MAX_PLAUSIBLE_POSITION_M for v in position_ned_m)
+            and all(math.isfinite(v) and abs(v) <= MAX_PLAUSIBLE_SPEED_M_S
+                    for v in velocity_ned_m_s))
+
 
 # MAV_LANDED_STATE (MAVLink common): EXTENDED_SYS_STATE.landed_state.
 LANDED_ON_GROUND = 1

@@ -61,7 +61,7 @@ class Phase(enum.IntEnum):
 
 COMMAND_BEHAVIOURS = ("answer", "in_progress", "wrong_command", "deny", "ignore")
 TELEMETRY = ("true", "nan", "huge")
-MISSION_REQUESTS = ("answer", "absurd", "repeat_first")
+MISSION_REQUESTS = ("answer", "absurd", "repeat_first", "count_lies")
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,8 @@ class Script:
     heartbeats of a companion computer (component 191, MAV_TYPE_ONBOARD_CONTROLLER,
     MAV_AUTOPILOT_INVALID). ``mission_requests``: "absurd" answers MISSION_COUNT with
     requests for items that do not exist (and the legacy MISSION_REQUEST), forever;
-    "repeat_first" requests item 0 again and again. ``noise_datagrams``: random
+    "repeat_first" requests item 0 again and again; "count_lies" takes an upload as a
+    good vehicle would, then reports 65535 items when asked. ``noise_datagrams``: random
     datagrams (some starting like MAVLink 2 frames) sent from the vehicle's own socket
     once the plan streams.
     """
@@ -263,7 +264,8 @@ class HostileVehicle:
             for command, dst in self._pending.items():
                 self._send(self.mav.command_ack_encode(
                     command, mavlink.MAV_RESULT_IN_PROGRESS, 0, 0, dst[0], dst[1]))
-        if self.script.mission_requests != "answer" and self.state.upload_count and \
+        if self.script.mission_requests in ("absurd", "repeat_first") and \
+                self.state.upload_count and \
                 now >= self._due["mission"]:
             self._due["mission"] = now + 0.05
             self._absurd_request()
@@ -432,12 +434,13 @@ class HostileVehicle:
     # ---- missions -------------------------------------------------------------------
     def _mission(self, msg: Any, src: tuple[int, int]) -> None:
         kind, st, m = msg.get_type(), self.state, self.mav
+        honest = self.script.mission_requests in ("answer", "count_lies")
         if kind == "MISSION_COUNT":
             st.upload_count = int(msg.count)
             st.mission = []
-            if self.script.mission_requests == "answer":
+            if honest:
                 self._send(m.mission_request_int_encode(src[0], src[1], 0, 0))
-        elif kind == "MISSION_ITEM_INT" and self.script.mission_requests == "answer":
+        elif kind == "MISSION_ITEM_INT" and honest:
             if int(msg.seq) != len(st.mission) or len(st.mission) >= st.upload_count:
                 return
             st.mission.append(msg)
@@ -448,7 +451,8 @@ class HostileVehicle:
                                                 mavlink.MAV_MISSION_ACCEPTED, 0))
                 st.upload_count = 0
         elif kind == "MISSION_REQUEST_LIST":
-            self._send(m.mission_count_encode(src[0], src[1], len(st.mission), 0))
+            count = 65535 if self.script.mission_requests == "count_lies" else len(st.mission)
+            self._send(m.mission_count_encode(src[0], src[1], count, 0))
         elif kind == "MISSION_REQUEST_INT" and 0 <= int(msg.seq) < len(st.mission):
             item = st.mission[int(msg.seq)]
             self._send(m.mission_item_int_encode(

@@ -14,6 +14,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,6 +27,9 @@ from tests.gcs.rig import ROOT, free_udp_port
 
 SPEED = 4.0
 BOTH = ("pymavlink", "mavsdk")
+NO_POSITION = (r"no valid local position \(LOCAL_POSITION_NED: finite, within 100000 m and "
+               r"300 m/s\) from the vehicle on .* within 15 s",
+               r"waited 15 s on .* \(MAVSDK\) for a valid local position")
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,7 @@ class Case:
     backends: tuple[str, ...] = BOTH
     options: tuple[str, ...] = field(default=())
     budget_s: float = 40.0  # wall seconds: beyond this it counts as a hang
+    check: Callable[[HostileVehicle], bool] | None = None  # and of the vehicle, after
 
 
 CASES = (
@@ -64,6 +69,46 @@ CASES = (
     Case("arming denied", Script(commands="deny", command_ids=frozenset({400})), 2,
          (r"arm refused by the vehicle: MAV_RESULT DENIED$",
           r"MAVSDK action\.arm\(\) failed: COMMAND_DENIED \(arming\)$")),
+    Case("NaN telemetry from the start", Script(telemetry="nan"), 2, NO_POSITION),
+    Case("1e30 m telemetry from the start", Script(telemetry="huge"), 2, NO_POSITION),
+    Case("NaN telemetry mid-stream", Script(telemetry="nan", telemetry_from=Phase.STREAMING),
+         1, r"aborted: vehicle reported an impossible state: NED \(nan, nan, nan\) m"),
+    Case("1e30 m telemetry mid-stream",
+         Script(telemetry="huge", telemetry_from=Phase.STREAMING), 1,
+         r"aborted: vehicle reported an impossible state: NED \(1e\+30, 1e\+30, 1e\+30\) m"),
+    Case("silent from the start", Script(silent_from=Phase.BOOT), 2,
+         (r"no HEARTBEAT from an autopilot component 1 .* within 6 s$",
+          r"no autopilot heartbeat on .* within 6 s \(MAVSDK\)$"),
+         options=("--connect-timeout-s", "6")),
+    Case("silent once a ground station spoke", Script(silent_from=Phase.CONNECTED), 2,
+         NO_POSITION),
+    Case("silent once armed", Script(silent_from=Phase.ARMED), 2,
+         (r"no COMMAND_ACK for arm on .* after 4 tries of 1 s$",
+          r"MAVSDK action\.arm\(\) failed: TIMEOUT \(arming\)$")),
+    Case("silent once in OFFBOARD", Script(silent_from=Phase.OFFBOARD), 2,
+         (r"no COMMAND_ACK for mode change to OFFBOARD on .* after 4 tries of 1 s$",
+          r"MAVSDK offboard\.start\(\) failed: TIMEOUT \(switching to OFFBOARD\)$")),
+    Case("silent mid-stream", Script(silent_from=Phase.STREAMING), 1,
+         (r"aborted: telemetry lost: no LOCAL_POSITION_NED for 1 s; hold not confirmed",
+          r"aborted: telemetry lost: no position for 1 s; hold not confirmed \(MAVSDK "
+          r"action\.hold\(\) failed: TIMEOUT")),
+    Case("silent once holding", Script(silent_from=Phase.HOLDING), 2,
+         (r"the vehicle did not confirm its hold mode after the plan",
+          r"MAVSDK action\.hold\(\) failed: TIMEOUT \(switching to HOLD\)$")),
+    Case("10,000 random datagrams while the plan streams", Script(noise_datagrams=10_000), 0,
+         r"completed", check=lambda v: v.noise_sent == 10_000),
+    Case("a good vehicle, the plan as a mission", Script(), 0, r"completed; mission",
+         backends=("pymavlink",), options=("--mission",)),
+    Case("absurd MISSION_REQUESTs", Script(mission_requests="absurd"), 2,
+         r"no MISSION_REQUEST_INT or MISSION_ACK after 5 re-sends of 1 s each \(MISSION_COUNT "
+         r"was the last sent; \d+ requests for items that do not exist ignored\)$",
+         backends=("pymavlink",), options=("--mission",)),
+    Case("MISSION_REQUEST for item 0 for ever", Script(mission_requests="repeat_first"), 2,
+         r"mission upload to .* not done within its \d+ s deadline \(\d+ items\): the vehicle "
+         r"requested items \d+ times", backends=("pymavlink",), options=("--mission",)),
+    Case("65535 mission items read back", Script(mission_requests="count_lies"), 2,
+         r"mission download from .*: the vehicle reports 65535 items, more than the 1000 a "
+         r"mission of ours can hold$", backends=("pymavlink",), options=("--mission",)),
 )
 
 
@@ -104,6 +149,7 @@ def check_outcome(case: Case, done: subprocess.CompletedProcess[str], vehicle: H
     last = done.stdout.strip().splitlines()[-1] if case.exit_code in (0, 1) else err[-1]
     says = case.says if isinstance(case.says, str) else case.says[BOTH.index(backend)]
     assert re.search(says, last), context
+    assert case.check is None or case.check(vehicle), context
 
 
 @pytest.mark.parametrize("backend", BOTH)
