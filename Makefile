@@ -23,7 +23,7 @@ demo: $(STAMP)
 	$(BIN)/mintraj demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check planner gcs sitl logs mavio mintraj tests bench
+	$(BIN)/ruff check planner gcs sitl logs mavio mintraj campaign tests bench
 	$(BIN)/mypy
 
 # Three runs of pytest. First, side by side: the offline tests (solves, encoders, logs:

@@ -20,7 +20,8 @@ from pathlib import Path
 import mavio  # noqa: F401  (MAVLINK20 before anything imports pymavlink)
 
 # Sub-command providers, in the order of the data flow.
-PROVIDERS = ("planner.cli", "sitl.cli", "gcs.cli", "logs.cli", "mintraj.flight_test")
+PROVIDERS = ("planner.cli", "sitl.cli", "gcs.cli", "logs.cli", "mintraj.flight_test",
+             "campaign.cli")
 
 
 def build_parser() -> argparse.ArgumentParser:
