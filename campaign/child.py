@@ -52,7 +52,7 @@ def fly(workdir: Path, spec: dict[str, Any]) -> int:
     from mavio.relay import Faults
     from mintraj.runner import FlightSpec, LinkFaults, fly
 
-    run = RunSpec.from_dict(spec)
+    run = RunSpec.from_dict({"plan": spec["plan"], "flight": spec["flight"]})
     f = run.flight
     faults = None
     if not f.faults.none:
@@ -69,7 +69,8 @@ def fly(workdir: Path, spec: dict[str, Any]) -> int:
     plan_path = workdir / "plan.json"
     the_plan = planning.load(plan_path.read_text())
     started = time.perf_counter()
-    out = fly(the_plan, plan_path, flight, workdir, plan_source=f"campaign plan {run.plan.name}")
+    out = fly(the_plan, plan_path, flight, workdir, plan_source=f"campaign plan {run.plan.name}",
+              plots=bool(spec.get("plots", True)))
     wall = time.perf_counter() - started
     result = out.flight
     _write(workdir, {

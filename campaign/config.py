@@ -4,6 +4,7 @@
     name = "smoke"
     run_timeout_s = 600        # wall seconds one flight may take, then it failed: timeout
     plan_timeout_s = 1800      # wall seconds one solve may take
+    plots = true               # each run's replay plots (PNG) beside its report
 
     [[plans]]                  # a named example of the planner
     example = "paper-2"
@@ -63,7 +64,7 @@ AUTOPILOTS = ("px4", "ardupilot")
 BACKENDS = ("pymavlink", "mavsdk")
 LIMIT_KEYS = ("speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3")
 TOP_KEYS = {"campaign", "plans", "limits", "flights", "link_faults"}
-CAMPAIGN_KEYS = {"name", "run_timeout_s", "plan_timeout_s"}
+CAMPAIGN_KEYS = {"name", "run_timeout_s", "plan_timeout_s", "plots"}
 FLIGHT_KEYS = {"vehicles", "autopilots", "backends", "wind_m_s", "gust_m_s", "seeds",
                "link_faults", "pacing", "abort_error_m", "land", "rate_hz"}
 FAULT_KEYS = {"loss", "delay_s", "jitter_s", "cut_at_s", "cut_s"}
@@ -191,6 +192,7 @@ class Campaign:
     runs: tuple[RunSpec, ...]
     run_timeout_s: float = 600.0
     plan_timeout_s: float = 1800.0
+    plots: bool = True  # not part of any identity: the figures do not change a result
 
 
 # ---- reading ------------------------------------------------------------------------
@@ -278,8 +280,11 @@ def load_campaign(path: str | Path) -> Campaign:
             raise r.fail("plans", f"two plans are named {p.name!r}; name them apart")
         seen[p.name] = p.plan_id
     flights = _flights(r, data.get("flights", {}), faults)
+    plots = head.get("plots", True)
+    if not isinstance(plots, bool):
+        raise r.fail("campaign.plots", f"expected true or false, got {plots!r}")
     runs = tuple(RunSpec(p, f) for p in plans for f in flights)
-    return Campaign(name=name, source=source, plans=tuple(plans), runs=runs,
+    return Campaign(name=name, source=source, plans=tuple(plans), runs=runs, plots=plots,
                     run_timeout_s=r.number("campaign.run_timeout_s",
                                            head.get("run_timeout_s", 600.0), positive=True),
                     plan_timeout_s=r.number("campaign.plan_timeout_s",

@@ -167,8 +167,8 @@ def _drive(client: Any, campaign: Campaign, todo: list[RunSpec], store: ResultSt
             key=f"plan-{run.plan.name}-{pid}-{token}", pure=False)
     runs: dict[Any, RunSpec] = {}
     for run in todo:
-        fut = client.submit(fly_task, run.to_dict(), plans[run.plan.plan_id],
-                            campaign.run_timeout_s, stop_name,
+        fut = client.submit(fly_task, {**run.to_dict(), "plots": campaign.plots},
+                            plans[run.plan.plan_id], campaign.run_timeout_s, stop_name,
                             key=f"run-{run.run_id}-{token}", pure=False)
         runs[fut] = run
     plan_futures = {f: pid for pid, f in plans.items() if not isinstance(f, dict)}

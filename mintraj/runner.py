@@ -195,14 +195,15 @@ def fly(plan: Any, plan_path: Path, spec: FlightSpec, out: Path, *,
         plan_source: str = "", say: Say | None = None,
         on_progress: Callable[[Any], None] | None = None,
         phase_progress: Callable[[Any], None] | None = None,
-        relay_tap: Tap | None = None, live: Any = None) -> FlightOutcome:
+        relay_tap: Tap | None = None, live: Any = None, plots: bool = True) -> FlightOutcome:
     """Fly ``plan`` (saved at ``plan_path``; ``plan_source`` says where it came from) in
     a SITL process; record, replay. Every process it starts, it stops.
 
     ``say`` gets one-line notes for a person; ``on_progress`` the ground station's live
     progress while streaming, ``phase_progress`` before and after; ``relay_tap`` sees
     every datagram crossing the fault relay (only with ``spec.link_faults``); ``live``
-    (a logs.live.LiveView) gets the recorder's messages too, and is closed here.
+    (a logs.live.LiveView) gets the recorder's messages too, and is closed here;
+    ``plots``: the replay's PNG figures (seconds of matplotlib per flight).
     """
     from gcs.flight import FlightConfig, fly_plan
 
@@ -258,17 +259,17 @@ def fly(plan: Any, plan_path: Path, spec: FlightSpec, out: Path, *,
         if live is not None:
             live.close()
             notes.append(_live_note(live))
-    return _replayed(plan, plan_source, out, flight_log, result, notes, sitl.proc.pid)
+    return _replayed(plan, plan_source, out, flight_log, result, notes, sitl.proc.pid, plots)
 
 
 def _replayed(plan: Any, plan_source: str, out: Path, flight_log: Path, result: Any,
-              notes: list[str], sitl_pid: int) -> FlightOutcome:
+              notes: list[str], sitl_pid: int, plots: bool) -> FlightOutcome:
     from logs.replay import replay
 
     metrics_path = report_path = None
     rms = max_err = None
     try:
-        rep = replay(flight_log, out, plan, plan_source=plan_source or None)
+        rep = replay(flight_log, out, plan, plan_source=plan_source or None, plots=plots)
         metrics_path, report_path = rep.metrics_path, rep.report_path
         rms, max_err = rep.metrics.rms_position_error_m, rep.metrics.max_position_error_m
     except Exception as err:  # a flight too short to compare still leaves its log

@@ -35,7 +35,7 @@ OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py",
            "tests/gcs/test_clock_silence.py", "tests/sitl/test_models.py",
            "tests/sitl/test_type_mask.py", "tests/test_hostwatch.py",
            # lockstep flights: no wall-clock pacing; one loads the machine on purpose
-           "tests/test_runner.py")
+           "tests/test_runner.py", "tests/campaign/")
 # The slowest offline files, longest first (clean-clone run of 2026-12-16, beside the
 # real-time run): paper-2's solve 226 s, paper-1's 178, the rest of the transcription
 # tests about 230 in all, the obstacles 130, rockit 62, the CLI's solves 60.
