@@ -290,7 +290,7 @@ def _open_recorder(config: FlightConfig, plan: Plan) -> Any:
         "rate_hz": config.rate_hz, "speed": config.speed,
         "abort_error_m": config.abort_error_m}, **config.log_metadata},
         vehicle_clock_rate=config.speed,
-        sinks=config.log_sinks)
+        sinks=config.log_sinks, realtime=config.realtime)
     rec.attach_plan(plan)
     return rec
 

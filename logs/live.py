@@ -9,7 +9,11 @@ The flight never waits for a viewer. ``write`` appends to a bounded queue (a deq
 constant time, no lock held by anyone else) and returns; when the queue is full the
 oldest message is dropped and counted. A publisher thread drains the queue into the
 SDK's channels every ``publish_period_s``; the SDK keeps a backlog per client
-(``client_backlog``) and drops the oldest data for a client that does not read. A client
+(``client_backlog``) and drops the oldest data for a client that does not read. With
+``realtime`` (default) the publisher thread asks for SCHED_RR 4 (best effort), below the
+link's threads (5) and the setpoint stream (10): preempted by CPU-bound processes while
+holding Python's GIL, it would stall the stream behind it (gcs/link.py does the same for
+its threads). A client
 joining mid-flight first gets the latched messages (the static frames, the plan's path
 and scene, the trail so far), sent again whenever a client subscribes to their channel.
 
@@ -18,6 +22,8 @@ and scene, the trail so far), sent again whenever a client subscribes to their c
 
 from __future__ import annotations
 
+import contextlib
+import os
 import threading
 import time
 from collections import deque
@@ -85,7 +91,7 @@ class LiveView:
 
     def __init__(self, address: LiveAddress = LiveAddress(), *, queue_size: int = 20_000,
                  client_backlog: int = 2048, publish_period_s: float = 0.01,
-                 name: str = "mintraj") -> None:
+                 name: str = "mintraj", realtime: bool = True) -> None:
         import foxglove  # only a live view needs the SDK
 
         self._foxglove = foxglove
@@ -97,6 +103,7 @@ class LiveView:
         self._resend_topics: set[str] = set()
         self._lock = threading.Lock()  # the publisher's state only; write() never takes it
         self._period_s = publish_period_s
+        self._realtime = realtime
         try:
             self._server = foxglove.start_server(
                 name=name, host=address.host, port=address.port, context=self._context,
@@ -152,6 +159,9 @@ class LiveView:
                     channel.log(data, log_time=log_ns)
 
     def _run(self) -> None:
+        if self._realtime:
+            with contextlib.suppress(AttributeError, OSError):  # pid 0: this thread
+                os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(4))
         while not self._stop.is_set():
             self._publish_some()
             time.sleep(self._period_s)

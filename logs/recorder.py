@@ -70,13 +70,19 @@ is written out at least every ``flush_interval_s`` (default 0.25 s; a background
 does it while the recorder is idle), so a process killed with SIGKILL loses at most the
 messages of the last ``flush_interval_s``. ``close()`` (or leaving the ``with`` block)
 writes the summary and footer; a file without them is still read by logs.reader.
+``realtime=True`` runs the flush thread at SCHED_RR 4 (best effort), below a ground
+station's link threads and setpoint stream: it holds the recorder's lock while it
+compresses a chunk, and preempted by CPU-bound processes there it would hold up the
+stream thread's own recording.
 """
 
 from __future__ import annotations
 
 import binascii
+import contextlib
 import json
 import math
+import os
 import struct
 import threading
 import time
@@ -197,13 +203,14 @@ class FlightRecorder:
                  metadata: Mapping[str, Mapping[str, Any]] | None = None,
                  *, chunk_size: int = 32 * 1024, flush_interval_s: float = 0.25,
                  compression: str = "zstd", vehicle_clock_rate: float = 1.0,
-                 sinks: Sequence[MessageSink] = ()) -> None:
+                 sinks: Sequence[MessageSink] = (), realtime: bool = False) -> None:
         if compression not in ("zstd", "lz4", "none"):
             raise ValueError(f"compression must be zstd, lz4 or none, got {compression!r}")
         if flush_interval_s <= 0:
             raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s}")
         self.path = None if path is None else Path(path)
         self._sinks = tuple(sinks)
+        self._realtime = realtime
         self._lock = threading.Lock()
         self._closed = False
         self._file: Any = None
@@ -318,6 +325,9 @@ class FlightRecorder:
         self._dirty = False
 
     def _flush_loop(self) -> None:
+        if self._realtime:
+            with contextlib.suppress(AttributeError, OSError):  # pid 0: this thread
+                os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(4))
         period = self._flush_interval_ns / 1e9 / 2
         while not self._stop.wait(period):
             with self._lock:
