@@ -6,7 +6,9 @@ SetpointStreamer`` over loopback UDP to a receiver in its own process, which tim
 every datagram (bench/stream_bench.py's receiver and statistics: jitter = |inter-arrival
 - 20 ms|). The sending process records as a flight does: a FlightRecorder on the link
 (every frame sent), a plan reference per setpoint, and a telemetry thread feeding it
-LOCAL_POSITION_NED, ATTITUDE and the tracking error at 50 Hz, as a vehicle's would.
+LOCAL_POSITION_NED, ATTITUDE and the tracking error at 50 Hz, as a vehicle's would, at
+the priorities gcs gives them (link threads SCHED_RR 5, the recorder's flush thread and
+the live view's publisher 4, the stream 10; best effort).
 
 Cases: the recorder alone (file only); with a live view (logs/live.py) and no client;
 with 3 clients reading everything; with 1 reading and 1 that subscribes to every channel
@@ -21,6 +23,7 @@ The machine is shared with other engineers' jobs: figures are of this run, on th
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import socket
@@ -86,9 +89,12 @@ def _free_tcp_port() -> int:
 
 
 def _telemetry(rec: object, stop: threading.Event) -> None:
-    """A vehicle's share of the recording: position, attitude and tracking error at 50 Hz."""
+    """A vehicle's share of the recording: position, attitude and tracking error at 50 Hz,
+    from a thread at the priority of the link's receive thread (SCHED_RR 5, gcs/link.py)."""
     from pymavlink.dialects.v20 import common
 
+    with contextlib.suppress(AttributeError, OSError):
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(5))
     mav = common.MAVLink(None, srcSystem=1, srcComponent=1)
     t0 = time.monotonic()
     k = 0
@@ -123,7 +129,8 @@ def _case(live: bool, reading: int, stalled: int, duration_s: float) -> dict[str
                                     str(reading), str(stalled), str(duration_s + 2.0)],
                                    stdout=subprocess.PIPE, text=True)
     tmp = tempfile.mkdtemp(prefix="live-bench-")
-    rec = FlightRecorder(Path(tmp) / "flight.mcap", sinks=() if view is None else (view,))
+    rec = FlightRecorder(Path(tmp) / "flight.mcap", sinks=() if view is None else (view,),
+                         realtime=True)  # as gcs.flight opens it
     rec.attach_plan(straight_line_plan((0, 0, -5), (30, 0, -5), 3.8, 0.8, 0.85))
     rec.origin_offset((0.0, 0.0, 0.0))
     link = _link_to(port, True)
