@@ -42,8 +42,12 @@ _PX4_LAND = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO << 16) | \
 _PX4_OFFBOARD = mavutil.PX4_CUSTOM_MAIN_MODE_OFFBOARD << 16
 COMPANION_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 OFFBOARD_LOSS_S = 1.0  # PX4's COM_OF_LOSS_T default
-_IGNORE_POSITION = 0b111  # POSITION_TARGET_TYPEMASK x, y, z ignore bits
-_IGNORE_VELOCITY = 0b111000
+_IGNORE_POSITION = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
+                    | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                    | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE)
+_IGNORE_VELOCITY = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
+                    | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                    | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
 _RATES_HZ = {"heartbeat": 1.0, "position": 30.0, "attitude": 10.0, "extended": 2.0,
              "status": 1.0, "home": 0.5}
 
@@ -113,6 +117,7 @@ class _State:
     setpoint_s: float = -math.inf
     mission: list[Any] = field(default_factory=list)
     upload_count: int = 0
+    uploader: tuple[int, int] = (0, 0)  # (system, component) of the last MISSION_COUNT
     mission_seq: int = 0
 
 
@@ -437,6 +442,7 @@ class HostileVehicle:
         honest = self.script.mission_requests in ("answer", "count_lies")
         if kind == "MISSION_COUNT":
             st.upload_count = int(msg.count)
+            st.uploader = src
             st.mission = []
             if honest:
                 self._send(m.mission_request_int_encode(src[0], src[1], 0, 0))
@@ -464,14 +470,15 @@ class HostileVehicle:
 
     def _absurd_request(self) -> None:
         m, rng, n = self.mav, self._rng, self.state.upload_count
+        to = self.state.uploader
         if self.script.mission_requests == "repeat_first":
-            self._send(m.mission_request_int_encode(255, 0, 0, 0))
+            self._send(m.mission_request_int_encode(*to, 0, 0))
             return
         seq = rng.choice([n, n + 1, 65535, 30000])
         if rng.random() < 0.5:
-            self._send(m.mission_request_int_encode(255, 0, seq, rng.choice([0, 1, 2, 255])))
+            self._send(m.mission_request_int_encode(*to, seq, rng.choice([0, 1, 2, 255])))
         else:
-            self._send(m.mission_request_encode(255, 0, seq, 0))
+            self._send(m.mission_request_encode(*to, seq, 0))
 
     def _mission_step(self) -> None:
         st = self.state

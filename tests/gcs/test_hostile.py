@@ -80,8 +80,11 @@ CASES = (
          (r"no HEARTBEAT from an autopilot component 1 .* within 6 s$",
           r"no autopilot heartbeat on .* within 6 s \(MAVSDK\)$"),
          options=("--connect-timeout-s", "6")),
+    # Which of the two the ground station missed depends on whether the vehicle's next
+    # heartbeat left before the ground station's first message arrived.
     Case("silent once a ground station spoke", Script(silent_from=Phase.CONNECTED), 2,
-         NO_POSITION),
+         (r"(no HEARTBEAT from an autopilot component 1 .* within 15 s$|" + NO_POSITION[0] + ")",
+          r"(no autopilot heartbeat on .* within 15 s \(MAVSDK\)$|" + NO_POSITION[1] + ")")),
     Case("silent once armed", Script(silent_from=Phase.ARMED), 2,
          (r"no COMMAND_ACK for arm on .* after 4 tries of 1 s$",
           r"MAVSDK action\.arm\(\) failed: TIMEOUT \(arming\)$")),
