@@ -13,8 +13,9 @@ the live view's publisher 4, the stream 10; best effort).
 Cases: the recorder alone (file only); with a live view (logs/live.py) and no client;
 with 3 clients reading everything; with 1 reading and 1 that subscribes to every channel
 and then never reads (its socket fills, the server drops for it). The clients are real
-WebSocket clients (``websockets``, subprotocol ``foxglove.sdk.v1``) in another process,
-as the Foxglove app would be. Duration per case: ``MINTRAJ_LIVE_BENCH_S`` (default 15 s);
+WebSocket clients (tests/foxglove_client.py: ``websockets``, subprotocol
+``foxglove.sdk.v1``, every message decoded) in another process, as the Foxglove app
+would be. Duration per case: ``MINTRAJ_LIVE_BENCH_S`` (default 15 s);
 the four cases run in turn, ``MINTRAJ_LIVE_BENCH_ROUNDS`` times (default 3), so that a
 disturbance of the shared host falls on every case alike; the table gives each case's
 median over the rounds and the range of its p99.
@@ -30,7 +31,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import textwrap
 import threading
 import time
 from pathlib import Path
@@ -39,48 +39,7 @@ import numpy as np
 
 from bench.stream_bench import _RECEIVER, RATE_HZ, _link_to, _stats
 
-_CLIENTS = textwrap.dedent("""
-    import asyncio, json, sys, time
-    import websockets
-    url, reading, stalled, duration = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), \\
-        float(sys.argv[4])
-
-    async def client(read):
-        for _ in range(200):
-            try:
-                ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"],
-                                              max_queue=4)
-                break
-            except OSError:
-                await asyncio.sleep(0.05)
-        channels, poses, end = {}, 0, time.monotonic() + duration
-        async with ws:
-            while time.monotonic() < end:
-                try:
-                    frame = await asyncio.wait_for(ws.recv(), max(0.01, end - time.monotonic()))
-                except (TimeoutError, websockets.ConnectionClosed):
-                    break
-                if isinstance(frame, str):
-                    body = json.loads(frame)
-                    if body["op"] == "advertise":
-                        for c in body["channels"]:
-                            channels[c["id"]] = c["topic"]
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                            {"id": c["id"], "channelId": c["id"]} for c in body["channels"]]}))
-                        if not read and "/vehicle/pose" in channels.values():
-                            await asyncio.sleep(max(0.0, end - time.monotonic()))
-                            break
-                elif channels.get(int.from_bytes(frame[1:5], "little")) == "/vehicle/pose":
-                    poses += 1
-        return poses
-
-    async def main():
-        tasks = [client(True) for _ in range(reading)] + [client(False) for _ in range(stalled)]
-        print(json.dumps(await asyncio.gather(*tasks)), flush=True)
-
-    asyncio.run(main())
-""")
-
+ROOT = Path(__file__).resolve().parent.parent  # the clients: tests/foxglove_client.py
 
 def _free_tcp_port() -> int:
     with socket.socket() as s:
@@ -125,9 +84,10 @@ def _case(live: bool, reading: int, stalled: int, duration_s: float) -> dict[str
     view = LiveView(LiveAddress("127.0.0.1", _free_tcp_port())) if live else None
     clients = None
     if view is not None and reading + stalled:
-        clients = subprocess.Popen([sys.executable, "-c", _CLIENTS, view.address.url,
-                                    str(reading), str(stalled), str(duration_s + 2.0)],
-                                   stdout=subprocess.PIPE, text=True)
+        clients = subprocess.Popen([sys.executable, "-m", "tests.foxglove_client",
+                                    view.address.url, str(reading), str(stalled),
+                                    str(duration_s + 2.0)],
+                                   stdout=subprocess.PIPE, text=True, cwd=ROOT)
     tmp = tempfile.mkdtemp(prefix="live-bench-")
     rec = FlightRecorder(Path(tmp) / "flight.mcap", sinks=() if view is None else (view,),
                          realtime=True)  # as gcs.flight opens it

@@ -8,13 +8,11 @@ from __future__ import annotations
 import asyncio
 import json
 import socket
-import struct
 import subprocess
 import sys
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +23,7 @@ from mcap.reader import make_reader
 from planner.kinematics import straight_line_plan
 from planner.plan import Plan
 from tests.e2e.conftest import ENV, mintraj
+from tests.foxglove_client import Watched, watch
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -44,70 +43,16 @@ def line_plan() -> Plan:
     return plan.replace(problem={**plan.problem, "obstacles": OBSTACLES})
 
 
-SUBPROTOCOL = "foxglove.sdk.v1"  # what foxglove-sdk's server speaks (and the app offers)
-
-
 def free_tcp_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
 
 
-@dataclass
-class Watched:
-    """What a live client saw: channels advertised, and per topic each message's arrival
-    (monotonic s) and JSON body."""
-
-    advertised: dict[str, dict[str, Any]] = field(default_factory=dict)
-    received: dict[str, list[tuple[float, Any]]] = field(default_factory=dict)
-    connected_s: float = 0.0
-
-
-async def _client(url: str, deadline_s: float, reading: bool, seen: Watched) -> None:
-    """Connect (retrying until the server is up), subscribe to every channel advertised,
-    then read until the server closes (``reading``), or never read again."""
-    import websockets
-
-    while True:
-        try:
-            ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL], max_queue=4,
-                                          open_timeout=2)
-            break
-        except OSError:
-            if time.monotonic() > deadline_s:
-                raise
-            await asyncio.sleep(0.05)
-    seen.connected_s = time.monotonic()
-    channels: dict[int, str] = {}
-    async with ws:
-        assert ws.subprotocol == SUBPROTOCOL
-        try:
-            while time.monotonic() < deadline_s:
-                frame = await asyncio.wait_for(ws.recv(), deadline_s - time.monotonic())
-                if isinstance(frame, str):
-                    body = json.loads(frame)
-                    if body["op"] == "advertise":
-                        for c in body["channels"]:
-                            channels[c["id"]] = c["topic"]
-                            seen.advertised[c["topic"]] = c
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                            {"id": c["id"], "channelId": c["id"]} for c in body["channels"]]}))
-                        if not reading and "/vehicle/pose" in seen.advertised:
-                            await asyncio.sleep(deadline_s - time.monotonic())  # stops reading
-                    continue
-                # binary: op 0x01, subscription id u32, log time u64, then the message
-                op, sub = struct.unpack_from("<BI", frame)
-                assert op == 1
-                seen.received.setdefault(channels[sub], []).append(
-                    (time.monotonic(), json.loads(frame[13:])))
-        except (websockets.ConnectionClosed, TimeoutError):
-            pass
-
-
 def _watch(url: str, deadline_s: float, reading: bool) -> tuple[threading.Thread, Watched]:
     seen = Watched()
     thread = threading.Thread(target=asyncio.run,
-                              args=(_client(url, deadline_s, reading, seen),), daemon=True)
+                              args=(watch(url, deadline_s, reading, seen),), daemon=True)
     thread.start()
     return thread, seen
 

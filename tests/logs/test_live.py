@@ -4,10 +4,8 @@ served by the real foxglove-sdk server, read by a real WebSocket client."""
 from __future__ import annotations
 
 import asyncio
-import json
 import time
 from pathlib import Path
-from typing import Any
 
 import pytest
 from mcap.reader import make_reader
@@ -17,6 +15,7 @@ from logs import topics as T
 from logs.live import LiveAddress, LiveView
 from logs.recorder import FlightRecorder
 from planner.plan import Plan
+from tests.foxglove_client import watch
 from tests.logs.conftest import FLIGHT, HOST_START_NS
 
 pytestmark = pytest.mark.timeout(60)
@@ -51,31 +50,6 @@ def test_a_sink_gets_exactly_what_the_file_gets_and_a_fileless_recorder_the_same
     assert {"tf/static", "/plan/path", "/scene/plan", "/scene/vehicle", "trail/0"} <= latched
 
 
-async def _late_client(url: str, seconds: float) -> dict[str, list[Any]]:
-    import websockets
-
-    got: dict[str, list[Any]] = {}
-    channels: dict[int, str] = {}
-    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"]) as ws:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            try:
-                frame = await asyncio.wait_for(ws.recv(), end - time.monotonic())
-            except TimeoutError:
-                break
-            if isinstance(frame, str):
-                body = json.loads(frame)
-                if body["op"] == "advertise":
-                    for c in body["channels"]:
-                        channels[c["id"]] = c["topic"]
-                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                        {"id": c["id"], "channelId": c["id"]} for c in body["channels"]]}))
-            else:
-                got.setdefault(channels[int.from_bytes(frame[1:5], "little")], []).append(
-                    json.loads(frame[13:]))
-    return got
-
-
 def test_a_viewer_joining_after_the_flight_began_gets_the_frames_and_the_scene(
         plan: Plan) -> None:
     with LiveView(LiveAddress("127.0.0.1", 0)) as view:
@@ -83,7 +57,8 @@ def test_a_viewer_joining_after_the_flight_began_gets_the_frames_and_the_scene(
             rec.attach_plan(plan)
             rec.origin_offset((1.0, 2.0, 3.0))
             time.sleep(0.3)  # published, to nobody
-            got = asyncio.run(_late_client(view.address.url, 1.5))
+            seen = asyncio.run(watch(view.address.url, time.monotonic() + 1.5))
+            got = {topic: [body for _, body in rows] for topic, rows in seen.received.items()}
         stats = view.stats()
     assert got["/plan/path"][0]["frame_id"] == "plan_ned"
     assert {e["id"] for e in got["/scene/plan"][0]["entities"]} >= {"plan/path", "plan/goal"}
