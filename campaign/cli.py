@@ -53,4 +53,7 @@ def _campaign(args: argparse.Namespace) -> int:
     print(f"campaign {campaign.name}: {report.ok} ok, {report.failed} failed, "
           f"{report.skipped} already there, of {report.total} runs in "
           f"{report.wall_s:.1f} s; {args.out / 'results.parquet'}, {summary}")
-    return 0 if report.failed == 0 else 1
+    if report.failed_in_table:
+        print(f"campaign {campaign.name}: {report.failed_in_table} runs failed (summary.md "
+              "says why; --rerun-failed runs them again)", file=sys.stderr)
+    return 0 if report.failed_in_table == 0 else 1

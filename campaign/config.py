@@ -36,8 +36,8 @@
     abort_error_m = 2.0
     land = true
 
-    [link_faults.lossy]        # loss (each way), cut_at_s (plan time) and cut_s
-    loss = 0.1
+    [link_faults.lossy]        # loss (each way), cut_at_s (plan time) and cut_s; delay_s
+    loss = 0.1                 # and jitter_s with a wall-clock pacing only
 
 Every key is known and every value checked; the first problem is one line naming the
 file and the key (CampaignError, exit 2). A plan's identity (``plan_id``) is the hash of

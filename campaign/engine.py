@@ -44,6 +44,9 @@ class EngineError(RuntimeError):
 
 @dataclass(frozen=True)
 class CampaignReport:
+    """This invocation's counts (``ok``, ``failed``: the runs it flew; ``skipped``: found
+    done) and the table's (``failed_in_table``: the campaign's runs recorded as failed)."""
+
     out: Path
     total: int
     skipped: int
@@ -51,6 +54,7 @@ class CampaignReport:
     failed: int
     wall_s: float
     workers: int
+    failed_in_table: int = 0
 
     @property
     def complete(self) -> bool:
@@ -109,7 +113,8 @@ def run_campaign(campaign: Campaign, out: Path, scheduler: str | None = None,
         tell(f"campaign {campaign.name}: {skipped} of {len(campaign.runs)} runs already in "
              f"{out}, skipped{'' if rerun_failed else ' (failed ones too: --rerun-failed)'}")
     if not todo:
-        return CampaignReport(out, len(campaign.runs), skipped, 0, 0, 0.0, 0)
+        return CampaignReport(out, len(campaign.runs), skipped, 0, 0, 0.0, 0,
+                              _failed_in_table(campaign, store))
     with cluster_client(scheduler, workers, tell) as client:
         n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
         where = f"scheduler {scheduler}" if scheduler else "an embedded LocalCluster"
@@ -117,9 +122,14 @@ def run_campaign(campaign: Campaign, out: Path, scheduler: str | None = None,
         tell(f"campaign {campaign.name}: {len(todo)} runs of {n_plans} plans on {n_workers} "
              f"workers ({where}); {_dashboard(client)}")
         ok, failed = _drive(client, campaign, todo, store, tell, started)
-    report = CampaignReport(out, len(campaign.runs), skipped, ok, failed,
-                            time.monotonic() - started, n_workers)
-    return report
+    return CampaignReport(out, len(campaign.runs), skipped, ok, failed,
+                          time.monotonic() - started, n_workers,
+                          _failed_in_table(campaign, store))
+
+
+def _failed_in_table(campaign: Campaign, store: ResultStore) -> int:
+    return sum(1 for r in campaign.runs
+               if r.run_id in store.rows and store.rows[r.run_id]["status"] != "ok")
 
 
 def solve_plans(campaign: Campaign, plans: list[PlanSpec], scheduler: str | None,

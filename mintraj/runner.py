@@ -53,7 +53,8 @@ class LinkFaults:
 
     Times are vehicle seconds (the relay's wall-clock figures are divided by the speed
     factor). ``cut_at_s`` is plan time: the link is cut for ``cut_duration_s`` once the
-    stream has reached that point.
+    stream has reached that point. Lockstep flights take loss and cuts only
+    (mintraj/lockstep_relay.py: decided by vehicle time, so they repeat).
     """
 
     to_vehicle: Faults = field(default_factory=Faults)
@@ -112,8 +113,12 @@ class FlightSpec:
                            "offboard stream on the wall clock")
         if self.lockstep and self.lead_s not in (None, 0.0):
             raise RunError("lockstep flights have no link delay to lead (lead_s 0)")
-        if self.lockstep and self.link_faults is not None:
-            raise RunError("link faults are not available in lockstep flights yet")
+        lf = self.link_faults
+        if self.lockstep and lf is not None and any(
+                f.delay_s or f.jitter_s or f.duplicate or f.reorder
+                for f in (lf.to_vehicle, lf.to_gcs)):
+            raise RunError("lockstep flights take loss and cuts as link faults; delay, "
+                           "jitter, duplication and reordering are wall-clock faults")
 
     @property
     def pacing(self) -> str:
@@ -212,14 +217,22 @@ def fly(plan: Any, plan_path: Path, spec: FlightSpec, out: Path, *,
     flight_log = out / "flight.mcap"
     gcs_port = free_udp_port()
     key = _load_key(spec)
-    relay = None
+    relay: FaultRelay | None = None
     vehicle_port = gcs_port  # where the SITL sends: the ground station, or the relay
     if spec.link_faults is not None:
         lf = spec.link_faults
         # The SITL is the relay's source; the ground station its target.
-        relay = FaultRelay(("127.0.0.1", gcs_port), to_target=lf.scaled(lf.to_gcs, spec.speed),
-                           to_source=lf.scaled(lf.to_vehicle, spec.speed), seed=lf.seed,
-                           tap=relay_tap)
+        if spec.lockstep:
+            from mintraj.lockstep_relay import LockstepFaultRelay
+
+            relay = LockstepFaultRelay(("127.0.0.1", gcs_port), loss_to_target=lf.to_gcs.loss,
+                                       loss_to_source=lf.to_vehicle.loss, seed=lf.seed,
+                                       tap=relay_tap)
+        else:
+            relay = FaultRelay(("127.0.0.1", gcs_port),
+                               to_target=lf.scaled(lf.to_gcs, spec.speed),
+                               to_source=lf.scaled(lf.to_vehicle, spec.speed), seed=lf.seed,
+                               tap=relay_tap)
         vehicle_port = relay.port
     progress = _with_cut(spec, relay, on_progress, tell)
     try:
@@ -292,13 +305,18 @@ def _with_cut(spec: FlightSpec, relay: FaultRelay | None,
     lf = spec.link_faults
     if relay is None or lf is None or lf.cut_at_s is None:
         return progress
+    from mintraj.lockstep_relay import LockstepFaultRelay
+
     done = [False]
     cut_at_s, wall_s = lf.cut_at_s, lf.cut_duration_s / spec.speed
 
     def on_progress(p: Any) -> None:
         if not done[0] and p.t_s >= cut_at_s:
             done[0] = True
-            relay.cut(wall_s)
+            if isinstance(relay, LockstepFaultRelay):  # vehicle seconds, its own stamps
+                relay.cut_vehicle(lf.cut_duration_s)
+            else:
+                relay.cut(wall_s)
             say(f"flight-test: link cut for {lf.cut_duration_s:g} s at plan time "
                 f"{p.t_s:.2f} s")
         if progress is not None:

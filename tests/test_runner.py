@@ -55,3 +55,36 @@ def test_lockstep_refuses_what_it_cannot_make_deterministic() -> None:
         FlightSpec(lockstep=True, backend="mavsdk")
     with pytest.raises(RunError, match="lead"):
         FlightSpec(lockstep=True, lead_s=0.05)
+
+
+def _faults(note: str) -> list[int]:
+    """Lost and cut counts of the relay's note, both ways (forwarded and received counts
+    include the lockstep clock's own traffic, which no fault touches)."""
+    import re
+
+    return [int(n) for n in re.findall(r"(\d+) (?:lost|cut)", note)]
+
+
+@pytest.mark.timeout(300)
+def test_a_lossy_lockstep_flight_with_a_cut_loses_the_same_datagrams_every_time(
+        tmp_path: Path) -> None:
+    from mavio.relay import Faults
+    from mintraj.runner import LinkFaults
+
+    plan = straight_line_plan([0, 0, -5], [20, 0, -5], 3.8, 0.8, 0.85)
+    plan_path = tmp_path / "plan.json"
+    plan.save(plan_path)
+    each_way = Faults(loss=0.1)
+    spec = FlightSpec(lockstep=True, seed=5, gust_m_s=1.0, link_faults=LinkFaults(
+        to_vehicle=each_way, to_gcs=each_way, cut_at_s=4.0, cut_duration_s=0.4, seed=5))
+    runs = [fly(plan, plan_path, spec, tmp_path / name) for name in ("one", "two")]
+    notes = [next(n for n in r.notes if n.startswith("fault relay")) for r in runs]
+    lost_and_cut = [_faults(n) for n in notes]
+    assert lost_and_cut[0] == lost_and_cut[1], notes
+    assert min(lost_and_cut[0][0], lost_and_cut[0][2]) > 10, notes  # lost, both ways
+    assert lost_and_cut[0][1] > 0 and lost_and_cut[0][3] > 0, notes  # and cut
+    assert all(r.passed for r in runs), [r.reason for r in runs]
+    metrics = [json.loads((tmp_path / name / "metrics.json").read_text())
+               for name in ("one", "two")]
+    for key in COMPARED:
+        assert abs(metrics[0][key] - metrics[1][key]) <= SAME_M, (key, metrics)

@@ -35,6 +35,8 @@ def test_grid_times_flights_gives_every_run_once_with_stable_ids(tmp_path: Path)
     (("segments = 6", "segmnts = 6"), "unknown method key"),
     (("model = \"point-mass\"", "model = \"blimp\""), "model"),
     (("[flights]", "[flights]\nbackends = [\"mavsdk\"]"), "mavsdk paces"),
+    (("[flights]", "[link_faults.late]\ndelay_s = 0.1\n[flights]\nlink_faults = [\"late\"]"),
+     "wall-clock faults"),
 ])
 def test_a_bad_campaign_file_is_one_line_and_exit_2_before_anything_runs(
         tmp_path: Path, edit: tuple[str, str], message: str) -> None:
