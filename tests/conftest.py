@@ -38,11 +38,13 @@ OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py",
            "tests/test_runner.py", "tests/campaign/")
 # The slowest offline files, longest first (clean-clone run of 2026-12-16, beside the
 # real-time run): paper-2's solve 226 s, paper-1's 178, the rest of the transcription
-# tests about 230 in all, the obstacles 130, rockit 62, the CLI's solves 60.
+# tests about 230 in all, the obstacles 130, rockit 62, the CLI's solves 60; the
+# campaign's 2-worker campaign and its fault tests about 100 each (2026-12-21).
 SLOWEST_OFFLINE = ("tests/planner/test_examples.py", "tests/planner/test_transcription.py",
                    "tests/planner/test_example_paper1.py", "tests/planner/test_obstacles.py",
                    "tests/test_rockit_peer.py", "tests/planner/test_cli.py",
-                   "tests/planner/test_helion.py")
+                   "tests/planner/test_helion.py", "tests/campaign/test_campaign.py",
+                   "tests/campaign/test_faults.py")
 # A real-time test that fails while the host itself was disturbed (tests/hostwatch.py:
 # a stalled wake-up or the hypervisor taking CPU) gets up to this many more attempts; on
 # a quiet host, or after the last attempt, its failure stands.
