@@ -7,7 +7,8 @@ does, and leaves ``lib/plans/PLAN_ID.json`` and the index ``lib/library.json``.
 ``mintraj library query lib/ --start N,E,D --goal N,E,D [--out plan.json]`` answers with
 the nearest stored plan, or, when none is within ``--tolerance-m``, with a plan solved
 warm from the nearest one (campaign/planning.py: the neighbour's plan bent onto the new
-start and goal, then the planner's own warm solve).
+start and goal, then the planner's own warm solve); should that not converge, from the
+planner's own guess (exit 3 if neither does).
 
 The metric: the distance (m) between the query's displacement (goal - start, NED) and a
 stored plan's. A hover-to-hover plan does not depend on where it starts, only on where
@@ -144,6 +145,7 @@ class Answer:
     distance_m: float
     plan_json: str
     solved: planning.SolvedPlan | None  # None: the stored plan itself
+    warm_failed: str = ""  # why the warm solve gave no plan (then ``solved`` is cold)
 
 
 def query(lib: Path, start: tuple[float, float, float], goal: tuple[float, float, float],
@@ -166,8 +168,20 @@ def query(lib: Path, start: tuple[float, float, float], goal: tuple[float, float
         return Answer(nearest, dist, stored, None)
     problem = {**nearest.problem, "start_ned_m": list(start), "goal_ned_m": list(goal),
                "name": f"query from {nearest.name}"}
-    solved = planning.warm_solve(problem, stored, "free" if free_joints else "plan")
+    try:
+        solved = planning.warm_solve(problem, stored, "free" if free_joints else "plan")
+    except Exception as err:
+        if not planning.is_solve_error(err):
+            raise
+        # The warm start is a guess; a guess that leads IPOPT astray is no answer. The
+        # planner's own start gets its chance (a SolveError, exit 3, if it fails too).
+        return _cold(nearest, dist, problem, str(err))
     return Answer(nearest, dist, solved.plan_json, solved)
+
+
+def _cold(nearest: Entry, dist: float, problem: dict[str, Any], why: str) -> Answer:
+    solved = planning.cold_solve(problem)
+    return Answer(nearest, dist, solved.plan_json, solved, warm_failed=why)
 
 
 # ---- the command line ---------------------------------------------------------------
@@ -230,6 +244,11 @@ def _query(args: argparse.Namespace) -> int:
     if answer.solved is None:
         print(f"stored plan {e.name} (t_f {e.tf_s:.4f} s), {answer.distance_m:.3f} m from the "
               f"query by displacement (tolerance {args.tolerance_m:g} m)")
+    elif answer.warm_failed:
+        s = answer.solved
+        print(f"solved cold (the warm start from {e.name}, {answer.distance_m:.3f} m away, "
+              f"did not converge: {answer.warm_failed[:120]}): t_f {s.tf_s:.4f} s, "
+              f"{s.iterations} iterations, {s.solve_time_s:.2f} s")
     else:
         s = answer.solved
         print(f"solved warm from {e.name} ({answer.distance_m:.3f} m away by displacement): "
