@@ -68,9 +68,11 @@ class LockstepFaultRelay(FaultRelay):
             self._tap(direction, data, now)
         head = _header(data)
         msgid = head[0] if head else -1
-        if direction == "to_target" and head and msgid in STAMPED and \
-                len(data) >= head[1] + 4:
-            stamp = struct.unpack_from("<I", data, head[1])[0]
+        if direction == "to_target" and head and msgid in STAMPED:
+            # MAVLink 2 drops a payload's trailing zero bytes (its length is byte 1):
+            # what is missing of the stamp is zeros, never the checksum that follows
+            payload = data[head[1]:head[1] + data[1]] + bytes(4)
+            stamp = struct.unpack_from("<I", payload)[0]
             self._vehicle_ms = max(self._vehicle_ms, int(stamp))
         if msgid not in (SYSTEM_TIME, TIMESYNC):
             if direction == "to_source":
