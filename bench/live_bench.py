@@ -38,6 +38,9 @@ from pathlib import Path
 import numpy as np
 
 from bench.stream_bench import _RECEIVER, RATE_HZ, _link_to, _stats
+from mavio.protocol import (
+    MavComponent,
+)
 
 ROOT = Path(__file__).resolve().parent.parent  # the clients: tests/foxglove_client.py
 
@@ -54,7 +57,7 @@ def _telemetry(rec: object, stop: threading.Event) -> None:
 
     with contextlib.suppress(AttributeError, OSError):
         os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(5))
-    mav = common.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav = common.MAVLink(None, srcSystem=1, srcComponent=MavComponent.AUTOPILOT1)
     t0 = time.monotonic()
     k = 0
     while not stop.is_set():

@@ -15,6 +15,16 @@ from pathlib import Path
 
 import numpy as np
 
+from mavio.protocol import (
+    MASK_POSITION_YAW,
+    MavCmd,
+    MavComponent,
+    MavFrame,
+    PositionTargetIgnore,
+    Px4Mode,
+    set_mode_params,
+)
+
 os.environ.setdefault("MAVLINK20", "1")
 ROOT = Path(__file__).resolve().parent.parent
 PLAN = ROOT / "tests" / "sitl" / "data" / "helion_paper2.json"
@@ -78,7 +88,7 @@ def through_udp(vehicle: str, speed: float, wall_s: float = 6.0) -> dict[str, fl
         assert proc.stderr is not None
         proc.stderr.readline()
         gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
-        gcs.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        gcs.mav.command_long_send(1, 1, MavCmd.COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
         first = None
         cpu0 = _cpu_s(proc.pid)
         t0 = time.monotonic()
@@ -89,12 +99,14 @@ def through_udp(vehicle: str, speed: float, wall_s: float = 6.0) -> dict[str, fl
         while time.monotonic() - t0 < wall_s:
             now = time.monotonic()
             if now >= next_send:
-                gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, 0, 0, -5, 0, 0,
+                gcs.mav.set_position_target_local_ned_send(0, 1, 1, MavFrame.LOCAL_NED,
+                                                           MASK_POSITION_YAW, 0, 0, -5, 0, 0,
                                                            0, 0, 0, 0, 0, 0)
                 sent += 1
                 next_send += period
                 if sent == 20:
-                    gcs.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+                    gcs.mav.command_long_send(1, 1, MavCmd.DO_SET_MODE, 0,
+                                          *set_mode_params(False, Px4Mode.OFFBOARD), 0, 0, 0, 0)
             m = gcs.recv_match(blocking=True, timeout=max(0.0, min(next_send - now, 0.01)))
             if m is not None:
                 received += 1
@@ -146,14 +158,17 @@ def lockstep_udp(vehicle_name: str) -> dict[str, float]:
                     return
 
         def send(stamp: int, p, v, a) -> None:  # type: ignore[no-untyped-def]
-            gcs.mav.set_position_target_local_ned_send(stamp, 1, 1, 1, 2048, *p, *v, *a, 0, 0)
+            gcs.mav.set_position_target_local_ned_send(stamp, 1, 1, MavFrame.LOCAL_NED,
+                                                       PositionTargetIgnore.YAW_RATE, *p, *v, *a, 0,
+                                                       0)
 
         gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=10)
-        gcs.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        gcs.mav.command_long_send(1, 1, MavCmd.COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
         start = plan.position_ned_m(0.0)[0]
         zero = (0.0, 0.0, 0.0)
         send(clock() + 20, start, zero, zero)
-        gcs.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+        gcs.mav.command_long_send(1, 1, MavCmd.DO_SET_MODE, 0,
+                                          *set_mode_params(False, Px4Mode.OFFBOARD), 0, 0, 0, 0)
         time.sleep(1.5)
         while gcs.recv_match(blocking=False) is not None:
             pass
@@ -187,11 +202,12 @@ def _bad_datagrams(key: bytes) -> dict[str, bytes]:
     from mavio.signing import enable_signing_mav, key_from_passphrase
 
     def setpoint(signing_key: bytes | None) -> bytes:
-        mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=MavComponent.MISSIONPLANNER)
         if signing_key is not None:
             enable_signing_mav(mav, signing_key)
         return bytes(mav.set_position_target_local_ned_encode(
-            0, 1, 1, 1, 0b110111111000, -40.0, 0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav))
+            0, 1, 1, MavFrame.LOCAL_NED, MASK_POSITION_YAW | PositionTargetIgnore.YAW, -40.0, 0,
+            -1.0, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav))
 
     return {"unsigned": setpoint(None), "wrong key": setpoint(key_from_passphrase("wrong")),
             "replayed": setpoint(key)}

@@ -35,8 +35,12 @@ import time
 
 import numpy as np
 
+from mavio.protocol import (
+    message_id,
+)
+
 RATE_HZ = 50.0
-MSG_ID = 84  # SET_POSITION_TARGET_LOCAL_NED
+MSG_ID = message_id("SET_POSITION_TARGET_LOCAL_NED")
 
 _RECEIVER = textwrap.dedent("""
     import json, os, socket, sys, time

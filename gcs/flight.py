@@ -44,26 +44,27 @@ import numpy as np
 from gcs.checks import Fence, check_plan
 from gcs.clock import Clock
 from gcs.latency import MAX_LEAD_S, LatencyProbe
-from gcs.link import MAV_COMP_ID_AUTOPILOT1, Link, LinkConfig, LinkError, LinkTimeout
+from gcs.link import Link, LinkConfig, LinkError, LinkTimeout
 from gcs.setpoints import Setpoint, hold_at, origin_offset_ned_m, sample_plan
 from gcs.stream import SetpointStreamer
 from gcs.telemetry import (
-    ARDU_BRAKE,
-    ARDU_GUIDED,
-    ARDU_LAND,
-    ARDU_LOITER,
-    LANDED_ON_GROUND,
     MAX_PLAUSIBLE_POSITION_M,
     MAX_PLAUSIBLE_SPEED_M_S,
-    PX4_HOLD,
-    PX4_LAND,
-    PX4_OFFBOARD,
     Autopilot,
     LocalPosition,
     VehicleStatus,
     mode_name,
     pilot_or_safety_mode,
     same_mode,
+)
+from mavio.protocol import (
+    CopterMode,
+    MavCmd,
+    MavComponent,
+    MavLandedState,
+    Px4Mode,
+    message_id,
+    set_mode_params,
 )
 from mavio.vehicle_clock import VehicleClock
 from planner.plan import Plan
@@ -72,14 +73,6 @@ PROOF_ATTEMPTS = 2  # a command whose heartbeat proof does not come is sent once
 # After Ctrl-C the vehicle is left holding in one attempt of at most this (vehicle
 # seconds) for the command and as much for its heartbeat proof; a second Ctrl-C ends it.
 INTERRUPTED_STEP_S = 2.0
-
-# MAVLink common MAV_CMD values.
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_CMD_NAV_TAKEOFF = 22
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAVLINK_MSG_ID_LOCAL_POSITION_NED = 32
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 
 
 class FlightError(LinkError):
@@ -168,7 +161,7 @@ class FlightConfig:
     realtime: bool = True  # stream thread at SCHED_RR when permitted (gcs.stream)
     # the vehicle's component whose heartbeat is the autopilot's (gcs.link.LinkConfig);
     # None: the first that names a real autopilot
-    autopilot_component: int | None = MAV_COMP_ID_AUTOPILOT1
+    autopilot_component: int | None = MavComponent.AUTOPILOT1
     lockstep: bool = False  # the vehicle's clock, advanced by the flight (gcs.lockstep)
 
     def __post_init__(self) -> None:
@@ -399,19 +392,15 @@ class _Flight:
         ap = self.autopilot
         name = mode_name(ap, custom_mode)
         accepted = (custom_mode, *also_accept)
-        if ap == Autopilot.PX4:
-            params: tuple[float, ...] = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                                         (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
-        else:
-            params = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
+        params = set_mode_params(ap == Autopilot.ARDUPILOT, custom_mode)
         return self._command_with_proof(
-            MAV_CMD_DO_SET_MODE, params, f"mode change to {name}",
+            MavCmd.DO_SET_MODE, params, f"mode change to {name}",
             f"HEARTBEAT showing mode {name}",
             lambda s: any(same_mode(ap, s.custom_mode, m) for m in accepted),
             timeout_s or self.config.mode_timeout_s, hurry)
 
     def arm(self) -> None:
-        self._command_with_proof(MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), "arm",
+        self._command_with_proof(MavCmd.COMPONENT_ARM_DISARM, (1.0,), "arm",
                                  "HEARTBEAT showing the vehicle armed", lambda s: s.armed,
                                  self.config.mode_timeout_s)
         self.t["armed_s"] = self.clock.now_s()
@@ -446,12 +435,12 @@ class _Flight:
 
     def on_ground(self) -> bool:
         ext = self.link.latest("EXTENDED_SYS_STATE")
-        if ext is not None and ext[1].landed_state != 0:
-            return bool(ext[1].landed_state == LANDED_ON_GROUND)
+        if ext is not None and ext[1].landed_state != MavLandedState.UNDEFINED:
+            return bool(ext[1].landed_state == MavLandedState.ON_GROUND)
         return not self.status().armed
 
     def offboard_mode(self) -> int:
-        return PX4_OFFBOARD if self.autopilot == Autopilot.PX4 else ARDU_GUIDED
+        return Px4Mode.OFFBOARD if self.autopilot == Autopilot.PX4 else CopterMode.GUIDED
 
     # ---- the procedure ------------------------------------------------------------
     def run(self) -> FlightResult:
@@ -462,8 +451,8 @@ class _Flight:
         self.autopilot = self.decode(hb).autopilot
         self._event("info", f"connected to a {self.autopilot} vehicle on {link.spec}")
         with contextlib.suppress(LinkError):  # a vehicle may stream at its own rate
-            link.command_long(MAV_CMD_SET_MESSAGE_INTERVAL,
-                              (MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20_000), "LOCAL_POSITION_NED "
+            link.command_long(MavCmd.SET_MESSAGE_INTERVAL,
+                              (message_id("LOCAL_POSITION_NED"), 20_000), "LOCAL_POSITION_NED "
                               "at 50 Hz", cfg.command_timeout_s, retries=1)
         start_pos = self._wait_local_position()
         self.t["position_valid_s"] = self.clock.now_s()
@@ -547,7 +536,7 @@ class _Flight:
                     self.arm()
                 takeoff_alt = -(start.down_m - self._home_down())
                 self._phase("takeoff", f"MAV_CMD_NAV_TAKEOFF to {takeoff_alt:.1f} m")
-                self.link.command_long(MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan,
+                self.link.command_long(MavCmd.NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan,
                                                              math.nan, takeoff_alt),
                                        f"take-off to {takeoff_alt:.1f} m",
                                        cfg.command_timeout_s)
@@ -721,8 +710,8 @@ class _Flight:
 
     def _hold_mode(self) -> list[int]:
         if self.autopilot == Autopilot.PX4:
-            return [PX4_HOLD]
-        return [ARDU_BRAKE, ARDU_LOITER]
+            return [Px4Mode.HOLD]
+        return [CopterMode.BRAKE, CopterMode.LOITER]
 
     def _command_hold(self, hurry: bool = False) -> bool:
         """Command the autopilot's hold mode; True once the heartbeat shows it. ``hurry``
@@ -766,7 +755,7 @@ class _Flight:
         cfg = self.config
         if cfg.land:
             self._phase("land", "landing; done when the vehicle disarms")
-            self.set_mode(PX4_LAND if self.autopilot == Autopilot.PX4 else ARDU_LAND)
+            self.set_mode(Px4Mode.LAND if self.autopilot == Autopilot.PX4 else CopterMode.LAND)
             assert self.streamer is not None
             self.streamer.stop()
             self._wait_landed()
@@ -812,7 +801,7 @@ class _Flight:
                 self._command_hold(hurry)
             elif status.armed and self.on_ground() and self.t.get("armed_s") is not None:
                 with contextlib.suppress(LinkError):
-                    self.link.command_long(MAV_CMD_COMPONENT_ARM_DISARM, (0.0,), "disarm",
+                    self.link.command_long(MavCmd.COMPONENT_ARM_DISARM, (0.0,), "disarm",
                                            self.config.command_timeout_s,
                                            retries=1 if hurry else 3,
                                            deadline_s=INTERRUPTED_STEP_S if hurry else None)

@@ -23,24 +23,21 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-from pymavlink.dialects.v20 import common as _M
-
-import mavio  # noqa: F401  (MAVLINK20 before pymavlink loads)
 from gcs.clock import Clock
 from mavio.connection import ConnectionSpec, open_connection, parse_connection
+from mavio.protocol import (
+    NO_CUSTOM_MODE,
+    NO_MODE_FLAGS,
+    MavAutopilot,
+    MavCmd,
+    MavComponent,
+    MavResult,
+    MavState,
+    MavType,
+    entry_name,
+    enum_name,
+)
 from mavio.signing import enable_signing
-
-# MAVLink common enums (mavlink.io/en/messages/common.html), by pymavlink's names.
-MAV_TYPE_GCS = _M.MAV_TYPE_GCS
-MAV_AUTOPILOT_INVALID = _M.MAV_AUTOPILOT_INVALID
-MAV_STATE_ACTIVE = _M.MAV_STATE_ACTIVE
-MAV_COMP_ID_MISSIONPLANNER = _M.MAV_COMP_ID_MISSIONPLANNER
-MAV_COMP_ID_AUTOPILOT1 = _M.MAV_COMP_ID_AUTOPILOT1
-MAV_CMD_COMPONENT_ARM_DISARM = _M.MAV_CMD_COMPONENT_ARM_DISARM
-MAV_CMD_DO_SET_MODE = _M.MAV_CMD_DO_SET_MODE
-MAV_CMD_NAV_LAND = _M.MAV_CMD_NAV_LAND
-MAV_RESULT_NAMES = {v: e.name.removeprefix("MAV_RESULT_")
-                    for v, e in _M.enums["MAV_RESULT"].items() if e.name != "MAV_RESULT_ENUM_END"}
 
 Listener = Callable[[Any, str, int], None]
 """``fn(msg, direction, wall_time_ns)``; direction ``"tx"`` or ``"rx"``; raw bytes are
@@ -63,7 +60,7 @@ class CommandRefused(LinkError):
     def __init__(self, what: str, result: int) -> None:
         self.result = result
         super().__init__(f"{what} refused by the vehicle: MAV_RESULT "
-                         f"{MAV_RESULT_NAMES.get(result, result)}")
+                         f"{enum_name(MavResult, result)}")
 
 
 @dataclass(frozen=True)
@@ -72,7 +69,7 @@ class LinkConfig:
 
     connect: str
     system_id: int = 255
-    component_id: int = MAV_COMP_ID_MISSIONPLANNER
+    component_id: int = MavComponent.MISSIONPLANNER
     heartbeat_rate_hz: float = 1.0
     signing_key: bytes | None = None
     clock: Clock = field(default_factory=Clock)
@@ -84,7 +81,7 @@ class LinkConfig:
     #: MAV_AUTOPILOT_INVALID, as a companion computer, camera or gimbal sends). None: the
     #: first component whose heartbeat does. Other components of the vehicle are heard and
     #: counted (``Link.other_components``), never taken for the autopilot.
-    autopilot_component: int | None = MAV_COMP_ID_AUTOPILOT1
+    autopilot_component: int | None = MavComponent.AUTOPILOT1
 
 
 @dataclass(frozen=True)
@@ -99,8 +96,8 @@ class ComponentSeen:
 
     def describe(self) -> str:
         kind = "no heartbeat" if self.mav_type is None else (
-            f"{_enum_name('MAV_TYPE', self.mav_type)}, "
-            f"{_enum_name('MAV_AUTOPILOT', self.autopilot)}")
+            f"{entry_name('MAV_TYPE', self.mav_type)}, "
+            f"{entry_name('MAV_AUTOPILOT', self.autopilot)}")
         return f"component {self.component_id} ({kind}): {self.messages} messages ignored"
 
 
@@ -210,8 +207,9 @@ class Link:
         deadline = self.clock.now_s()
         while self.clock.wait_until(deadline, self._stop):
             with contextlib.suppress(LinkError, OSError):
-                self.send(self.mav.heartbeat_encode(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0,
-                                                    MAV_STATE_ACTIVE))
+                self.send(self.mav.heartbeat_encode(MavType.GCS, MavAutopilot.INVALID,
+                                                    NO_MODE_FLAGS, NO_CUSTOM_MODE,
+                                                    MavState.ACTIVE))
             deadline += period_s
 
     # ---- receiving ----------------------------------------------------------------
@@ -380,11 +378,11 @@ class Link:
                         break
                     if ack.command != command:
                         continue
-                    if ack.result == _M.MAV_RESULT_IN_PROGRESS:  # the final answer follows
+                    if ack.result == MavResult.IN_PROGRESS:  # the final answer follows
                         in_progress += 1
                         deadline = min(give_up, self.clock.now_s() + timeout_s)
                         continue
-                    if ack.result != _M.MAV_RESULT_ACCEPTED:
+                    if ack.result != MavResult.ACCEPTED:
                         raise CommandRefused(label, ack.result)
                     return ack
                 if self.clock.now_s() >= give_up:
@@ -401,14 +399,14 @@ class Link:
 # answers included (docs/ground-station.md): arming, mode changes, take-off and landing
 # are answered at once by PX4 and ArduPilot (the change itself is watched in the
 # heartbeat, with its own timeout); message requests likewise.
-COMMAND_DEADLINES_S = {
-    MAV_CMD_COMPONENT_ARM_DISARM: 5.0,
-    MAV_CMD_DO_SET_MODE: 5.0,
-    _M.MAV_CMD_NAV_TAKEOFF: 5.0,
-    MAV_CMD_NAV_LAND: 5.0,
-    _M.MAV_CMD_MISSION_START: 5.0,
-    _M.MAV_CMD_SET_MESSAGE_INTERVAL: 4.0,
-    _M.MAV_CMD_REQUEST_MESSAGE: 4.0,
+COMMAND_DEADLINES_S: dict[int, float] = {
+    MavCmd.COMPONENT_ARM_DISARM: 5.0,
+    MavCmd.DO_SET_MODE: 5.0,
+    MavCmd.NAV_TAKEOFF: 5.0,
+    MavCmd.NAV_LAND: 5.0,
+    MavCmd.MISSION_START: 5.0,
+    MavCmd.SET_MESSAGE_INTERVAL: 4.0,
+    MavCmd.REQUEST_MESSAGE: 4.0,
 }
 DEFAULT_COMMAND_DEADLINE_S = 5.0
 
@@ -419,9 +417,5 @@ def command_deadline_s(command: int) -> float:
 
 
 def _is_autopilot(hb: Any) -> bool:
-    return bool(hb.type != MAV_TYPE_GCS and hb.autopilot != MAV_AUTOPILOT_INVALID)
+    return bool(hb.type != MavType.GCS and hb.autopilot != MavAutopilot.INVALID)
 
-
-def _enum_name(enum: str, value: int | None) -> str:
-    entry = _M.enums[enum].get(value) if value is not None else None
-    return entry.name if entry is not None else f"{enum} {value}"

@@ -41,15 +41,7 @@ from gcs.flight import (
     FlightTimings,
     Progress,
 )
-from gcs.link import (
-    MAV_CMD_COMPONENT_ARM_DISARM,
-    MAV_CMD_DO_SET_MODE,
-    MAV_CMD_NAV_LAND,
-    MAV_COMP_ID_AUTOPILOT1,
-    LinkError,
-    LinkTimeout,
-    command_deadline_s,
-)
+from gcs.link import LinkError, LinkTimeout, command_deadline_s
 from gcs.setpoints import (
     Setpoint,
     SetpointStream,
@@ -59,6 +51,7 @@ from gcs.setpoints import (
 )
 from gcs.telemetry import MAX_PLAUSIBLE_POSITION_M, MAX_PLAUSIBLE_SPEED_M_S, plausible_ned
 from mavio.connection import parse_connection
+from mavio.protocol import MavCmd, MavComponent
 from planner.plan import Plan
 
 AUTOPILOT_TYPE_WAIT_S = 2.5  # > one 1 Hz heartbeat period of the autopilot, wall time
@@ -83,9 +76,9 @@ class _Latest:
 
 
 def fly_plan_mavsdk(plan: Plan, config: FlightConfig, recorder: Any | None = None) -> FlightResult:
-    if config.autopilot_component not in (None, MAV_COMP_ID_AUTOPILOT1):
+    if config.autopilot_component not in (None, MavComponent.AUTOPILOT1):
         raise FlightError(f"the mavsdk backend follows MAVSDK's own autopilot (component "
-                          f"{MAV_COMP_ID_AUTOPILOT1}); for component "
+                          f"{int(MavComponent.AUTOPILOT1)}); for component "
                           f"{config.autopilot_component} use --backend pymavlink")
     owned = None
     if recorder is None and (config.log_path or config.log_sinks):
@@ -114,8 +107,9 @@ class _MavsdkFlight:
         self.offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.t: dict[str, float] = {}
         from pymavlink.dialects.v20 import common  # re-encoding for the flight log only
-        self._mav_rx = common.MAVLink(None, srcSystem=1, srcComponent=1)
-        self._mav_tx = common.MAVLink(None, srcSystem=255, srcComponent=190)
+        self._mav_rx = common.MAVLink(None, srcSystem=1, srcComponent=MavComponent.AUTOPILOT1)
+        self._mav_tx = common.MAVLink(None, srcSystem=config.system_id,
+                                      srcComponent=MavComponent.MISSIONPLANNER)
         if recorder is not None:
             self._event("warning", "mavsdk backend: MAVLink in this log is re-encoded from "
                         "MAVSDK's telemetry and our setpoints, not captured from the wire")
@@ -353,11 +347,11 @@ class _MavsdkFlight:
             self._phase("arm", "arming and offboard.start()")
             await asyncio.sleep(self.clock.wall_s(cfg.prestream_s))
             if not self.latest.armed:
-                await self._call("action.arm()", action, MAV_CMD_COMPONENT_ARM_DISARM)
+                await self._call("action.arm()", action, MavCmd.COMPONENT_ARM_DISARM)
                 await self._wait("armed in telemetry", lambda: bool(self.latest.armed),
                                  cfg.mode_timeout_s)
                 self.t["armed_s"] = self.clock.now_s()
-            await self._call("offboard.start()", off, MAV_CMD_DO_SET_MODE)
+            await self._call("offboard.start()", off, MavCmd.DO_SET_MODE)
             await self._wait("flight mode OFFBOARD in the heartbeat",
                              lambda: self.latest.mode == self.FlightMode.OFFBOARD,
                              cfg.mode_timeout_s)
@@ -385,7 +379,7 @@ class _MavsdkFlight:
             self.t["stream_end_s"] = self.clock.now_s()
             if cfg.land:
                 self._phase("land", "landing; done when the vehicle disarms")
-                await self._call("action.land()", action, MAV_CMD_NAV_LAND)
+                await self._call("action.land()", action, MavCmd.NAV_LAND)
                 await self._wait("flight mode LAND", lambda: self.latest.mode
                                  == self.FlightMode.LAND, cfg.mode_timeout_s)
                 pump.cancel()
@@ -411,7 +405,7 @@ class _MavsdkFlight:
 
     async def _hold(self, action: Any, hurry: bool = False) -> None:
         self.t.setdefault("hold_commanded_s", self.clock.now_s())
-        await self._call("action.hold()", action, MAV_CMD_DO_SET_MODE, hurry)
+        await self._call("action.hold()", action, MavCmd.DO_SET_MODE, hurry)
         await self._wait("flight mode HOLD in the heartbeat",
                          lambda: self.latest.mode == self.FlightMode.HOLD,
                          min(self.config.mode_timeout_s, INTERRUPTED_STEP_S) if hurry

@@ -1,8 +1,8 @@
 """Missions: a plan downsampled into MISSION_ITEM_INT waypoints, and the mission protocol.
 
 For vehicles that fly missions rather than offboard streams. A plan becomes waypoints
-(MAV_CMD_NAV_WAYPOINT 16) where the path bends more than a tolerance, each preceded by a
-speed change (MAV_CMD_DO_CHANGE_SPEED 178) to the plan's mean speed over the next leg.
+(MAV_CMD_NAV_WAYPOINT) where the path bends more than a tolerance, each preceded by a
+speed change (MAV_CMD_DO_CHANGE_SPEED) to the plan's mean speed over the next leg.
 
 Protocol (MAVLink "Mission Protocol", mavlink.io/en/services/mission.html): upload is
 MISSION_COUNT -> vehicle MISSION_REQUEST_INT(seq) -> MISSION_ITEM_INT(seq) ... -> vehicle
@@ -12,7 +12,7 @@ timeout, a bounded number of times. Download is MISSION_REQUEST_LIST -> MISSION_
 -> MISSION_REQUEST_INT(seq) -> MISSION_ITEM_INT ... -> our MISSION_ACK. Clear is
 MISSION_CLEAR_ALL -> MISSION_ACK.
 
-Waypoints are global: frame 6 (MAV_FRAME_GLOBAL_RELATIVE_ALT_INT), latitude and
+Waypoints are global: MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, latitude and
 longitude in 1e-7 degrees, altitude in metres above home; PX4 flies no local-frame
 missions. Local NED is mapped to latitude/longitude around the vehicle's home with a
 flat-earth approximation (error well under a centimetre over a few hundred metres).
@@ -29,17 +29,9 @@ import numpy as np
 
 from gcs.link import Link, LinkError, LinkTimeout
 from gcs.telemetry import Autopilot
+from mavio.protocol import MavCmd, MavFrame, MavMissionResult, MavMissionType, enum_name
 from planner.plan import Plan
 
-MAV_CMD_NAV_WAYPOINT = 16
-MAV_CMD_DO_CHANGE_SPEED = 178
-MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-MAV_FRAME_MISSION = 2
-MAV_MISSION_TYPE_MISSION = 0
-MAV_MISSION_ACCEPTED = 0
-MAV_MISSION_RESULT_NAMES = {0: "ACCEPTED", 1: "ERROR", 2: "UNSUPPORTED_FRAME",
-                            3: "UNSUPPORTED", 4: "NO_SPACE", 5: "INVALID", 6: "INVALID_PARAM1",
-                            13: "INVALID_SEQUENCE", 14: "DENIED", 15: "OPERATION_CANCELLED"}
 EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius
 MAX_MISSION_ITEMS = 1000  # plan_to_mission: at most 200 waypoints, a speed item each
 
@@ -92,7 +84,7 @@ class MissionItem:
     z: float = 0.0
     current: int = 0
     autocontinue: int = 1
-    mission_type: int = MAV_MISSION_TYPE_MISSION
+    mission_type: int = MavMissionType.MISSION
 
     def encode(self, mav: Any, target_system: int, target_component: int) -> Any:
         return mav.mission_item_int_encode(
@@ -104,7 +96,16 @@ class MissionItem:
     def from_message(cls, m: Any) -> MissionItem:
         return cls(int(m.seq), int(m.command), int(m.frame), float(m.param1), float(m.param2),
                    float(m.param3), float(m.param4), int(m.x), int(m.y), float(m.z),
-                   int(m.current), int(m.autocontinue), int(getattr(m, "mission_type", 0)))
+                   int(m.current), int(m.autocontinue), int(_mission_type(m)))
+
+
+def _mission_type(msg: Any) -> int:
+    """A mission message's mission_type; a MAVLink 1 message has none: the mission."""
+    return int(getattr(msg, "mission_type", MavMissionType.MISSION))
+
+
+def _refusal(result: int) -> str:
+    return f"MAV_MISSION_RESULT {enum_name(MavMissionResult, result)}"
 
 
 def _nan_equal(a: float, b: float, tol: float) -> bool:
@@ -189,7 +190,8 @@ def plan_to_mission(plan: Plan, origin: GeoOrigin,
                                  x=xyz[0], y=xyz[1], z=xyz[2]))
 
     if autopilot == Autopilot.ARDUPILOT:
-        add(MAV_CMD_NAV_WAYPOINT, 0, (0.0, 0.0, 0.0, 0.0), origin.to_global(*origin.home_ned_m))
+        add(MavCmd.NAV_WAYPOINT, MavFrame.GLOBAL, (0.0, 0.0, 0.0, 0.0),
+            origin.to_global(*origin.home_ned_m))
     yaw = plan.yaw_rad(t)
     for n, k in enumerate(idx):
         if n > 0:
@@ -197,11 +199,11 @@ def plan_to_mission(plan: Plan, origin: GeoOrigin,
             length = float(np.sum(np.linalg.norm(np.diff(points[idx[n - 1]:k + 1], axis=0),
                                                  axis=1)))
             speed = max(length / leg_s, 0.1) if leg_s > 0 else 0.1
-            add(MAV_CMD_DO_CHANGE_SPEED, MAV_FRAME_MISSION, (1.0, round(speed, 3), -1.0, 0.0),
+            add(MavCmd.DO_CHANGE_SPEED, MavFrame.MISSION, (1.0, round(speed, 3), -1.0, 0.0),
                 (0, 0, 0.0))
         p = points[k]
         # param1 hold 0 s, param2 acceptance radius, param3 pass-through 0, param4 yaw deg
-        add(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        add(MavCmd.NAV_WAYPOINT, MavFrame.GLOBAL_RELATIVE_ALT_INT,
             (0.0, acceptance_radius_m, 0.0, round(math.degrees(float(yaw[k])), 3)),
             origin.to_global(float(p[0]), float(p[1]), float(p[2])))
     return items
@@ -233,7 +235,7 @@ class MissionClient:
             self.clear()
             return TransferStats(0, 0, 0.0)
         count_msg = mav.mission_count_encode(v.system_id, v.component_id, len(items),
-                                             MAV_MISSION_TYPE_MISSION)
+                                             MavMissionType.MISSION)
         last_sent = count_msg
         last_out = False  # the last item has been sent: only then is ACCEPTED ours
         silent = 0
@@ -266,14 +268,13 @@ class MissionClient:
                     resends += 1
                     deadline = link.clock.now_s() + self.item_timeout_s
                     continue
-                if getattr(msg, "mission_type", 0) != MAV_MISSION_TYPE_MISSION:
+                if _mission_type(msg) != MavMissionType.MISSION:
                     ignored += msg.get_type() != "MISSION_ACK"
                     continue
                 if msg.get_type() == "MISSION_ACK":
-                    if msg.type != MAV_MISSION_ACCEPTED:
+                    if msg.type != MavMissionResult.ACCEPTED:
                         raise MissionError(
-                            f"mission upload refused by the vehicle: MAV_MISSION_RESULT "
-                            f"{MAV_MISSION_RESULT_NAMES.get(msg.type, msg.type)}")
+                            f"mission upload refused by the vehicle: {_refusal(msg.type)}")
                     if not last_out:
                         continue  # stale (an earlier transfer or clear): ours follows the last item
                     return TransferStats(len(items), resends, link.clock.now_s() - start)
@@ -313,8 +314,8 @@ class MissionClient:
         mav = link.mav
         count = self._request(
             lambda: mav.mission_request_list_encode(v.system_id, v.component_id,
-                                                    MAV_MISSION_TYPE_MISSION),
-            ["MISSION_COUNT"], lambda m: getattr(m, "mission_type", 0) == 0,
+                                                    MavMissionType.MISSION),
+            ["MISSION_COUNT"], lambda m: _mission_type(m) == MavMissionType.MISSION,
             "MISSION_COUNT answering MISSION_REQUEST_LIST").count
         if count > MAX_MISSION_ITEMS:
             raise MissionError(f"mission download from {link.spec}: the vehicle reports "
@@ -328,24 +329,23 @@ class MissionClient:
                                    f"{self.overall_s(count):g} s deadline ({count} items)")
             msg = self._request(
                 lambda s=seq: mav.mission_request_int_encode(v.system_id, v.component_id, s,
-                                                             MAV_MISSION_TYPE_MISSION),
+                                                             MavMissionType.MISSION),
                 ["MISSION_ITEM_INT"], lambda m, s=seq: m.seq == s,
                 f"MISSION_ITEM_INT {seq} of {count}")
             items.append(MissionItem.from_message(msg))
-        link.send(mav.mission_ack_encode(v.system_id, v.component_id, MAV_MISSION_ACCEPTED,
-                                         MAV_MISSION_TYPE_MISSION))
+        link.send(mav.mission_ack_encode(v.system_id, v.component_id, MavMissionResult.ACCEPTED,
+                                         MavMissionType.MISSION))
         return items
 
     def clear(self) -> None:
         link, v = self.link, self.link.target()
         ack = self._request(
             lambda: link.mav.mission_clear_all_encode(v.system_id, v.component_id,
-                                                      MAV_MISSION_TYPE_MISSION),
-            ["MISSION_ACK"], lambda m: getattr(m, "mission_type", 0) == 0,
+                                                      MavMissionType.MISSION),
+            ["MISSION_ACK"], lambda m: _mission_type(m) == MavMissionType.MISSION,
             "MISSION_ACK answering MISSION_CLEAR_ALL")
-        if ack.type != MAV_MISSION_ACCEPTED:
-            raise MissionError(f"mission clear refused: MAV_MISSION_RESULT "
-                               f"{MAV_MISSION_RESULT_NAMES.get(ack.type, ack.type)}")
+        if ack.type != MavMissionResult.ACCEPTED:
+            raise MissionError(f"mission clear refused: {_refusal(ack.type)}")
 
     def upload_and_verify(self, items: Sequence[MissionItem]) -> TransferStats:
         stats = self.upload(items)

@@ -3,7 +3,7 @@
 For vehicles that fly missions rather than offboard streams. Uses the pymavlink link and
 the same checks and mode handling as ``gcs.flight``. A vehicle on the ground gets a
 MAV_CMD_NAV_TAKEOFF item first. Start: PX4 AUTO.MISSION by DO_SET_MODE (what MAVSDK
-sends, reference/mavlink-notes.md); ArduPilot AUTO then MAV_CMD_MISSION_START.
+sends); ArduPilot AUTO then MAV_CMD_MISSION_START.
 Progress: MISSION_ITEM_REACHED up to the last item; the tracking error shown is the
 distance to the planned path (a mission keeps the path, not the plan's timing). It is
 reported, not a reason to abort: an autopilot flying waypoints climbs and turns in its own
@@ -28,29 +28,15 @@ from gcs.flight import (
 )
 from gcs.link import LinkError, LinkTimeout
 from gcs.mission import (
-    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     GeoOrigin,
     MissionClient,
     MissionItem,
     plan_to_mission,
 )
 from gcs.setpoints import origin_offset_ned_m
-from gcs.telemetry import (
-    ARDU_AUTO,
-    ARDU_LAND,
-    PX4_LAND,
-    PX4_MISSION,
-    Autopilot,
-    LocalPosition,
-    mode_name,
-    same_mode,
-)
+from gcs.telemetry import Autopilot, LocalPosition, mode_name, same_mode
+from mavio.protocol import CopterMode, MavCmd, MavFrame, Px4Mode, message_id
 from planner.plan import Plan
-
-MAV_CMD_NAV_TAKEOFF = 22
-MAV_CMD_MISSION_START = 300
-MAV_CMD_REQUEST_MESSAGE = 512
-MAVLINK_MSG_ID_HOME_POSITION = 242
 
 
 def fly_mission(plan: Plan, config: FlightConfig, recorder: object | None = None
@@ -64,7 +50,7 @@ class _MissionFlight(_Flight):
     def home(self) -> GeoOrigin:
         link = self.link
         with contextlib.suppress(LinkError):
-            link.command_long(MAV_CMD_REQUEST_MESSAGE, (MAVLINK_MSG_ID_HOME_POSITION,),
+            link.command_long(MavCmd.REQUEST_MESSAGE, (message_id("HOME_POSITION"),),
                               "HOME_POSITION request", self.config.command_timeout_s, retries=1)
         try:
             home = link.latest("HOME_POSITION")
@@ -101,8 +87,8 @@ class _MissionFlight(_Flight):
         origin = self.home()
         items = plan_to_mission(self.plan, origin, self.offset, autopilot=self.autopilot)
         if grounded:
-            first = next(i for i in items if i.frame == MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-            takeoff = MissionItem(0, MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            first = next(i for i in items if i.frame == MavFrame.GLOBAL_RELATIVE_ALT_INT)
+            takeoff = MissionItem(0, MavCmd.NAV_TAKEOFF, MavFrame.GLOBAL_RELATIVE_ALT_INT,
                                   param4=first.param4, x=first.x, y=first.y, z=first.z)
             at = 1 if self.autopilot == Autopilot.ARDUPILOT else 0
             items = [*items[:at], takeoff, *items[at:]]
@@ -112,13 +98,13 @@ class _MissionFlight(_Flight):
         client = MissionClient(link, item_timeout_s=cfg.command_timeout_s)
         client.upload_and_verify(items)
         self.t["mission_verified_s"] = self.clock.now_s()
-        mission_mode = PX4_MISSION if self.autopilot == Autopilot.PX4 else ARDU_AUTO
+        mission_mode = Px4Mode.MISSION if self.autopilot == Autopilot.PX4 else CopterMode.AUTO
         self._phase("arm", f"arming and switching to {mode_name(self.autopilot, mission_mode)}")
         if not self.status().armed:
             self.arm()
         self.set_mode(mission_mode)
         if self.autopilot == Autopilot.ARDUPILOT:
-            link.command_long(MAV_CMD_MISSION_START, (0, len(items) - 1), "mission start",
+            link.command_long(MavCmd.MISSION_START, (0, len(items) - 1), "mission start",
                               cfg.command_timeout_s)
         self.t["mode_confirmed_s"] = self.t["stream_start_s"] = self.clock.now_s()
         if grounded:
@@ -129,7 +115,7 @@ class _MissionFlight(_Flight):
         self.t["stream_end_s"] = self.clock.now_s()
         if cfg.land:
             self._phase("land", "landing; done when the vehicle disarms")
-            self.set_mode(PX4_LAND if self.autopilot == Autopilot.PX4 else ARDU_LAND)
+            self.set_mode(Px4Mode.LAND if self.autopilot == Autopilot.PX4 else CopterMode.LAND)
             self._wait_landed()
             self.t["landed_s"] = self.clock.now_s()
         self._phase("done", "the mission was flown")

@@ -12,7 +12,6 @@ polynomial and its derivatives at the same instant.
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -20,47 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from mavio.protocol import MASK_POSITION_YAW, MASK_TRAJECTORY, MavFrame
 from planner.plan import Plan
 
 FloatArray = NDArray[np.float64]
-
-
-class PositionTargetIgnore(enum.IntFlag):
-    """POSITION_TARGET_TYPEMASK of SET_POSITION_TARGET_LOCAL_NED: a set bit means *ignore*.
-
-    Values from the MAVLink common message set (``POSITION_TARGET_TYPEMASK``,
-    mavlink.io/en/messages/common.html). ``ACCEL_IS_FORCE`` is not an ignore bit: set,
-    it makes the vehicle read afx..afz as a force; we never set it.
-    """
-
-    X = 1
-    Y = 2
-    Z = 4
-    VX = 8
-    VY = 16
-    VZ = 32
-    AX = 64
-    AY = 128
-    AZ = 256
-    ACCEL_IS_FORCE = 512
-    YAW = 1024
-    YAW_RATE = 2048
-
-
-_I = PositionTargetIgnore
-IGNORE_POSITION = _I.X | _I.Y | _I.Z
-IGNORE_VELOCITY = _I.VX | _I.VY | _I.VZ
-IGNORE_ACCELERATION = _I.AX | _I.AY | _I.AZ
-
-#: Streaming a plan: position, velocity, acceleration feed-forward, yaw and yaw rate
-#: all used, so nothing is ignored (0).
-MASK_TRAJECTORY = PositionTargetIgnore(0)
-#: Holding a point (pre-stream, final hold, abort hold): position and yaw only. This is
-#: 0x9F8 = 2552, the mask MAVSDK's set_position_ned sends (reference/mavlink-notes.md).
-MASK_POSITION_YAW = IGNORE_VELOCITY | IGNORE_ACCELERATION | _I.YAW_RATE
-
-#: MAV_FRAME_LOCAL_NED (MAVLink common MAV_FRAME).
-FRAME_LOCAL_NED = 1
 
 
 @dataclass(frozen=True)
@@ -226,7 +188,7 @@ def set_position_target_args(sp: Setpoint, time_boot_ms: int, target_system: int
                              target_component: int) -> tuple[int | float, ...]:
     """Arguments of pymavlink's ``set_position_target_local_ned_encode``/``_send``, in
     the message's field order (common.xml, id 84)."""
-    return (int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, FRAME_LOCAL_NED,
+    return (int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, MavFrame.LOCAL_NED,
             int(sp.type_mask), sp.north_m, sp.east_m, sp.down_m, sp.north_m_s, sp.east_m_s,
             sp.down_m_s, sp.north_m_s2, sp.east_m_s2, sp.down_m_s2, sp.yaw_rad,
             sp.yaw_rate_rad_s)

@@ -1,15 +1,7 @@
 """What the vehicle says about itself: autopilot, armed state, flight mode, position.
 
-Mode encodings (facts, with sources):
-
-* PX4: ``custom_mode = (main << 16) | (sub << 24)``; main MANUAL 1, ALTCTL 2, POSCTL 3,
-  AUTO 4, ACRO 5, OFFBOARD 6, STABILIZED 7; AUTO sub READY 1, TAKEOFF 2, LOITER 3,
-  MISSION 4, RTL 5, LAND 6 (PX4 ``px4_custom_mode.h``; reference/mavlink-notes.md).
-* ArduCopter: ``custom_mode`` is the mode number (ArduCopter ``mode.h``, enum
-  ``Mode::Number``): STABILIZE 0, ACRO 1, ALT_HOLD 2, AUTO 3, GUIDED 4, LOITER 5, RTL 6,
-  CIRCLE 7, LAND 9, POSHOLD 16, BRAKE 17, SMART_RTL 21.
-* HEARTBEAT.base_mode bit 128 is MAV_MODE_FLAG_SAFETY_ARMED, bit 1
-  MAV_MODE_FLAG_CUSTOM_MODE_ENABLED (MAVLink common).
+The numbers (PX4 and ArduCopter custom modes, HEARTBEAT flags, landed states) are
+mavio.protocol's; this module decodes them into what the flight procedure asks.
 """
 
 from __future__ import annotations
@@ -18,35 +10,17 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-
-PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD",
-            7: "STABILIZED", 8: "RATTITUDE"}
-PX4_AUTO_SUB = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND",
-                7: "RTGS", 8: "FOLLOW_TARGET", 9: "PRECLAND"}
-ARDUCOPTER_MODES = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED",
-                    5: "LOITER", 6: "RTL", 7: "CIRCLE", 9: "LAND", 11: "DRIFT", 13: "SPORT",
-                    15: "AUTOTUNE", 16: "POSHOLD", 17: "BRAKE", 18: "THROW", 20: "GUIDED_NOGPS",
-                    21: "SMART_RTL"}
-
-
-def px4_custom_mode(main: int, sub: int = 0) -> int:
-    return (main << 16) | (sub << 24)
-
-
-PX4_OFFBOARD = px4_custom_mode(6)
-PX4_HOLD = px4_custom_mode(4, 3)
-PX4_MISSION = px4_custom_mode(4, 4)
-PX4_LAND = px4_custom_mode(4, 6)
-PX4_RTL = px4_custom_mode(4, 5)
-ARDU_GUIDED = 4
-ARDU_LOITER = 5
-ARDU_BRAKE = 17
-ARDU_AUTO = 3
-ARDU_LAND = 9
+from mavio.protocol import (
+    CopterMode,
+    MavAutopilot,
+    MavModeFlag,
+    Px4AutoMode,
+    Px4MainMode,
+    copter_mode_name,
+    px4_main_sub,
+    px4_mode_name,
+    px4_same_mode,
+)
 
 
 class Autopilot:
@@ -55,31 +29,24 @@ class Autopilot:
 
 
 def autopilot_name(heartbeat: Any) -> str:
-    if heartbeat.autopilot == MAV_AUTOPILOT_PX4:
+    if heartbeat.autopilot == MavAutopilot.PX4:
         return Autopilot.PX4
-    if heartbeat.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
+    if heartbeat.autopilot == MavAutopilot.ARDUPILOTMEGA:
         return Autopilot.ARDUPILOT
-    raise ValueError(f"autopilot {heartbeat.autopilot} in the heartbeat: expected PX4 (12) "
-                     "or ArduPilot (3)")
+    raise ValueError(f"autopilot {heartbeat.autopilot} in the heartbeat: expected PX4 "
+                     f"({int(MavAutopilot.PX4)}) or ArduPilot ({int(MavAutopilot.ARDUPILOTMEGA)})")
 
 
 def mode_name(autopilot: str, custom_mode: int) -> str:
     if autopilot == Autopilot.PX4:
-        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-        name = PX4_MAIN.get(main, f"MAIN{main}")
-        if main == 4:
-            name += "." + PX4_AUTO_SUB.get(sub, f"SUB{sub}")
-        return name
-    return ARDUCOPTER_MODES.get(custom_mode, f"MODE{custom_mode}")
+        return px4_mode_name(custom_mode)
+    return copter_mode_name(custom_mode)
 
 
 def same_mode(autopilot: str, a: int, b: int) -> bool:
     """PX4 compares main and (for AUTO) sub mode; lower bits are unused there."""
     if autopilot == Autopilot.PX4:
-        ma, mb = (a >> 16) & 0xFF, (b >> 16) & 0xFF
-        if ma != mb:
-            return False
-        return ma != 4 or ((a >> 24) & 0xFF) == ((b >> 24) & 0xFF)
+        return px4_same_mode(a, b)
     return a == b
 
 
@@ -96,7 +63,7 @@ class VehicleStatus:
     @classmethod
     def from_heartbeat(cls, hb: Any) -> VehicleStatus:
         ap = autopilot_name(hb)
-        return cls(ap, bool(hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED), int(hb.custom_mode),
+        return cls(ap, bool(hb.base_mode & MavModeFlag.SAFETY_ARMED), int(hb.custom_mode),
                    mode_name(ap, int(hb.custom_mode)), int(hb.system_status))
 
 
@@ -149,15 +116,14 @@ def plausible_ned(position_ned_m: tuple[float, float, float],
                     for v in velocity_ned_m_s))
 
 
-# MAV_LANDED_STATE (MAVLink common): EXTENDED_SYS_STATE.landed_state.
-LANDED_ON_GROUND = 1
-LANDED_IN_AIR = 2
-
-
-_PX4_PILOT_MAINS = {1, 2, 3, 5, 7, 8}      # MANUAL ALTCTL POSCTL ACRO STABILIZED RATTITUDE
-_PX4_SAFE_AUTO_SUBS = {3, 5, 6, 7, 9}      # LOITER RTL LAND RTGS PRECLAND
-_ARDU_PILOT = {0, 1, 2, 11, 13, 16}        # STABILIZE ACRO ALT_HOLD DRIFT SPORT POSHOLD
-_ARDU_SAFE = {5, 6, 9, 17, 21}             # LOITER RTL LAND BRAKE SMART_RTL
+_PX4_PILOT_MAINS = {Px4MainMode.MANUAL, Px4MainMode.ALTCTL, Px4MainMode.POSCTL,
+                    Px4MainMode.ACRO, Px4MainMode.STABILIZED, Px4MainMode.RATTITUDE}
+_PX4_SAFE_AUTO_SUBS = {Px4AutoMode.LOITER, Px4AutoMode.RTL, Px4AutoMode.LAND, Px4AutoMode.RTGS,
+                       Px4AutoMode.PRECLAND}
+_ARDU_PILOT = {CopterMode.STABILIZE, CopterMode.ACRO, CopterMode.ALT_HOLD, CopterMode.DRIFT,
+               CopterMode.SPORT, CopterMode.POSHOLD}
+_ARDU_SAFE = {CopterMode.LOITER, CopterMode.RTL, CopterMode.LAND, CopterMode.BRAKE,
+              CopterMode.SMART_RTL}
 
 
 def pilot_or_safety_mode(autopilot: str, custom_mode: int) -> bool:
@@ -165,6 +131,7 @@ def pilot_or_safety_mode(autopilot: str, custom_mode: int) -> bool:
     (a manual mode), or the autopilot is already holding, landing or returning (its own
     failsafe, or someone's deliberate choice)."""
     if autopilot == Autopilot.PX4:
-        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-        return main in _PX4_PILOT_MAINS or (main == 4 and sub in _PX4_SAFE_AUTO_SUBS)
+        main, sub = px4_main_sub(custom_mode)
+        return main in _PX4_PILOT_MAINS or (main == Px4MainMode.AUTO
+                                            and sub in _PX4_SAFE_AUTO_SUBS)
     return custom_mode in _ARDU_PILOT or custom_mode in _ARDU_SAFE

@@ -59,18 +59,16 @@ from logs.mcap_recover import (
     read_summary,
     record_at,
 )
+from mavio.protocol import MavType
+from mavio.protocol import PositionTargetIgnore as _I
 from planner.plan import Plan, PlanFileError, plan_from_dict
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-# POSITION_TARGET_TYPEMASK bits: a set bit means "ignore this field".
-_IGNORE_POSITION = (1, 2, 4)
-_IGNORE_VELOCITY = (8, 16, 32)
-_IGNORE_ACCEL = (64, 128, 256)
-_IGNORE_YAW = 1024
-_MAV_TYPE_GCS = 6
+# The type_mask bit that voids each setpoint column (x y z vx vy vz afx afy afz yaw).
+_IGNORED_BY = (_I.X, _I.Y, _I.Z, _I.VX, _I.VY, _I.VZ, _I.AX, _I.AY, _I.AZ, _I.YAW)
 
 
 class LogReadError(ValueError):
@@ -589,8 +587,7 @@ def _setpoints_from_json(rows: list[tuple[int, int, bytes]]) -> Setpoints:
 
 
 def _make_setpoints(t: FloatArray, vals: FloatArray, mask: IntArray, seq: IntArray) -> Setpoints:
-    for col, bit in enumerate(_IGNORE_POSITION + _IGNORE_VELOCITY + _IGNORE_ACCEL
-                              + (_IGNORE_YAW,)):
+    for col, bit in enumerate(_IGNORED_BY):
         vals[(mask & bit) != 0, col] = np.nan
     order = np.argsort(t, kind="stable")
     vals = vals[order]
@@ -634,7 +631,7 @@ def _read_tlog(path: Path) -> FlightLog:
                 setpoints.append((host_s, [msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.afx,
                                            msg.afy, msg.afz, msg.yaw], msg.type_mask,
                                   msg.get_seq()))
-            elif name == "HEARTBEAT" and msg.type != _MAV_TYPE_GCS:
+            elif name == "HEARTBEAT" and msg.type != MavType.GCS:
                 beats.append((host_s, msg.get_srcSystem(), msg))
             elif name == "STATUSTEXT":
                 texts.append((host_s, msg.get_srcSystem(), msg.severity, str(msg.text)))

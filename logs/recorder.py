@@ -98,6 +98,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from logs import scene
 from logs import topics as T
 from logs.mcap_file import McapFileWriter
+from mavio.protocol import MavModeFlag, MavSeverity, MavType
 from mavio.vehicle_clock import VehicleClock
 from planner.plan import Plan
 from planner.plan import json_safe as _json_safe
@@ -105,9 +106,12 @@ from planner.plan import json_safe as _json_safe
 __all__ = ["FlightRecorder", "MessageSink", "RecorderClosedError"]
 
 LIBRARY = "mintraj-logs/1"
-_MAV_TYPE_GCS = 6
-# MAV_SEVERITY (0 EMERGENCY ... 7 DEBUG) -> foxglove.LogLevel (1 DEBUG ... 5 FATAL).
-_SEVERITY_TO_LEVEL = {0: 5, 1: 5, 2: 5, 3: 4, 4: 3, 5: 2, 6: 2, 7: 1}
+# MAV_SEVERITY -> foxglove.LogLevel.
+_SEVERITY_TO_LEVEL: dict[int, int] = {
+    MavSeverity.EMERGENCY: T.LOG_LEVELS["fatal"], MavSeverity.ALERT: T.LOG_LEVELS["fatal"],
+    MavSeverity.CRITICAL: T.LOG_LEVELS["fatal"], MavSeverity.ERROR: T.LOG_LEVELS["error"],
+    MavSeverity.WARNING: T.LOG_LEVELS["warning"], MavSeverity.NOTICE: T.LOG_LEVELS["info"],
+    MavSeverity.INFO: T.LOG_LEVELS["info"], MavSeverity.DEBUG: T.LOG_LEVELS["debug"]}
 _F32X11 = struct.Struct("<11f")
 _F32X6 = struct.Struct("<6f")
 # Messages whose time_boot_ms is the sender's (ground station's) clock, not the vehicle's.
@@ -550,7 +554,7 @@ class FlightRecorder:
             + _floats_json(_ATTITUDE_FIELDS, values) + "}"))
 
     def _heartbeat(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
-        if int(m.type) == _MAV_TYPE_GCS:
+        if int(m.type) == MavType.GCS:
             return
         key = (int(m.base_mode), int(m.custom_mode))
         sysid = m.get_srcSystem()
@@ -558,7 +562,7 @@ class FlightRecorder:
             return
         self._modes[sysid] = key
         mode = mavutil.mode_string_v10(m)
-        armed = bool(key[0] & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+        armed = bool(key[0] & MavModeFlag.SAFETY_ARMED)
         text = f"{mode} {'armed' if armed else 'disarmed'}"
         self._write(T.MODE, log_ns, vehicle_ns, (
             f'{{"timestamp":{stamp},"mode":{json.dumps(mode)},'
@@ -567,8 +571,9 @@ class FlightRecorder:
 
     def _statustext(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
         text = m.text if isinstance(m.text, str) else bytes(m.text).decode("utf-8", "replace")
-        self._write_log(log_ns, vehicle_ns, _SEVERITY_TO_LEVEL.get(int(m.severity), 0),
-                        text.rstrip("\x00"), f"vehicle {m.get_srcSystem()}")
+        level = _SEVERITY_TO_LEVEL.get(int(m.severity), T.LOG_LEVELS["unknown"])
+        self._write_log(log_ns, vehicle_ns, level, text.rstrip("\x00"),
+                        f"vehicle {m.get_srcSystem()}")
 
     def _write_log(self, log_ns: int, vehicle_ns: int, level: int, text: str, name: str) -> None:
         self._write(T.EVENTS, log_ns, vehicle_ns, (

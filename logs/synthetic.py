@@ -23,14 +23,22 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from logs.recorder import FlightRecorder
+from mavio.protocol import (
+    MavAutopilot,
+    MavComponent,
+    MavFrame,
+    MavModeFlag,
+    MavState,
+    MavType,
+    PositionTargetIgnore,
+    Px4Mode,
+)
 from planner.plan import Plan
 
 # SET_POSITION_TARGET_LOCAL_NED type_mask: position + velocity + acceleration + yaw used,
-# yaw rate (bit 11, 2048) and force (bit 9, 512) ignored: 0b1010_0000_0000 = 2560.
-TYPE_MASK_PVA_YAW = 2560
-PX4_POSCTL = 3 << 16
-PX4_OFFBOARD = 6 << 16
-PX4_LOITER = (4 << 16) | (3 << 24)
+# yaw rate ignored (and the force bit set, which an older ground station did: 2560).
+TYPE_MASK_PVA_YAW = PositionTargetIgnore.YAW_RATE | PositionTargetIgnore.FORCE_SET
+_ARMED = MavModeFlag.CUSTOM_MODE_ENABLED | MavModeFlag.SAFETY_ARMED
 
 
 @dataclass(frozen=True)
@@ -61,8 +69,8 @@ class TimedMessage:
 
 def messages(plan: Plan, flight: SyntheticFlight) -> Iterator[TimedMessage]:
     """The flight's messages in time order, packed (real MAVLink 2 bytes)."""
-    gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
-    veh = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=MavComponent.MISSIONPLANNER)
+    veh = mavlink2.MAVLink(None, srcSystem=1, srcComponent=MavComponent.AUTOPILOT1)
     rng = np.random.default_rng(flight.seed)
     dt = 1.0 / flight.rate_hz
     n_pre = round(flight.pre_roll_s / dt)
@@ -87,14 +95,16 @@ def messages(plan: Plan, flight: SyntheticFlight) -> Iterator[TimedMessage]:
         boot_ms = round(tv * 1000)
         if tv >= next_heartbeat:
             next_heartbeat = tv + 1.0
-            mode = PX4_POSCTL if tp < 0 else PX4_OFFBOARD if tp <= plan.tf_s else PX4_LOITER
-            hb = mavlink2.MAVLink_heartbeat_message(2, 12, 129, mode, 4, 3)  # armed
+            mode = Px4Mode.POSCTL if tp < 0 else Px4Mode.OFFBOARD if tp <= plan.tf_s else \
+                Px4Mode.HOLD
+            hb = mavlink2.MAVLink_heartbeat_message(MavType.QUADROTOR, MavAutopilot.PX4, _ARMED,
+                                                    mode, MavState.ACTIVE, 3)
             hb.pack(veh)
             yield TimedMessage(tv, "rx", hb)
         if 0.0 <= tp <= plan.tf_s:
             sp = mavlink2.MAVLink_set_position_target_local_ned_message(
-                boot_ms, 1, 1, 1, TYPE_MASK_PVA_YAW, *ref_p[k], *ref_v[k], *ref_a[k],
-                float(ref_yaw[k]), 0.0)
+                boot_ms, 1, MavComponent.AUTOPILOT1, MavFrame.LOCAL_NED, TYPE_MASK_PVA_YAW,
+                *ref_p[k], *ref_v[k], *ref_a[k], float(ref_yaw[k]), 0.0)
             sp.pack(gcs)
             yield TimedMessage(tv, "tx", sp)
         lp = mavlink2.MAVLink_local_position_ned_message(boot_ms, *pos[k], *vel[k])

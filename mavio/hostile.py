@@ -9,10 +9,11 @@ the last setpoint's), with a :class:`Script` saying where it lies, stalls or goe
     with HostileVehicle("udpout://127.0.0.1:14540", Script(commands="in_progress")) as v:
         ...   # point a ground station at udpin://127.0.0.1:14540; v.phase, v.log
 
-Everything it sends is built by pymavlink (its enums and PX4 mode numbers too, from
-``pymavlink.mavutil``), none of it from mintraj's ground station or SITL, so it is an
-independent party to whatever it tests. Vehicle time runs ``speed`` times the wall clock,
-as a SITL started with ``--speed``. Only loopback and test addresses should be targets.
+Everything it sends is built by pymavlink, its numbers named by mavio.protocol (pymavlink's
+own enums; the PX4 mode packing there is checked against pymavlink's decoder), none of it
+from mintraj's ground station or SITL, so it is an independent party to whatever it tests.
+Vehicle time runs ``speed`` times the wall clock, as a SITL started with ``--speed``. Only
+loopback and test addresses should be targets.
 """
 
 from __future__ import annotations
@@ -28,26 +29,39 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from pymavlink import mavutil  # after mavio/__init__ set MAVLINK20 (package first)
-from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.dialects.v20 import common as mavlink  # after mavio/__init__: MAVLINK20
 
 from mavio.connection import ConnectionSpec, parse_connection
+from mavio.protocol import (
+    IGNORE_POSITION,
+    IGNORE_VELOCITY,
+    NO_CUSTOM_MODE,
+    NO_MODE_FLAGS,
+    MavAutopilot,
+    MavCmd,
+    MavComponent,
+    MavFrame,
+    MavLandedState,
+    MavMissionResult,
+    MavMissionType,
+    MavModeFlag,
+    MavProtocolCapability,
+    MavResult,
+    MavState,
+    MavType,
+    MavVtolState,
+    Px4Mode,
+    message_id,
+    px4_custom_mode,
+)
 
-_PX4_LOITER = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO << 16) | \
-    (mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LOITER << 24)
-_PX4_MISSION = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO << 16) | \
-    (mavutil.PX4_CUSTOM_SUB_MODE_AUTO_MISSION << 24)
-_PX4_LAND = (mavutil.PX4_CUSTOM_MAIN_MODE_AUTO << 16) | \
-    (mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LAND << 24)
-_PX4_OFFBOARD = mavutil.PX4_CUSTOM_MAIN_MODE_OFFBOARD << 16
-COMPANION_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+_PX4_LOITER = Px4Mode.HOLD
+_PX4_MISSION = Px4Mode.MISSION
+_PX4_LAND = Px4Mode.LAND
+_PX4_OFFBOARD = Px4Mode.OFFBOARD
+_MISSION = MavMissionType.MISSION
+COMPANION_COMPONENT = MavComponent.ONBOARD_COMPUTER
 OFFBOARD_LOSS_S = 1.0  # PX4's COM_OF_LOSS_T default
-_IGNORE_POSITION = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
-                    | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
-                    | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE)
-_IGNORE_VELOCITY = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
-                    | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
-                    | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
 _RATES_HZ = {"heartbeat": 1.0, "position": 30.0, "attitude": 10.0, "extended": 2.0,
              "status": 1.0, "home": 0.5}
 
@@ -136,7 +150,7 @@ class HostileVehicle:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setblocking(False)
-        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=MavComponent.AUTOPILOT1)
         self.companion = mavlink.MAVLink(None, srcSystem=1, srcComponent=COMPANION_COMPONENT)
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
@@ -252,7 +266,7 @@ class HostileVehicle:
                                                         self.state.yaw_rad, 0.0, 0.0, 0.0))
                 elif name == "extended":
                     self._send(self.mav.extended_sys_state_encode(
-                        mavlink.MAV_VTOL_STATE_UNDEFINED, self._landed_state()))
+                        MavVtolState.UNDEFINED, self._landed_state()))
                 elif name == "status":
                     sensors = 0x3FFFFFFF
                     self._send(self.mav.sys_status_encode(sensors, sensors, sensors, 300,
@@ -262,13 +276,13 @@ class HostileVehicle:
         if self.script.companion_hz > 0 and now >= self._due["companion"]:
             self._due["companion"] = now + 1.0 / self.script.companion_hz
             self._send(self.companion.heartbeat_encode(
-                mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                mavlink.MAV_STATE_ACTIVE), self.companion)
+                MavType.ONBOARD_CONTROLLER, MavAutopilot.INVALID, NO_MODE_FLAGS,
+                NO_CUSTOM_MODE, MavState.ACTIVE), self.companion)
         if self._pending and now >= self._due["in_progress"]:
             self._due["in_progress"] = now + 0.2
             for command, dst in self._pending.items():
                 self._send(self.mav.command_ack_encode(
-                    command, mavlink.MAV_RESULT_IN_PROGRESS, 0, 0, dst[0], dst[1]))
+                    command, MavResult.IN_PROGRESS, 0, 0, dst[0], dst[1]))
         if self.script.mission_requests in ("absurd", "repeat_first") and \
                 self.state.upload_count and \
                 now >= self._due["mission"]:
@@ -290,11 +304,11 @@ class HostileVehicle:
 
     def _heartbeat(self) -> Any:
         st = self.state
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
-            mavlink.MAV_MODE_FLAG_SAFETY_ARMED if st.armed else 0)
+        base = MavModeFlag.CUSTOM_MODE_ENABLED | (
+            MavModeFlag.SAFETY_ARMED if st.armed else 0)
         return self.mav.heartbeat_encode(
-            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base, st.custom_mode,
-            mavlink.MAV_STATE_ACTIVE if st.armed else mavlink.MAV_STATE_STANDBY)
+            MavType.QUADROTOR, MavAutopilot.PX4, base, st.custom_mode,
+            MavState.ACTIVE if st.armed else MavState.STANDBY)
 
     def _local_position(self, now: float) -> Any:
         p, v = list(self.state.position_ned_m), list(self.state.velocity_ned_m_s)
@@ -307,8 +321,8 @@ class HostileVehicle:
 
     def _landed_state(self) -> int:
         if self.state.position_ned_m[2] > -0.05:
-            return mavlink.MAV_LANDED_STATE_ON_GROUND
-        return mavlink.MAV_LANDED_STATE_IN_AIR
+            return MavLandedState.ON_GROUND
+        return MavLandedState.IN_AIR
 
     def _home(self) -> Any:
         return self.mav.home_position_encode(473977420, 85455940, 488000, 0.0, 0.0, 0.0,
@@ -359,9 +373,9 @@ class HostileVehicle:
         st.setpoint_s = self.now_s()
         if st.custom_mode != _PX4_OFFBOARD or not st.armed:
             return  # PX4 flies setpoints in OFFBOARD only (they arrive before, as they must)
-        if not mask & _IGNORE_POSITION:
+        if not mask & IGNORE_POSITION:
             st.position_ned_m = [float(msg.x), float(msg.y), float(msg.z)]
-        st.velocity_ned_m_s = [0.0, 0.0, 0.0] if mask & _IGNORE_VELOCITY else \
+        st.velocity_ned_m_s = [0.0, 0.0, 0.0] if mask & IGNORE_VELOCITY else \
             [float(msg.vx), float(msg.vy), float(msg.vz)]
         if math.isfinite(msg.yaw):
             st.yaw_rad = float(msg.yaw)
@@ -371,7 +385,7 @@ class HostileVehicle:
     def _misbehaves(self, command: int) -> bool:
         if self.phase < self.script.commands_from:
             return False
-        if command in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL):
+        if command in (MavCmd.REQUEST_MESSAGE, MavCmd.SET_MESSAGE_INTERVAL):
             return self.script.command_ids is not None and command in self.script.command_ids
         return self.script.command_ids is None or command in self.script.command_ids
 
@@ -382,14 +396,14 @@ class HostileVehicle:
             return
         if behaviour == "in_progress":
             self._pending[command] = src
-            self._send(self.mav.command_ack_encode(command, mavlink.MAV_RESULT_IN_PROGRESS,
+            self._send(self.mav.command_ack_encode(command, MavResult.IN_PROGRESS,
                                                    0, 0, src[0], src[1]))
             return
         if behaviour == "deny":
-            self._ack(command, mavlink.MAV_RESULT_DENIED, src)
+            self._ack(command, MavResult.DENIED, src)
             return
         if behaviour == "wrong_command":
-            self._ack((command + 1) & 0xFFFF, mavlink.MAV_RESULT_ACCEPTED, src)
+            self._ack((command + 1) & 0xFFFF, MavResult.ACCEPTED, src)
             return
         result, after = self._act(command, msg)
         self._ack(command, result, src)
@@ -401,38 +415,38 @@ class HostileVehicle:
 
     def _act(self, command: int, msg: Any) -> tuple[int, list[Any]]:
         st = self.state
-        if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+        if command == MavCmd.COMPONENT_ARM_DISARM:
             st.armed = msg.param1 > 0.5
             if st.armed:
                 self._reach(Phase.ARMED)
-            return mavlink.MAV_RESULT_ACCEPTED, [self._heartbeat()]
-        if command == mavlink.MAV_CMD_DO_SET_MODE:
-            mode = (int(msg.param2) << 16) | (int(msg.param3) << 24)
+            return MavResult.ACCEPTED, [self._heartbeat()]
+        if command == MavCmd.DO_SET_MODE:
+            mode = px4_custom_mode(int(msg.param2), int(msg.param3))
             if mode == _PX4_OFFBOARD and self.now_s() - st.setpoint_s > OFFBOARD_LOSS_S:
-                return mavlink.MAV_RESULT_DENIED, []
+                return MavResult.DENIED, []
             if mode == _PX4_MISSION and not st.mission:
-                return mavlink.MAV_RESULT_DENIED, []
+                return MavResult.DENIED, []
             self._set_mode(mode)
-            return mavlink.MAV_RESULT_ACCEPTED, []
-        if command == mavlink.MAV_CMD_NAV_LAND:
+            return MavResult.ACCEPTED, []
+        if command == MavCmd.NAV_LAND:
             self._set_mode(_PX4_LAND)
-            return mavlink.MAV_RESULT_ACCEPTED, []
-        if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
-            if int(msg.param1) == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
-                return mavlink.MAV_RESULT_ACCEPTED, [self._home()]
-            if int(msg.param1) == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-                return mavlink.MAV_RESULT_ACCEPTED, [self._version()]
-            return mavlink.MAV_RESULT_ACCEPTED, []
-        if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            return mavlink.MAV_RESULT_ACCEPTED, [self._version()]
-        if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            return mavlink.MAV_RESULT_ACCEPTED, []
-        return mavlink.MAV_RESULT_UNSUPPORTED, []
+            return MavResult.ACCEPTED, []
+        if command == MavCmd.REQUEST_MESSAGE:
+            if int(msg.param1) == message_id("HOME_POSITION"):
+                return MavResult.ACCEPTED, [self._home()]
+            if int(msg.param1) == message_id("AUTOPILOT_VERSION"):
+                return MavResult.ACCEPTED, [self._version()]
+            return MavResult.ACCEPTED, []
+        if command == MavCmd.REQUEST_AUTOPILOT_CAPABILITIES:
+            return MavResult.ACCEPTED, [self._version()]
+        if command == MavCmd.SET_MESSAGE_INTERVAL:
+            return MavResult.ACCEPTED, []
+        return MavResult.UNSUPPORTED, []
 
     def _version(self) -> Any:
-        caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+        caps = (MavProtocolCapability.MISSION_INT
+                | MavProtocolCapability.MAVLINK2
+                | MavProtocolCapability.SET_POSITION_TARGET_LOCAL_NED)
         return self.mav.autopilot_version_encode(caps, 0, 0, 0, 0, [0] * 8, [0] * 8,
                                                  [0] * 8, 0, 0, 1, [0] * 18)
 
@@ -445,40 +459,42 @@ class HostileVehicle:
             st.uploader = src
             st.mission = []
             if honest:
-                self._send(m.mission_request_int_encode(src[0], src[1], 0, 0))
+                self._send(m.mission_request_int_encode(src[0], src[1], 0, _MISSION))
         elif kind == "MISSION_ITEM_INT" and honest:
             if int(msg.seq) != len(st.mission) or len(st.mission) >= st.upload_count:
                 return
             st.mission.append(msg)
             if len(st.mission) < st.upload_count:
-                self._send(m.mission_request_int_encode(src[0], src[1], len(st.mission), 0))
+                self._send(m.mission_request_int_encode(src[0], src[1], len(st.mission),
+                                                      _MISSION))
             else:
                 self._send(m.mission_ack_encode(src[0], src[1],
-                                                mavlink.MAV_MISSION_ACCEPTED, 0))
+                                                MavMissionResult.ACCEPTED, _MISSION))
                 st.upload_count = 0
         elif kind == "MISSION_REQUEST_LIST":
             count = 65535 if self.script.mission_requests == "count_lies" else len(st.mission)
-            self._send(m.mission_count_encode(src[0], src[1], count, 0))
+            self._send(m.mission_count_encode(src[0], src[1], count, _MISSION))
         elif kind == "MISSION_REQUEST_INT" and 0 <= int(msg.seq) < len(st.mission):
             item = st.mission[int(msg.seq)]
             self._send(m.mission_item_int_encode(
                 src[0], src[1], item.seq, item.frame, item.command, 0, item.autocontinue,
-                item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z, 0))
+                item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z,
+                _MISSION))
         elif kind == "MISSION_CLEAR_ALL":
             st.mission = []
-            self._send(m.mission_ack_encode(src[0], src[1], mavlink.MAV_MISSION_ACCEPTED, 0))
+            self._send(m.mission_ack_encode(src[0], src[1], MavMissionResult.ACCEPTED, _MISSION))
 
     def _absurd_request(self) -> None:
         m, rng, n = self.mav, self._rng, self.state.upload_count
         to = self.state.uploader
         if self.script.mission_requests == "repeat_first":
-            self._send(m.mission_request_int_encode(*to, 0, 0))
+            self._send(m.mission_request_int_encode(*to, 0, _MISSION))
             return
         seq = rng.choice([n, n + 1, 65535, 30000])
         if rng.random() < 0.5:
             self._send(m.mission_request_int_encode(*to, seq, rng.choice([0, 1, 2, 255])))
         else:
-            self._send(m.mission_request_encode(*to, seq, 0))
+            self._send(m.mission_request_encode(*to, seq, _MISSION))
 
     def _mission_step(self) -> None:
         st = self.state
@@ -486,8 +502,8 @@ class HostileVehicle:
             self._set_mode(_PX4_LOITER)
             return
         item = st.mission[st.mission_seq]
-        if item.frame == mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT and \
-                item.command == mavlink.MAV_CMD_NAV_WAYPOINT:
+        if item.frame == MavFrame.GLOBAL_RELATIVE_ALT_INT and \
+                item.command == MavCmd.NAV_WAYPOINT:
             lat0, lon0 = 47.397742, 8.545594
             north = math.radians(item.x * 1e-7 - lat0) * 6378137.0
             east = math.radians(item.y * 1e-7 - lon0) * 6378137.0 * math.cos(math.radians(lat0))

@@ -19,10 +19,28 @@ from typing import Any
 
 import numpy as np
 
+from mavio.protocol import (
+    ARM_DISARM_FORCE,
+    BROADCAST,
+    FTP_DATA_OFFSET,
+    FTP_HEADER,
+    FTP_PAYLOAD_LEN,
+    GLOBAL_FRAMES,
+    RELATIVE_ALT_FRAMES,
+    FtpError,
+    FtpOpcode,
+    MavCmd,
+    MavComponent,
+    MavFrame,
+    MavResult,
+    MavSeverity,
+    message_id,
+)
+from mavio.protocol import PositionTargetIgnore as _I
 from mavio.signing import enable_signing_mav, holds_a_fresh_signed_frame
 from sitl.guidance import GotoShaper, global_to_ned
-from sitl.mission import GLOBAL_FRAMES, LOCAL_FRAMES, RELATIVE_FRAMES, MissionProtocol
-from sitl.modes import Mode, requested_mode
+from sitl.mission import LOCAL_FRAMES, MissionProtocol
+from sitl.modes import Mode, requested_custom_mode, requested_mode
 from sitl.params import ARDUPILOT_PARAMS, PX4_PARAMS, ParamStore
 from sitl.telemetry import Telemetry
 from sitl.vehicles import SimVehicle
@@ -37,21 +55,6 @@ MAX_POSITION_M = 1.0e5
 MAX_SPEED_M_S = 100.0
 MAX_ACCEL_M_S2 = 50.0
 
-# MAVLink enums used below (common.xml).
-ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
-SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
-CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_RTL = 16, 19, 20
-CMD_NAV_LAND, CMD_NAV_TAKEOFF, CMD_DO_SET_MODE = 21, 22, 176
-CMD_DO_CHANGE_SPEED, CMD_DO_SET_HOME, CMD_DO_REPOSITION = 178, 179, 192
-CMD_MISSION_START, CMD_ARM_DISARM, CMD_GET_HOME = 300, 400, 410
-CMD_SET_MESSAGE_INTERVAL, CMD_REQUEST_MESSAGE, CMD_REQUEST_CAPABILITIES = 511, 512, 520
-CMD_USER_1 = 31010
-FORCE_MAGIC = 21196
-# SET_POSITION_TARGET type_mask bits (POSITION_TARGET_TYPEMASK): 1 = ignore.
-TM_X, TM_Y, TM_Z, TM_VX, TM_VY, TM_VZ = 1, 2, 4, 8, 16, 32
-TM_AX, TM_AY, TM_AZ, TM_FORCE, TM_YAW, TM_YAW_RATE = 64, 128, 256, 512, 1024, 2048
-FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED, FRAME_BODY_NED, FRAME_BODY_OFFSET_NED = 1, 7, 8, 9
-
 # Message: default rate (Hz, vehicle time).
 DEFAULT_RATES_HZ = {
     "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 50.0, "LOCAL_POSITION_NED": 50.0,
@@ -59,11 +62,8 @@ DEFAULT_RATES_HZ = {
     "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "MISSION_CURRENT": 1.0,
     "ATTITUDE_QUATERNION": 10.0,
 }
-MESSAGE_IDS = {"HEARTBEAT": 0, "SYS_STATUS": 1, "GPS_RAW_INT": 24, "ATTITUDE": 30,
-               "ATTITUDE_QUATERNION": 31, "LOCAL_POSITION_NED": 32,
-               "GLOBAL_POSITION_INT": 33, "MISSION_CURRENT": 42, "VFR_HUD": 74,
-               "AUTOPILOT_VERSION": 148, "HOME_POSITION": 242, "EXTENDED_SYS_STATE": 245}
-NAMES_BY_ID = {v: k for k, v in MESSAGE_IDS.items()}
+# The messages SET_MESSAGE_INTERVAL and REQUEST_MESSAGE can ask for, by message id.
+NAMES_BY_ID = {message_id(name): name for name in (*DEFAULT_RATES_HZ, "AUTOPILOT_VERSION")}
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,8 @@ class Autopilot(Telemetry):
         self.config = config
         self._send_bytes = send_bytes
         self.feed_forward = feed_forward
-        self.mav = mavlink.MAVLink(None, srcSystem=config.system_id, srcComponent=1)
+        self.mav = mavlink.MAVLink(None, srcSystem=config.system_id,
+                                   srcComponent=MavComponent.AUTOPILOT1)
         self.mav.robust_parsing = True
         if config.signing_key is not None:
             enable_signing_mav(self.mav, config.signing_key)
@@ -196,13 +197,14 @@ class Autopilot(Telemetry):
                 self._dispatch(msg)
             except Exception as err:  # a handler bug must not stop the vehicle
                 self.counters["handler_errors"] += 1
-                self.text(SEV_WARNING, f"error handling {msg.get_type()}: {err}"[:50],
+                self.text(MavSeverity.WARNING, f"error handling {msg.get_type()}: {err}"[:50],
                           key="handler", min_interval_s=1.0)
 
     def _for_us(self, msg: Any) -> bool:
-        ts = getattr(msg, "target_system", 0)
-        tc = getattr(msg, "target_component", 0)
-        ok = ts in (0, self.config.system_id) and tc in (0, 1)
+        ts = getattr(msg, "target_system", BROADCAST)
+        tc = getattr(msg, "target_component", BROADCAST)
+        ok = ts in (BROADCAST, self.config.system_id) and tc in (BROADCAST,
+                                                                MavComponent.AUTOPILOT1)
         if not ok:
             self.counters["ignored_target"] += 1
         return bool(ok)
@@ -239,9 +241,7 @@ class Autopilot(Telemetry):
         elif kind == "FILE_TRANSFER_PROTOCOL":
             self._ftp_nak(msg, src)
         elif kind == "SET_MODE":
-            mode = requested_mode((msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF,
-                                  False) if not self.config.ardupilot else \
-                requested_mode(msg.custom_mode, 0, True)
+            mode = requested_custom_mode(int(msg.custom_mode), self.config.ardupilot)
             if mode is not None:
                 self._set_mode(mode)
 
@@ -254,7 +254,7 @@ class Autopilot(Telemetry):
         p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)]
         if msg.get_type() == "COMMAND_INT":
             frame = int(msg.frame)
-            if frame in GLOBAL_FRAMES and cmd in (CMD_DO_REPOSITION, CMD_DO_SET_HOME):
+            if frame in GLOBAL_FRAMES and cmd in (MavCmd.DO_REPOSITION, MavCmd.DO_SET_HOME):
                 p += [msg.x / 1e7, msg.y / 1e7, float(msg.z)]
             else:
                 p += [float(msg.x), float(msg.y), float(msg.z)]
@@ -267,42 +267,42 @@ class Autopilot(Telemetry):
             self.send(reply)
 
     def _run_command(self, cmd: int, p: list[float]) -> int:
-        if cmd == CMD_ARM_DISARM:
+        if cmd == MavCmd.COMPONENT_ARM_DISARM:
             if not _finite(p[0]):
-                return DENIED
-            return self._arm(p[0] > 0.5, force=abs(p[1] - FORCE_MAGIC) < 0.5)
-        if cmd == CMD_DO_SET_MODE:
+                return MavResult.DENIED
+            return self._arm(p[0] > 0.5, force=abs(p[1] - ARM_DISARM_FORCE) < 0.5)
+        if cmd == MavCmd.DO_SET_MODE:
             if not _finite(p[1]):
-                return DENIED
+                return MavResult.DENIED
             mode = requested_mode(p[1], p[2] if _finite(p[2]) else 0.0, self.config.ardupilot)
             if mode is None:
-                self.text(SEV_WARNING, f"mode {p[1]:g}/{p[2]:g} not supported", "mode", 1.0)
-                return DENIED
+                self.text(MavSeverity.WARNING, f"mode {p[1]:g}/{p[2]:g} not supported", "mode", 1.0)
+                return MavResult.DENIED
             return self._set_mode(mode)
-        if cmd == CMD_NAV_TAKEOFF:
+        if cmd == MavCmd.NAV_TAKEOFF:
             return self._takeoff(p[6])
-        if cmd == CMD_NAV_LAND:
+        if cmd == MavCmd.NAV_LAND:
             if not self.armed:
-                return DENIED
+                return MavResult.DENIED
             return self._set_mode(Mode.LAND)
-        if cmd == CMD_NAV_RTL:
-            return self._set_mode(Mode.RTL) if self.armed else DENIED
-        if cmd == CMD_MISSION_START:
+        if cmd == MavCmd.NAV_RETURN_TO_LAUNCH:
+            return self._set_mode(Mode.RTL) if self.armed else MavResult.DENIED
+        if cmd == MavCmd.MISSION_START:
             if not self.mission.items:
-                return DENIED
+                return MavResult.DENIED
             if _finite(p[0]) and 0 <= p[0] < len(self.mission.items):
                 self.mission_seq = int(p[0])
             return self._set_mode(Mode.MISSION)
-        if cmd == CMD_DO_REPOSITION:
+        if cmd == MavCmd.DO_REPOSITION:
             return self._reposition(p)
-        if cmd == CMD_DO_CHANGE_SPEED:
+        if cmd == MavCmd.DO_CHANGE_SPEED:
             if _finite(p[1]) and 0.2 <= p[1] <= 20.0:
                 self.cruise_m_s = p[1]
                 if self.shaper is not None:
                     self.shaper.speed_h = p[1]
-                return ACCEPTED
-            return DENIED
-        if cmd == CMD_DO_SET_HOME:
+                return MavResult.ACCEPTED
+            return MavResult.DENIED
+        if cmd == MavCmd.DO_SET_HOME:
             if p[0] > 0.5:
                 self.home_ned = self.vehicle.position_ned_m()
             elif _finite(p[4], p[5], p[6]) and abs(p[4]) <= 90 and abs(p[5]) <= 180 and \
@@ -311,33 +311,34 @@ class Autopilot(Telemetry):
                                      self.config.home_lon_deg)
                 self.home_ned = np.array([n, e, self.config.home_alt_m - p[6]])
             else:
-                return DENIED
+                return MavResult.DENIED
             self.send(self._home_position())
-            return ACCEPTED
-        if cmd == CMD_SET_MESSAGE_INTERVAL:
+            return MavResult.ACCEPTED
+        if cmd == MavCmd.SET_MESSAGE_INTERVAL:
             return self._set_interval(p[0], p[1])
-        if cmd == CMD_REQUEST_MESSAGE:
+        if cmd == MavCmd.REQUEST_MESSAGE:
             return self._request_message(p[0], p[1])
-        if cmd == CMD_REQUEST_CAPABILITIES:
+        if cmd == MavCmd.REQUEST_AUTOPILOT_CAPABILITIES:
             self._after_ack.append(self._autopilot_version())
-            return ACCEPTED
-        if cmd == CMD_GET_HOME:
+            return MavResult.ACCEPTED
+        if cmd == MavCmd.GET_HOME_POSITION:
             self._after_ack.append(self._home_position())
-            return ACCEPTED
-        if cmd == CMD_USER_1:
+            return MavResult.ACCEPTED
+        if cmd == MavCmd.USER_1:
             if not self.config.test_hooks:
-                return UNSUPPORTED
+                return MavResult.UNSUPPORTED
             if not _finite(p[0], p[1], p[2]) or max(abs(p[0]), abs(p[1]), abs(p[2])) > 1e3:
-                self.text(SEV_WARNING, "test hook: displacement must be finite", "hook", 1.0)
-                return DENIED
+                self.text(MavSeverity.WARNING, "test hook: displacement must be finite", "hook",
+                          1.0)
+                return MavResult.DENIED
             self.vehicle.teleport([p[0], p[1], p[2]])
-            self.text(SEV_NOTICE, f"test hook: moved by {p[0]:.2f} {p[1]:.2f} {p[2]:.2f} m")
-            return ACCEPTED
-        return UNSUPPORTED
+            self.text(MavSeverity.NOTICE, f"test hook: moved by {p[0]:.2f} {p[1]:.2f} {p[2]:.2f} m")
+            return MavResult.ACCEPTED
+        return MavResult.UNSUPPORTED
 
     def _arm(self, arm: bool, force: bool) -> int:
         if arm == self.armed:
-            return ACCEPTED
+            return MavResult.ACCEPTED
         if arm:
             self.armed = True
             self.idle_on_ground = self.vehicle.on_ground
@@ -345,14 +346,14 @@ class Autopilot(Telemetry):
             self.landed_since_s = None
             if self.mode in (Mode.HOLD, Mode.POSCTL):
                 self._hold_here()
-            self.text(SEV_INFO, "Armed by external command")
+            self.text(MavSeverity.INFO, "Armed by external command")
         else:
             if not (self.vehicle.on_ground or self.idle_on_ground) and not force:
-                self.text(SEV_CRITICAL, "Disarming denied: not landed")
-                return DENIED
+                self.text(MavSeverity.CRITICAL, "Disarming denied: not landed")
+                return MavResult.DENIED
             self._disarm("Disarmed by external command")
         self.send(self._heartbeat())
-        return ACCEPTED
+        return MavResult.ACCEPTED
 
     def announce(self) -> None:
         """A heartbeat now, outside the telemetry schedule (a paused vehicle's hello)."""
@@ -361,7 +362,7 @@ class Autopilot(Telemetry):
     def _disarm(self, why: str) -> None:
         self.armed = False
         self.idle_on_ground = True
-        self.text(SEV_INFO, why)
+        self.text(MavSeverity.INFO, why)
         self.send(self._heartbeat())
 
     def _set_mode(self, mode: Mode) -> int:
@@ -369,12 +370,12 @@ class Autopilot(Telemetry):
         if mode == Mode.OFFBOARD and not self.config.ardupilot:
             sp = self.setpoint
             if sp is None or now - sp.received_s > self.params_loss_s():
-                self.text(SEV_WARNING, f"Offboard denied: no setpoint in "
+                self.text(MavSeverity.WARNING, f"Offboard denied: no setpoint in "
                           f"{self.params_loss_s():g} s", "ob", 1.0)
-                return DENIED
+                return MavResult.DENIED
         if mode == Mode.MISSION and not self.mission.items:
-            self.text(SEV_WARNING, "Mission denied: no mission uploaded", "mis", 1.0)
-            return DENIED
+            self.text(MavSeverity.WARNING, "Mission denied: no mission uploaded", "mis", 1.0)
+            return MavResult.DENIED
         previous = self.mode
         self.mode = mode
         if mode == Mode.OFFBOARD:
@@ -408,7 +409,7 @@ class Autopilot(Telemetry):
             self.feed_forward.reset()
         self.send(self._heartbeat())
         self._next_due["HEARTBEAT"] = now + 0.1  # a second heartbeat soon after a change
-        return ACCEPTED
+        return MavResult.ACCEPTED
 
     def params_loss_s(self) -> float:
         if self.config.ardupilot:
@@ -455,12 +456,12 @@ class Autopilot(Telemetry):
 
     def _takeoff(self, alt_amsl_m: float) -> int:
         if not self.armed:
-            self.text(SEV_WARNING, "Takeoff denied: disarmed", "to", 1.0)
-            return DENIED
+            self.text(MavSeverity.WARNING, "Takeoff denied: disarmed", "to", 1.0)
+            return MavResult.DENIED
         if self.config.ardupilot:
             if self.mode != Mode.OFFBOARD:
-                self.text(SEV_WARNING, "Takeoff denied: not in GUIDED", "to", 1.0)
-                return DENIED
+                self.text(MavSeverity.WARNING, "Takeoff denied: not in GUIDED", "to", 1.0)
+                return MavResult.DENIED
             alt = alt_amsl_m if _finite(alt_amsl_m) and alt_amsl_m > 0 else \
                 self.params["PILOT_TKOFF_ALT"] / 100.0
         else:
@@ -479,35 +480,35 @@ class Autopilot(Telemetry):
             self.shaper = None
             self._goto(target)
             self.send(self._heartbeat())
-            return ACCEPTED
+            return MavResult.ACCEPTED
         self.mode = Mode.TAKEOFF
         self.shaper = None
         self._goto(target, then=Mode.HOLD)
         self.send(self._heartbeat())
-        return ACCEPTED
+        return MavResult.ACCEPTED
 
     def _reposition(self, p: list[float]) -> int:
         if not self.armed:
-            return DENIED
+            return MavResult.DENIED
         pos = self.vehicle.position_ned_m()
         target = pos.copy()
         if _finite(p[4], p[5]):
             if not (-90 <= p[4] <= 90 and -180 <= p[5] <= 180):
-                return DENIED
+                return MavResult.DENIED
             target[0], target[1] = global_to_ned(p[4], p[5], self.config.home_lat_deg,
                                                  self.config.home_lon_deg)
         if _finite(p[6]):
             target[2] = self.config.home_alt_m - p[6]
         if not self._reachable(target):
-            self.text(SEV_WARNING, "reposition denied: target out of range", "rep", 1.0)
-            return DENIED
+            self.text(MavSeverity.WARNING, "reposition denied: target out of range", "rep", 1.0)
+            return MavResult.DENIED
         if _finite(p[0]) and p[0] > 0:
             self.cruise_m_s = min(p[0], 20.0)
         self.mode = Mode.HOLD
         self.idle_on_ground = False
         self._goto(target)
         self.send(self._heartbeat())
-        return ACCEPTED
+        return MavResult.ACCEPTED
 
     def _reachable(self, target_ned_m: np.ndarray) -> bool:
         """Within MAX_POSITION_M of home horizontally, 0..1 km up: else refused."""
@@ -566,14 +567,14 @@ class Autopilot(Telemetry):
         mask = int(msg.type_mask)
         frame = int(msg.coordinate_frame)
         reject = None
-        if frame not in (FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED, FRAME_BODY_NED,
-                         FRAME_BODY_OFFSET_NED):
+        if frame not in (MavFrame.LOCAL_NED, MavFrame.LOCAL_OFFSET_NED, MavFrame.BODY_NED,
+                         MavFrame.BODY_OFFSET_NED):
             reject = f"frame {frame} (expected 1, 7, 8 or 9)"
-        use_p = not mask & (TM_X | TM_Y | TM_Z)
-        use_v = not mask & (TM_VX | TM_VY | TM_VZ)
-        use_a = not mask & (TM_AX | TM_AY | TM_AZ) and not mask & TM_FORCE
-        use_yaw = not mask & TM_YAW
-        use_rate = not mask & TM_YAW_RATE
+        use_p = not mask & (_I.X | _I.Y | _I.Z)
+        use_v = not mask & (_I.VX | _I.VY | _I.VZ)
+        use_a = not mask & (_I.AX | _I.AY | _I.AZ) and not mask & _I.FORCE_SET
+        use_yaw = not mask & _I.YAW
+        use_rate = not mask & _I.YAW_RATE
         p = np.array([msg.x, msg.y, msg.z], dtype=float)
         v = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
         a = np.array([msg.afx, msg.afy, msg.afz], dtype=float)
@@ -594,14 +595,14 @@ class Autopilot(Telemetry):
             reject = "type_mask ignores position, velocity and acceleration"
         if reject is not None:
             self.counters["rejected_setpoints"] += 1
-            self.text(SEV_WARNING, f"setpoint rejected: {reject}", "sp", 1.0)
+            self.text(MavSeverity.WARNING, f"setpoint rejected: {reject}", "sp", 1.0)
             return
         yaw_now = self.vehicle.euler_rad()[2]
-        if frame in (FRAME_BODY_NED, FRAME_BODY_OFFSET_NED):
+        if frame in (MavFrame.BODY_NED, MavFrame.BODY_OFFSET_NED):
             c, s = math.cos(yaw_now), math.sin(yaw_now)
             rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
             p, v, a = rot @ p, rot @ v, rot @ a
-        if frame != FRAME_LOCAL_NED and use_p:
+        if frame != MavFrame.LOCAL_NED and use_p:
             p = p + self.vehicle.position_ned_m()
         yaw = float(msg.yaw) if use_yaw else None
         rate = float(msg.yaw_rate) if use_rate else None
@@ -629,7 +630,7 @@ class Autopilot(Telemetry):
                 self.idle_on_ground = False
         self.vehicle.set_reference(sp.position_ned_m, sp.velocity_ned_m_s, sp.accel_ned_m_s2,
                                    sp.yaw_rad, sp.yaw_rate_rad_s)
-        self.vehicle.ref[16] = self.vehicle.time_s - sp.received_s
+        self.vehicle.reference_age_s(self.vehicle.time_s - sp.received_s)
 
     # ---- parameters -------------------------------------------------------------------
     def _param_value(self, name: str) -> Any:
@@ -656,12 +657,12 @@ class Autopilot(Telemetry):
         if kind == "PARAM_SET":
             name = _param_name(msg.param_id)
             if self.params.spec(name) is None:
-                self.text(SEV_WARNING, f"no parameter {name}"[:50], "param", 0.5)
+                self.text(MavSeverity.WARNING, f"no parameter {name}"[:50], "param", 0.5)
                 return
             value = self.params.decode(name, float(msg.param_value), int(msg.param_type))
             refused = self.params.set(name, value)
             if refused is not None:
-                self.text(SEV_WARNING, refused, "param", 0.5)
+                self.text(MavSeverity.WARNING, refused, "param", 0.5)
             self.send(self._param_value(name))
 
     # ---- missions ---------------------------------------------------------------------
@@ -690,7 +691,7 @@ class Autopilot(Telemetry):
         elif item.frame in LOCAL_FRAMES and _finite(item.x, item.y):
             pos[0], pos[1] = item.x, item.y
         if _finite(item.z):
-            if item.frame in RELATIVE_FRAMES:
+            if item.frame in RELATIVE_ALT_FRAMES:
                 pos[2] = self.home_ned[2] - item.z
             elif item.frame in LOCAL_FRAMES:
                 pos[2] = item.z
@@ -705,32 +706,32 @@ class Autopilot(Telemetry):
             self.mission_done = True
             self._goto(self.shaper.target if self.shaper is not None
                        else self.vehicle.position_ned_m())
-            self.text(SEV_INFO, "Mission finished, loitering")
+            self.text(MavSeverity.INFO, "Mission finished, loitering")
             self.send(self._mission_current())
             return
         item = items[self.mission_seq]
         self.send(self._mission_current())
-        if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_TAKEOFF):
+        if item.command in (MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_TIME, MavCmd.NAV_TAKEOFF):
             target = self._item_target(item)
             if not self._reachable(target):
-                self.text(SEV_WARNING, f"mission item {item.seq} out of range: skipped")
+                self.text(MavSeverity.WARNING, f"mission item {item.seq} out of range: skipped")
                 self.send(self.mav.mission_item_reached_encode(self.mission_seq))
                 self.mission_seq += 1
                 self._mission_item_start()
                 return
             if self.armed:
                 self.idle_on_ground = False
-            if item.command == CMD_NAV_TAKEOFF:
+            if item.command == MavCmd.NAV_TAKEOFF:
                 pos = self.vehicle.position_ned_m()
                 target[0:2] = pos[0:2]
             self._goto(target)
-        elif item.command == CMD_NAV_LAND:
+        elif item.command == MavCmd.NAV_LAND:
             target = self._item_target(item)
             self._goto(np.array([target[0], target[1], self.vehicle.position_ned_m()[2]]))
-        elif item.command == CMD_NAV_RTL:
+        elif item.command == MavCmd.NAV_RETURN_TO_LAUNCH:
             self._goto(np.array([self.home_ned[0], self.home_ned[1],
                                  self.vehicle.position_ned_m()[2]]))
-        elif item.command == CMD_DO_CHANGE_SPEED and _finite(item.param2) and \
+        elif item.command == MavCmd.DO_CHANGE_SPEED and _finite(item.param2) and \
                 0.2 <= item.param2 <= 20:
             self.cruise_m_s = item.param2
             if self.shaper is not None:
@@ -749,17 +750,17 @@ class Autopilot(Telemetry):
             return
         item = items[self.mission_seq]
         pos = self.vehicle.position_ned_m()
-        if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_TAKEOFF):
-            radius = item.param2 if item.command == CMD_NAV_WAYPOINT and \
+        if item.command in (MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_TIME, MavCmd.NAV_TAKEOFF):
+            radius = item.param2 if item.command == MavCmd.NAV_WAYPOINT and \
                 _finite(item.param2) and item.param2 > 0 else self._acceptance_m()
             if self.shaper is not None and self.shaper.arrived(pos, radius):
                 hold = item.param1 if _finite(item.param1) and item.command != \
-                    CMD_NAV_TAKEOFF else 0.0
+                    MavCmd.NAV_TAKEOFF else 0.0
                 if self.mission_wait_until is None:
                     self.mission_wait_until = self.vehicle.time_s + max(0.0, hold)
                 if self.vehicle.time_s >= self.mission_wait_until:
                     self._mission_reached()
-        elif item.command in (CMD_NAV_LAND, CMD_NAV_RTL):
+        elif item.command in (MavCmd.NAV_LAND, MavCmd.NAV_RETURN_TO_LAUNCH):
             if self.shaper is not None and self.shaper.arrived(pos, 0.5):
                 self._start_land()
             if self.shaper is None and self.idle_on_ground:
@@ -784,7 +785,7 @@ class Autopilot(Telemetry):
             self._guidance_tick(now)
         except Exception as err:
             self.counters["handler_errors"] += 1
-            self.text(SEV_WARNING, f"guidance error: {err}"[:50], "guid", 1.0)
+            self.text(MavSeverity.WARNING, f"guidance error: {err}"[:50], "guid", 1.0)
             self._hold_here()
         self.vehicle.armed[0] = 1.0 if self.armed and not self.idle_on_ground else 0.0
         self._telemetry(now)
@@ -800,13 +801,12 @@ class Autopilot(Telemetry):
             self._land_tick()
         if self.shaper is not None and self.mode != Mode.OFFBOARD:
             p, v, a = self.shaper.advance(TICK_S)
-            yaw = self.vehicle.ref[9] if self.vehicle.ref[14] else self.vehicle.euler_rad()[2]
-            self.vehicle.set_reference(p, v, a, float(yaw))
+            self.vehicle.set_reference(p, v, a, self.vehicle.held_yaw_rad())
             if self.after_shaper is not None and self.shaper.arrived(
                     self.vehicle.position_ned_m(), 0.3):
                 nxt, self.after_shaper = self.after_shaper, None
                 if self.mode == Mode.TAKEOFF:
-                    self.text(SEV_INFO, "Takeoff complete")
+                    self.text(MavSeverity.INFO, "Takeoff complete")
                 self.mode = nxt
                 self.send(self._heartbeat())
             if self.mode == Mode.RTL and self.rtl_phase < 2 and self.shaper.arrived(
@@ -821,7 +821,7 @@ class Autopilot(Telemetry):
             if sp is not None and sp.needs_stream and age > self.params_loss_s() and \
                     not self.guided_stopped and self.shaper is None:
                 self.guided_stopped = True
-                self.text(SEV_WARNING, "GUIDED: target timed out, stopping")
+                self.text(MavSeverity.WARNING, "GUIDED: target timed out, stopping")
                 self._hold_here()
             if self.shaper is not None:
                 self.shaper_in_guided()
@@ -830,7 +830,7 @@ class Autopilot(Telemetry):
             action = int(self.params["COM_OBL_RC_ACT"])
             target = {3: Mode.RTL, 4: Mode.LAND}.get(action, Mode.HOLD)
             self.failsafe_at_s = now
-            self.text(SEV_CRITICAL, f"Failsafe: offboard lost {age:.1f} s, {target.value}")
+            self.text(MavSeverity.CRITICAL, f"Failsafe: offboard lost {age:.1f} s, {target.value}")
             if action in (6, 7):
                 self._set_mode(Mode.HOLD)
                 self._disarm("Failsafe: disarmed (offboard lost)")
@@ -848,8 +848,7 @@ class Autopilot(Telemetry):
         """ArduCopter flies takeoff and stop targets in GUIDED from the shaper."""
         assert self.shaper is not None
         p, v, a = self.shaper.advance(TICK_S)
-        yaw = self.vehicle.ref[9] if self.vehicle.ref[14] else self.vehicle.euler_rad()[2]
-        self.vehicle.set_reference(p, v, a, float(yaw))
+        self.vehicle.set_reference(p, v, a, self.vehicle.held_yaw_rad())
 
     def _land_tick(self) -> None:
         now = self.vehicle.time_s
@@ -865,25 +864,24 @@ class Autopilot(Telemetry):
         self.land_z = min(self.land_z + speed * TICK_S, 0.3)
         self.vehicle.set_reference(np.array([self.land_xy[0], self.land_xy[1], self.land_z]),
                                    np.array([0.0, 0.0, speed]), None,
-                                   float(self.vehicle.ref[9]) if self.vehicle.ref[14]
-                                   else self.vehicle.euler_rad()[2])
+                                   self.vehicle.held_yaw_rad())
         if self.vehicle.state[2] >= -0.01:
             if self.landed_since_s is None:
                 self.landed_since_s = now
             elif now - self.landed_since_s > 0.5:
                 self.idle_on_ground = True
                 self.landed_since_s = now
-                self.text(SEV_INFO, "Landing detected")
+                self.text(MavSeverity.INFO, "Landing detected")
         else:
             self.landed_since_s = None
 
     # ---- telemetry --------------------------------------------------------------------
     def _set_interval(self, msg_id: float, interval_us: float) -> int:
         if not _finite(msg_id, interval_us):
-            return DENIED
+            return MavResult.DENIED
         name = NAMES_BY_ID.get(int(msg_id))
         if name is None:
-            return ACCEPTED if interval_us == -1 else UNSUPPORTED
+            return MavResult.ACCEPTED if interval_us == -1 else MavResult.UNSUPPORTED
         if interval_us < 0:
             self.rates_hz[name] = 0.0
         elif interval_us == 0:
@@ -893,20 +891,20 @@ class Autopilot(Telemetry):
         if name == "HEARTBEAT" and self.rates_hz[name] < 0.5:
             self.rates_hz[name] = 1.0  # the heartbeat never stops
         self._next_due[name] = self.vehicle.time_s
-        return ACCEPTED
+        return MavResult.ACCEPTED
 
     def _request_message(self, msg_id: float, param2: float) -> int:
         if not _finite(msg_id):
-            return DENIED
+            return MavResult.DENIED
         mid = int(msg_id)
-        if mid == 22 and _finite(param2) and 0 <= param2 < len(self.params):  # PARAM_VALUE
+        if mid == message_id("PARAM_VALUE") and _finite(param2) and 0 <= param2 < len(self.params):
             self._after_ack.append(self._param_value(self.params.specs[int(param2)].name))
-            return ACCEPTED
+            return MavResult.ACCEPTED
         name = NAMES_BY_ID.get(mid)
         if name is None:
-            return UNSUPPORTED
+            return MavResult.UNSUPPORTED
         self._after_ack.append(self._build(name))
-        return ACCEPTED
+        return MavResult.ACCEPTED
 
     def _telemetry(self, now: float) -> None:
         for name, rate in self.rates_hz.items():
@@ -924,16 +922,16 @@ class Autopilot(Telemetry):
 
     def _ftp_nak(self, msg: Any, src: tuple[int, int]) -> None:
         """Answer MAVLink FTP with NAK "unknown command": we keep no files. MAVProxy then
-        falls back to the parameter protocol at once (mavlink-notes.md)."""
+        falls back to the parameter protocol at once ."""
         payload = bytes(msg.payload)
-        if len(payload) < 12:
+        if len(payload) < FTP_DATA_OFFSET:
             return
         seq = struct.unpack_from("<H", payload, 0)[0]
         session, opcode = payload[2], payload[3]
-        reply = bytearray(251)
-        struct.pack_into("<HBBBBBB", reply, 0, (seq + 1) & 0xFFFF, session, 129, 1, opcode,
-                         0, 0)
-        reply[12] = 9  # ERR_UnknownCommand
+        reply = bytearray(FTP_PAYLOAD_LEN)
+        struct.pack_into(FTP_HEADER, reply, 0, (seq + 1) & 0xFFFF, session, FtpOpcode.NAK, 1,
+                         opcode, 0, 0)
+        reply[FTP_DATA_OFFSET] = FtpError.UNKNOWN_COMMAND
         self.send(self.mav.file_transfer_protocol_encode(0, src[0], src[1], bytes(reply)))
 
 

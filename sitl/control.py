@@ -16,11 +16,9 @@ controller and vehicle together (sitl/vehicles.py).
   linearization at hover (see sitl/helion_inner.py), plus the plan's controls as
   feed-forward when the vehicle was given the plan.
 
-Reference vector (``REF_LEN`` floats, NED, SI), as the autopilot fills it::
-
-    0:3 position  3:6 velocity  6:9 acceleration  9 yaw  10 yaw rate
-    11 position valid  12 velocity valid  13 acceleration valid  14 yaw valid
-    15 yaw-rate valid  16 tau: seconds since the setpoint arrived
+Reference vector (``REF_LEN`` floats, NED, SI), as the autopilot fills it: its layout is
+``Ref`` (position, velocity, acceleration, yaw, yaw rate, a valid flag for each, and tau,
+the seconds since the setpoint arrived).
 
 Between setpoints the reference is extrapolated by its own velocity and acceleration
 over ``tau`` (a 50 Hz stream at 3.8 m/s would otherwise be a 7.6 cm staircase).
@@ -32,6 +30,23 @@ from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
+
+
+class Ref:
+    """Where each part of the reference vector lives (indices and slices of it)."""
+
+    POSITION = slice(0, 3)        # NED m
+    VELOCITY = slice(3, 6)        # NED m/s
+    ACCELERATION = slice(6, 9)    # NED m/s^2
+    YAW = 9                       # rad
+    YAW_RATE = 10                 # rad/s
+    POSITION_VALID = 11           # 1.0: the part above is to be followed, 0.0: not given
+    VELOCITY_VALID = 12
+    ACCELERATION_VALID = 13
+    YAW_VALID = 14
+    YAW_RATE_VALID = 15
+    TAU = 16                      # s since the setpoint arrived (the vehicle advances it)
+
 
 REF_LEN = 17
 NOISE_LEN = 6  # position (3) and velocity (3) measurement noise, NED
@@ -69,11 +84,12 @@ def wrap_pi(angle: Any) -> Any:
 
 def extrapolated_reference(ref: Any) -> tuple[Any, Any, Any]:
     """(position, velocity, acceleration) of the reference at its age ``tau``."""
-    tau = ref[16]
-    p_r = ref[0:3]
-    v_r = ref[3:6] * ref[12]
-    a_r = ref[6:9] * ref[13]
-    return p_r + (v_r * tau + 0.5 * a_r * tau**2) * ref[11], v_r + a_r * tau, a_r
+    tau = ref[Ref.TAU]
+    p_r = ref[Ref.POSITION]
+    v_r = ref[Ref.VELOCITY] * ref[Ref.VELOCITY_VALID]
+    a_r = ref[Ref.ACCELERATION] * ref[Ref.ACCELERATION_VALID]
+    return (p_r + (v_r * tau + 0.5 * a_r * tau**2) * ref[Ref.POSITION_VALID], v_r + a_r * tau,
+            a_r)
 
 
 def _clamp_accel(a: Any, tuning: RptTuning) -> Any:
@@ -90,17 +106,18 @@ def rpt_outer_loop(position: Any, velocity: Any, integral: Any, ref: Any, dt: An
     the feedback part alone (command minus reference acceleration, clamped itself)."""
     k_p, k_d, k_i = tuning.gains
     p_r, v_r, a_r = extrapolated_reference(ref)
-    pos_on = ref[11]
+    pos_on = ref[Ref.POSITION_VALID]
     e_p = (position - p_r) * pos_on
     # Without a velocity setpoint, clamp the error: k_p |e| <= k_d v_max (see RptTuning).
     e_h = ca.sqrt(e_p[0] ** 2 + e_p[1] ** 2 + 1e-12)
     lim_h = k_d * tuning.position_only_speed_h_m_s / k_p
     lim_z = k_d * tuning.position_only_speed_v_m_s / k_p
-    free = 1.0 - ref[12]
+    free = 1.0 - ref[Ref.VELOCITY_VALID]
     shrink = 1.0 - free * (1.0 - ca.fmin(1.0, lim_h / e_h))
     e_p = ca.vertcat(e_p[0] * shrink, e_p[1] * shrink,
                      e_p[2] + free * (ca.fmin(ca.fmax(e_p[2], -lim_z), lim_z) - e_p[2]))
-    e_v = velocity - v_r * ref[12]  # no velocity given: ask for rest (PX4 does the same)
+    # no velocity given: ask for rest (PX4 does the same)
+    e_v = velocity - v_r * ref[Ref.VELOCITY_VALID]
     lim = tuning.integral_limit_m_s
     # Integrate the error clamped to +-1 m: a far-away setpoint (a goto, a teleport) must
     # not wind the integrators up; the integrators are for small steady offsets.
@@ -113,8 +130,8 @@ def rpt_outer_loop(position: Any, velocity: Any, integral: Any, ref: Any, dt: An
 
 def yaw_rate_command(yaw: Any, ref: Any, gain_1_s: float) -> Any:
     """Yaw rate (rad/s): toward the yaw setpoint if valid, plus the yaw-rate setpoint."""
-    to_go = wrap_pi(ref[9] - yaw) * ref[14]
-    return gain_1_s * to_go + ref[10] * ref[15]
+    to_go = wrap_pi(ref[Ref.YAW] - yaw) * ref[Ref.YAW_VALID]
+    return gain_1_s * to_go + ref[Ref.YAW_RATE] * ref[Ref.YAW_RATE_VALID]
 
 
 def attitude_from_acceleration(a_cmd: Any, yaw: Any, g: float,

@@ -25,12 +25,20 @@ import casadi as ca
 import numpy as np
 from scipy import linalg, signal
 
+from mavio.protocol import MavType
 from planner.models.helion import HelionModel
 from planner.models.quadrotor import rotation_body_to_ned
-from sitl.control import RptTuning, attitude_from_acceleration, rpt_outer_loop, wrap_pi
+from sitl.control import (
+    Ref,
+    RptTuning,
+    attitude_from_acceleration,
+    rpt_outer_loop,
+    wrap_pi,
+)
 from sitl.vehicles import ControllerExpr, SimVehicle, VehicleSpec
 
-HELION_SPEC = VehicleSpec(name="helion", mav_type=4, dt_s=0.01, substeps=1, memory_len=3)
+HELION_SPEC = VehicleSpec(name="helion", mav_type=MavType.HELICOPTER, dt_s=0.01, substeps=1,
+                          memory_len=3)
 ATTITUDE_STATES = (6, 7, 8, 9, 10, 11, 12, 13, 14)  # phi theta psi p q r a_s b_s ped_int
 ATTITUDE_INPUTS = (1, 2, 3)                         # delta_lat delta_lon delta_ped
 HELION_TUNING = RptTuning(omega_n_rad_s=1.0, zeta=1.0, omega_i_rad_s=0.35, epsilon=0.5,
@@ -114,8 +122,8 @@ def helion_controller(model: HelionModel, design: HelionInnerDesign,
         # Collective: more upward specific force = more negative delta_col (b_w > 0).
         f_base = on * f_ref + (1 - on) * g
         col = base_u[0] - ((on * f_cmd + (1 - on) * f_h) - f_base) / b_w
-        yaw_err = wrap_pi(ref[9] - psi) * ref[14]
-        r_ref = on * xff[11] + (1 - on) * ref[10] * ref[15]
+        yaw_err = wrap_pi(ref[Ref.YAW] - psi) * ref[Ref.YAW_VALID]
+        r_ref = on * xff[11] + (1 - on) * ref[Ref.YAW_RATE] * ref[Ref.YAW_RATE_VALID]
         err = ca.vertcat(roll_d - phi, pitch_d - theta, yaw_err,
                          base_x[9] - x[9], base_x[10] - x[10], r_ref - x[11],
                          base_x[12] - x[12], base_x[13] - x[13], base_x[14] - x[14])

@@ -7,7 +7,7 @@ and the ground station sent the item again) is answered with the ACK again, as P
 mavlink_mission.cpp does (handle_mission_item_both, state IDLE, seq == transfer seq - 1);
 without it a lost final ACK fails the upload. Download: MISSION_REQUEST_LIST -> MISSION_COUNT ->
 MISSION_REQUEST_INT / MISSION_REQUEST -> MISSION_ITEM_INT -> (their) MISSION_ACK.
-Fence and rally plans (mission_type 1, 2) are accepted and kept empty.
+Fence and rally plans (MAV_MISSION_TYPE_FENCE, _RALLY) are accepted and kept empty.
 MAVLink mission protocol: https://mavlink.io/en/services/mission.html
 """
 
@@ -19,19 +19,18 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from mavio.protocol import (
+    GLOBAL_FRAMES,
+    MavFrame,
+    MavMissionResult,
+    MavMissionType,
+)
+
 RETRY_S = 0.25
 RETRIES = 8
-MAV_MISSION_ACCEPTED = 0
-MAV_MISSION_ERROR = 1
-MAV_MISSION_UNSUPPORTED_FRAME = 2
-MAV_MISSION_INVALID_SEQUENCE = 13
-MAV_MISSION_NO_SPACE = 4
 MAX_ITEMS = 1000
-
-GLOBAL_FRAMES = {0, 3, 5, 6, 10, 11}   # MAV_FRAME_GLOBAL*, *_INT, terrain
-RELATIVE_FRAMES = {3, 6}
-LOCAL_FRAMES = {1}
-MISSION_FRAME = 2
+LOCAL_FRAMES = frozenset({MavFrame.LOCAL_NED})
+_MISSION = MavMissionType.MISSION
 
 
 @dataclass(frozen=True)
@@ -61,12 +60,12 @@ def item_from_message(msg: Any) -> MissionItem | str:
     elif frame in LOCAL_FRAMES:
         x = msg.x / 1e4 if is_int else float(msg.x)
         y = msg.y / 1e4 if is_int else float(msg.y)
-    elif frame == MISSION_FRAME:
+    elif frame == MavFrame.MISSION:
         x, y = float("nan"), float("nan")
     else:
         return f"item {msg.seq}: frame {frame} not supported (expected 0, 1, 2, 3, 5, 6)"
     values = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.z))
-    bad = any(math.isinf(v) for v in values) or (frame != MISSION_FRAME and not (
+    bad = any(math.isinf(v) for v in values) or (frame != MavFrame.MISSION and not (
         math.isfinite(x) and math.isfinite(y) and math.isfinite(float(msg.z))))
     if bad and int(msg.command) in (16, 17, 19, 21, 22):  # items that fly to a place
         return f"item {msg.seq}: non-finite position"
@@ -89,7 +88,7 @@ class MissionProtocol:
         self._incoming: list[MissionItem] = []
         self._count = 0
         self._partner: tuple[int, int] = (0, 0)
-        self._upload_type = 0
+        self._upload_type = int(_MISSION)
         self._next_seq = -1
         self._asked_at = 0.0
         self._retries = 0
@@ -103,43 +102,43 @@ class MissionProtocol:
     def handle(self, msg: Any, src: tuple[int, int]) -> bool:
         """Process a mission message; True if it was one."""
         kind = msg.get_type()
-        mission_type = int(getattr(msg, "mission_type", 0) or 0)
+        mission_type = int(getattr(msg, "mission_type", _MISSION) or _MISSION)
         if kind == "MISSION_COUNT":
             self._start_upload(int(msg.count), mission_type, src)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self._item(msg, src)
         elif kind == "MISSION_REQUEST_LIST":
-            count = len(self.items) if mission_type == 0 else 0
+            count = len(self.items) if mission_type == _MISSION else 0
             self.send(self.mav.mission_count_encode(src[0], src[1], count, mission_type))
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             self._send_item(int(msg.seq), src, mission_type)
         elif kind == "MISSION_CLEAR_ALL":
-            if mission_type == 0:
+            if mission_type == _MISSION:
                 self.items = []
                 self._next_seq = -1
                 self._finished = None
                 self.on_new_mission()
-            self._ack(src, MAV_MISSION_ACCEPTED, mission_type)
+            self._ack(src, MavMissionResult.ACCEPTED, mission_type)
         elif kind == "MISSION_ACK":
             pass  # the end of a download: nothing to do
         else:
             return False
         return True
 
-    def _ack(self, dst: tuple[int, int], result: int, mission_type: int = 0) -> None:
+    def _ack(self, dst: tuple[int, int], result: int, mission_type: int = _MISSION) -> None:
         self.send(self.mav.mission_ack_encode(dst[0], dst[1], result, mission_type))
 
     def _start_upload(self, count: int, mission_type: int, src: tuple[int, int]) -> None:
         if count < 0 or count > MAX_ITEMS:
-            self._ack(src, MAV_MISSION_NO_SPACE, mission_type)
+            self._ack(src, MavMissionResult.NO_SPACE, mission_type)
             return
-        if mission_type != 0 or count == 0:
-            if mission_type == 0:
+        if mission_type != _MISSION or count == 0:
+            if mission_type == _MISSION:
                 self.items = []
                 self._finished = None
                 self.on_new_mission()
             self._next_seq = -1
-            self._ack(src, MAV_MISSION_ACCEPTED, mission_type)
+            self._ack(src, MavMissionResult.ACCEPTED, mission_type)
             return
         self._incoming = []
         self._finished = None
@@ -158,7 +157,7 @@ class MissionProtocol:
     def _item(self, msg: Any, src: tuple[int, int]) -> None:
         seq = int(msg.seq)
         if not self.uploading and self._finished == (src, seq + 1):
-            self._ack(src, MAV_MISSION_ACCEPTED)  # our ACK was lost; they sent the last again
+            self._ack(src, MavMissionResult.ACCEPTED)  # our ACK was lost; they sent the last again
             return
         if not self.uploading or src != self._partner:
             return
@@ -167,8 +166,8 @@ class MissionProtocol:
         item = item_from_message(msg)
         if isinstance(item, str):
             self._next_seq = -1
-            self._ack(src, MAV_MISSION_UNSUPPORTED_FRAME if "frame" in item
-                      else MAV_MISSION_ERROR)
+            self._ack(src, MavMissionResult.UNSUPPORTED_FRAME if "frame" in item
+                      else MavMissionResult.ERROR)
             return
         self._incoming.append(item)
         self._next_seq += 1
@@ -178,14 +177,14 @@ class MissionProtocol:
             self._incoming = []
             self._next_seq = -1
             self._finished = (src, self._count)
-            self._ack(src, MAV_MISSION_ACCEPTED)
+            self._ack(src, MavMissionResult.ACCEPTED)
             self.on_new_mission()
         else:
             self._request()
 
     def _send_item(self, seq: int, dst: tuple[int, int], mission_type: int) -> None:
-        if mission_type != 0 or not 0 <= seq < len(self.items):
-            self._ack(dst, MAV_MISSION_INVALID_SEQUENCE, mission_type)
+        if mission_type != _MISSION or not 0 <= seq < len(self.items):
+            self._ack(dst, MavMissionResult.INVALID_SEQUENCE, mission_type)
             return
         it = self.items[seq]
         if it.frame in GLOBAL_FRAMES:
@@ -196,7 +195,7 @@ class MissionProtocol:
             x = y = 0
         self.send(self.mav.mission_item_int_encode(
             dst[0], dst[1], seq, it.frame, it.command, 0, it.autocontinue, it.param1,
-            it.param2, it.param3, it.param4, x, y, it.z, 0))
+            it.param2, it.param3, it.param4, x, y, it.z, _MISSION))
 
     def poll(self) -> None:
         """Re-ask for the awaited item when the partner went quiet."""
@@ -204,6 +203,6 @@ class MissionProtocol:
             self._retries += 1
             if self._retries > RETRIES:
                 self._next_seq = -1
-                self._ack(self._partner, MAV_MISSION_ERROR)
+                self._ack(self._partner, MavMissionResult.ERROR)
             else:
                 self._request()

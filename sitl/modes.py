@@ -1,15 +1,22 @@
 """Flight modes: one internal set, two dialects on the wire (PX4 and ArduCopter).
 
-PX4 custom_mode = (main << 16) | (sub << 24); main MANUAL 1, ALTCTL 2, POSCTL 3, AUTO 4,
-ACRO 5, OFFBOARD 6, STABILIZED 7; AUTO sub READY 1, TAKEOFF 2, LOITER 3, MISSION 4,
-RTL 5, LAND 6 (PX4 px4_custom_mode.h; shared/reference/mavlink-notes.md).
-ArduCopter custom_mode is the mode number: STABILIZE 0, ALT_HOLD 2, AUTO 3, GUIDED 4,
-LOITER 5, RTL 6, LAND 9, POSHOLD 16, BRAKE 17 (ArduCopter mode.h).
+The wire numbers (PX4's packed main/sub modes, ArduCopter's mode numbers) are
+mavio.protocol's; this module says which of them the SITL flies and how it maps a
+requested mode onto its own set.
 """
 
 from __future__ import annotations
 
 import enum
+
+from mavio.protocol import (
+    PX4_SUB_MODE_NONE,
+    CopterMode,
+    Px4AutoMode,
+    Px4MainMode,
+    Px4Mode,
+    px4_main_sub,
+)
 
 
 class Mode(enum.Enum):
@@ -23,49 +30,55 @@ class Mode(enum.Enum):
 
 
 PX4_MODES = {
-    Mode.POSCTL: 3 << 16,
-    Mode.HOLD: (4 << 16) | (3 << 24),
-    Mode.OFFBOARD: 6 << 16,
-    Mode.TAKEOFF: (4 << 16) | (2 << 24),
-    Mode.LAND: (4 << 16) | (6 << 24),
-    Mode.RTL: (4 << 16) | (5 << 24),
-    Mode.MISSION: (4 << 16) | (4 << 24),
+    Mode.POSCTL: Px4Mode.POSCTL,
+    Mode.HOLD: Px4Mode.HOLD,
+    Mode.OFFBOARD: Px4Mode.OFFBOARD,
+    Mode.TAKEOFF: Px4Mode.TAKEOFF,
+    Mode.LAND: Px4Mode.LAND,
+    Mode.RTL: Px4Mode.RTL,
+    Mode.MISSION: Px4Mode.MISSION,
 }
 
 ARDUCOPTER_MODES = {
-    Mode.POSCTL: 16,   # POSHOLD
-    Mode.HOLD: 5,      # LOITER
-    Mode.OFFBOARD: 4,  # GUIDED
-    Mode.TAKEOFF: 4,   # ArduCopter takes off in GUIDED
-    Mode.LAND: 9,
-    Mode.RTL: 6,
-    Mode.MISSION: 3,   # AUTO
+    Mode.POSCTL: CopterMode.POSHOLD,
+    Mode.HOLD: CopterMode.LOITER,
+    Mode.OFFBOARD: CopterMode.GUIDED,
+    Mode.TAKEOFF: CopterMode.GUIDED,  # ArduCopter takes off in GUIDED
+    Mode.LAND: CopterMode.LAND,
+    Mode.RTL: CopterMode.RTL,
+    Mode.MISSION: CopterMode.AUTO,
 }
 
 # Modes a ground station may ask for, by the number it sends.
-_PX4_MAIN = {1: Mode.POSCTL, 2: Mode.POSCTL, 3: Mode.POSCTL, 6: Mode.OFFBOARD,
-             7: Mode.POSCTL}
-_PX4_AUTO_SUB = {0: Mode.HOLD, 1: Mode.HOLD, 2: Mode.TAKEOFF, 3: Mode.HOLD, 4: Mode.MISSION,
-                 5: Mode.RTL, 6: Mode.LAND}
-_ARDUCOPTER = {0: Mode.POSCTL, 2: Mode.POSCTL, 3: Mode.MISSION, 4: Mode.OFFBOARD,
-               5: Mode.HOLD, 6: Mode.RTL, 9: Mode.LAND, 16: Mode.POSCTL, 17: Mode.HOLD}
+_PX4_MAIN: dict[int, Mode] = {Px4MainMode.MANUAL: Mode.POSCTL, Px4MainMode.ALTCTL: Mode.POSCTL,
+             Px4MainMode.POSCTL: Mode.POSCTL, Px4MainMode.OFFBOARD: Mode.OFFBOARD,
+             Px4MainMode.STABILIZED: Mode.POSCTL}
+_PX4_AUTO_SUB: dict[int, Mode] = {PX4_SUB_MODE_NONE: Mode.HOLD, Px4AutoMode.READY: Mode.HOLD,
+                 Px4AutoMode.TAKEOFF: Mode.TAKEOFF, Px4AutoMode.LOITER: Mode.HOLD,
+                 Px4AutoMode.MISSION: Mode.MISSION, Px4AutoMode.RTL: Mode.RTL,
+                 Px4AutoMode.LAND: Mode.LAND}
+_ARDUCOPTER: dict[int, Mode] = {CopterMode.STABILIZE: Mode.POSCTL, CopterMode.ALT_HOLD: Mode.POSCTL,
+               CopterMode.AUTO: Mode.MISSION, CopterMode.GUIDED: Mode.OFFBOARD,
+               CopterMode.LOITER: Mode.HOLD, CopterMode.RTL: Mode.RTL,
+               CopterMode.LAND: Mode.LAND, CopterMode.POSHOLD: Mode.POSCTL,
+               CopterMode.BRAKE: Mode.HOLD}
 
 
 def custom_mode(mode: Mode, ardupilot: bool) -> int:
-    return (ARDUCOPTER_MODES if ardupilot else PX4_MODES)[mode]
+    return int((ARDUCOPTER_MODES if ardupilot else PX4_MODES)[mode])
 
 
 def requested_mode(main: float, sub: float, ardupilot: bool) -> Mode | None:
     """The mode a DO_SET_MODE (param2, param3) asks for, or None if not one we fly."""
     if ardupilot:
         return _ARDUCOPTER.get(int(main))
-    if int(main) == 4:
+    if int(main) == Px4MainMode.AUTO:
         return _PX4_AUTO_SUB.get(int(sub))
     return _PX4_MAIN.get(int(main))
 
 
-def mode_from_custom(custom: int, ardupilot: bool) -> Mode | None:
-    """Decode a heartbeat's custom_mode (used by tests and tools)."""
+def requested_custom_mode(custom: int, ardupilot: bool) -> Mode | None:
+    """The mode a SET_MODE's (or a heartbeat's) custom_mode names, or None."""
     if ardupilot:
         return _ARDUCOPTER.get(custom)
-    return requested_mode((custom >> 16) & 0xFF, (custom >> 24) & 0xFF, False)
+    return requested_mode(*px4_main_sub(custom), False)

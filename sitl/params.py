@@ -19,8 +19,10 @@ import math
 import struct
 from dataclasses import dataclass
 
-REAL32 = 9   # MAV_PARAM_TYPE_REAL32
-INT32 = 6    # MAV_PARAM_TYPE_INT32
+from mavio.protocol import MavParamType
+
+REAL32 = MavParamType.REAL32
+INT32 = MavParamType.INT32
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,18 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mavio.protocol import (
+    ARDUCOPTER_BASE_MODE,
+    GpsFixType,
+    MavAutopilot,
+    MavLandedState,
+    MavModeFlag,
+    MavProtocolCapability,
+    MavState,
+    MavSysStatusSensor,
+    MavVtolState,
+    MissionState,
+)
 from sitl.guidance import ned_to_global
 from sitl.modes import Mode, custom_mode
 
@@ -21,19 +33,14 @@ if TYPE_CHECKING:
     from sitl.mission import MissionProtocol
     from sitl.vehicles import SimVehicle
 
-MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_ARDUPILOTMEGA = 12, 3
-CUSTOM_MODE_ENABLED, SAFETY_ARMED = 1, 128
-MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
-LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4
+_S = MavSysStatusSensor
 # Sensors reported present, enabled and healthy in SYS_STATUS: gyro, accel, mag, baro,
 # GPS, motor outputs, geofence (MAVProxy reports a breach without it), AHRS,
 # pre-arm checks passed.
-SENSORS = 1 | 2 | 4 | 8 | 32 | (1 << 15) | (1 << 20) | (1 << 21) | (1 << 28)
-# MAV_PROTOCOL_CAPABILITY (common.xml): MISSION_INT 4, COMMAND_INT 8,
-# SET_POSITION_TARGET_LOCAL_NED 128, MAVLINK2 8192; parameter encoding PARAM_ENCODE_BYTEWISE
-# 16 (PX4) or PARAM_ENCODE_C_CAST 131072 (ArduPilot).
-CAPABILITIES = 4 | 8 | 128 | 8192
-CAP_PARAM_BYTEWISE, CAP_PARAM_C_CAST = 16, 131072
+SENSORS = (_S.GYRO_3D | _S.ACCEL_3D | _S.MAG_3D | _S.ABSOLUTE_PRESSURE | _S.GPS
+           | _S.MOTOR_OUTPUTS | _S.GEOFENCE | _S.AHRS | _S.PREARM_CHECK)
+_C = MavProtocolCapability
+CAPABILITIES = _C.MISSION_INT | _C.COMMAND_INT | _C.SET_POSITION_TARGET_LOCAL_NED | _C.MAVLINK2
 
 
 class Telemetry:
@@ -54,14 +61,16 @@ class Telemetry:
         return round(self.vehicle.time_s * 1000.0) & 0xFFFFFFFF
 
     def _heartbeat(self) -> Any:
-        base = CUSTOM_MODE_ENABLED | (SAFETY_ARMED if self.armed else 0)
+        base = MavModeFlag.CUSTOM_MODE_ENABLED
+        if self.armed:
+            base |= MavModeFlag.SAFETY_ARMED
         if self.config.ardupilot:
-            base |= 4 | 8 | 16  # auto, guided, stabilize enabled (ArduCopter sets these)
+            base |= ARDUCOPTER_BASE_MODE
         return self.mav.heartbeat_encode(
             self.vehicle.spec.mav_type,
-            MAV_AUTOPILOT_ARDUPILOTMEGA if self.config.ardupilot else MAV_AUTOPILOT_PX4,
+            MavAutopilot.ARDUPILOTMEGA if self.config.ardupilot else MavAutopilot.PX4,
             base, custom_mode(self.mode, self.config.ardupilot),
-            MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY, 3)
+            MavState.ACTIVE if self.armed else MavState.STANDBY)
 
     def _sys_status(self) -> Any:
         return self.mav.sys_status_encode(SENSORS, SENSORS, SENSORS, 200, 16000, -1, 95, 0, 0,
@@ -113,21 +122,21 @@ class Telemetry:
         speed = math.hypot(vel[0], vel[1])
         course = math.degrees(math.atan2(vel[1], vel[0])) % 360.0
         return self.mav.gps_raw_int_encode(
-            int(self.vehicle.time_s * 1e6), 3, round(lat * 1e7), round(lon * 1e7),
+            int(self.vehicle.time_s * 1e6), GpsFixType.FIX_3D, round(lat * 1e7), round(lon * 1e7),
             round(alt * 1000), 80, 120, min(int(speed * 100), 65534),
             round(course * 100) % 36000, 11)  # the flight test saw 11 satellites (seed)
 
     def _extended_sys_state(self) -> Any:
         if not self.armed or self.idle_on_ground:
-            landed = LANDED_ON_GROUND
+            landed = MavLandedState.ON_GROUND
         elif self.mode == Mode.TAKEOFF:
-            landed = LANDED_TAKEOFF
+            landed = MavLandedState.TAKEOFF
         elif self.mode == Mode.LAND or (self.mode in (Mode.RTL, Mode.MISSION)
                                         and self.shaper is None):
-            landed = LANDED_LANDING
+            landed = MavLandedState.LANDING
         else:
-            landed = LANDED_IN_AIR
-        return self.mav.extended_sys_state_encode(0, landed)
+            landed = MavLandedState.IN_AIR
+        return self.mav.extended_sys_state_encode(MavVtolState.UNDEFINED, landed)
 
     def _home_position(self) -> Any:
         c = self.config
@@ -148,14 +157,15 @@ class Telemetry:
 
     def _mission_current(self) -> Any:
         n = len(self.mission.items)
-        state = 5 if self.mission_done else (3 if self.mode == Mode.MISSION else
-                                             (2 if n else 1))
+        state = MissionState.COMPLETE if self.mission_done else (
+            MissionState.ACTIVE if self.mode == Mode.MISSION else
+            MissionState.NOT_STARTED if n else MissionState.NO_MISSION)
         return self.mav.mission_current_encode(min(self.mission_seq, max(n - 1, 0)), n, state,
                                                0)
 
     def _autopilot_version(self) -> Any:
-        caps = CAPABILITIES | (CAP_PARAM_C_CAST if self.config.ardupilot
-                               else CAP_PARAM_BYTEWISE)
+        caps = CAPABILITIES | (_C.PARAM_ENCODE_C_CAST if self.config.ardupilot
+                               else _C.PARAM_ENCODE_BYTEWISE)
         return self.mav.autopilot_version_encode(
             caps, 0x01080000, 0, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8, 0, 0,
             self.config.system_id, b"\0" * 18)

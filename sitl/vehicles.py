@@ -23,11 +23,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from mavio.protocol import MavType
 from planner.models.quadrotor import QuadrotorModel, mixer_matrix, rotation_body_to_ned
 from planner.models.quadrotor_params import QUADROTOR, QuadrotorParams
 from sitl.control import (
     NOISE_LEN,
     REF_LEN,
+    Ref,
     RptTuning,
     attitude_from_acceleration,
     rpt_outer_loop,
@@ -43,7 +45,7 @@ class VehicleSpec:
     """What the autopilot needs to know of a vehicle beyond its dynamics."""
 
     name: str
-    mav_type: int              # MAV_TYPE: 2 quadrotor, 4 helicopter
+    mav_type: int              # MAV_TYPE of its heartbeat
     dt_s: float                # controller period = one step
     substeps: int              # RK4 steps per controller step
     memory_len: int            # controller memory (integrators)
@@ -129,7 +131,7 @@ class SimVehicle:
                 if self.state[2] > 0.0:
                     self._touch_ground()
         self.time_s += self.spec.dt_s
-        self.ref[16] += self.spec.dt_s
+        self.ref[Ref.TAU] += self.spec.dt_s
 
     nonfinite_steps = 0
 
@@ -156,20 +158,30 @@ class SimVehicle:
         r = self.ref
         r[:] = 0.0
         if position_ned_m is not None:
-            r[0:3] = position_ned_m
-            r[11] = 1.0
+            r[Ref.POSITION] = position_ned_m
+            r[Ref.POSITION_VALID] = 1.0
         if velocity_ned_m_s is not None:
-            r[3:6] = velocity_ned_m_s
-            r[12] = 1.0
+            r[Ref.VELOCITY] = velocity_ned_m_s
+            r[Ref.VELOCITY_VALID] = 1.0
         if accel_ned_m_s2 is not None:
-            r[6:9] = accel_ned_m_s2
-            r[13] = 1.0
+            r[Ref.ACCELERATION] = accel_ned_m_s2
+            r[Ref.ACCELERATION_VALID] = 1.0
         if yaw_rad is not None:
-            r[9] = yaw_rad
-            r[14] = 1.0
+            r[Ref.YAW] = yaw_rad
+            r[Ref.YAW_VALID] = 1.0
         if yaw_rate_rad_s is not None:
-            r[10] = yaw_rate_rad_s
-            r[15] = 1.0
+            r[Ref.YAW_RATE] = yaw_rate_rad_s
+            r[Ref.YAW_RATE_VALID] = 1.0
+
+    def held_yaw_rad(self) -> float:
+        """The yaw the reference holds, or the present heading when it holds none."""
+        if self.ref[Ref.YAW_VALID]:
+            return float(self.ref[Ref.YAW])
+        return float(self.euler_rad()[2])
+
+    def reference_age_s(self, age_s: float) -> None:
+        """Set how old the present reference already is (it arrived ``age_s`` ago)."""
+        self.ref[Ref.TAU] = age_s
 
     def hold_position(self, position_ned_m: Any, yaw_rad: float) -> None:
         self.set_reference(position_ned_m=np.array(position_ned_m, dtype=float),
@@ -223,8 +235,8 @@ def _r_nb(phi: float, theta: float, psi: float) -> np.ndarray:
 
 # ---- the quadrotor ----------------------------------------------------------------------
 
-QUADROTOR_SPEC = VehicleSpec(name="quadrotor", mav_type=2, dt_s=0.004, substeps=1,
-                             memory_len=3)
+QUADROTOR_SPEC = VehicleSpec(name="quadrotor", mav_type=MavType.QUADROTOR, dt_s=0.004,
+                             substeps=1, memory_len=3)
 
 
 def quadrotor_controller(params: QuadrotorParams, tuning: RptTuning) -> ControllerExpr:

@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # the real-time ones in one process, the offline ones on two workers under SCHED_IDLE
 # (below), as a flight beside a solve of the same priority misses its limits on a slow
 # host. A new file is real-time until it is listed here.
-OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py",
+OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py", "tests/mavio/",
            "tests/test_supervise.py", "tests/test_vehicle_clock.py", "tests/logs/test_recorder.py",
            "tests/logs/test_replay.py", "tests/logs/test_tlog.py", "tests/logs/test_mcap_file.py",
            "tests/logs/test_damage.py",

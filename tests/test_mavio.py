@@ -1,6 +1,9 @@
 import pytest
 
 from mavio.connection import ConnectionStringError, parse_connection
+from mavio.protocol import (
+    MavComponent,
+)
 
 
 @pytest.mark.parametrize("text, scheme, host, port", [
@@ -43,12 +46,12 @@ def test_signing_state_round_trips_and_refuses_a_damaged_file(tmp_path):
     key = key_from_passphrase("state")
     path = signing_state_path(tmp_path / "vehicle.key")
     assert path.name == "vehicle.key.timestamps"
-    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=MavComponent.AUTOPILOT1)
     enable_signing_mav(mav, key)
     ahead = now_ticks() + 10 * 6_000_000  # a stream ten minutes ahead of the clock
     mav.signing.stream_timestamps[(0, 255, 190)] = ahead
     SigningState(mav, path).save()
-    fresh = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    fresh = mavlink.MAVLink(None, srcSystem=1, srcComponent=MavComponent.AUTOPILOT1)
     enable_signing_mav(fresh, key)
     assert SigningState(fresh, path).load() == 1
     assert fresh.signing.stream_timestamps[(0, 255, 190)] == ahead

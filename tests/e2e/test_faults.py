@@ -20,13 +20,22 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
+from mavio.protocol import (
+    ARM_DISARM_FORCE,
+    MASK_POSITION_YAW,
+    MavCmd,
+    MavComponent,
+    MavFrame,
+    MavModeFlag,
+    PositionTargetIgnore,
+    Px4Mode,
+    set_mode_params,
+)
 from mavio.relay import Faults
 from mintraj.flight_test import FlightTestConfig, LinkFaults, run_flight_test, summary
 from mintraj.supervise import Child, free_udp_port, python_module_argv, supervised
 from tests.e2e.conftest import ENV, mintraj
 
-PX4_OFFBOARD = 6 << 16
-PX4_HOLD = (4 << 16) | (3 << 24)  # AUTO.LOITER (reference/mavlink-notes.md)
 COM_OF_LOSS_T_S = 1.0  # the SITL's default, as PX4's
 
 
@@ -111,17 +120,17 @@ def test_a_three_second_cut_sends_the_vehicle_to_its_failsafe_and_the_gcs_stops(
     last_setpoint_v = vehicle_s(max(setpoints))
     beats = [(t, m) for t, m in tap.of("to_target", "HEARTBEAT")
              if m.get_srcComponent() == 1 and t > marks["cut"]]  # type: ignore[attr-defined]
-    failsafe = next(t for t, m in beats if m.custom_mode != PX4_OFFBOARD)  # type: ignore
+    failsafe = next(t for t, m in beats if m.custom_mode != Px4Mode.OFFBOARD)  # type: ignore
     delay_s = vehicle_s(failsafe) - last_setpoint_v
     assert 0.9 <= delay_s <= COM_OF_LOSS_T_S + 0.1, delay_s
-    assert all(m.custom_mode != PX4_OFFBOARD  # type: ignore[attr-defined]
+    assert all(m.custom_mode != Px4Mode.OFFBOARD  # type: ignore[attr-defined]
                for t, m in beats if t >= failsafe), "the vehicle went back to OFFBOARD"
     # The ground station noticed and did not resume: it aborted, asked for nothing but
     # hold after the cut, and says so.
     assert res.aborted and not res.passed
     cut_end = marks["cut"] + 3.0 / 2.0
     for _, m in tap.of("to_source", "COMMAND_LONG"):
-        if m.command == mavutil.mavlink.MAV_CMD_DO_SET_MODE:  # type: ignore[attr-defined]
+        if m.command == MavCmd.DO_SET_MODE:  # type: ignore[attr-defined]
             assert int(m.param2) != 6 or _ < marks["cut"], "OFFBOARD asked again after the cut"
     late_setpoints = [m for t, m in tap.of("to_source", "SET_POSITION_TARGET_LOCAL_NED")
                       if t > cut_end + 0.5]
@@ -178,8 +187,8 @@ def test_killing_the_ground_station_leaves_the_vehicle_holding_and_the_log_repla
                     positions.append((m.time_boot_ms / 1000.0, m.x, m.y, m.z))
         finally:
             watch.close()
-    assert modes and modes[-1][1] == PX4_HOLD, modes[-3:]
-    first_hold = next(t for t, mode in modes if mode == PX4_HOLD)
+    assert modes and modes[-1][1] == Px4Mode.HOLD, modes[-3:]
+    first_hold = next(t for t, mode in modes if mode == Px4Mode.HOLD)
     assert (first_hold - killed_at) * speed <= COM_OF_LOSS_T_S + 0.5
     pos = np.array(positions)
     held = pos[pos[:, 0] >= pos[-1, 0] - 5.0]  # the last 5 s of vehicle time
@@ -212,19 +221,21 @@ def _attack(port: int, replay: list[bytes], stop: threading.Event) -> int:
 
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     plain = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
-                                       source_component=190)
+                                       source_component=MavComponent.MISSIONPLANNER)
     forged = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
-                                        source_component=190)
+                                        source_component=MavComponent.MISSIONPLANNER)
     enable_signing(forged, key_from_passphrase("not the key"))
     sent = 0
     try:
         while not stop.is_set():
             for conn in (plain, forged):
                 mav = conn.mav
-                mav.command_long_send(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)  # force disarm
-                mav.command_long_send(1, 1, 176, 0, 129, 4, 6, 0, 0, 0, 0)    # PX4 LAND
+                mav.command_long_send(1, 1, MavCmd.COMPONENT_ARM_DISARM, 0, 0, ARM_DISARM_FORCE,
+                                      0, 0, 0, 0, 0)  # force disarm
+                mav.command_long_send(1, 1, MavCmd.DO_SET_MODE, 0,
+                                      *set_mode_params(False, Px4Mode.LAND), 0, 0, 0, 0)
                 mav.set_position_target_local_ned_send(
-                    0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, 0b110111111000,
+                    0, 1, 1, MavFrame.LOCAL_NED, MASK_POSITION_YAW | PositionTargetIgnore.YAW,
                     -40.0, 0.0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0)
                 sent += 3
             for data in replay:
@@ -277,7 +288,8 @@ def test_signed_flight_flies_and_an_attacker_on_the_port_achieves_nothing(tmp_pa
     start, end = attack_window
     beats = [m for t, m in tap.of("to_target", "HEARTBEAT")
              if start <= t <= end + 0.5 and m.get_srcComponent() == 1]  # type: ignore
-    assert beats and all(m.custom_mode == PX4_OFFBOARD and m.base_mode & 128  # type: ignore
+    armed = MavModeFlag.SAFETY_ARMED
+    assert beats and all(m.custom_mode == Px4Mode.OFFBOARD and m.base_mode & armed  # type: ignore
                          for m in beats)
     sitl_log = (tmp_path / "sitl.log").read_text()
     assert "signed" in sitl_log

@@ -3,6 +3,7 @@ from pathlib import Path
 
 import pytest
 
+from mavio.protocol import NO_CUSTOM_MODE, MavAutopilot, MavModeFlag, MavState, MavType
 from planner.kinematics import straight_line_plan
 from planner.plan import load_plan
 
@@ -48,8 +49,10 @@ class Peer:
         self.received = []  # (monotonic arrival s, message)
         self._time = time
 
-    def heartbeat(self, autopilot=12, custom_mode=0, base_mode=1):
-        self.conn.mav.heartbeat_send(2, autopilot, base_mode, custom_mode, 4)
+    def heartbeat(self, autopilot=MavAutopilot.PX4, custom_mode=NO_CUSTOM_MODE,
+                  base_mode=MavModeFlag.CUSTOM_MODE_ENABLED):
+        self.conn.mav.heartbeat_send(MavType.QUADROTOR, autopilot, base_mode, custom_mode,
+                                     MavState.ACTIVE)
 
     def pump(self, duration_s, until=None):
         end = self._time.monotonic() + duration_s

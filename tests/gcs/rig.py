@@ -20,6 +20,8 @@ import threading
 import time
 from pathlib import Path
 
+from mavio.protocol import message_id
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -126,13 +128,15 @@ class Tap:
                     self.to_vehicle.append((time.monotonic(), _msgid(data), data))
                     self.vehicle_side.sendto(data, self.vehicle_addr)
 
-    def arrivals(self, msgid: int) -> list[tuple[float, bytes]]:
+    def arrivals(self, message: str) -> list[tuple[float, bytes]]:
+        """(arrival s, datagram) of every ``message`` ("COMMAND_LONG") sent to the vehicle."""
+        msgid = message_id(message)
         return [(t, d) for t, m, d in list(self.to_vehicle) if m == msgid]
 
     def to_vehicle_commands(self, command: int) -> list[tuple[float, bytes]]:
-        """COMMAND_LONG (76) datagrams for ``command`` that went to the vehicle."""
+        """COMMAND_LONG datagrams for ``command`` that went to the vehicle."""
         out = []
-        for t, data in self.arrivals(76):
+        for t, data in self.arrivals("COMMAND_LONG"):
             # MAVLink 2 COMMAND_LONG payload: 7 floats, then command (uint16) at byte 28
             payload = data[10:10 + data[1]]
             payload = payload + bytes(33 - len(payload))  # trailing zeros are truncated

@@ -8,9 +8,9 @@ import socket
 import numpy as np
 import pytest
 
-from gcs.setpoints import MASK_TRAJECTORY
 from logs.reader import read_flight
 from logs.replay import replay
+from mavio.protocol import MASK_TRAJECTORY, MavAutopilot
 from mintraj.cli import main
 from planner.kinematics import straight_line_plan
 from tests.gcs.rig import SitlProcess, Tap, free_udp_port
@@ -125,7 +125,7 @@ def test_upload_flies_logs_and_lands(capsys, plan_file, tmp_path):
         for _schema, channel, _message in reader.iter_messages():
             topics[channel.topic] = topics.get(channel.topic, 0) + 1
         attachments = [a.name for a in reader.iter_attachments()]
-    sent = len(tap.arrivals(84))
+    sent = len(tap.arrivals("SET_POSITION_TARGET_LOCAL_NED"))
     assert topics.get("/setpoint", 0) >= 0.99 * sent
     assert topics.get("/vehicle/local_position", 0) > 100
     assert attachments, "the plan is not attached"
@@ -156,9 +156,9 @@ def test_upload_as_a_mission_flies_every_waypoint(capsys, tmp_path):
     out = capsys.readouterr()
     assert code == 0, out.err
     assert "completed" in out.out and "mission" in out.out, out.out
-    items = tap.arrivals(73)  # MISSION_ITEM_INT, answered requests
+    items = tap.arrivals("MISSION_ITEM_INT")  # answered requests
     assert len(items) >= 4  # takeoff, start, speed change, end
-    assert not tap.arrivals(84), "a mission flight sends no setpoints"
+    assert not tap.arrivals("SET_POSITION_TARGET_LOCAL_NED"), "a mission flight sends no setpoints"
     # The log says where the mission started and where the plan was put: a replay needs
     # neither --plan-start nor --origin.
     flight = read_flight(log)
@@ -191,12 +191,12 @@ def test_ctrl_c_mid_flight_leaves_the_vehicle_holding(plan_file):
         with Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(2.0))) as link:
             link.wait_vehicle(5.0)
             hb = link.wait_message(["HEARTBEAT"], "vehicle heartbeat", 5.0,
-                                   lambda m: m.autopilot == 12)
+                                   lambda m: m.autopilot == MavAutopilot.PX4)
     assert returncode == 130, err
     assert "interrupted" in err
     assert VehicleStatus.from_heartbeat(hb).mode == "AUTO.LOITER"
     hold = [t for t, d in tap.to_vehicle_commands(176)]
-    last_sp = tap.arrivals(84)
+    last_sp = tap.arrivals("SET_POSITION_TARGET_LOCAL_NED")
     assert hold and last_sp[-1][0] >= hold[-1] - 0.05  # streamed until the hold was sent
     assert interrupted_at - hold[-1] < 30
 
@@ -217,7 +217,8 @@ def _interrupt_when_streaming(argv, tap, timeout_s=60.0):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         # type_mask: payload offset 48 (after time_boot_ms and 11 floats), 0 = the plan
-        if sum(1 for _, d in tap.arrivals(84)[-50:] if d[58:60] == b"\x00\x00") > 20:
+        recent = tap.arrivals("SET_POSITION_TARGET_LOCAL_NED")[-50:]
+        if sum(1 for _, d in recent if d[58:60] == b"\x00\x00") > 20:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)

@@ -6,9 +6,9 @@ from __future__ import annotations
 import threading
 
 import pytest
-from pymavlink.dialects.v20 import common as mavlink
 
 from mavio.connection import open_connection
+from mavio.protocol import NO_CUSTOM_MODE, NO_MODE_FLAGS, MavAutopilot, MavState, MavType
 from mintraj.cli import main
 from planner.kinematics import straight_line_plan
 from tests.gcs.rig import SitlProcess, free_udp_port
@@ -29,9 +29,9 @@ class Companion:
 
     def _run(self) -> None:
         while not self._stop.wait(0.2):
-            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
-                                         mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                         mavlink.MAV_STATE_ACTIVE)
+            self.conn.mav.heartbeat_send(MavType.ONBOARD_CONTROLLER,
+                                         MavAutopilot.INVALID, NO_MODE_FLAGS, NO_CUSTOM_MODE,
+                                         MavState.ACTIVE)
             self.sent += 1
 
     def __enter__(self) -> Companion:

@@ -12,8 +12,14 @@ from pymavlink.dialects.v20 import common
 from gcs.clock import Clock
 from gcs.flight import FlightConfig, fly_plan
 from gcs.link import Link, LinkConfig
-from gcs.setpoints import MASK_TRAJECTORY
 from gcs.telemetry import VehicleStatus
+from mavio.protocol import (
+    MASK_TRAJECTORY,
+    MavAutopilot,
+    MavCmd,
+    Px4Mode,
+    set_mode_params,
+)
 from tests.gcs.rig import SitlProcess, Tap, free_udp_port
 
 pytestmark = pytest.mark.timeout(120)
@@ -47,7 +53,7 @@ def test_pymavlink_flies_paper2_on_px4_and_the_rate_at_the_vehicle_is_within_1_p
     result, tap, _ = _fly(paper2_line, speed)
     _check_flown(result, paper2_line)
     assert result.final_mode == "AUTO.LOITER"  # left holding, not in OFFBOARD
-    arrivals = tap.arrivals(84)
+    arrivals = tap.arrivals("SET_POSITION_TARGET_LOCAL_NED")
     t = np.array([a[0] for a in arrivals])
     masks = np.array([_decode(d).type_mask for _, d in arrivals])
     played = t[masks == int(MASK_TRAJECTORY)]
@@ -85,7 +91,7 @@ def test_mavsdk_backend_flies_paper2_on_px4(paper2, tmp_path):
     result, tap, _ = _fly(paper2, 2.0, backend="mavsdk", log_path=str(log))
     _check_flown(result, paper2)
     assert result.backend == "mavsdk" and result.final_mode == "HOLD"
-    assert len(tap.arrivals(84)) >= paper2.tf_s * 50
+    assert len(tap.arrivals("SET_POSITION_TARGET_LOCAL_NED")) >= paper2.tf_s * 50
     with log.open("rb") as f:  # enough for replay, though re-encoded (see the backend)
         topics = [c.topic for _, c, _ in make_reader(f).iter_messages()]
     assert topics.count("/setpoint") == result.setpoints_sent
@@ -113,12 +119,12 @@ def test_pushed_off_the_path_the_ground_station_commands_hold_within_half_a_seco
         def push_when_streaming():
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline:
-                sps = tap.arrivals(84)
-                played = [d for _, d in sps[-200:] if _decode(d).type_mask == 0]
+                sps = tap.arrivals("SET_POSITION_TARGET_LOCAL_NED")
+                played = [d for _, d in sps[-200:] if _decode(d).type_mask == MASK_TRAJECTORY]
                 if len(played) > 100:  # 2 s into the plan
                     pusher.wait_vehicle(5.0)
                     pushed_at.append(time.monotonic())
-                    pusher.command_long(31010, (0.0, 3.0, 0.0), "test push 3 m east")
+                    pusher.command_long(MavCmd.USER_1, (0.0, 3.0, 0.0), "test push 3 m east")
                     return
                 time.sleep(0.02)
 
@@ -157,7 +163,7 @@ def test_a_failure_while_in_offboard_leaves_the_vehicle_holding(paper2_line):
                                   lambda m: m.get_srcSystem() == hb.get_srcSystem()))
     assert status.mode == "AUTO.LOITER", status
     # the hold was commanded while setpoints were still going out
-    last_sp = tap.arrivals(84)[-1][0]
+    last_sp = tap.arrivals("SET_POSITION_TARGET_LOCAL_NED")[-1][0]
     hold = [tt for tt, d in tap.to_vehicle_commands(176) if _decode(d).param2 == 4]
     assert hold and hold[-1] <= last_sp + 0.05
 
@@ -182,7 +188,7 @@ def test_telemetry_lost_mid_flight_aborts_and_the_hold_still_reaches_the_vehicle
         with Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(speed))) as link:
             link.wait_vehicle(5.0)
             hb = link.wait_message(["HEARTBEAT"], "vehicle heartbeat", 5.0,
-                                   lambda m: m.autopilot == 12)
+                                   lambda m: m.autopilot == MavAutopilot.PX4)
     assert cut and result.aborted
     assert result.reason.startswith("telemetry lost"), result.reason
     detected = result.timings.abort_detected_s
@@ -200,7 +206,8 @@ def test_vehicle_leaving_offboard_aborts_without_overriding_the_pilot(paper2_lin
 
         def take_over():
             pilot.wait_vehicle(5.0)
-            pilot.command_long(176, (1, 3, 0), "POSCTL by the pilot")  # PX4 POSCTL
+            pilot.command_long(MavCmd.DO_SET_MODE, set_mode_params(False, Px4Mode.POSCTL),
+                               "POSCTL by the pilot")
 
         def progress(p):
             if p.t_s > 2.0 and not asked:
@@ -237,7 +244,8 @@ def test_a_refused_mode_change_is_one_line_with_exit_code_2():
             Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(4.0))) as link:
         link.wait_vehicle(5.0)
         with pytest.raises(CommandRefused) as info:  # AUTO.MISSION with no mission
-            link.command_long(176, (1, 4, 4), "mode change to AUTO.MISSION")
+            link.command_long(MavCmd.DO_SET_MODE, set_mode_params(False, Px4Mode.MISSION),
+                              "mode change to AUTO.MISSION")
     assert info.value.exit_code == 2
     assert str(info.value) == ("mode change to AUTO.MISSION refused by the vehicle: "
                                "MAV_RESULT DENIED")

@@ -5,8 +5,11 @@ import pytest
 from gcs.clock import Clock
 from gcs.link import CommandRefused, Link, LinkConfig, LinkTimeout
 from mavio.connection import ConnectionStringError
+from mavio.protocol import MavCmd, MavResult
 from mavio.signing import key_from_passphrase
 from tests.gcs.conftest import Peer, free_udp_port
+
+ARM = MavCmd.COMPONENT_ARM_DISARM
 
 
 def test_own_heartbeat_starts_at_once_and_runs_at_one_hz_of_vehicle_time():
@@ -30,7 +33,8 @@ def test_own_heartbeat_starts_at_once_and_runs_at_one_hz_of_vehicle_time():
 def test_waiting_for_a_vehicle_that_is_not_there_says_what_and_where():
     port = free_udp_port()
     with Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(20.0))) as link, \
-            pytest.raises(LinkTimeout, match=rf"HEARTBEAT from an autopilot.*udpin://127.0.0.1:{port}"):
+            pytest.raises(LinkTimeout,
+                          match=rf"HEARTBEAT from an autopilot.*udpin://127.0.0.1:{port}"):
         link.wait_vehicle(timeout_s=2.0)
 
 
@@ -64,14 +68,16 @@ def test_command_is_retried_until_acknowledged_with_rising_confirmation():
         peer.heartbeat()
         link.wait_vehicle(2.0)
         seen = []
-        t = threading.Thread(target=lambda: seen.extend(_serve_commands(peer, [None, None, 0], 5)))
+        answers = [None, None, MavResult.ACCEPTED]
+        t = threading.Thread(target=lambda: seen.extend(_serve_commands(peer, answers, 5)))
         t.start()
-        ack = link.command_long(400, (1.0,), "arm", timeout_s=1.0, retries=3)
+        ack = link.command_long(MavCmd.COMPONENT_ARM_DISARM, (1.0,), "arm", timeout_s=1.0,
+                                retries=3)
         t.join()
         peer.close()
-    assert ack.result == 0
+    assert ack.result == MavResult.ACCEPTED
     assert [m.confirmation for m in seen] == [0, 1, 2]
-    assert all(m.command == 400 and m.param1 == 1.0 for m in seen)
+    assert all(m.command == MavCmd.COMPONENT_ARM_DISARM and m.param1 == 1.0 for m in seen)
 
 
 def test_refused_command_raises_with_the_result_name():
@@ -82,10 +88,10 @@ def test_refused_command_raises_with_the_result_name():
         peer = Peer(f"udpout://127.0.0.1:{port}")
         peer.heartbeat()
         link.wait_vehicle(2.0)
-        t = threading.Thread(target=lambda: _serve_commands(peer, [4], 5))
+        t = threading.Thread(target=lambda: _serve_commands(peer, [MavResult.FAILED], 5))
         t.start()
         with pytest.raises(CommandRefused, match=r"arm refused.*FAILED") as info:
-            link.command_long(400, (1.0,), "arm", timeout_s=1.0)
+            link.command_long(MavCmd.COMPONENT_ARM_DISARM, (1.0,), "arm", timeout_s=1.0)
         t.join()
         peer.close()
     assert info.value.exit_code == 2
@@ -100,14 +106,14 @@ def _in_progress_then(peer, final, count, period_s, duration_s):
     end = _time.monotonic() + duration_s
     sent = 0
     while m is not None and _time.monotonic() < end and (final is None or sent < count):
-        peer.conn.mav.command_ack_send(m.command, 5)  # MAV_RESULT_IN_PROGRESS
+        peer.conn.mav.command_ack_send(m.command, MavResult.IN_PROGRESS)
         sent += 1
         _time.sleep(period_s)
     if m is not None and final is not None:
         peer.conn.mav.command_ack_send(m.command, final)
 
 
-@pytest.mark.parametrize("final", [0, None])
+@pytest.mark.parametrize("final", [MavResult.ACCEPTED, None])
 def test_in_progress_keeps_a_command_open_but_never_past_its_deadline(final):
     import threading
 
@@ -120,13 +126,13 @@ def test_in_progress_keeps_a_command_open_but_never_past_its_deadline(final):
         t = threading.Thread(target=_in_progress_then, args=(peer, final, 12, 0.1, 4.0))
         t.start()
         start = link.clock.now_s()
-        if final == 0:
-            ack = link.command_long(400, (1.0,), "arm", timeout_s=1.0, deadline_s=8.0)
-            assert ack.result == 0 and link.clock.now_s() - start > 4.0
+        if final == MavResult.ACCEPTED:
+            ack = link.command_long(ARM, (1.0,), "arm", timeout_s=1.0, deadline_s=8.0)
+            assert ack.result == MavResult.ACCEPTED and link.clock.now_s() - start > 4.0
         else:
             with pytest.raises(LinkTimeout, match=r"no final COMMAND_ACK for arm .* within "
                                r"its 8 s deadline: the vehicle answered IN_PROGRESS"):
-                link.command_long(400, (1.0,), "arm", timeout_s=1.0, deadline_s=8.0)
+                link.command_long(ARM, (1.0,), "arm", timeout_s=1.0, deadline_s=8.0)
             assert 8.0 <= link.clock.now_s() - start < 9.5
         t.join()
         peer.close()

@@ -9,12 +9,22 @@ from pymavlink import mavutil
 from gcs.clock import Clock
 from gcs.link import Link, LinkConfig
 from gcs.mission import (
-    MAV_CMD_DO_CHANGE_SPEED,
-    MAV_CMD_NAV_WAYPOINT,
     GeoOrigin,
     MissionClient,
     compare_missions,
     plan_to_mission,
+)
+from mavio.protocol import (
+    MavAutopilot,
+    MavCmd,
+    MavComponent,
+    MavFrame,
+    MavMissionResult,
+    MavMissionType,
+    MavModeFlag,
+    MavState,
+    MavType,
+    Px4Mode,
 )
 from mavio.relay import FaultRelay, Faults
 from planner import lgl
@@ -49,8 +59,8 @@ def test_geo_mapping_round_trips_to_a_millimetre():
 
 def test_straight_plan_becomes_two_waypoints_with_the_mean_speed(paper2_line):
     items = plan_to_mission(paper2_line, ORIGIN)
-    assert [i.command for i in items] == [MAV_CMD_NAV_WAYPOINT, MAV_CMD_DO_CHANGE_SPEED,
-                                          MAV_CMD_NAV_WAYPOINT]
+    assert [i.command for i in items] == [MavCmd.NAV_WAYPOINT, MavCmd.DO_CHANGE_SPEED,
+                                          MavCmd.NAV_WAYPOINT]
     assert [i.seq for i in items] == [0, 1, 2]
     assert items[1].param2 == pytest.approx(50.0 / paper2_line.tf_s, abs=1e-3)
     end = ORIGIN.to_local(items[2].x, items[2].y, items[2].z)
@@ -60,7 +70,7 @@ def test_straight_plan_becomes_two_waypoints_with_the_mean_speed(paper2_line):
 def test_downsampled_path_stays_within_tolerance_of_the_plan():
     plan = _l_shaped_plan()
     items = plan_to_mission(plan, ORIGIN, tolerance_m=0.2)
-    wps = [ORIGIN.to_local(i.x, i.y, i.z) for i in items if i.command == MAV_CMD_NAV_WAYPOINT]
+    wps = [ORIGIN.to_local(i.x, i.y, i.z) for i in items if i.command == MavCmd.NAV_WAYPOINT]
     assert 3 <= len(wps) < 40
     wps = np.array(wps)
     dense = plan.position_ned_m(np.linspace(0, plan.tf_s, 2000))
@@ -80,7 +90,7 @@ def _seg_dist(p, a, b):
 
 def test_ardupilot_missions_lead_with_home():
     items = plan_to_mission(_l_shaped_plan(), ORIGIN, autopilot="ardupilot")
-    assert items[0].seq == 0 and items[0].frame == 0 and items[0].z == 0.0
+    assert items[0].seq == 0 and items[0].frame == MavFrame.GLOBAL and items[0].z == 0.0
 
 
 def test_compare_names_every_difference():
@@ -132,28 +142,34 @@ def test_an_ack_before_the_last_item_is_not_taken_for_the_end_of_the_upload():
     got: list[int] = []
     with Link(LinkConfig(f"udpin://127.0.0.1:{gcs_port}")) as link:
         vehicle = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}",
-                                             source_system=1, source_component=1)
+                                             source_system=1,
+                                             source_component=MavComponent.AUTOPILOT1)
         stop = threading.Event()
 
         def fly() -> None:
             while not stop.is_set():
-                vehicle.mav.heartbeat_send(2, 12, 0, 0, 3)  # quadrotor, PX4, standby
+                vehicle.mav.heartbeat_send(MavType.QUADROTOR, MavAutopilot.PX4,
+                                           MavModeFlag.CUSTOM_MODE_ENABLED, Px4Mode.POSCTL,
+                                           MavState.STANDBY)
                 msg = vehicle.recv_match(type=["MISSION_COUNT", "MISSION_ITEM_INT"],
                                          blocking=True, timeout=0.2)
                 if msg is None:
                     continue
                 if msg.get_type() == "MISSION_COUNT":
-                    vehicle.mav.mission_request_int_send(255, 0, 0, 0)
+                    vehicle.mav.mission_request_int_send(255, 0, 0, MavMissionType.MISSION)
                     continue
                 if msg.seq in got:
                     continue
                 got.append(msg.seq)
-                if msg.seq == 0:
-                    vehicle.mav.mission_ack_send(255, 0, 0, 0)  # the stale one
+                if msg.seq == 0:  # the stale ACK
+                    vehicle.mav.mission_ack_send(255, 0, MavMissionResult.ACCEPTED,
+                                                 MavMissionType.MISSION)
                 if msg.seq + 1 < len(items):
-                    vehicle.mav.mission_request_int_send(255, 0, msg.seq + 1, 0)
+                    vehicle.mav.mission_request_int_send(255, 0, msg.seq + 1,
+                                                         MavMissionType.MISSION)
                 else:
-                    vehicle.mav.mission_ack_send(255, 0, 0, 0)
+                    vehicle.mav.mission_ack_send(255, 0, MavMissionResult.ACCEPTED,
+                                                 MavMissionType.MISSION)
 
         thread = threading.Thread(target=fly, daemon=True)
         thread.start()

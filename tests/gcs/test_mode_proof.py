@@ -14,29 +14,30 @@ import pytest
 
 from gcs.flight import FlightConfig, _Flight
 from gcs.link import Link, LinkConfig, LinkTimeout
-from gcs.telemetry import PX4_HOLD, PX4_OFFBOARD, Autopilot
+from gcs.telemetry import Autopilot
+from mavio.protocol import MavCmd, MavModeFlag, MavResult, Px4Mode
 from planner.plan import load_plan
 from tests.gcs.conftest import Peer, free_udp_port
 
-DO_SET_MODE = 176
 PLAN = Path(__file__).resolve().parents[1] / "sitl" / "data" / "helion_paper2.json"
 
 
 def _vehicle(peer: Peer, show_from: int, stop: threading.Event) -> int:
     commands = 0
-    mode = PX4_HOLD
+    mode = Px4Mode.HOLD
     next_beat = 0.0
     while not stop.is_set():
         now = time.monotonic()
         if now >= next_beat:
-            peer.heartbeat(autopilot=12, custom_mode=mode, base_mode=1 | 128)
+            peer.heartbeat(custom_mode=mode,
+                           base_mode=MavModeFlag.CUSTOM_MODE_ENABLED | MavModeFlag.SAFETY_ARMED)
             next_beat = now + 0.2
         m = peer.pump(0.02, until=lambda m: m.get_type() == "COMMAND_LONG")
-        if m is not None and m.command == DO_SET_MODE:
+        if m is not None and m.command == MavCmd.DO_SET_MODE:
             commands += 1
-            peer.conn.mav.command_ack_send(DO_SET_MODE, 0)
+            peer.conn.mav.command_ack_send(MavCmd.DO_SET_MODE, MavResult.ACCEPTED)
             if commands >= show_from:
-                mode = PX4_OFFBOARD
+                mode = Px4Mode.OFFBOARD
     return commands
 
 
@@ -57,10 +58,10 @@ def test_a_mode_whose_heartbeat_proof_does_not_come_is_commanded_once_more(show_
                              link, None)
             flight.autopilot = Autopilot.PX4
             if show_from == 2:  # the second command brings the proof
-                assert flight.set_mode(PX4_OFFBOARD).custom_mode == PX4_OFFBOARD
+                assert flight.set_mode(Px4Mode.OFFBOARD).custom_mode == Px4Mode.OFFBOARD
             else:
                 with pytest.raises(LinkTimeout, match="HEARTBEAT showing mode OFFBOARD"):
-                    flight.set_mode(PX4_OFFBOARD)
+                    flight.set_mode(Px4Mode.OFFBOARD)
         finally:
             stop.set()
             th.join(5.0)

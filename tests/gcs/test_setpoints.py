@@ -2,13 +2,17 @@ import numpy as np
 import pytest
 
 from gcs.setpoints import (
-    MASK_POSITION_YAW,
-    MASK_TRAJECTORY,
-    PositionTargetIgnore,
     origin_offset_ned_m,
     sample_plan,
     sample_times_s,
     set_position_target_args,
+)
+from mavio.protocol import (
+    MASK_POSITION_YAW,
+    MASK_TRAJECTORY,
+    MavComponent,
+    MavFrame,
+    PositionTargetIgnore,
 )
 from planner import lgl
 from planner.kinematics import straight_line_plan
@@ -157,7 +161,7 @@ def test_position_yaw_mask_ignores_velocity_acceleration_and_yaw_rate():
 def test_setpoint_encodes_to_mavlink_bytes_that_decode_back(paper2_line):
     from pymavlink.dialects.v20 import common
 
-    mav = common.MAVLink(None, srcSystem=255, srcComponent=190)
+    mav = common.MAVLink(None, srcSystem=255, srcComponent=MavComponent.MISSIONPLANNER)
     stream = sample_plan(paper2_line, 50.0)
     sp = stream[300]
     for setpoint in (sp, stream.final_hold):
@@ -166,7 +170,7 @@ def test_setpoint_encodes_to_mavlink_bytes_that_decode_back(paper2_line):
         buf = msg.pack(mav)
         decoded = common.MAVLink(None).decode(bytearray(buf))
         assert decoded.type_mask == setpoint.type_mask
-        assert decoded.coordinate_frame == 1
+        assert decoded.coordinate_frame == MavFrame.LOCAL_NED
         assert decoded.x == pytest.approx(setpoint.north_m, abs=1e-5)
         assert decoded.vx == pytest.approx(setpoint.north_m_s, abs=1e-6)
         assert decoded.afx == pytest.approx(setpoint.north_m_s2, abs=1e-6)

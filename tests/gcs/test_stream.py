@@ -5,8 +5,14 @@ import pytest
 
 from gcs.clock import Clock
 from gcs.link import Link, LinkConfig
-from gcs.setpoints import MASK_POSITION_YAW, MASK_TRAJECTORY, sample_plan
+from gcs.setpoints import sample_plan
 from gcs.stream import SetpointStreamer
+from mavio.protocol import (
+    MASK_POSITION_YAW,
+    MASK_TRAJECTORY,
+    MavComponent,
+    MavFrame,
+)
 from planner.kinematics import straight_line_plan
 from tests.gcs.conftest import Peer, free_udp_port
 
@@ -48,7 +54,8 @@ def test_stream_sends_every_sample_once_in_order_then_holds_the_end(speed):
     assert tail, "no hold after the stream"
     assert all(m.type_mask == int(MASK_POSITION_YAW) for m in tail)
     assert all(abs(m.x - stream.position_ned_m[-1, 0]) < 1e-5 for m in tail)
-    assert all(m.target_system == 1 and m.target_component == 1 and m.coordinate_frame == 1
+    assert all(m.target_system == 1 and m.target_component == MavComponent.AUTOPILOT1
+               and m.coordinate_frame == MavFrame.LOCAL_NED
                for m in sps)
 
 

@@ -15,6 +15,22 @@ from mcap.reader import make_reader
 from pymavlink.dialects.v20 import common as mavlink2
 
 from logs.recorder import FlightRecorder, RecorderClosedError
+from logs.topics import LOG_LEVELS
+from mavio.protocol import (
+    IGNORE_ACCELERATION,
+    IGNORE_VELOCITY,
+    MASK_POSITION_YAW,
+    NO_CUSTOM_MODE,
+    NO_MODE_FLAGS,
+    MavAutopilot,
+    MavFrame,
+    MavModeFlag,
+    MavSeverity,
+    MavState,
+    MavType,
+    PositionTargetIgnore,
+    Px4Mode,
+)
 from planner.plan import Plan, plan_from_dict
 
 WELL_KNOWN = {
@@ -24,6 +40,10 @@ WELL_KNOWN = {
     "/vehicle/pose": "foxglove.PoseInFrame",
     "/events": "foxglove.Log",
 }
+
+# position only: velocity, acceleration (as a force too), yaw and yaw rate ignored
+POSITION_ONLY = (IGNORE_VELOCITY | IGNORE_ACCELERATION | PositionTargetIgnore.FORCE_SET
+                 | PositionTargetIgnore.YAW | PositionTargetIgnore.YAW_RATE)
 
 
 def _strict_json(data: bytes) -> Any:
@@ -139,7 +159,8 @@ def test_nan_fields_become_null(tmp_path: Path) -> None:
     path = tmp_path / "nan.mcap"
     nan = float("nan")
     sp = mavlink2.MAVLink_set_position_target_local_ned_message(
-        5, 1, 1, 1, 0b1111_1111_1000, 1.0, 2.0, 3.0, nan, nan, nan, nan, nan, nan, nan, nan)
+        5, 1, 1, MavFrame.LOCAL_NED, POSITION_ONLY, 1.0, 2.0, 3.0, nan, nan, nan, nan, nan, nan,
+        nan, nan)
     sp.pack(mavlink2.MAVLink(None, srcSystem=255))
     with FlightRecorder(path) as rec:
         rec.mavlink(sp, "tx")
@@ -148,7 +169,7 @@ def test_nan_fields_become_null(tmp_path: Path) -> None:
     rows = _file_order(path)
     setpoint = next(_strict_json(m.data) for t, _, m in rows if t == "/setpoint")
     assert setpoint["vx"] is None and setpoint["yaw"] is None and setpoint["x"] == 1.0
-    assert setpoint["type_mask"] == 0b1111_1111_1000
+    assert setpoint["type_mask"] == POSITION_ONLY
     err = next(_strict_json(m.data) for t, _, m in rows if t == "/tracking_error")
     assert err["error_ned_m"] == [None, 0.5, None] and err["error_norm_m"] is None
     truth = next(_strict_json(m.data) for t, _, m in rows if t == "/sitl/truth")
@@ -178,7 +199,7 @@ def test_messages_without_vehicle_time_get_the_vehicle_clock_estimate(tmp_path: 
         lp.pack(veh)
         rec.mavlink(lp, "rx", log_time_ns=t0)
         sp = mavlink2.MAVLink_set_position_target_local_ned_message(
-            0, 1, 1, 1, 2552, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+            0, 1, 1, MavFrame.LOCAL_NED, MASK_POSITION_YAW, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
         sp.pack(gcs)
         rec.mavlink(sp, "tx", log_time_ns=t0 + 250_000_000)
     setpoint = next(m for t, _, m in _file_order(path) if t == "/setpoint")
@@ -189,23 +210,29 @@ def test_mode_changes_are_written_once_per_change(tmp_path: Path) -> None:
     path = tmp_path / "modes.mcap"
     veh = mavlink2.MAVLink(None, srcSystem=1)
     gcs = mavlink2.MAVLink(None, srcSystem=255)
-    sequence = [(1, 3 << 16)] * 3 + [(129, 3 << 16)] * 2 + [(129, 6 << 16)] * 4
+    armed = MavModeFlag.CUSTOM_MODE_ENABLED | MavModeFlag.SAFETY_ARMED
+    sequence = [(MavModeFlag.CUSTOM_MODE_ENABLED, Px4Mode.POSCTL)] * 3 + \
+        [(armed, Px4Mode.POSCTL)] * 2 + [(armed, Px4Mode.OFFBOARD)] * 4
     with FlightRecorder(path) as rec:
         for base, custom in sequence:
-            hb = mavlink2.MAVLink_heartbeat_message(2, 12, base, custom, 4, 3)
+            hb = mavlink2.MAVLink_heartbeat_message(MavType.QUADROTOR, MavAutopilot.PX4, base,
+                                                    custom,
+                                                    MavState.ACTIVE, 3)
             hb.pack(veh)
             rec.mavlink(hb, "rx")
-            own = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)  # the GCS's own
+            own = mavlink2.MAVLink_heartbeat_message(MavType.GCS, MavAutopilot.INVALID,
+                                                     NO_MODE_FLAGS,
+                                                     NO_CUSTOM_MODE, MavState.UNINIT, 3)
             own.pack(gcs)
             rec.mavlink(own, "rx")
-        st = mavlink2.MAVLink_statustext_message(4, b"low battery")
+        st = mavlink2.MAVLink_statustext_message(MavSeverity.WARNING, b"low battery")
         st.pack(veh)
         rec.mavlink(st, "rx")
     rows = _file_order(path)
     modes = [_strict_json(m.data)["text"] for t, _, m in rows if t == "/vehicle/mode"]
     assert modes == ["POSCTL disarmed", "POSCTL armed", "OFFBOARD armed"]
     log = next(_strict_json(m.data) for t, _, m in rows if t == "/events")
-    assert (log["level"], log["message"]) == (3, "low battery")  # WARNING
+    assert (log["level"], log["message"]) == (LOG_LEVELS["warning"], "low battery")
 
 
 def test_threads_share_one_recorder(tmp_path: Path) -> None:
@@ -269,7 +296,9 @@ def test_bad_data_and_unpacked_messages_are_still_recorded_raw(tmp_path: Path) -
     path = tmp_path / "raw.mcap"
     with FlightRecorder(path) as rec:
         rec.mavlink(mavlink2.MAVLink_bad_data(bytearray(b"\xfd\x01garbage"), "bad crc"), "rx")
-        never_sent = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
+        never_sent = mavlink2.MAVLink_heartbeat_message(MavType.GCS, MavAutopilot.INVALID,
+                                                        NO_MODE_FLAGS, NO_CUSTOM_MODE,
+                                                        MavState.UNINIT, 3)
         rec.mavlink(never_sent, "tx")
     raws = [_strict_json(m.data) for t, _, m in _file_order(path) if t == "/mavlink/raw"]
     assert [(r["name"], r["msgid"]) for r in raws] == [("BAD_DATA", -1), ("HEARTBEAT", 0)]

@@ -17,6 +17,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 from logs import synthetic
 from logs.recorder import FlightRecorder
 from logs.replay import replay
+from mavio.protocol import (
+    MASK_POSITION_YAW,
+    MASK_TRAJECTORY,
+    MavFrame,
+)
 from mintraj import cli
 from planner.plan import Plan, plan_from_dict
 
@@ -147,7 +152,7 @@ def test_reference_samples_align_the_plan_when_the_stream_holds_before_and_after
             if item.message.get_type() == "LOCAL_POSITION_NED" and holding:
                 p = start if tp < 0 else end
                 hold = mavlink2.MAVLink_set_position_target_local_ned_message(
-                    0, 1, 1, 1, 2552, *p, 0, 0, 0, 0, 0, 0, 0, 0)
+                    0, 1, 1, MavFrame.LOCAL_NED, MASK_POSITION_YAW, *p, 0, 0, 0, 0, 0, 0, 0, 0)
                 hold.pack(gcs)
                 rec.mavlink(hold, "tx", log_time_ns=log_ns)
                 t_ref = 0.0 if tp < 0 else plan.tf_s
@@ -275,7 +280,8 @@ def test_a_stream_led_by_the_link_delay_replays_without_a_false_offset(
                 p = plan.position_ned_m(tp)[0] + np.asarray(origin)
                 v, a = plan.position_ned_m(tp, 1)[0], plan.position_ned_m(tp, 2)[0]
                 msg = mavlink2.MAVLink_set_position_target_local_ned_message(
-                    msg.time_boot_ms, 1, 1, 1, 0, *p, *v, *a, 0.0, 0.0)
+                    msg.time_boot_ms, 1, 1, MavFrame.LOCAL_NED, MASK_TRAJECTORY, *p, *v, *a,
+                    0.0, 0.0)
                 msg.pack(gcs)
                 rec.reference(tp, p, v, a, 0.0, item.vehicle_time_s, log_time_ns=log_ns,
                               lead_s=lead_s)

@@ -15,6 +15,7 @@ from typing import Any
 os.environ.setdefault("MAVLINK20", "1")
 
 from mavio.connection import open_connection
+from mavio.protocol import MavCmd, MavComponent, MavResult, set_mode_params
 from sitl import Sitl, SitlConfig
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -84,24 +85,28 @@ def wait_for(conn: Any, kind: str | list[str], timeout_s: float,
             return msg
 
 
-def command(conn: Any, cmd: int, *params: float, timeout_s: float = 5.0) -> int:
+def command(conn: Any, cmd: int, *params: float, timeout_s: float = 5.0) -> MavResult:
     """COMMAND_LONG and its COMMAND_ACK's result."""
     p = list(params) + [0.0] * (7 - len(params))
-    conn.mav.command_long_send(1, 1, cmd, 0, *p)
+    conn.mav.command_long_send(1, MavComponent.AUTOPILOT1, cmd, 0, *p)
     ack = wait_for(conn, "COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
-    return int(ack.result)
+    return MavResult(ack.result)
+
+
+def set_mode(conn: Any, mode: int, ardupilot: bool = False, timeout_s: float = 5.0
+             ) -> MavResult:
+    """MAV_CMD_DO_SET_MODE to a PX4 (or ArduCopter) custom mode, and its result."""
+    return command(conn, MavCmd.DO_SET_MODE, *set_mode_params(ardupilot, mode),
+                   timeout_s=timeout_s)
 
 
 def heartbeat_mode(conn: Any, timeout_s: float,
                    condition: Callable[[Any], bool]) -> Any:
     return wait_for(conn, "HEARTBEAT", timeout_s,
-                    lambda m: m.get_srcComponent() == 1 and condition(m))
+                    lambda m: m.get_srcComponent() == MavComponent.AUTOPILOT1
+                    and condition(m))
 
 
-PX4_OFFBOARD = 6 << 16
-PX4_HOLD = (4 << 16) | (3 << 24)
-PX4_MISSION = (4 << 16) | (4 << 24)
-POSITION_ONLY_MASK = 0b0000_1001_1111_1000  # 2552: position + yaw (MAVSDK set_position_ned)
 
 
 def latest(conn: Any, kind: str, timeout_s: float = 5.0) -> Any:

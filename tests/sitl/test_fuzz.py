@@ -11,12 +11,21 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mavio.protocol import (
+    MASK_POSITION_YAW,
+    MavCmd,
+    MavComponent,
+    MavFrame,
+    MavMissionType,
+    MavParamType,
+    MavResult,
+    Px4Mode,
+)
 from tests.sitl.helpers import (
-    POSITION_ONLY_MASK,
-    PX4_OFFBOARD,
     command,
     heartbeat_mode,
     latest,
+    set_mode,
     sitl_thread,
     wait_for,
 )
@@ -61,7 +70,8 @@ def _valid_but_absurd(mav: mavlink.MAVLink, rng: np.random.Generator) -> bytes:
                                           int(rng.integers(0, 256)), int(rng.integers(0, 65536)),
                                           0, 1, f(), f(), f(), f(),
                                           int(rng.integers(-2**31, 2**31)),
-                                          int(rng.integers(-2**31, 2**31)), f(), 0)
+                                          int(rng.integers(-2**31, 2**31)), f(),
+                                          MavMissionType.MISSION)
     elif kind == 6:
         msg = mav.param_request_read_encode(target, 1, b"\xff" * 16, int(rng.integers(-5, 40)))
     elif kind == 7:
@@ -75,7 +85,7 @@ def _valid_but_absurd(mav: mavlink.MAVLink, rng: np.random.Generator) -> bytes:
 
 def bad_datagrams(count: int, seed: int = 7) -> list[bytes]:
     rng = np.random.default_rng(seed)
-    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=MavComponent.MISSIONPLANNER)
     out = []
     for i in range(count):
         kind = i % 5
@@ -138,24 +148,26 @@ def test_12000_bad_datagrams_then_the_vehicle_still_flies() -> None:
                 assert part is None or np.all(np.isfinite(part))
 
         # Now fly it: whatever the fuzz did, get it back to a known state first.
-        command(gcs, 400, 0.0, 21196.0)  # force disarm
+        command(gcs, MavCmd.COMPONENT_ARM_DISARM, 0.0, 21196.0)  # force disarm
         for name, value in (("COM_OF_LOSS_T", 1.0), ("MIS_TAKEOFF_ALT", 3.0)):
-            gcs.mav.param_set_send(1, 1, name.encode(), value, 9)
+            gcs.mav.param_set_send(1, 1, name.encode(), value, MavParamType.REAL32)
             wait_for(gcs, "PARAM_VALUE", 5.0, lambda m, n=name: m.param_id == n)
         wait_for(gcs, "LOCAL_POSITION_NED", 30.0, lambda m: m.z > -0.05)
-        assert command(gcs, 176, 1, 4, 3) == 0
-        assert command(gcs, 400, 1.0) == 0
-        assert command(gcs, 22, *([math.nan] * 7)) == 0
+        assert set_mode(gcs, Px4Mode.HOLD) == MavResult.ACCEPTED
+        assert command(gcs, MavCmd.COMPONENT_ARM_DISARM, 1.0) == MavResult.ACCEPTED
+        assert command(gcs, MavCmd.NAV_TAKEOFF, *([math.nan] * 7)) == MavResult.ACCEPTED
         wait_for(gcs, "LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.8)
         for _ in range(5):
-            gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, POSITION_ONLY_MASK, 3.0,
+            gcs.mav.set_position_target_local_ned_send(0, 1, 1, MavFrame.LOCAL_NED,
+                                                       MASK_POSITION_YAW, 3.0,
                                                        -2.0, -4.0, 0, 0, 0, 0, 0, 0, 0, 0)
-        assert command(gcs, 176, 1, 6, 0) == 0
-        heartbeat_mode(gcs, 5.0, lambda m: m.custom_mode == PX4_OFFBOARD)
+        assert set_mode(gcs, Px4Mode.OFFBOARD) == MavResult.ACCEPTED
+        heartbeat_mode(gcs, 5.0, lambda m: m.custom_mode == Px4Mode.OFFBOARD)
         end = time.monotonic() + 30.0
         arrived = False
         while time.monotonic() < end and not arrived:
-            gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, POSITION_ONLY_MASK, 3.0,
+            gcs.mav.set_position_target_local_ned_send(0, 1, 1, MavFrame.LOCAL_NED,
+                                                       MASK_POSITION_YAW, 3.0,
                                                        -2.0, -4.0, 0, 0, 0, 0, 0, 0, 0, 0)
             m = latest(gcs, "LOCAL_POSITION_NED")
             arrived = math.dist((m.x, m.y, m.z), (3.0, -2.0, -4.0)) < 0.2
@@ -201,6 +213,8 @@ def test_a_flood_from_2000_source_ports_keeps_the_peer_list_bounded_and_the_cloc
         t1_ms = latest(gcs, "ATTITUDE").time_boot_ms
         assert t1_ms > t0_ms
         for _ in range(5):
-            gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, POSITION_ONLY_MASK, 0, 0, 0,
+            gcs.mav.set_position_target_local_ned_send(0, 1, 1, MavFrame.LOCAL_NED,
+                                                       MASK_POSITION_YAW, 0, 0, 0,
                                                        0, 0, 0, 0, 0, 0, 0, 0)
-        assert command(gcs, 176, 1, 6, 0) == 0  # OFFBOARD: it still takes commands
+        # OFFBOARD: it still takes commands
+        assert set_mode(gcs, Px4Mode.OFFBOARD) == MavResult.ACCEPTED

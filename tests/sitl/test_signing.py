@@ -12,6 +12,12 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavio.connection import open_connection
+from mavio.protocol import (
+    MavCmd,
+    MavComponent,
+    MavModeFlag,
+    MavResult,
+)
 from mavio.signing import (
     _ONE_MINUTE_TICKS,
     enable_signing,
@@ -25,27 +31,26 @@ from tests.sitl.helpers import free_udp_port, wait_for
 
 KEY = key_from_passphrase("mintraj sitl test key")
 WRONG = key_from_passphrase("not the key")
-REQUEST_MESSAGE = 512
 
 
 def _signed_command(key: bytes, timestamp: int | None = None) -> bytes:
-    """A REQUEST_MESSAGE(AUTOPILOT_VERSION) from GCS 255/190, link 0, signed with ``key``."""
-    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    """A MavCmd.REQUEST_MESSAGE(AUTOPILOT_VERSION) from GCS 255/190, link 0, signed with ``key``."""
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=MavComponent.MISSIONPLANNER)
     enable_signing_mav(mav, key)
     if timestamp is not None:
         mav.signing.timestamp = timestamp
-    return bytes(mav.command_long_encode(1, 1, REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
+    return bytes(mav.command_long_encode(1, 1, MavCmd.REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
                  .pack(mav))
 
 
 def _unsigned_command() -> bytes:
-    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
-    return bytes(mav.command_long_encode(1, 1, REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=MavComponent.MISSIONPLANNER)
+    return bytes(mav.command_long_encode(1, 1, MavCmd.REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
                  .pack(mav))
 
 
 def _acks_after(gcs, raw: socket.socket, port: int, datagram: bytes, wait_s: float = 1.0) -> int:  # type: ignore[no-untyped-def]
-    """How many COMMAND_ACKs for REQUEST_MESSAGE come back after sending ``datagram``."""
+    """How many COMMAND_ACKs for MavCmd.REQUEST_MESSAGE come back after sending ``datagram``."""
     while gcs.recv_match(blocking=False) is not None:
         pass
     raw.sendto(datagram, ("127.0.0.1", port))
@@ -53,7 +58,7 @@ def _acks_after(gcs, raw: socket.socket, port: int, datagram: bytes, wait_s: flo
     end = time.monotonic() + wait_s
     while time.monotonic() < end:
         m = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
-        if m is not None and m.command == REQUEST_MESSAGE:
+        if m is not None and m.command == MavCmd.REQUEST_MESSAGE:
             count += 1
     return count
 
@@ -73,12 +78,15 @@ def test_signed_vehicle_rejects_bad_packets_and_survives_a_forged_future_stamp()
         genuine = _signed_command(KEY)
         assert _acks_after(gcs, raw, sim.port, genuine) == 1
         assert _acks_after(gcs, raw, sim.port, genuine) == 0, "a replay was accepted"
-        assert _acks_after(gcs, raw, sim.port, _unsigned_command()) == 0, "unsigned accepted"
-        assert _acks_after(gcs, raw, sim.port, _signed_command(WRONG)) == 0, "wrong key accepted"
+        assert _acks_after(gcs, raw, sim.port,
+                           _unsigned_command()) == MavResult.ACCEPTED, "unsigned accepted"
+        assert _acks_after(gcs, raw, sim.port,
+                           _signed_command(WRONG)) == MavResult.ACCEPTED, "wrong key accepted"
         # A forgery stamped ten minutes ahead, on the genuine stream's (link, sys, comp).
         future = now_ticks() + 10 * _ONE_MINUTE_TICKS
-        assert _acks_after(gcs, raw, sim.port, _signed_command(WRONG, future)) == 0
-        assert _acks_after(gcs, raw, sim.port, _signed_command(KEY)) == 1, \
+        assert _acks_after(gcs, raw, sim.port, _signed_command(WRONG, future)) == MavResult.ACCEPTED
+        assert _acks_after(gcs, raw, sim.port,
+                           _signed_command(KEY)) == MavResult.TEMPORARILY_REJECTED, \
             "genuine traffic locked out after a forged future-stamped packet"
         assert sim.autopilot.counters["bad_data"] >= 4
     finally:
@@ -90,7 +98,7 @@ def test_signed_vehicle_rejects_bad_packets_and_survives_a_forged_future_stamp()
 def test_stock_pymavlink_check_would_be_locked_out_by_the_same_forgery() -> None:
     """The defect this guards against is real in the installed pymavlink (so the test above
     can fail): its own check stores the forged timestamp before verifying the HMAC."""
-    stock = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    stock = mavlink.MAVLink(None, srcSystem=1, srcComponent=MavComponent.AUTOPILOT1)
     stock.robust_parsing = True
     stock.signing.secret_key = KEY
     stock.signing.timestamp = now_ticks()
@@ -115,7 +123,7 @@ def test_the_gate_before_the_parser_keeps_everything_the_parser_would_accept(
     """``holds_a_fresh_signed_frame`` runs before pymavlink's parser on a signed vehicle, so
     what it turns away is never parsed: it must pass every datagram from which the parser
     would take a message, and (short of forging an HMAC) turn away every other."""
-    vehicle = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    vehicle = mavlink.MAVLink(None, srcSystem=1, srcComponent=MavComponent.AUTOPILOT1)
     vehicle.robust_parsing = True
     enable_signing_mav(vehicle, KEY)
     seen = _signed_command(KEY)
@@ -137,9 +145,10 @@ def test_the_gate_before_the_parser_keeps_everything_the_parser_would_accept(
 
 def _signed_arm(key: bytes, arm: bool) -> bytes:
     """A signed COMPONENT_ARM_DISARM from GCS 255/190, link 0, stamped now."""
-    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=MavComponent.MISSIONPLANNER)
     enable_signing_mav(mav, key)
-    return bytes(mav.command_long_encode(1, 1, 400, 0, 1.0 if arm else 0.0, 0, 0, 0, 0, 0, 0)
+    return bytes(mav.command_long_encode(1, 1, MavCmd.COMPONENT_ARM_DISARM, 0, 1.0 if arm else 0.0,
+                                         0, 0, 0, 0, 0, 0)
                  .pack(mav))
 
 
@@ -152,9 +161,9 @@ def _armed_after(gcs, raw: socket.socket, port: int, datagram: bytes) -> tuple[i
     end = time.monotonic() + 1.0
     while time.monotonic() < end:
         m = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
-        acks += m is not None and m.command == 400
-    hb = wait_for(gcs, "HEARTBEAT", 5.0, lambda m: m.get_srcComponent() == 1)
-    return acks, bool(hb.base_mode & 128)
+        acks += m is not None and m.command == MavCmd.COMPONENT_ARM_DISARM
+    hb = wait_for(gcs, "HEARTBEAT", 5.0, lambda m: m.get_srcComponent() == MavComponent.AUTOPILOT1)
+    return acks, bool(hb.base_mode & MavModeFlag.SAFETY_ARMED)
 
 
 @pytest.mark.timeout(90)

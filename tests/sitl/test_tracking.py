@@ -9,13 +9,28 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mavio.protocol import (
+    MASK_POSITION_YAW,
+    MavCmd,
+    MavFrame,
+    MavResult,
+    PositionTargetIgnore,
+    Px4Mode,
+)
 from planner.kinematics import straight_line_plan
 from planner.plan import load_plan
 from sitl.environment import EnvironmentConfig
 from sitl.helion_vehicle import make_helion
 from sitl.tracking import plan_reference, track_plan
 from sitl.vehicles import make_quadrotor
-from tests.sitl.helpers import command, latest, sitl_process, stream_for, wait_for
+from tests.sitl.helpers import (
+    command,
+    latest,
+    set_mode,
+    sitl_process,
+    stream_for,
+    wait_for,
+)
 
 HELION_PLAN = Path(__file__).parent / "data" / "helion_paper2.json"
 
@@ -89,7 +104,7 @@ def _stream_plan(gcs, plan, setpoints, speed: float):  # type: ignore[no-untyped
     times, positions = [], []
     for k in range(len(t_plan)):
         gcs.mav.set_position_target_local_ned_send(
-            0, 1, 1, 1, mask, *pos[k], *vel[k], *acc[k], float(yaw[k]), 0.0)
+            0, 1, 1, MavFrame.LOCAL_NED, mask, *pos[k], *vel[k], *acc[k], float(yaw[k]), 0.0)
         deadline = wall0 + (k + 1) * period_s / speed
         while (left := deadline - time.monotonic()) > 0:
             m = gcs.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=left)
@@ -132,14 +147,16 @@ def test_paper2_flown_over_udp_mavlink_tracks_like_lockstep(vehicle: str) -> Non
         try:
             wait_for(gcs, "HEARTBEAT", 10.0)
             start = plan.position_ned_m(0.0)[0]
-            assert command(gcs, 400, 1.0) == 0
+            assert command(gcs, MavCmd.COMPONENT_ARM_DISARM, 1.0) == MavResult.ACCEPTED
             for _ in range(10):
-                gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, *start, 0, 0, 0,
+                gcs.mav.set_position_target_local_ned_send(0, 1, 1, MavFrame.LOCAL_NED,
+                                                           MASK_POSITION_YAW, *start, 0, 0, 0,
                                                            0, 0, 0, 0.0, 0.0)
-            assert command(gcs, 176, 1, 6, 0) == 0
+            assert set_mode(gcs, Px4Mode.OFFBOARD) == MavResult.ACCEPTED
             # Climb to the start and settle there: 12 s on the vehicle's clock.
             stream_for(gcs, 12.0, lambda: gcs.mav.set_position_target_local_ned_send(
-                0, 1, 1, 1, 2552, *start, 0, 0, 0, 0, 0, 0, 0.0, 0.0), speed)
+                0, 1, 1, MavFrame.LOCAL_NED, MASK_POSITION_YAW, *start, 0, 0, 0, 0, 0, 0, 0.0,
+                0.0), speed)
             here = latest(gcs, "LOCAL_POSITION_NED")
             assert math.dist((here.x, here.y, here.z), start) < 0.1
             times, positions = _stream_plan(gcs, plan, setpoints, speed)
@@ -199,11 +216,12 @@ def test_lockstep_over_udp_runs_as_fast_as_the_stamped_stream_and_tracks_exactly
 
     with sitl_thread(speed=0.0) as (_sim, gcs):
         start = plan.position_ned_m(0.0)[0]
-        assert command(gcs, 400, 1.0) == 0
+        assert command(gcs, MavCmd.COMPONENT_ARM_DISARM, 1.0) == MavResult.ACCEPTED
         t_ms = latest(gcs, "ATTITUDE").time_boot_ms
 
         def send(stamp_ms: int, p, v, a) -> None:  # type: ignore[no-untyped-def]
-            gcs.mav.set_position_target_local_ned_send(stamp_ms, 1, 1, 1, 2048, *p, *v, *a,
+            gcs.mav.set_position_target_local_ned_send(stamp_ms, 1, 1, MavFrame.LOCAL_NED,
+                                                       PositionTargetIgnore.YAW_RATE, *p, *v, *a,
                                                        0.0, 0.0)
 
         samples: list[tuple[int, float, float, float]] = []
@@ -224,7 +242,7 @@ def test_lockstep_over_udp_runs_as_fast_as_the_stamped_stream_and_tracks_exactly
 
         zero = (0.0, 0.0, 0.0)
         send(t_ms + 20, start, zero, zero)
-        assert command(gcs, 176, 1, 6, 0) == 0
+        assert set_mode(gcs, Px4Mode.OFFBOARD) == MavResult.ACCEPTED
         # Without a stream for a second the vehicle ran in real time: read its clock again.
         t_ms = latest(gcs, "ATTITUDE").time_boot_ms + 20
         send(t_ms, start, zero, zero)
