@@ -25,10 +25,12 @@ import struct
 import threading
 from typing import Any
 
+from mavio.protocol import message_id
 from mavio.relay import FaultRelay, Faults, Tap
 
-SYSTEM_TIME, TIMESYNC = 2, 111  # MAVLink common message ids
-STAMPED = (30, 32)  # ATTITUDE, LOCAL_POSITION_NED: uint32 time_boot_ms first in the payload
+CLOCK_TRAFFIC = (message_id("SYSTEM_TIME"), message_id("TIMESYNC"))
+# messages whose payload begins with the vehicle's uint32 time_boot_ms
+STAMPED = (message_id("ATTITUDE"), message_id("LOCAL_POSITION_NED"))
 _V2, _V1 = 0xFD, 0xFE
 
 
@@ -74,7 +76,7 @@ class LockstepFaultRelay(FaultRelay):
             payload = data[head[1]:head[1] + data[1]] + bytes(4)
             stamp = struct.unpack_from("<I", payload)[0]
             self._vehicle_ms = max(self._vehicle_ms, int(stamp))
-        if msgid not in (SYSTEM_TIME, TIMESYNC):
+        if msgid not in CLOCK_TRAFFIC:
             if direction == "to_source":
                 self._link_up = True
             if self._link_up and self._dropped(direction, stats):

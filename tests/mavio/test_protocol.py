@@ -133,6 +133,7 @@ ENTRIES = {e.name: v for entries in pymavlink.enums.values() for v, e in entries
 NAMED_BY_SUFFIX = ("MAV_RESULT", "MAV_MISSION_RESULT", "MAV_CMD", "MAV_FRAME", "MAV_PARAM_TYPE",
                    "MAV_LANDED_STATE", "MAV_MODE_FLAG", "MAV_AUTOPILOT", "MAV_TYPE",
                    "POSITION_TARGET_TYPEMASK", "COPTER_MODE", "MAV_SEVERITY")
+MESSAGES = {cls.msgname for cls in pymavlink.mavlink_map.values()}
 SUFFIXES = {e.name[len(t) + 1:] for t in NAMED_BY_SUFFIX for e in pymavlink.enums[t].values()}
 CONSTANTS = re.compile(r"^(MAV_|MAVLINK_MSG_ID_|POSITION_TARGET_TYPEMASK_|COPTER_MODE_|"
                        r"PX4_CUSTOM_|MISSION_STATE_|GPS_FIX_TYPE_)")
@@ -174,6 +175,14 @@ def _is_number(node: ast.AST) -> bool:
     if isinstance(node, ast.Tuple | ast.List | ast.Set):
         return bool(node.elts) and all(_is_number(e) for e in node.elts)
     return False
+
+
+def _mode_like(node: ast.AST) -> bool:
+    """A number, or a name of a mode or its parts: what PX4's mode packing shifts."""
+    name = node.attr if isinstance(node, ast.Attribute) else getattr(node, "id", "")
+    return _is_number(node) or any(w in name.lower() for w in ("mode", "main", "sub")) or \
+        (isinstance(node, ast.Call) and _mode_like(node.func)) or \
+        (isinstance(node, ast.Call) and any(_mode_like(a) for a in node.args))
 
 
 def _names_enum_field(node: ast.AST) -> bool:
@@ -246,7 +255,7 @@ def _node_findings(node: ast.AST) -> list[str]:
                 any(_is_number(s) for s in (node.left, node.right)):
             return [f"{ast.unparse(node)[:60]}: an enum field's bits by number"]
         if isinstance(node.op, ast.RShift | ast.LShift) and isinstance(node.right, ast.Constant) \
-                and node.right.value in (16, 24):
+                and node.right.value in (16, 24) and _mode_like(node.left):
             return [f"{ast.unparse(node)[:60]}: PX4 custom-mode packing"]
     if isinstance(node, ast.Attribute) and CONSTANTS.match(node.attr) and \
             (node.attr in ENTRIES or node.attr.startswith(("MAVLINK_MSG_ID_", "PX4_CUSTOM_"))):
@@ -261,7 +270,8 @@ def _node_findings(node: ast.AST) -> list[str]:
     if isinstance(node, ast.Assign | ast.AnnAssign):
         return [f"{name} = {ast.unparse(value)[:50]}" for name, value in _assigned(node)
                 if name.lstrip("_").isupper() and _number_table(value)
-                and (SUSPECT_NAME.search(name) or _enum_entry(name, value))]
+                and (SUSPECT_NAME.search(name) or _enum_entry(name, value)
+                     or name.lstrip("_") in MESSAGES)]
     return []
 
 
@@ -282,9 +292,11 @@ def _comment_findings(source: str) -> list[tuple[int, str]]:
         code, hashmark, comment = line.partition("#")
         if not hashmark or not re.search(r"(?<![\w.])\d+(?![\w.])", code):
             continue
+        constant = re.match(r"\s*_?[A-Z][A-Z0-9_, ]*=", code) is not None
         for word in re.findall(r"\b[A-Z][A-Z0-9_]{2,}\b", comment):
             if word in ENTRIES or (word in SUFFIXES and ("_" in word or word in (
-                    "DENIED", "ACCEPTED", "UNSUPPORTED", "FAILED"))):
+                    "DENIED", "ACCEPTED", "UNSUPPORTED", "FAILED"))) or \
+                    (constant and word in MESSAGES):
                 found.append((lineno, f"a number beside the comment {word}"))
                 break
     return found
@@ -314,7 +326,8 @@ def test_the_scan_finds_what_it_looks_for(tmp_path):
              "mav.heartbeat_encode(6, 8, 0, 0, 4)", "armed = hb.base_mode & 128",
              "assert ack.type == 0  # MAV_MISSION_ACCEPTED", "spec = Spec(mav_type=2)",
              "GLOBAL_FRAMES = {0, 3, 5}", "msg = MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3)",
-             "assert command(gcs, 176, 1.0, 6.0) == 0", "def beat(autopilot=12): pass"]
+             "assert command(gcs, 176, 1.0, 6.0) == 0", "def beat(autopilot=12): pass",
+             "SYSTEM_TIME = 2", "STAMPED = (30, 32)  # ATTITUDE, LOCAL_POSITION_NED"]
     sample.write_text("\n".join(lines) + "\n")
     found = mavlink_numbers(sample)
     assert sorted({int(f.split(":")[1]) for f in found}) == list(range(1, len(lines) + 1)), found
