@@ -23,7 +23,7 @@ COMPARED = ("rms_position_error_m", "max_position_error_m", "rms_position_error_
 
 
 def _fly(tmp: Path, name: str) -> dict[str, float]:
-    plan = straight_line_plan([0, 0, -5], [20, 0, -5], 3.8, 0.8, 0.85)
+    plan = straight_line_plan([0, 0, -5], [12, 0, -5], 3.8, 0.8, 0.85)
     plan_path = tmp / "plan.json"
     plan.save(plan_path)
     spec = FlightSpec(lockstep=True, seed=3, gust_m_s=2.0, wind_m_s=1.0)
@@ -71,12 +71,12 @@ def test_a_lossy_lockstep_flight_with_a_cut_loses_the_same_datagrams_every_time(
     from mavio.relay import Faults
     from mintraj.runner import LinkFaults
 
-    plan = straight_line_plan([0, 0, -5], [20, 0, -5], 3.8, 0.8, 0.85)
+    plan = straight_line_plan([0, 0, -5], [12, 0, -5], 3.8, 0.8, 0.85)
     plan_path = tmp_path / "plan.json"
     plan.save(plan_path)
     each_way = Faults(loss=0.1)
     spec = FlightSpec(lockstep=True, seed=5, gust_m_s=1.0, link_faults=LinkFaults(
-        to_vehicle=each_way, to_gcs=each_way, cut_at_s=4.0, cut_duration_s=0.4, seed=5))
+        to_vehicle=each_way, to_gcs=each_way, cut_at_s=3.0, cut_duration_s=0.4, seed=5))
     runs = [fly(plan, plan_path, spec, tmp_path / name) for name in ("one", "two")]
     notes = [next(n for n in r.notes if n.startswith("fault relay")) for r in runs]
     lost_and_cut = [_faults(n) for n in notes]

@@ -66,9 +66,18 @@ def run_mintraj(*args: str, timeout_s: float = 900) -> subprocess.CompletedProce
                           text=True, timeout=timeout_s)
 
 
+# A process inherits an ignored SIGINT (pytest-xdist's workers ignore it, as does a
+# shell's background job); `mintraj` here must take Ctrl-C as a terminal's would.
+_SIGINT_AS_A_TERMINAL = ("import os, signal, sys\n"
+                         "signal.signal(signal.SIGINT, signal.SIG_DFL)\n"
+                         "os.execv(sys.executable, [sys.executable, '-m', 'mintraj', "
+                         "*sys.argv[1:]])\n")
+
+
 def start_mintraj(*args: str) -> subprocess.Popen[str]:
-    return subprocess.Popen(mintraj_argv(*args), env=SUBPROCESS_ENV, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return subprocess.Popen([sys.executable, "-c", _SIGINT_AS_A_TERMINAL, *args],
+                            env=SUBPROCESS_ENV, text=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
 
 
 def rows(out: Path) -> list[dict[str, Any]]:

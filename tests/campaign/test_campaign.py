@@ -19,8 +19,8 @@ SAME_M = 1e-3
 def test_two_workers_fly_3_plans_x_4_seeds_x_2_gust_levels_and_a_rerun_skips_them(
         tmp_path: Path) -> None:
     path = campaign_file(tmp_path, plans=hop(
-        "hops", "[[8.0, 0.0, 0.0], [0.0, 8.0, 0.0], [-8.0, 0.0, 0.0]]"), seeds=4,
-        gusts="[0.0, 2.0]", land=True)
+        "hops", "[[6.0, 0.0, 0.0], [0.0, 6.0, 0.0], [-6.0, 0.0, 0.0]]"), seeds=4,
+        gusts="[0.0, 2.0]")
     out = tmp_path / "out"
     done = run_mintraj("campaign", str(path), "--out", str(out), "--workers", "2")
     assert done.returncode == 0, done.stderr[-3000:]

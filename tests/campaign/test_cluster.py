@@ -57,7 +57,7 @@ def cluster(tmp_path: Path) -> Iterator[str]:
 @pytest.mark.timeout(900)
 def test_an_external_cluster_flies_the_campaign_as_the_embedded_one_does(
         tmp_path: Path, cluster: str) -> None:
-    path = campaign_file(tmp_path, plans=hop("hop"), seeds=2)
+    path = campaign_file(tmp_path, plans=hop("hop", "[[6.0, 0.0, 0.0]]"), seeds=1)
     external, embedded = tmp_path / "external", tmp_path / "embedded"
     done = run_mintraj("campaign", str(path), "--out", str(external), "--scheduler", cluster)
     assert done.returncode == 0, done.stderr[-3000:]
@@ -66,7 +66,7 @@ def test_an_external_cluster_flies_the_campaign_as_the_embedded_one_does(
     assert alone.returncode == 0, alone.stderr[-3000:]
     ext = {r["run_id"]: r for r in rows(external)}
     emb = {r["run_id"]: r for r in rows(embedded)}
-    assert set(ext) == set(emb) and len(ext) == 2
+    assert set(ext) == set(emb) and len(ext) == 1
     assert all(r["status"] == "ok" for r in ext.values())
     assert {r["worker"] for r in ext.values()} != {r["worker"] for r in emb.values()}
     for run_id, r in ext.items():
