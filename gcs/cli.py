@@ -9,7 +9,8 @@ import sys
 from typing import Any
 
 from gcs.checks import check_plan, parse_fence
-from gcs.flight import FlightConfig, FlightError, FlightResult, Progress, fly_plan
+from gcs.flight import fly_plan
+from gcs.flight_types import FlightConfig, FlightError, FlightResult, Progress
 from gcs.latency import MAX_LEAD_S
 from mavio.connection import ConnectionStringError, parse_connection
 from mavio.signing import SigningKeyError, load_key

@@ -8,18 +8,16 @@ from __future__ import annotations
 
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
-from gcs.flight import FlightConfig, _Flight
+from gcs.flight_types import FlightConfig
 from gcs.link import Link, LinkConfig, LinkTimeout
+from gcs.pymavlink_backend import PymavlinkBackend
+from gcs.recording import NullLog
 from gcs.telemetry import Autopilot
 from mavio.protocol import MavCmd, MavModeFlag, MavResult, Px4Mode
-from planner.plan import load_plan
 from tests.gcs.conftest import Peer, free_udp_port
-
-PLAN = Path(__file__).resolve().parents[1] / "sitl" / "data" / "helion_paper2.json"
 
 
 def _vehicle(peer: Peer, show_from: int, stop: threading.Event) -> int:
@@ -45,7 +43,6 @@ def _vehicle(peer: Peer, show_from: int, stop: threading.Event) -> int:
 @pytest.mark.parametrize("show_from", [2, 3])
 def test_a_mode_whose_heartbeat_proof_does_not_come_is_commanded_once_more(show_from):
     port = free_udp_port()
-    plan = load_plan(PLAN)
     stop = threading.Event()
     counted: list[int] = []
     with Link(LinkConfig(f"udpin://127.0.0.1:{port}")) as link:
@@ -54,8 +51,8 @@ def test_a_mode_whose_heartbeat_proof_does_not_come_is_commanded_once_more(show_
         th.start()
         try:
             link.wait_vehicle(5.0)
-            flight = _Flight(plan, FlightConfig(f"udpin://127.0.0.1:{port}", mode_timeout_s=1.0),
-                             link, None)
+            flight = PymavlinkBackend(FlightConfig(f"udpin://127.0.0.1:{port}",
+                                                   mode_timeout_s=1.0), link, NullLog())
             flight.autopilot = Autopilot.PX4
             if show_from == 2:  # the second command brings the proof
                 assert flight.set_mode(Px4Mode.OFFBOARD).custom_mode == Px4Mode.OFFBOARD

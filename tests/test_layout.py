@@ -1,0 +1,117 @@
+"""The house's shape: imports run one way, files and functions stay readable.
+
+Read from the source (ast), not by importing it: every import of a project module counts,
+lazy ones inside functions too (a lazy import that closes a circle is still a circle),
+except those under ``if TYPE_CHECKING:``, which never run.
+"""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("planner", "gcs", "sitl", "logs", "mavio", "mintraj", "campaign")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+
+
+def _type_checking_only(tree: ast.Module) -> set[int]:
+    """ids of the import nodes under ``if TYPE_CHECKING:``."""
+    out: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            out |= {id(n) for stmt in node.body for n in ast.walk(stmt)}
+    return out
+
+
+def _resolve(name: str, modules: dict[str, Path]) -> str | None:
+    """The project module ``name`` is, or is in (a class or function imported from it)."""
+    while name and name not in modules:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def imports(module: str, modules: dict[str, Path]) -> set[str]:
+    path = modules[module]
+    tree = ast.parse(path.read_text())
+    skip = _type_checking_only(tree)
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, base] if base else anchor)
+            names = [f"{base}.{alias.name}" for alias in node.names] + [base]
+        else:
+            continue
+        found |= {m for n in names if (m := _resolve(n, modules)) is not None and m != module}
+    return found
+
+
+def import_cycles() -> list[list[str]]:
+    """Strongly connected groups of more than one module (Tarjan)."""
+    modules = _modules()
+    graph = {m: imports(m, modules) for m in modules}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                cycles.append(sorted(group))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
+def test_the_scan_sees_a_lazy_circle(tmp_path, monkeypatch):
+    pkg = tmp_path / "gcs"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    # a -> b at the top, b -> a lazily: a circle; a -> c for type checking only: none
+    (pkg / "a.py").write_text("from typing import TYPE_CHECKING\nfrom gcs.b import f\n"
+                              "if TYPE_CHECKING:\n    from gcs.c import h\n")
+    (pkg / "b.py").write_text("def f():\n    from gcs.a import g\n")
+    (pkg / "c.py").write_text("from gcs import a\n")
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGES", ("gcs",))
+    assert import_cycles() == [["gcs.a", "gcs.b"]]
+
+
+def test_no_module_imports_itself_back():
+    assert import_cycles() == []
