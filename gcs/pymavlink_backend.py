@@ -46,7 +46,7 @@ from mavio.protocol import (
 from mavio.vehicle_clock import VehicleClock
 
 PROOF_ATTEMPTS = 2  # a command whose heartbeat proof does not come is sent once more
-GOOD_POSITIONS = 5  # plausible LOCAL_POSITION_NED in a row before the position counts
+GOOD_POSITIONS = 5  # plausible local positions in a row before the position counts
 
 
 def fly_on_link(config: FlightConfig, log: FlightLog,
