@@ -69,3 +69,8 @@ def global_to_ned(lat_deg: float, lon_deg: float, home_lat_deg: float,
     east = math.radians(lon_deg - home_lon_deg) * EARTH_RADIUS_M * \
         math.cos(math.radians(home_lat_deg))
     return north, east
+
+
+def finite(*values: float) -> bool:
+    """Every value a finite number (a MAVLink field may carry NaN or inf)."""
+    return all(math.isfinite(v) for v in values)
