@@ -144,6 +144,8 @@ class Autopilot:
         """The state telemetry reports, frozen at this instant."""
         v, c = self.vehicle, self.config
         noise = v.noise
+        velocity = v.velocity_ned_m_s()
+        control = v.control
         return VehicleSnapshot(
             time_s=v.time_s, system_id=c.system_id, ardupilot=c.ardupilot,
             mav_type=v.spec.mav_type, mode=self.mode, armed=self.armed,
@@ -151,11 +153,11 @@ class Autopilot:
             descending=self.mode == Mode.LAND or (self.mode in (Mode.RTL, Mode.MISSION)
                                                   and self.shaper is None),
             measured_position_ned_m=v.position_ned_m() + noise[0:3],
-            measured_velocity_ned_m_s=v.velocity_ned_m_s() + noise[3:6],
-            velocity_ned_m_s=v.velocity_ned_m_s(), euler_rad=v.euler_rad(),
-            body_rates_rad_s=v.body_rates_rad_s(), altitude_m=-float(v.state[2]),
-            throttle=float(np.mean(v.control)), home_ned_m=self.home_ned.copy(),
-            home_lat_deg=c.home_lat_deg, home_lon_deg=c.home_lon_deg, home_alt_m=c.home_alt_m,
+            measured_velocity_ned_m_s=velocity + noise[3:6], velocity_ned_m_s=velocity,
+            euler_rad=v.euler_rad(), body_rates_rad_s=v.body_rates_rad_s(),
+            altitude_m=-float(v.state[2]), throttle=sum(control.tolist()) / len(control),
+            home_ned_m=self.home_ned, home_lat_deg=c.home_lat_deg,
+            home_lon_deg=c.home_lon_deg, home_alt_m=c.home_alt_m,
             mission_items=len(self.mission.items), mission_seq=self.mission_seq,
             mission_done=self.mission_done)
 

@@ -55,7 +55,7 @@ SATELLITES = 11  # what the paper's flight test saw
 FIRMWARE_VERSION = 0x01080000
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class VehicleSnapshot:
     """The vehicle as its telemetry tells it at ``time_s`` (vehicle s). NED metres, m/s,
     rad; ``measured_*`` as the controller sees them (noise included), the rest as is."""
