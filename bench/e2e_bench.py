@@ -86,7 +86,7 @@ def run() -> str:
     calm = _fly(plan_path, root / "calm", gust_m_s=0.0, seed=0)
     rows.append(f"| quadrotor | calm | 0 | x{DEFAULT_SPEED:g} | {calm[0]:.3f} | {calm[1]:.3f} | "
                 f"{'yes' if calm[2] else 'NO'} | {calm[3]:.1f} |")
-    real = _fly(plan_path, root / "calm-rt", gust_m_s=0.0, seed=0, speed=1.0)
+    real = _fly(plan_path, root / "calm-rt", gust_m_s=0.0, seed=0, clock_factor=1.0)
     rows.append(f"| quadrotor | calm | 0 | x1 (real time) | {real[0]:.3f} | {real[1]:.3f} | "
                 f"{'yes' if real[2] else 'NO'} | {real[3]:.1f} |")
     heli = _fly(plan_path, root / "helion", vehicle="helion", gust_m_s=0.0, seed=0)

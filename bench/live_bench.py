@@ -74,7 +74,7 @@ def _telemetry(rec: object, stop: threading.Event) -> None:
 
 
 def _case(live: bool, reading: int, stalled: int, duration_s: float) -> dict[str, object]:
-    from gcs.setpoints import hold_at
+    from gcs.setpoints import PositionNedYaw, hold_at
     from gcs.stream import SetpointStreamer
     from logs.live import LiveAddress, LiveView
     from logs.recorder import FlightRecorder
@@ -98,7 +98,7 @@ def _case(live: bool, reading: int, stalled: int, duration_s: float) -> dict[str
     rec.origin_offset((0.0, 0.0, 0.0))
     link = _link_to(port, True)
     link.add_listener(lambda m, d, ns: rec.mavlink(m, d, log_time_ns=ns))  # type: ignore[attr-defined]
-    sp = hold_at(1.0, 2.0, -5.0, 0.0)
+    sp = hold_at(PositionNedYaw(north_m=1.0, east_m=2.0, down_m=-5.0, yaw_rad=0.0))
     stop = threading.Event()
     feeder = threading.Thread(target=_telemetry, args=(rec, stop), daemon=True)
     time.sleep(1.0)  # the clients connected and subscribed before the stream starts

@@ -140,7 +140,7 @@ def lockstep_udp(vehicle_name: str) -> dict[str, float]:
         port = s.getsockname()[1]
     gcs = open_connection(f"udpin://127.0.0.1:{port}", 255, 190)
     sim = Sitl(SitlConfig(vehicle=vehicle_name, mavlink=f"udpout://127.0.0.1:{port}",
-                          speed=0.0))
+                          clock_factor=0.0))
     plan = load_plan(PLAN) if vehicle_name == "helion" else \
         straight_line_plan([0, 0, -5], [50, 0, -5], 3.8, 0.8, 0.85)
     sim.start()

@@ -63,7 +63,7 @@ def fly(workdir: Path, spec: dict[str, Any]) -> int:
     lockstep = f.pacing == "lockstep"
     flight = FlightSpec(vehicle=f.vehicle, autopilot=f.autopilot, backend=f.backend,
                         wind_m_s=f.wind_m_s, gust_m_s=f.gust_m_s, seed=f.seed,
-                        speed=1.0 if lockstep else float(f.pacing), lockstep=lockstep,
+                        clock_factor=1.0 if lockstep else float(f.pacing), lockstep=lockstep,
                         abort_error_m=f.abort_error_m, rate_hz=f.rate_hz, land=f.land,
                         link_faults=faults)
     plan_path = workdir / "plan.json"

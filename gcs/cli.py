@@ -43,7 +43,7 @@ def register(subparsers: Any) -> None:
                    help="refuse plans leaving box:N0,N1,E0,E1,D0,D1 or cylinder:N,E,R,D0,D1 "
                         "(plan frame, NED m)")
     p.add_argument("--speed", type=float, default=1.0,
-                   help="vehicle clock speed factor (a SITL run with --speed F); default 1")
+                   help="the vehicle's clock factor (a SITL run with --speed F); default 1")
     p.add_argument("--origin", metavar="N,E,D",
                    help="vehicle local NED = plan NED + this offset (m); default: the plan's "
                         "start at the vehicle, --takeoff-altitude-m above it if on the ground")
@@ -152,7 +152,7 @@ def _run(args: argparse.Namespace) -> int:
     printer = None if args.quiet else progress_printer(sys.stderr)
     config = FlightConfig(
         connect=args.connect, backend=args.backend, rate_hz=args.rate_hz,
-        abort_error_m=args.abort_error_m, land=args.land, speed=args.speed,
+        abort_error_m=args.abort_error_m, land=args.land, clock_factor=args.speed,
         origin_offset_ned_m=_offset(args.origin), takeoff_altitude_m=args.takeoff_altitude_m,
         signing_key=key, fence=fence, log_path=args.log,
         connect_timeout_s=args.connect_timeout_s, lead_s=parse_lead(args.lead_s),

@@ -4,7 +4,7 @@ The SITL's ``--speed F`` runs the vehicle clock F times faster than the wall clo
 ground station flying it must run its stream and its timeouts on the same time base, or
 a 50 Hz stream arrives at 50/F Hz of vehicle time. Every duration in gcs/ (stream
 periods, timeouts, pre-stream, abort latencies) is in *vehicle seconds* and goes through
-one ``Clock``; ``speed=1`` is a real vehicle.
+one ``Clock``; ``factor=1`` is a real vehicle.
 
 The link and the stream wait through their clock (``next_entry``, ``wait_until``) and
 hand it their threads and their receiver (``adopt``, ``bind``): here these are the plain
@@ -29,24 +29,24 @@ MIN_WALL_SILENCE_S = 0.5
 
 @dataclass(frozen=True)
 class Clock:
-    """Monotonic vehicle-time clock: ``now_s()`` advances ``speed`` vehicle seconds per
-    wall second, from an arbitrary origin (time.monotonic's)."""
+    """Monotonic vehicle-time clock: ``now_s()`` advances ``factor`` vehicle seconds per
+    wall second (the clock factor), from an arbitrary origin (time.monotonic's)."""
 
-    speed: float = 1.0
+    factor: float = 1.0
     _origin_wall_s: float = field(default_factory=time.monotonic, compare=False)
     #: ``now_s()`` is the vehicle's own clock (its time_boot_ms), not a host's
     is_vehicle_clock: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
-        if not (self.speed > 0 and self.speed < 1e6):
-            raise ValueError(f"clock speed must be a positive factor, got {self.speed}")
+        if not (self.factor > 0 and self.factor < 1e6):
+            raise ValueError(f"the clock factor must be positive, got {self.factor}")
 
     def now_s(self) -> float:
-        return (time.monotonic() - self._origin_wall_s) * self.speed
+        return (time.monotonic() - self._origin_wall_s) * self.factor
 
     def wall_s(self, vehicle_s: float) -> float:
         """A vehicle-time duration in wall seconds."""
-        return vehicle_s / self.speed
+        return vehicle_s / self.factor
 
     def silent_too_long(self, silence_s: float, timeout_s: float) -> bool:
         """Has a silence of ``silence_s`` vehicle seconds passed ``timeout_s``?
@@ -54,11 +54,11 @@ class Clock:
         True only when it also lasted MIN_WALL_SILENCE_S of wall time; at speed 1 with a
         timeout of 1 s that floor never matters.
         """
-        return silence_s > timeout_s and silence_s / self.speed > MIN_WALL_SILENCE_S
+        return silence_s > timeout_s and silence_s / self.factor > MIN_WALL_SILENCE_S
 
     def sleep(self, vehicle_s: float) -> None:
         if vehicle_s > 0:
-            time.sleep(vehicle_s / self.speed)
+            time.sleep(vehicle_s / self.factor)
 
     def sleep_until(self, deadline_s: float, stop: threading.Event | None = None) -> float:
         """Sleep until the absolute vehicle time ``deadline_s``; returns the lateness (s).
@@ -69,14 +69,14 @@ class Clock:
         """
         remaining = deadline_s - self.now_s()
         if remaining > 0:
-            time.sleep(remaining / self.speed)
+            time.sleep(remaining / self.factor)
         return self.now_s() - deadline_s
 
     def wait_until(self, deadline_s: float, stop: threading.Event) -> bool:
         """Wait until ``deadline_s`` unless ``stop`` is set first; False when stopped."""
         remaining = deadline_s - self.now_s()
         if remaining > 0:
-            stop.wait(remaining / self.speed)
+            stop.wait(remaining / self.factor)
         return not stop.is_set()
 
     def next_entry(self, q: queue.Queue[Any], deadline_s: float) -> Any | None:
@@ -88,7 +88,7 @@ class Clock:
             except queue.Empty:
                 return None
         try:
-            return q.get(timeout=remaining / self.speed)
+            return q.get(timeout=remaining / self.factor)
         except queue.Empty:
             return None
 

@@ -77,7 +77,7 @@ class FlightConfig:
     rate_hz: float = 50.0
     abort_error_m: float = 2.0
     land: bool = False
-    speed: float = 1.0
+    clock_factor: float = 1.0  # vehicle seconds per wall second (a SITL at --speed F)
     origin_offset_ned_m: tuple[float, float, float] | None = None
     takeoff_altitude_m: float = 5.0
     prestream_s: float = 1.0
@@ -118,7 +118,8 @@ class FlightConfig:
     def __post_init__(self) -> None:
         if self.backend not in ("pymavlink", "mavsdk"):
             raise FlightError(f"backend {self.backend!r}: expected pymavlink or mavsdk")
-        for name in ("rate_hz", "abort_error_m", "speed", "prestream_s", "telemetry_timeout_s"):
+        for name in ("rate_hz", "abort_error_m", "clock_factor", "prestream_s",
+                     "telemetry_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise FlightError(f"{name} must be a positive number, got {value}")
@@ -141,7 +142,7 @@ class FlightConfig:
             from gcs.lockstep import STEP_S, LockstepClock
 
             return LockstepClock(step_s=min(STEP_S, 1.0 / self.rate_hz))
-        return Clock(self.speed)
+        return Clock(self.clock_factor)
 
 
 @dataclass(frozen=True)

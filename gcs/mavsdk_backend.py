@@ -34,7 +34,13 @@ from gcs.link import LinkError, LinkTimeout, command_deadline_s
 from gcs.mavsdk_loop import AsyncioThread, MavsdkFlightError, answer_of, mavsdk_failure
 from gcs.procedure import Fix, Steps
 from gcs.recording import FlightLog, NullLog
-from gcs.setpoints import Setpoint, SetpointStream, hold_at, set_position_target_args
+from gcs.setpoints import (
+    PositionNedYaw,
+    Setpoint,
+    SetpointStream,
+    hold_at,
+    set_position_target_args,
+)
 from gcs.stream import StreamStats
 from gcs.telemetry import (
     MAX_PLAUSIBLE_POSITION_M,
@@ -323,7 +329,7 @@ class MavsdkBackend:
     # ---- into the offboard mode and the stream -------------------------------------------
     def enter_offboard(self, start: Setpoint, grounded: bool, steps: Steps) -> None:
         cfg = self.config
-        self.hold_sp, self.start_yaw_rad = start, start.yaw_rad
+        self.hold_sp, self.start_yaw_rad = start, start.position.yaw_rad
         self._pump = asyncio.run_coroutine_threadsafe(self._pumping(), self._loop_of())
         self.clock.sleep(cfg.prestream_s)
         if not self.latest.armed:
@@ -340,21 +346,20 @@ class MavsdkBackend:
         return self._loop.loop
 
     async def _send(self, sp: Setpoint) -> None:
-        from mavsdk.asyncio.plugins.offboard import AccelerationNed, PositionNedYaw, VelocityNedYaw
+        from mavsdk.asyncio.plugins import offboard as mavsdk_offboard
 
-        yaw_deg = math.degrees(sp.yaw_rad)
+        p, v, a = sp.position, sp.velocity, sp.acceleration
+        yaw_deg = math.degrees(p.yaw_rad)
         await self._plugins[1].set_position_velocity_acceleration_ned(
-            PositionNedYaw(sp.north_m, sp.east_m, sp.down_m, yaw_deg),
-            VelocityNedYaw(sp.north_m_s, sp.east_m_s, sp.down_m_s, yaw_deg),
-            AccelerationNed(sp.north_m_s2, sp.east_m_s2, sp.down_m_s2))
+            mavsdk_offboard.PositionNedYaw(p.north_m, p.east_m, p.down_m, yaw_deg),
+            mavsdk_offboard.VelocityNedYaw(v.north_m_s, v.east_m_s, v.down_m_s, yaw_deg),
+            mavsdk_offboard.AccelerationNed(a.north_m_s2, a.east_m_s2, a.down_m_s2))
         self.sent += 1
         self.last_sent = sp
         if self._recording:
             self._record(self._mav_tx.set_position_target_local_ned_encode(
                 *set_position_target_args(sp, int(self.clock.now_s() * 1000), 1, 1)), "tx")
-            self.log.reference(sp.t_s, sp.position_ned_m, (sp.north_m_s, sp.east_m_s,
-                                                           sp.down_m_s),
-                               (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2), sp.yaw_rad, None,
+            self.log.reference(sp.t_s, p.ned_m, v.ned_m_s, a.ned_m_s2, p.yaw_rad, None,
                                lead_s=self.lead_s)
 
     async def _pumping(self) -> None:
@@ -411,7 +416,7 @@ class MavsdkBackend:
         is not a possible position (NaN, 1e30 m: nothing to hold at)."""
         if self._plausible():
             n, e, d = self._pos()
-            self.hold_sp = hold_at(north_m=n, east_m=e, down_m=d, yaw_rad=yaw_rad)
+            self.hold_sp = hold_at(PositionNedYaw(north_m=n, east_m=e, down_m=d, yaw_rad=yaw_rad))
         elif self.last_sent is not None:
             self.hold_sp = self.last_sent.holding()
         self.stream = None

@@ -218,7 +218,7 @@ class FlightProcedure:
 
     def _settled(self, p: LocalPosition, start: Setpoint) -> bool:
         cfg = self.config
-        to_go = math.dist(p.position_ned_m, start.position_ned_m)
+        to_go = math.dist(p.position_ned_m, start.position.ned_m)
         # climb until within the tolerance; an overshoot while settling stays "settle"
         if to_go > (3.0 if self.phase_name == "settle" else 1.0) * cfg.start_tolerance_m:
             self.phase("climb", "going to the plan's start")

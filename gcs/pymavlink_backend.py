@@ -23,7 +23,7 @@ from gcs.latency import LatencyProbe
 from gcs.link import Link, LinkConfig, LinkError, LinkTimeout
 from gcs.procedure import Fix, Steps
 from gcs.recording import FlightLog
-from gcs.setpoints import Setpoint, SetpointStream, hold_at
+from gcs.setpoints import PositionNedYaw, Setpoint, SetpointStream, hold_at
 from gcs.stream import SetpointStreamer, StreamStats
 from gcs.telemetry import (
     MAX_PLAUSIBLE_POSITION_M,
@@ -272,8 +272,8 @@ class PymavlinkBackend:
             # The setpoint itself is recorded from the wire (tx); this is the plan sample
             # behind it. Vehicle time: the recorder's estimate from rx stamps, unless this
             # clock is the vehicle's.
-            rec.reference(sp.t_s, sp.position_ned_m, (sp.north_m_s, sp.east_m_s, sp.down_m_s),
-                          (sp.north_m_s2, sp.east_m_s2, sp.down_m_s2), sp.yaw_rad,
+            rec.reference(sp.t_s, sp.position.ned_m, sp.velocity.ned_m_s,
+                          sp.acceleration.ned_m_s2, sp.position.yaw_rad,
                           now_s if clock.is_vehicle_clock else None,
                           log_time_ns=clock.log_time_ns(), lead_s=self.lead_s)
 
@@ -301,7 +301,7 @@ class PymavlinkBackend:
     def _take_off(self, start: Setpoint, steps: Steps) -> None:
         """ArduCopter's MAV_CMD_NAV_TAKEOFF to the start's altitude, and the climb to it."""
         cfg = self.config
-        altitude_m = -(start.down_m - self.home_down_m())
+        altitude_m = -(start.position.down_m - self.home_down_m())
         steps.phase("takeoff", f"MAV_CMD_NAV_TAKEOFF to {altitude_m:.1f} m")
         self.link.command_long(MavCmd.NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan,
                                                     altitude_m),
@@ -313,7 +313,7 @@ class PymavlinkBackend:
                 msg = self.link.next_message(q, deadline)
                 if msg is None:
                     raise self.waited(cfg.reach_start_timeout_s, what)
-                if msg.z <= start.down_m + cfg.start_tolerance_m:
+                if msg.z <= start.position.down_m + cfg.start_tolerance_m:
                     return
 
     # ---- streaming -----------------------------------------------------------------------
@@ -363,7 +363,8 @@ class PymavlinkBackend:
                                   "is possible, and no setpoint was sent yet")
             return last
         p = pos[1]
-        return hold_at(north_m=p.north_m, east_m=p.east_m, down_m=p.down_m, yaw_rad=yaw)
+        return hold_at(PositionNedYaw(north_m=p.north_m, east_m=p.east_m, down_m=p.down_m,
+                                      yaw_rad=yaw))
 
     def hold_where_it_is(self) -> None:
         if self.streamer is not None:

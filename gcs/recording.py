@@ -139,9 +139,9 @@ def open_log(config: FlightConfig, plan: Plan, given: FlightLog | None) -> Opene
 
     rec = FlightRecorder(config.log_path or None, metadata={"setup": {
         "tool": "mintraj upload", "backend": config.backend, "connect": config.connect,
-        "rate_hz": config.rate_hz, "speed": config.speed,
+        "rate_hz": config.rate_hz, "speed": config.clock_factor,
         "abort_error_m": config.abort_error_m}, **config.log_metadata},
-        vehicle_clock_rate=config.speed, sinks=config.log_sinks, realtime=config.realtime)
+        vehicle_clock_rate=config.clock_factor, sinks=config.log_sinks, realtime=config.realtime)
     rec.attach_plan(plan)
     return OpenedLog(GuardedLog(rec), owned=rec)
 

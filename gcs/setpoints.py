@@ -25,44 +25,75 @@ from planner.plan import Plan
 FloatArray = NDArray[np.float64]
 
 
-@dataclass(frozen=True)
-class Setpoint:
-    """One setpoint at plan time ``t_s``, in the vehicle's local NED frame."""
+@dataclass(frozen=True, kw_only=True)
+class PositionNedYaw:
+    """Where, in the vehicle's local NED frame (m), and the heading there (rad)."""
 
-    t_s: float
     north_m: float
     east_m: float
     down_m: float
+    yaw_rad: float
+
+    @property
+    def ned_m(self) -> tuple[float, float, float]:
+        return (self.north_m, self.east_m, self.down_m)
+
+
+@dataclass(frozen=True, kw_only=True)
+class VelocityNedYawRate:
+    """How fast, local NED (m/s), and the turn rate (rad/s)."""
+
     north_m_s: float
     east_m_s: float
     down_m_s: float
+    yaw_rate_rad_s: float
+
+    @property
+    def ned_m_s(self) -> tuple[float, float, float]:
+        return (self.north_m_s, self.east_m_s, self.down_m_s)
+
+
+@dataclass(frozen=True, kw_only=True)
+class AccelerationNed:
+    """The acceleration feed-forward, local NED (m/s^2)."""
+
     north_m_s2: float
     east_m_s2: float
     down_m_s2: float
-    yaw_rad: float
-    yaw_rate_rad_s: float
-    type_mask: int = int(MASK_TRAJECTORY)
 
     @property
-    def position_ned_m(self) -> tuple[float, float, float]:
-        return (self.north_m, self.east_m, self.down_m)
+    def ned_m_s2(self) -> tuple[float, float, float]:
+        return (self.north_m_s2, self.east_m_s2, self.down_m_s2)
+
+
+AT_REST = VelocityNedYawRate(north_m_s=0.0, east_m_s=0.0, down_m_s=0.0, yaw_rate_rad_s=0.0)
+NO_ACCELERATION = AccelerationNed(north_m_s2=0.0, east_m_s2=0.0, down_m_s2=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Setpoint:
+    """One setpoint at plan time ``t_s``: position and yaw, velocity and yaw rate,
+    acceleration, and which of them the vehicle is to follow (``type_mask``)."""
+
+    t_s: float
+    position: PositionNedYaw
+    velocity: VelocityNedYawRate = AT_REST
+    acceleration: AccelerationNed = NO_ACCELERATION
+    type_mask: int = int(MASK_TRAJECTORY)
 
     def holding(self) -> Setpoint:
         """This point as a hold: same position and yaw, no motion, position+yaw mask."""
-        return Setpoint(self.t_s, self.north_m, self.east_m, self.down_m, 0.0, 0.0, 0.0,
-                        0.0, 0.0, 0.0, self.yaw_rad, 0.0, int(MASK_POSITION_YAW))
+        return hold_at(self.position, t_s=self.t_s)
 
     def is_finite(self) -> bool:
-        return all(math.isfinite(v) for v in (
-            self.north_m, self.east_m, self.down_m, self.north_m_s, self.east_m_s,
-            self.down_m_s, self.north_m_s2, self.east_m_s2, self.down_m_s2, self.yaw_rad,
-            self.yaw_rate_rad_s))
+        p, v, a = self.position, self.velocity, self.acceleration
+        return all(math.isfinite(x) for x in (*p.ned_m, p.yaw_rad, *v.ned_m_s,
+                                              v.yaw_rate_rad_s, *a.ned_m_s2))
 
 
-def hold_at(north_m: float, east_m: float, down_m: float, yaw_rad: float,
-            t_s: float = 0.0) -> Setpoint:
-    return Setpoint(t_s, north_m, east_m, down_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw_rad, 0.0,
-                    int(MASK_POSITION_YAW))
+def hold_at(position: PositionNedYaw, t_s: float = 0.0) -> Setpoint:
+    """Hold ``position``: no motion, the position+yaw mask."""
+    return Setpoint(t_s=t_s, position=position, type_mask=int(MASK_POSITION_YAW))
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,9 +134,15 @@ class SetpointStream:
 
     def __getitem__(self, k: int) -> Setpoint:
         p, v, a = self.position_ned_m[k], self.velocity_ned_m_s[k], self.acceleration_ned_m_s2[k]
-        return Setpoint(float(self.t_s[k]), float(p[0]), float(p[1]), float(p[2]),
-                        float(v[0]), float(v[1]), float(v[2]), float(a[0]), float(a[1]),
-                        float(a[2]), float(self.yaw_rad[k]), float(self.yaw_rate_rad_s[k]))
+        return Setpoint(
+            t_s=float(self.t_s[k]),
+            position=PositionNedYaw(north_m=float(p[0]), east_m=float(p[1]), down_m=float(p[2]),
+                                    yaw_rad=float(self.yaw_rad[k])),
+            velocity=VelocityNedYawRate(north_m_s=float(v[0]), east_m_s=float(v[1]),
+                                        down_m_s=float(v[2]),
+                                        yaw_rate_rad_s=float(self.yaw_rate_rad_s[k])),
+            acceleration=AccelerationNed(north_m_s2=float(a[0]), east_m_s2=float(a[1]),
+                                         down_m_s2=float(a[2])))
 
     def __iter__(self) -> Iterator[Setpoint]:
         return (self[k] for k in range(len(self)))
@@ -171,7 +208,8 @@ def sample_plan(plan: Plan, rate_hz: float = 50.0,
     start = None
     if lead_s > 0.0:
         p0 = plan.position_ned_m(0.0, 0)[0] + offset
-        start = hold_at(float(p0[0]), float(p0[1]), float(p0[2]), float(plan.yaw_rad(0.0, 0)[0]))
+        start = hold_at(PositionNedYaw(north_m=float(p0[0]), east_m=float(p0[1]),
+                                       down_m=float(p0[2]), yaw_rad=float(plan.yaw_rad(0.0, 0)[0])))
     return SetpointStream(float(rate_hz), off, t, position, velocity, acceleration, yaw,
                           yaw_rate, float(lead_s), start)
 
@@ -187,8 +225,8 @@ def origin_offset_ned_m(plan: Plan, anchor_ned_m: tuple[float, float, float]
 def set_position_target_args(sp: Setpoint, time_boot_ms: int, target_system: int,
                              target_component: int) -> tuple[int | float, ...]:
     """Arguments of pymavlink's ``set_position_target_local_ned_encode``/``_send``, in
-    the message's field order (common.xml, id 84)."""
+    the message's field order (common.xml)."""
+    p, v = sp.position, sp.velocity
     return (int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, MavFrame.LOCAL_NED,
-            int(sp.type_mask), sp.north_m, sp.east_m, sp.down_m, sp.north_m_s, sp.east_m_s,
-            sp.down_m_s, sp.north_m_s2, sp.east_m_s2, sp.down_m_s2, sp.yaw_rad,
-            sp.yaw_rate_rad_s)
+            int(sp.type_mask), *p.ned_m, *v.ned_m_s, *sp.acceleration.ned_m_s2, p.yaw_rad,
+            v.yaw_rate_rad_s)

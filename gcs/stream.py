@@ -71,7 +71,7 @@ class SetpointStreamer:
         # time if that is longer: below a few wall milliseconds the lateness is the OS's
         # wake-up granularity (it matters with a SITL at --speed 10, where one 50 Hz
         # period is 2 ms of wall time), and the tick is sent late instead.
-        self._skip_after_s = max(self.period_s, link.clock.speed * SKIP_AFTER_WALL_S)
+        self._skip_after_s = max(self.period_s, link.clock.factor * SKIP_AFTER_WALL_S)
 
     # ---- control ------------------------------------------------------------------
     def hold(self, setpoint: Setpoint) -> None:

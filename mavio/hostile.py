@@ -12,7 +12,7 @@ the last setpoint's), with a :class:`Script` saying where it lies, stalls or goe
 Everything it sends is built by pymavlink, its numbers named by mavio.protocol (pymavlink's
 own enums; the PX4 mode packing there is checked against pymavlink's decoder), none of it
 from mintraj's ground station or SITL, so it is an independent party to whatever it tests.
-Vehicle time runs ``speed`` times the wall clock, as a SITL started with ``--speed``. Only
+Vehicle time runs ``clock_factor`` times the wall clock, as a SITL started with ``--speed``. Only
 loopback and test addresses should be targets.
 """
 
@@ -139,13 +139,13 @@ class HostileVehicle:
     """The fake vehicle (system 1, component 1). Context manager; a thread of its own."""
 
     def __init__(self, connect: str | ConnectionSpec, script: Script | None = None,
-                 speed: float = 1.0) -> None:
+                 clock_factor: float = 1.0) -> None:
         spec = parse_connection(connect) if isinstance(connect, str) else connect
         if spec.scheme != "udpout":
             raise ValueError(f"the hostile vehicle sends to a ground station: expected "
                              f"udpout://HOST:PORT, got {spec}")
         self.script = script or Script()
-        self.speed = speed
+        self.clock_factor = clock_factor
         self.destination = (spec.host, spec.port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
@@ -175,8 +175,8 @@ class HostileVehicle:
         return int(self.sock.getsockname()[1])
 
     def now_s(self) -> float:
-        """Vehicle time (s since start, ``speed`` x the wall clock)."""
-        return (time.monotonic() - self._t0) * self.speed
+        """Vehicle time (s since start, ``clock_factor`` x the wall clock)."""
+        return (time.monotonic() - self._t0) * self.clock_factor
 
     def __enter__(self) -> HostileVehicle:
         self._t0 = time.monotonic()

@@ -56,7 +56,7 @@ class FlightTestConfig:
     wind_m_s: float = 0.0
     gust_m_s: float = 2.0
     seed: int = 0
-    speed: float = DEFAULT_SPEED
+    clock_factor: float = DEFAULT_SPEED  # vehicle seconds per wall second (--speed)
     out_dir: Path = Path("runs/flight-test")
     max_rms_m: float | None = None
     abort_error_m: float = 2.0
@@ -84,7 +84,8 @@ class FlightTestConfig:
         """The flight this configuration asks for (what the shared runner flies)."""
         return FlightSpec(
             vehicle=self.vehicle, autopilot=self.autopilot, backend=self.backend,
-            wind_m_s=self.wind_m_s, gust_m_s=self.gust_m_s, seed=self.seed, speed=self.speed,
+            wind_m_s=self.wind_m_s, gust_m_s=self.gust_m_s, seed=self.seed,
+            clock_factor=self.clock_factor,
             abort_error_m=self.abort_error_m, rate_hz=self.rate_hz, land=self.land,
             signing_key_path=self.signing_key_path, sitl_extra_args=self.sitl_extra_args,
             link_faults=self.link_faults, start_tolerance_m=self.start_tolerance_m,
@@ -256,7 +257,7 @@ def register(sub: Any) -> None:
                    help="Dryden gust intensity, m/s (default 2, as in the seed's flight test)")
     p.add_argument("--seed", type=int, default=0, help="seed of gusts and noise")
     p.add_argument("--speed", type=float, default=DEFAULT_SPEED,
-                   help=f"SITL speed factor; 1 is real time (default {DEFAULT_SPEED:g})")
+                   help=f"the SITL's clock factor; 1 is real time (default {DEFAULT_SPEED:g})")
     p.add_argument("--out", type=Path, default=Path("runs/flight-test"), help="output folder")
     p.add_argument("--max-rms-m", type=float, default=None,
                    help="exit 1 when the RMS position error is larger (for CI)")
@@ -305,7 +306,7 @@ def _handle(args: argparse.Namespace) -> int:
     cfg = FlightTestConfig(
         example=args.example, plan_path=args.plan, vehicle=args.vehicle,
         autopilot=args.autopilot, backend=args.backend, wind_m_s=args.wind_m_s,
-        gust_m_s=args.gust_m_s, seed=args.seed, speed=args.speed, out_dir=args.out,
+        gust_m_s=args.gust_m_s, seed=args.seed, clock_factor=args.speed, out_dir=args.out,
         max_rms_m=args.max_rms_m, abort_error_m=args.abort_error_m,
         signing_key_path=args.signing_key, land=not args.no_land, quiet=args.quiet,
         link_faults=_link_faults(args), lead_s=_lead(args.lead_s), live=args.live)

@@ -6,7 +6,7 @@ ground station while it records MCAP, stop the SITL, replay the log against the 
 Leaves ``flight.mcap``, ``truth.mcap``, ``metrics.json``, plots and ``report.md`` in
 ``out`` (the plan file is the caller's) and returns a ``FlightOutcome``.
 
-Time base: the SITL runs ``spec.speed`` times faster than the wall clock and the ground
+Time base: the SITL runs ``spec.clock_factor`` times faster than the wall clock and the ground
 station's clock is scaled by the same factor, so every figure is in vehicle seconds and
 does not depend on the factor (beyond scheduling noise): what `mintraj flight-test` does,
 to be watched. With ``spec.lockstep`` the SITL's clock moves only when the ground station
@@ -72,7 +72,7 @@ class LinkFaults:
 @dataclass(frozen=True)
 class FlightSpec:
     """Everything that defines one flight's result. Wind and gusts in m/s, times in
-    vehicle seconds; ``speed`` is the SITL's factor over the wall clock."""
+    vehicle seconds; ``clock_factor`` is the SITL's factor over the wall clock."""
 
     vehicle: str = "quadrotor"
     autopilot: str = "px4"
@@ -80,7 +80,7 @@ class FlightSpec:
     wind_m_s: float = 0.0
     gust_m_s: float = 2.0
     seed: int = 0
-    speed: float = DEFAULT_SPEED
+    clock_factor: float = DEFAULT_SPEED
     abort_error_m: float = 2.0
     rate_hz: float = 50.0
     land: bool = True
@@ -89,7 +89,7 @@ class FlightSpec:
     link_faults: LinkFaults | None = None
     start_tolerance_m: float = 0.15
     lead_s: float | None = None  # setpoint lead (gcs.latency); None: measured by TIMESYNC
-    # Vehicle time advanced by the flight itself, not the wall clock (``speed`` unused):
+    # Vehicle time advanced by the flight itself, not the wall clock (``clock_factor`` unused):
     # the same figures however loaded the machine (gcs/lockstep.py)
     lockstep: bool = False
 
@@ -99,11 +99,11 @@ class FlightSpec:
             if getattr(self, name) not in allowed:
                 raise RunError(f"{name} {getattr(self, name)!r}: expected one of "
                                f"{', '.join(allowed)}")
-        for name in ("speed", "rate_hz", "abort_error_m"):
+        for name, option in (("clock_factor", "--speed"), ("rate_hz", "--rate-hz"),
+                             ("abort_error_m", "--abort-error-m")):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise RunError(f"--{name.replace('_', '-')} must be a positive number, "
-                               f"got {value}")
+                raise RunError(f"{option} must be a positive number, got {value}")
         for name in ("wind_m_s", "gust_m_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -122,14 +122,14 @@ class FlightSpec:
 
     @property
     def pacing(self) -> str:
-        return "lockstep" if self.lockstep else f"x{self.speed:g}"
+        return "lockstep" if self.lockstep else f"x{self.clock_factor:g}"
 
 
 def conditions(spec: FlightSpec, plan_source: str) -> dict[str, Any]:
     """What the flight was flown in, for the log's metadata and so for its report."""
     out: dict[str, Any] = {"vehicle": spec.vehicle, "autopilot": spec.autopilot,
                            "backend": spec.backend,
-                           "speed": "lockstep" if spec.lockstep else spec.speed,
+                           "speed": "lockstep" if spec.lockstep else spec.clock_factor,
                            "wind_m_s": spec.wind_m_s, "gust_m_s": spec.gust_m_s,
                            "seed": spec.seed, "plan": plan_source}
     lf = spec.link_faults
@@ -171,7 +171,7 @@ class FlightOutcome:
 
 def sitl_argv(spec: FlightSpec, port: int, out: Path, plan_path: Path) -> list[str]:
     pacing = ["--speed", "0", "--strict-lockstep"] if spec.lockstep else \
-        ["--speed", f"{spec.speed:g}"]
+        ["--speed", f"{spec.clock_factor:g}"]
     argv = python_module_argv(
         "sitl", "--vehicle", spec.vehicle, "--autopilot", spec.autopilot,
         "--mavlink", f"udpout://127.0.0.1:{port}", *pacing,
@@ -230,8 +230,8 @@ def fly(plan: Any, plan_path: Path, spec: FlightSpec, out: Path, *,
                                        tap=relay_tap)
         else:
             relay = FaultRelay(("127.0.0.1", gcs_port),
-                               to_target=lf.scaled(lf.to_gcs, spec.speed),
-                               to_source=lf.scaled(lf.to_vehicle, spec.speed), seed=lf.seed,
+                               to_target=lf.scaled(lf.to_gcs, spec.clock_factor),
+                               to_source=lf.scaled(lf.to_vehicle, spec.clock_factor), seed=lf.seed,
                                tap=relay_tap)
         vehicle_port = relay.port
     progress = _with_cut(spec, relay, on_progress, tell)
@@ -256,7 +256,7 @@ def fly(plan: Any, plan_path: Path, spec: FlightSpec, out: Path, *,
             flight_cfg = FlightConfig(
                 connect=f"udpin://127.0.0.1:{gcs_port}", backend=spec.backend,
                 rate_hz=spec.rate_hz, abort_error_m=spec.abort_error_m, land=spec.land,
-                speed=1.0 if spec.lockstep else spec.speed, signing_key=key,
+                clock_factor=1.0 if spec.lockstep else spec.clock_factor, signing_key=key,
                 log_path=str(flight_log), progress=progress, phase_progress=phase_progress,
                 start_tolerance_m=spec.start_tolerance_m,
                 lead_s=0.0 if spec.lockstep else spec.lead_s, lockstep=spec.lockstep,
@@ -308,7 +308,7 @@ def _with_cut(spec: FlightSpec, relay: FaultRelay | None,
     from mintraj.lockstep_relay import LockstepFaultRelay
 
     done = [False]
-    cut_at_s, wall_s = lf.cut_at_s, lf.cut_duration_s / spec.speed
+    cut_at_s, wall_s = lf.cut_at_s, lf.cut_duration_s / spec.clock_factor
 
     def on_progress(p: Any) -> None:
         if not done[0] and p.t_s >= cut_at_s:

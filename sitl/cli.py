@@ -82,7 +82,7 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
                                 gps_position_sigma_m=args.gps_noise_m,
                                 gps_velocity_sigma_m_s=args.gps_velocity_noise_m_s)
         return SitlConfig(vehicle=args.vehicle, mavlink=str(spec), autopilot=args.autopilot,
-                          speed=args.speed, environment=env, signing_key=key,
+                          clock_factor=args.speed, environment=env, signing_key=key,
                           log_path=args.log, plan_path=args.plan, test_hooks=args.test_hooks,
                           system_id=args.sysid, signing_state_path=state_path,
                           strict_lockstep=args.strict_lockstep)
@@ -102,9 +102,9 @@ def handle(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     print(f"sitl: ready {config.vehicle} ({config.autopilot}, sysid {config.system_id}) on "
-          f"udp 127.0.0.1:{sim.port}, sending to {config.mavlink}, speed {config.speed:g}"
+          f"udp 127.0.0.1:{sim.port}, sending to {config.mavlink}, speed {config.clock_factor:g}"
           f"{' (strict lockstep)' if config.strict_lockstep else ''}"
-          f"{' (lockstep)' if config.speed == 0 and not config.strict_lockstep else ''}"
+          f"{' (lockstep)' if config.clock_factor == 0 and not config.strict_lockstep else ''}"
           f"{', signed' if config.signing_key else ''}", file=sys.stderr, flush=True)
     try:
         sim.run()

@@ -1,14 +1,14 @@
 """Run a simulated vehicle: the clock, the loop, and the in-process API.
 
     from sitl import Sitl, SitlConfig
-    with Sitl(SitlConfig(mavlink="udpout://127.0.0.1:14540", speed=10.0)) as sim:
+    with Sitl(SitlConfig(mavlink="udpout://127.0.0.1:14540", clock_factor=10.0)) as sim:
         ...                      # the vehicle runs in a thread; sim.port is its UDP port
     # leaving the block stops it
 
 Clock: the vehicle's clock (time_boot_ms, every timer, every telemetry rate) is the
-simulated time; it runs ``speed`` times faster than the wall clock.
+simulated time; it runs ``clock_factor`` times faster than the wall clock.
 
-Lockstep (``speed == 0``): while setpoints arrive, the vehicle clock runs as fast as the
+Lockstep (``clock_factor == 0``): while setpoints arrive, the vehicle clock runs as fast as the
 machine allows up to the ``time_boot_ms`` of the newest setpoint (so a ground station
 that stamps its setpoints with the vehicle's clock, read from its telemetry, and sends
 the next one when the telemetry shows the vehicle got there, drives the simulation at
@@ -17,7 +17,7 @@ setpoint stamped on another clock cannot run the vehicle away). When no setpoint
 for ``LOCKSTEP_IDLE_S`` of wall time (connecting, arming, after the stream), it runs in
 real time, so timers (the offboard-loss failsafe too) keep working.
 
-Strict lockstep (``speed == 0`` and ``strict_lockstep``): the vehicle clock moves only as
+Strict lockstep (``clock_factor == 0`` and ``strict_lockstep``): the vehicle clock moves only as
 far as the ground station releases it, by the ``time_boot_ms`` of the SYSTEM_TIME it
 sends (at most ``LOCKSTEP_LEAD_S`` beyond the vehicle time when that came), and never on
 its own: a run is then a function of the messages alone, however loaded the machine.
@@ -75,7 +75,7 @@ class SitlConfig:
     vehicle: str = "quadrotor"
     mavlink: str = "udpout://127.0.0.1:14540"
     autopilot: str = "px4"
-    speed: float = 1.0
+    clock_factor: float = 1.0  # vehicle seconds per wall second (--speed); 0: lockstep
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     signing_key: bytes | None = None
     log_path: str | None = None
@@ -85,7 +85,7 @@ class SitlConfig:
     # With a signing key: the file its links' replay timestamps are kept in across
     # restarts (mavio.signing.SigningState; the CLI uses KEY.timestamps). None: none kept.
     signing_state_path: str | None = None
-    strict_lockstep: bool = False  # with speed 0: the clock moves only when released
+    strict_lockstep: bool = False  # with clock factor 0: the clock moves only when released
 
     def __post_init__(self) -> None:
         if self.vehicle not in VEHICLES:
@@ -94,12 +94,12 @@ class SitlConfig:
         if self.autopilot not in AUTOPILOTS:
             raise SitlConfigError(f"unknown autopilot {self.autopilot!r}: expected "
                                   f"{' or '.join(AUTOPILOTS)}")
-        if not (math.isfinite(self.speed) and (0.01 <= self.speed <= 10000
-                                               or self.speed == 0)):
-            raise SitlConfigError(f"speed must be a factor in 0.01..10000 (or 0: lockstep), "
-                                  f"got {self.speed}")
-        if self.strict_lockstep and self.speed != 0:
-            raise SitlConfigError(f"strict lockstep needs speed 0, got {self.speed}")
+        f = self.clock_factor
+        if not (math.isfinite(f) and (0.01 <= f <= 10000 or f == 0)):
+            raise SitlConfigError(f"--speed must be a clock factor in 0.01..10000 (or 0: "
+                                  f"lockstep), got {f}")
+        if self.strict_lockstep and f != 0:
+            raise SitlConfigError(f"strict lockstep needs --speed 0, got {f}")
         if not 1 <= self.system_id <= 255:
             raise SitlConfigError(f"system id must be 1..255, got {self.system_id}")
 
@@ -236,9 +236,9 @@ class Sitl:
         v, ap, env, link = self.vehicle, self.autopilot, self.environment, self.link
         dt = v.spec.dt_s
         steps_per_tick = max(1, round(TICK_S / dt))
-        lockstep = self.config.speed == 0
+        lockstep = self.config.clock_factor == 0
         strict = lockstep and self.config.strict_lockstep
-        speed = 1.0 if lockstep else self.config.speed
+        factor = 1.0 if lockstep else self.config.clock_factor
         arrival_s = -math.inf  # vehicle time when the newest setpoint came (lockstep)
         seen_wall = -math.inf
         seen_releases = 0
@@ -259,7 +259,7 @@ class Sitl:
             if self.signing_state is not None:
                 self.signing_state.maybe_save()
             now = time.monotonic()
-            target = sim0 + (now - wall0) * speed
+            target = sim0 + (now - wall0) * factor
             if strict:
                 if ap.releases != seen_releases:
                     seen_releases, arrival_s = ap.releases, v.time_s
@@ -293,7 +293,7 @@ class Sitl:
                 self.stats["slipped_s"] += lag_s
                 wall0 = time.monotonic()
                 sim0 = v.time_s
-            wait_s = (v.time_s + dt - target) / speed
+            wait_s = (v.time_s + dt - target) / factor
             if lockstep and v.time_s + dt > target:
                 wait_s = 0.02  # wait for the next setpoint (or for real time to go on)
             if wait_s > 0:

@@ -69,7 +69,7 @@ class Wiretap:
 
 
 def _flight(tmp: Path, plan_path: Path, faults: LinkFaults | None, seed: int,
-            speed: float = 4.0, **kw) -> tuple:
+            clock_factor: float = 4.0, **kw) -> tuple:
     tap = Wiretap()
     marks: dict[str, float] = {}
 
@@ -78,7 +78,7 @@ def _flight(tmp: Path, plan_path: Path, faults: LinkFaults | None, seed: int,
                 and p.t_s >= faults.cut_at_s:
             marks["cut"] = time.monotonic()  # called right after the relay's cut()
 
-    cfg = FlightTestConfig(plan_path=plan_path, out_dir=tmp, seed=seed, speed=speed,
+    cfg = FlightTestConfig(plan_path=plan_path, out_dir=tmp, seed=seed, clock_factor=clock_factor,
                            link_faults=faults, quiet=True, **kw)
     return run_flight_test(cfg, on_progress=progress, relay_tap=tap), tap, marks
 
@@ -87,10 +87,10 @@ def test_twenty_percent_loss_with_jitter_still_flies_within_1_5x_of_clean(tmp_pa
                                                                             paper2_plan_path):
     # x2, not the default x4: at x4 a machine busy with other work let the SITL fall
     # behind the stream's clock, which aborted the lossy flight on tracking error.
-    clean, _, _ = _flight(tmp_path / "clean", paper2_plan_path, None, seed=3, speed=2.0)
+    clean, _, _ = _flight(tmp_path / "clean", paper2_plan_path, None, seed=3, clock_factor=2.0)
     lossy = LinkFaults(to_vehicle=Faults(loss=0.2, jitter_s=0.05),
                        to_gcs=Faults(loss=0.2, jitter_s=0.05), seed=3)
-    faulty, tap, _ = _flight(tmp_path / "lossy", paper2_plan_path, lossy, seed=3, speed=2.0)
+    faulty, tap, _ = _flight(tmp_path / "lossy", paper2_plan_path, lossy, seed=3, clock_factor=2.0)
     assert clean.passed and faulty.passed, (clean.reason, faulty.reason)
     # The ground station measured the uplink's mean delay (jitter uniform in [0, 50) ms:
     # 25 ms) by TIMESYNC and sent each setpoint that much early; without it the lossy
@@ -107,7 +107,7 @@ def test_twenty_percent_loss_with_jitter_still_flies_within_1_5x_of_clean(tmp_pa
 def test_a_three_second_cut_sends_the_vehicle_to_its_failsafe_and_the_gcs_stops(
         tmp_path, paper2_plan_path):
     cut = LinkFaults(cut_at_s=6.0, cut_duration_s=3.0)
-    res, tap, marks = _flight(tmp_path, paper2_plan_path, cut, seed=0, speed=2.0,
+    res, tap, marks = _flight(tmp_path, paper2_plan_path, cut, seed=0, clock_factor=2.0,
                               gust_m_s=0.0)
     assert "cut" in marks, "the stream never reached the cut"
     clock = tap.vehicle_clock()
@@ -208,7 +208,7 @@ def test_flight_test_runs_the_mavsdk_backend_too(tmp_path, paper2_plan_path, veh
     # 2 of 4 flights at x4 fell 1.0-1.3 s behind and aborted; at x2, 4 of 4 flew with the
     # clock within 42 ms and 0.057 m RMS, as at x4 alone (2026-12-16).
     res, _, _ = _flight(tmp_path, paper2_plan_path, None, seed=2, backend="mavsdk",
-                        vehicle=vehicle, speed=2.0)
+                        vehicle=vehicle, clock_factor=2.0)
     assert res.passed, res.reason
     assert res.rms_position_error_m is not None and res.rms_position_error_m < 0.3
 
@@ -276,7 +276,7 @@ def test_signed_flight_flies_and_an_attacker_on_the_port_achieves_nothing(tmp_pa
             attack_window.append(time.monotonic())
             stop.set()
 
-    cfg = FlightTestConfig(plan_path=paper2_plan_path, out_dir=tmp_path, speed=2.0,
+    cfg = FlightTestConfig(plan_path=paper2_plan_path, out_dir=tmp_path, clock_factor=2.0,
                            gust_m_s=0.0, signing_key_path=key_file, link_faults=LinkFaults(),
                            quiet=True)
     res = run_flight_test(cfg, on_progress=progress, relay_tap=capture)

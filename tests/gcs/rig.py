@@ -32,10 +32,10 @@ def free_udp_port() -> int:
 
 
 class SitlProcess:
-    def __init__(self, gcs_port: int, speed: float = 1.0, autopilot: str = "px4",
+    def __init__(self, gcs_port: int, clock_factor: float = 1.0, autopilot: str = "px4",
                  vehicle: str = "quadrotor", extra: tuple[str, ...] = ()) -> None:
         self.args = [sys.executable, "-m", "sitl", "--vehicle", vehicle, "--autopilot",
-                     autopilot, "--speed", str(speed), "--mavlink",
+                     autopilot, "--speed", str(clock_factor), "--mavlink",
                      f"udpout://127.0.0.1:{gcs_port}", *extra]
         self.proc: subprocess.Popen[str] | None = None
         self.port = 0

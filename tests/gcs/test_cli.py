@@ -113,7 +113,7 @@ def test_upload_flies_logs_and_lands(capsys, plan_file, tmp_path):
 
     port = free_udp_port()
     log = tmp_path / "flight.mcap"
-    with Tap(port) as tap, SitlProcess(tap.port, speed=4.0):
+    with Tap(port) as tap, SitlProcess(tap.port, clock_factor=4.0):
         code = main(["upload", str(plan_file), "--connect", f"udpin://127.0.0.1:{port}",
                      "--speed", "4", "--land", "--log", str(log)])
     out = capsys.readouterr()
@@ -150,7 +150,7 @@ def test_upload_as_a_mission_flies_every_waypoint(capsys, tmp_path):
     straight_line_plan((0, 0, -5), (30, 10, -8), 3.8, 0.8, 0.85).save(plan_path)
     port = free_udp_port()
     log = tmp_path / "mission.mcap"
-    with Tap(port) as tap, SitlProcess(tap.port, speed=6.0):
+    with Tap(port) as tap, SitlProcess(tap.port, clock_factor=6.0):
         code = main(["upload", str(plan_path), "--connect", f"udpin://127.0.0.1:{port}",
                      "--speed", "6", "--mission", "--quiet", "--log", str(log)])
     out = capsys.readouterr()
@@ -183,7 +183,7 @@ def test_ctrl_c_mid_flight_leaves_the_vehicle_holding(plan_file):
     from gcs.telemetry import VehicleStatus
 
     port = free_udp_port()
-    with Tap(port) as tap, SitlProcess(tap.port, speed=2.0):
+    with Tap(port) as tap, SitlProcess(tap.port, clock_factor=2.0):
         returncode, err = _interrupt_when_streaming(
             ["upload", str(plan_file), "--connect", f"udpin://127.0.0.1:{port}", "--speed",
              "2", "--quiet"], tap)
@@ -236,7 +236,7 @@ def test_two_uploads_back_to_back_both_fly(capsys, plan_file, tmp_path):
     port = free_udp_port()
     argv = ["upload", str(plan_file), "--connect", f"udpin://127.0.0.1:{port}", "--speed",
             "4", "--quiet"]
-    with Tap(port) as tap, SitlProcess(tap.port, speed=4.0):
+    with Tap(port) as tap, SitlProcess(tap.port, clock_factor=4.0):
         first, err_first = _interrupt_when_streaming(argv, tap)
         second = main(argv)
         out_second = capsys.readouterr()

@@ -50,7 +50,7 @@ def test_a_companion_heartbeat_on_the_vehicles_system_does_not_stop_the_flight(
     plan = tmp_path / "plan.json"
     straight_line_plan((0, 0, -3), (8, 0, -3), 3.0, 0.8, 0.85).save(plan)
     port = free_udp_port()
-    with Companion(port) as companion, SitlProcess(port, speed=4.0):
+    with Companion(port) as companion, SitlProcess(port, clock_factor=4.0):
         code = main(["upload", str(plan), "--connect", f"udpin://127.0.0.1:{port}",
                      "--speed", "4", "--backend", backend, "--quiet"])
     out = capsys.readouterr()
@@ -64,7 +64,7 @@ def test_a_component_other_than_the_autopilot_can_be_chosen_and_is_waited_for(ca
     plan = tmp_path / "plan.json"
     straight_line_plan((0, 0, -3), (8, 0, -3), 3.0, 0.8, 0.85).save(plan)
     port = free_udp_port()
-    with Companion(port), SitlProcess(port, speed=4.0):
+    with Companion(port), SitlProcess(port, clock_factor=4.0):
         code = main(["upload", str(plan), "--connect", f"udpin://127.0.0.1:{port}",
                      "--speed", "4", "--autopilot-component", "7", "--connect-timeout-s",
                      "4", "--quiet"])

@@ -31,9 +31,9 @@ def _decode(data: bytes):
 
 def _fly(plan, speed, autopilot="px4", backend="pymavlink", **options):
     port = free_udp_port()
-    with Tap(port) as tap, SitlProcess(tap.port, speed=speed, autopilot=autopilot,
+    with Tap(port) as tap, SitlProcess(tap.port, clock_factor=speed, autopilot=autopilot,
                                        extra=options.pop("sitl_extra", ())) as sitl:
-        config = FlightConfig(connect=f"udpin://127.0.0.1:{port}", speed=speed,
+        config = FlightConfig(connect=f"udpin://127.0.0.1:{port}", clock_factor=speed,
                               backend=backend, **options)
         result = fly_plan(plan, config)
     return result, tap, sitl
@@ -111,7 +111,7 @@ def test_pushed_off_the_path_the_ground_station_commands_hold_within_half_a_seco
     speed = 1.0
     port = free_udp_port()
     pushed_at: list[float] = []
-    with Tap(port) as tap, SitlProcess(tap.port, speed=speed,
+    with Tap(port) as tap, SitlProcess(tap.port, clock_factor=speed,
                                        extra=("--test-hooks",)) as sitl:
         pusher = Link(LinkConfig(f"udpout://127.0.0.1:{sitl.port}", system_id=254,
                                  clock=Clock(speed))).open()
@@ -131,7 +131,7 @@ def test_pushed_off_the_path_the_ground_station_commands_hold_within_half_a_seco
         thread = threading.Thread(target=push_when_streaming)
         thread.start()
         result = fly_plan(paper2_line, FlightConfig(connect=f"udpin://127.0.0.1:{port}",
-                                                    speed=speed))
+                                                    clock_factor=speed))
         thread.join()
         pusher.close()
     assert pushed_at, "the push never happened"
@@ -151,8 +151,8 @@ def test_a_failure_while_in_offboard_leaves_the_vehicle_holding(paper2_line):
     from gcs.link import LinkTimeout
 
     port = free_udp_port()
-    with Tap(port) as tap, SitlProcess(tap.port, speed=4.0):
-        config = FlightConfig(connect=f"udpin://127.0.0.1:{port}", speed=4.0,
+    with Tap(port) as tap, SitlProcess(tap.port, clock_factor=4.0):
+        config = FlightConfig(connect=f"udpin://127.0.0.1:{port}", clock_factor=4.0,
                               reach_start_timeout_s=0.5)
         with pytest.raises(LinkTimeout, match="plan's start"):
             fly_plan(paper2_line, config)
@@ -180,9 +180,9 @@ def test_telemetry_lost_mid_flight_aborts_and_the_hold_still_reaches_the_vehicle
             relay.set_faults(to_target=Faults(loss=1.0))  # vehicle -> ground station only
             cut.append(time.monotonic())
 
-    with FaultRelay(("127.0.0.1", port)) as relay, SitlProcess(relay.port, speed=speed):
+    with FaultRelay(("127.0.0.1", port)) as relay, SitlProcess(relay.port, clock_factor=speed):
         result = fly_plan(paper2_line, FlightConfig(
-            connect=f"udpin://127.0.0.1:{port}", speed=speed, progress=progress,
+            connect=f"udpin://127.0.0.1:{port}", clock_factor=speed, progress=progress,
             progress_period_s=0.1, command_timeout_s=0.5))
         relay.set_faults(to_target=Faults())
         with Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(speed))) as link:
@@ -200,7 +200,7 @@ def test_vehicle_leaving_offboard_aborts_without_overriding_the_pilot(paper2_lin
     speed = 4.0
     port = free_udp_port()
     asked = []
-    with SitlProcess(port, speed=speed) as sitl:
+    with SitlProcess(port, clock_factor=speed) as sitl:
         pilot = Link(LinkConfig(f"udpout://127.0.0.1:{sitl.port}", system_id=253,
                                 clock=Clock(speed))).open()
 
@@ -215,7 +215,7 @@ def test_vehicle_leaving_offboard_aborts_without_overriding_the_pilot(paper2_lin
                 asked[0].start()
 
         result = fly_plan(paper2_line, FlightConfig(
-            connect=f"udpin://127.0.0.1:{port}", speed=speed, progress=progress,
+            connect=f"udpin://127.0.0.1:{port}", clock_factor=speed, progress=progress,
             progress_period_s=0.1))
         asked[0].join()
         pilot.close()
@@ -240,7 +240,7 @@ def test_a_refused_mode_change_is_one_line_with_exit_code_2():
     from gcs.link import CommandRefused
 
     port = free_udp_port()
-    with SitlProcess(port, speed=4.0), \
+    with SitlProcess(port, clock_factor=4.0), \
             Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(4.0))) as link:
         link.wait_vehicle(5.0)
         with pytest.raises(CommandRefused) as info:  # AUTO.MISSION with no mission

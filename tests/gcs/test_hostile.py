@@ -126,7 +126,7 @@ def run_upload(plan: Path, script: Script, backend: str, options: tuple[str, ...
                budget_s: float = 40.0) -> tuple[subprocess.CompletedProcess[str], float,
                                                 HostileVehicle]:
     port = free_udp_port()
-    with HostileVehicle(f"udpout://127.0.0.1:{port}", script, speed=SPEED) as vehicle:
+    with HostileVehicle(f"udpout://127.0.0.1:{port}", script, clock_factor=SPEED) as vehicle:
         start = time.monotonic()
         try:
             done = subprocess.run(
@@ -185,7 +185,7 @@ def test_ctrl_c_during_an_endless_in_progress_exits_130_at_once(backend: str,
     wall seconds here."""
     port = free_udp_port()
     script = Script(commands="in_progress", commands_from=Phase.STREAMING)
-    with HostileVehicle(f"udpout://127.0.0.1:{port}", script, speed=1.0) as vehicle:
+    with HostileVehicle(f"udpout://127.0.0.1:{port}", script, clock_factor=1.0) as vehicle:
         proc = subprocess.Popen(
             [sys.executable, "-m", "mintraj", "upload", str(plan_file), "--connect",
              f"udpin://127.0.0.1:{port}", "--quiet", "--backend", backend], cwd=ROOT,

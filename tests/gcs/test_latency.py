@@ -38,7 +38,7 @@ def test_the_probe_reads_a_relays_fixed_delay_in_vehicle_seconds(speed):
     # reads 7.5 ms (wall seconds at speed 4) or 120 ms (scaled twice).
     delay = Faults(delay_s=0.03 / speed)
     port = free_udp_port()
-    with FaultRelay(("127.0.0.1", port)) as relay, SitlProcess(relay.port, speed=speed), \
+    with FaultRelay(("127.0.0.1", port)) as relay, SitlProcess(relay.port, clock_factor=speed), \
             Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=Clock(speed))) as link:
         link.wait_vehicle(10.0)
         bare = _probe(link, 20, 10.0).estimate()

@@ -112,7 +112,7 @@ def test_mission_upload_through_ten_percent_loss_completes_and_reads_back_equal(
     gcs_port = free_udp_port()
     faults = Faults(loss=0.10)
     with FaultRelay(("127.0.0.1", gcs_port), to_target=faults, to_source=faults,
-                    seed=4) as relay, SitlProcess(relay.port, speed=2.0):
+                    seed=4) as relay, SitlProcess(relay.port, clock_factor=2.0):
         with Link(LinkConfig(f"udpin://127.0.0.1:{gcs_port}", clock=Clock(2.0))) as link:
             link.wait_vehicle(10.0)
             home = link.wait_message(["HOME_POSITION", "GLOBAL_POSITION_INT"], "home", 10.0)

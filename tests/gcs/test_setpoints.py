@@ -97,9 +97,10 @@ def test_stream_ends_holding_the_final_point(paper2_line):
     stream = sample_plan(paper2_line, 50.0)
     assert stream.t_s[-1] == pytest.approx(paper2_line.tf_s)
     hold = stream.final_hold
-    assert np.allclose(hold.position_ned_m, paper2_line.position_ned_m(paper2_line.tf_s)[0],
+    assert np.allclose(hold.position.ned_m, paper2_line.position_ned_m(paper2_line.tf_s)[0],
                        atol=1e-9)
-    assert (hold.north_m_s, hold.east_m_s, hold.down_m_s) == (0.0, 0.0, 0.0)
+    assert hold.velocity.ned_m_s == (0.0, 0.0, 0.0)
+    assert hold.acceleration.ned_m_s2 == (0.0, 0.0, 0.0)
     assert hold.type_mask == int(MASK_POSITION_YAW)
     assert stream.at(paper2_line.tf_s + 100.0) == hold
     assert np.allclose(stream.velocity_ned_m_s[-1], 0.0, atol=1e-9)
@@ -171,9 +172,9 @@ def test_setpoint_encodes_to_mavlink_bytes_that_decode_back(paper2_line):
         decoded = common.MAVLink(None).decode(bytearray(buf))
         assert decoded.type_mask == setpoint.type_mask
         assert decoded.coordinate_frame == MavFrame.LOCAL_NED
-        assert decoded.x == pytest.approx(setpoint.north_m, abs=1e-5)
-        assert decoded.vx == pytest.approx(setpoint.north_m_s, abs=1e-6)
-        assert decoded.afx == pytest.approx(setpoint.north_m_s2, abs=1e-6)
+        assert decoded.x == pytest.approx(setpoint.position.north_m, abs=1e-5)
+        assert decoded.vx == pytest.approx(setpoint.velocity.north_m_s, abs=1e-6)
+        assert decoded.afx == pytest.approx(setpoint.acceleration.north_m_s2, abs=1e-6)
 
 
 def test_straight_line_mid_stream_moves_at_the_planned_speed():
@@ -197,7 +198,7 @@ def test_a_led_stream_sends_each_sample_early_and_still_starts_and_ends_on_the_p
     # the stream is lead_s shorter, ends on the plan's end, and holds the plan's start
     assert led.duration_s == pytest.approx(tf - lead_s)
     assert led.t_s[-1] == tf
-    assert np.allclose(led.final_hold.position_ned_m, plain.final_hold.position_ned_m)
+    assert np.allclose(led.final_hold.position.ned_m, plain.final_hold.position.ned_m)
     assert led.start_hold == plain.start_hold
     assert led.start_hold.type_mask == int(MASK_POSITION_YAW)
     assert led.lead_s == lead_s and plain.lead_s == 0.0
@@ -207,3 +208,16 @@ def test_a_led_stream_sends_each_sample_early_and_still_starts_and_ends_on_the_p
 def test_a_lead_outside_the_plan_is_refused(paper2_line, lead_s):
     with pytest.raises(ValueError, match="lead"):
         sample_plan(paper2_line, 50.0, lead_s=lead_s)
+
+
+def test_a_setpoint_is_built_from_named_parts_only():
+    from gcs.setpoints import PositionNedYaw, Setpoint, hold_at
+
+    here = PositionNedYaw(north_m=1.0, east_m=2.0, down_m=-3.0, yaw_rad=0.5)
+    with pytest.raises(TypeError):
+        PositionNedYaw(1.0, 2.0, -3.0, 0.5)  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        Setpoint(0.0, here)  # type: ignore[misc]
+    hold = hold_at(here, t_s=4.0)
+    assert hold.position is here and hold.t_s == 4.0 and hold.is_finite()
+    assert hold.type_mask == int(MASK_POSITION_YAW)

@@ -32,7 +32,7 @@ SPEED = 4.0
 
 @pytest.mark.timeout(90)
 def test_ardupilot_guided_takeoff_velocity_stream_timeout_and_land() -> None:
-    with sitl_thread(speed=SPEED, autopilot="ardupilot") as (sim, gcs):
+    with sitl_thread(clock_factor=SPEED, autopilot="ardupilot") as (sim, gcs):
         hb = heartbeat_mode(gcs, 5.0, lambda m: True)
         assert hb.autopilot == MavAutopilot.ARDUPILOTMEGA and hb.type == MavType.QUADROTOR
         assert command(gcs, MavCmd.NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
@@ -64,7 +64,7 @@ def test_ardupilot_guided_takeoff_velocity_stream_timeout_and_land() -> None:
 
 @pytest.mark.timeout(30)
 def test_ardupilot_parameters_are_arducopter_names_and_c_cast_integers() -> None:
-    with sitl_thread(speed=2.0, autopilot="ardupilot") as (_sim, gcs):
+    with sitl_thread(clock_factor=2.0, autopilot="ardupilot") as (_sim, gcs):
         gcs.mav.param_request_read_send(1, 1, b"SYSID_THISMAV", -1)
         p = wait_for(gcs, "PARAM_VALUE", 5.0, lambda m: m.param_id == "SYSID_THISMAV")
         assert p.param_value == 1.0 and p.param_type == MavParamType.INT32  # cast to float

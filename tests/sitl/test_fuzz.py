@@ -113,7 +113,7 @@ def bad_datagrams(count: int, seed: int = 7) -> list[bytes]:
 @pytest.mark.timeout(120)
 def test_12000_bad_datagrams_then_the_vehicle_still_flies() -> None:
     datagrams = bad_datagrams(12_000)
-    with sitl_thread(speed=4.0) as (sim, gcs):
+    with sitl_thread(clock_factor=4.0) as (sim, gcs):
         fuzzer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         fuzzer.bind(("127.0.0.1", 0))
         t0_ms = latest(gcs, "ATTITUDE").time_boot_ms
@@ -183,7 +183,7 @@ def test_a_flood_from_2000_source_ports_keeps_the_peer_list_bounded_and_the_cloc
     ground station on time, and it flies afterwards."""
     from sitl.link import MAX_PEERS
 
-    with sitl_thread(speed=1.0) as (sim, gcs):
+    with sitl_thread(clock_factor=1.0) as (sim, gcs):
         t0_ms = latest(gcs, "ATTITUDE").time_boot_ms
         beats: list[float] = []
         for _batch in range(10):

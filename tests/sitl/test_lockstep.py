@@ -21,7 +21,7 @@ def _fence(gcs, ident: int) -> float:  # type: ignore[no-untyped-def]
 
 
 def test_strict_lockstep_vehicle_holds_its_clock_until_released_and_says_hello() -> None:
-    with sitl_thread(speed=0.0, strict_lockstep=True) as (sim, gcs):
+    with sitl_thread(clock_factor=0.0, strict_lockstep=True) as (sim, gcs):
         # Nothing heard from a ground station: a heartbeat every wall second, clock at 0.
         beats = [wait_for(gcs, "HEARTBEAT", 3.0) for _ in range(2)]
         assert len(beats) == 2 and sim.vehicle.time_s == 0.0
@@ -44,7 +44,7 @@ def test_lockstep_clock_drives_the_vehicle_through_a_link_step_by_step() -> None
     port = free_udp_port()
     clock = LockstepClock(step_s=0.02)
     link = Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=clock))
-    sim = Sitl(SitlConfig(mavlink=f"udpout://127.0.0.1:{port}", speed=0.0,
+    sim = Sitl(SitlConfig(mavlink=f"udpout://127.0.0.1:{port}", clock_factor=0.0,
                           strict_lockstep=True))
     sim.start()
     try:

@@ -24,7 +24,7 @@ WAYPOINTS_NED = [(0.0, 0.0, -4.0), (8.0, 0.0, -4.0), (8.0, 6.0, -6.0)]
 
 @pytest.mark.timeout(60)
 def test_pymavlink_mission_of_three_waypoints_reaches_each_and_ends_at_the_last() -> None:
-    with sitl_thread(speed=8.0) as (sim, gcs):
+    with sitl_thread(clock_factor=8.0) as (sim, gcs):
         c = sim.autopilot.config
         gcs.mav.mission_count_send(1, 1, len(WAYPOINTS_NED), MavMissionType.MISSION)
         for _ in WAYPOINTS_NED:
@@ -52,7 +52,7 @@ def test_pymavlink_mission_of_three_waypoints_reaches_each_and_ends_at_the_last(
 
 @pytest.mark.timeout(30)
 def test_mission_upload_with_a_bad_frame_is_refused_and_the_old_mission_kept() -> None:
-    with sitl_thread(speed=2.0) as (sim, gcs):
+    with sitl_thread(clock_factor=2.0) as (sim, gcs):
         gcs.mav.mission_count_send(1, 1, 1, MavMissionType.MISSION)
         req = wait_for(gcs, "MISSION_REQUEST_INT", 5.0)
         gcs.mav.mission_item_int_send(1, 1, req.seq, BOGUS_FRAME_NUMBER, MavCmd.NAV_WAYPOINT, 0, 1,
@@ -67,7 +67,7 @@ def test_mission_upload_with_a_bad_frame_is_refused_and_the_old_mission_kept() -
 def test_the_last_item_sent_again_after_the_ack_is_acknowledged_again() -> None:
     # The final MISSION_ACK lost on the way: the ground station sends its last item
     # again, and only a second ACK lets its upload end (what PX4 does).
-    with sitl_thread(speed=2.0) as (sim, gcs):
+    with sitl_thread(clock_factor=2.0) as (sim, gcs):
         c = sim.autopilot.config
         lat, lon, _ = ned_to_global(3.0, 0.0, -4.0, c.home_lat_deg, c.home_lon_deg,
                                     c.home_alt_m)

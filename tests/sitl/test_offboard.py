@@ -56,7 +56,7 @@ def _stream(gcs, duration_s: float, position_ned, mask: int = MASK_POSITION_YAW,
 
 @pytest.mark.timeout(60)
 def test_offboard_is_refused_without_a_setpoint_stream() -> None:
-    with sitl_thread(speed=SPEED) as (_sim, gcs):
+    with sitl_thread(clock_factor=SPEED) as (_sim, gcs):
         assert set_mode(gcs, Px4Mode.OFFBOARD) == MavResult.DENIED  # DENIED
         _stream(gcs, 0.5, (0.0, 0.0, -2.0))
         assert set_mode(gcs, Px4Mode.OFFBOARD) == MavResult.ACCEPTED
@@ -65,7 +65,7 @@ def test_offboard_is_refused_without_a_setpoint_stream() -> None:
 
 @pytest.mark.timeout(90)
 def test_setpoint_loss_switches_to_hold_within_loss_time_plus_0_1_s_and_holds_0_5_m() -> None:
-    with sitl_thread(speed=SPEED) as (sim, gcs):
+    with sitl_thread(clock_factor=SPEED) as (sim, gcs):
         _take_off(gcs)
         _stream(gcs, 0.5, (0.0, 0.0, -5.0))
         assert set_mode(gcs, Px4Mode.OFFBOARD) == MavResult.ACCEPTED
@@ -105,7 +105,7 @@ def test_setpoint_loss_switches_to_hold_within_loss_time_plus_0_1_s_and_holds_0_
 
 @pytest.mark.timeout(60)
 def test_velocity_setpoint_in_body_frame_moves_the_vehicle_along_its_heading() -> None:
-    with sitl_thread(speed=SPEED) as (_sim, gcs):
+    with sitl_thread(clock_factor=SPEED) as (_sim, gcs):
         _take_off(gcs, 3.0)
         mask = 0b0000_1101_1100_0111  # velocity + yaw: 3527
         # Turn east first (position + yaw), then 1 m/s forward in the body frame (8).
@@ -138,7 +138,7 @@ def _stream_frame8(gcs, duration_s: float, mask: int) -> None:  # type: ignore[n
 
 @pytest.mark.timeout(30)
 def test_non_finite_setpoints_are_rejected_and_said_so() -> None:
-    with sitl_thread(speed=SPEED) as (sim, gcs):
+    with sitl_thread(clock_factor=SPEED) as (sim, gcs):
         before = sim.vehicle.ref.copy()
         gcs.mav.set_position_target_local_ned_send(0, 1, 1, MavFrame.LOCAL_NED, MASK_POSITION_YAW,
                                                    math.nan,
@@ -152,7 +152,7 @@ def test_non_finite_setpoints_are_rejected_and_said_so() -> None:
 
 @pytest.mark.timeout(30)
 def test_a_setpoint_older_than_one_already_taken_is_dropped_not_flown() -> None:
-    with sitl_thread(speed=SPEED) as (sim, gcs):
+    with sitl_thread(clock_factor=SPEED) as (sim, gcs):
         send = gcs.mav.set_position_target_local_ned_send
         send(2000, 1, 1, MavFrame.LOCAL_NED, MASK_POSITION_YAW, 3.0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
         # reordered
@@ -184,7 +184,7 @@ def test_one_leftover_setpoint_stamped_later_does_not_lock_the_next_stream_out()
     """A stray setpoint stamped 9 s from the ground station's own ids (a previous run, a
     script), then a fresh stream whose clock starts near 0: OFFBOARD is granted and the
     new stream is flown (it was refused as 'no setpoint stream' for every stamp < 9 s)."""
-    with sitl_thread(speed=SPEED) as (sim, gcs):
+    with sitl_thread(clock_factor=SPEED) as (sim, gcs):
         send = gcs.mav.set_position_target_local_ned_send
         send(9000, 1, 1, MavFrame.LOCAL_NED, MASK_POSITION_YAW, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
         end = time.monotonic() + 1.5 / SPEED

@@ -24,7 +24,7 @@ NO_SUCH_COMMAND = 42424  # not a command of the MAVLink dialects
 
 @pytest.mark.timeout(30)
 def test_parameter_list_read_set_and_refusals() -> None:
-    with sitl_thread(speed=2.0) as (sim, gcs):
+    with sitl_thread(clock_factor=2.0) as (sim, gcs):
         gcs.mav.param_request_list_send(1, 1)
         first = wait_for(gcs, "PARAM_VALUE", 5.0)
         names = {first.param_id}
@@ -56,7 +56,7 @@ def test_out_of_range_parameters_are_refused_with_the_old_value_echoed() -> None
     3 m/s: each refused, the old value echoed, a STATUSTEXT naming the range; and
     OFFBOARD still comes up afterwards."""
 
-    with sitl_thread(speed=2.0) as (sim, gcs):
+    with sitl_thread(clock_factor=2.0) as (sim, gcs):
         gcs.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 0.0, MavParamType.REAL32)
         text = wait_for(gcs, "STATUSTEXT", 5.0, lambda m: "COM_OF_LOSS_T" in m.text)
         assert "expected 0.01..60, got 0" in text.text
@@ -76,7 +76,7 @@ def test_out_of_range_parameters_are_refused_with_the_old_value_echoed() -> None
 @pytest.mark.timeout(30)
 @pytest.mark.parametrize("hooks", [True, False])
 def test_user_1_teleports_only_with_test_hooks(hooks: bool) -> None:
-    with sitl_thread(speed=2.0, test_hooks=hooks) as (_sim, gcs):
+    with sitl_thread(clock_factor=2.0, test_hooks=hooks) as (_sim, gcs):
         before = latest(gcs, "LOCAL_POSITION_NED")
         result = command(gcs, MavCmd.USER_1, 2.0, -1.0, 0.0)
         assert result == (MavResult.ACCEPTED if hooks else MavResult.UNSUPPORTED)
@@ -87,7 +87,7 @@ def test_user_1_teleports_only_with_test_hooks(hooks: bool) -> None:
 
 @pytest.mark.timeout(30)
 def test_unknown_commands_are_answered_unsupported_and_wrong_targets_ignored() -> None:
-    with sitl_thread(speed=2.0) as (sim, gcs):
+    with sitl_thread(clock_factor=2.0) as (sim, gcs):
         assert command(gcs, NO_SUCH_COMMAND) == MavResult.UNSUPPORTED
         # not us
         gcs.mav.command_long_send(9, 1, MavCmd.COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
@@ -97,7 +97,7 @@ def test_unknown_commands_are_answered_unsupported_and_wrong_targets_ignored() -
 
 @pytest.mark.timeout(30)
 def test_timesync_is_answered_and_message_intervals_are_honoured() -> None:
-    with sitl_thread(speed=2.0) as (sim, gcs):
+    with sitl_thread(clock_factor=2.0) as (sim, gcs):
         gcs.mav.timesync_send(0, 123456789)
         reply = wait_for(gcs, "TIMESYNC", 5.0, lambda m: m.ts1 == 123456789)
         assert reply.tc1 > 0 and abs(reply.tc1 / 1e9 - sim.vehicle.time_s) < 1.0

@@ -42,7 +42,7 @@ def _fly_out(gcs, target) -> None:  # type: ignore[no-untyped-def]
 
 @pytest.mark.timeout(90)
 def test_return_to_launch_climbs_flies_home_lands_and_disarms() -> None:
-    with sitl_thread(speed=SPEED) as (_sim, gcs):
+    with sitl_thread(clock_factor=SPEED) as (_sim, gcs):
         _fly_out(gcs, (8.0, -6.0, -4.0))
         assert command(gcs, MavCmd.NAV_RETURN_TO_LAUNCH) == MavResult.ACCEPTED
         heartbeat_mode(gcs, 5.0, lambda m: m.custom_mode == Px4Mode.RTL)
@@ -56,7 +56,7 @@ def test_return_to_launch_climbs_flies_home_lands_and_disarms() -> None:
 
 @pytest.mark.timeout(90)
 def test_offboard_loss_action_land_when_com_obl_rc_act_is_4() -> None:
-    with sitl_thread(speed=SPEED) as (sim, gcs):
+    with sitl_thread(clock_factor=SPEED) as (sim, gcs):
         gcs.mav.param_set_send(1, 1, b"COM_OBL_RC_ACT", _bytewise(4), MavParamType.INT32)
         wait_for(gcs, "PARAM_VALUE", 5.0, lambda m: m.param_id == "COM_OBL_RC_ACT")
         assert sim.autopilot.params["COM_OBL_RC_ACT"] == 4

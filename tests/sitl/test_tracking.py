@@ -214,7 +214,7 @@ def test_lockstep_over_udp_runs_as_fast_as_the_stamped_stream_and_tracks_exactly
     model = make_quadrotor().model
     from tests.sitl.helpers import sitl_thread
 
-    with sitl_thread(speed=0.0) as (_sim, gcs):
+    with sitl_thread(clock_factor=0.0) as (_sim, gcs):
         start = plan.position_ned_m(0.0)[0]
         assert command(gcs, MavCmd.COMPONENT_ARM_DISARM, 1.0) == MavResult.ACCEPTED
         t_ms = latest(gcs, "ATTITUDE").time_boot_ms
