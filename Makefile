@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # One BLAS/OpenMP thread per solve: IPOPT/MUMPS on 2 cores runs slower with more
-# (reference/planner-notes.md: 2.3x slower with default threads and a second job).
+# (2.3x slower with default threads beside a second job; docs/testing.md).
 export OMP_NUM_THREADS ?= 1
 export MAVLINK20 := 1
 

@@ -60,7 +60,8 @@ def _lossy(plan_path: Path, root: Path) -> list[str]:
         "### Lossy link: 20 % loss and 50 ms jitter each way (fault relay), 2 m/s gusts",
         "",
         f"Each seed flown clean and lossy at x{DEFAULT_SPEED:g}; the ground station leads its",
-        "setpoints by the TIMESYNC-measured one-way delay (`lead`; README, Setpoint lead).",
+        "setpoints by the TIMESYNC-measured one-way delay (`lead`; docs/ground-station.md, "
+        "Setpoint lead).",
         "",
         "| seed | setpoint lead | clean RMS (m) | lossy RMS (m) | lossy max (m) | lossy / clean |",
         "|---|---|---|---|---|---|",

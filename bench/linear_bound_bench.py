@@ -10,9 +10,10 @@ distance grows with t_f, so bisection on t_f finds where it reaches 50 m. HiGHS 
 each LP to optimality: no local optima. The same LP on a triple integrator with its
 snap bounded checks the construction (no snap bound: the closed-form bound) and shows
 what the rate bound is: near hover the north jerk is -g (q + a_s'), whose rate-bounded
-part is g (A_lon + C_lon) / tau * d(delta_lon)/dt (README, "Where paper-2's 0.25 % goes"),
-a bound on the snap. Not a bound on the NLP's problem: there the limits are on |V|'s
-derivatives, which 3-D motion near the hovers can keep below the vectors (README).
+part is g (A_lon + C_lon) / tau * d(delta_lon)/dt (docs/planner-experiments.md, "Where
+paper-2's 0.25 % goes"), a bound on the snap. Not a bound on the NLP's problem: there the
+limits are on |V|'s derivatives, which 3-D motion near the hovers can keep below the
+vectors (docs/planner-experiments.md).
 """
 
 from __future__ import annotations
@@ -187,7 +188,7 @@ def run() -> str:
         "The NLP's plans (the gap table above) are well below it because paper-2's a and J "
         "bound the speed's derivatives: near the hovers, where the velocity is still mostly "
         "a climb or a sink, the plans' north acceleration and jerk exceed 0.8 and 0.85 while "
-        "the speed's stay within them, which a straight line cannot do (README, Validation "
-        "and \"Where paper-2's 0.25 % goes\").",
+        "the speed's stay within them, which a straight line cannot do (docs/planner.md, "
+        "Validation; docs/planner-experiments.md, \"Where paper-2's 0.25 % goes\").",
     ]
     return "\n".join(lines)

@@ -7,6 +7,6 @@ Topics and schemas are defined once, in ``logs.topics``.
 
 import os
 
-# pymavlink picks MAVLink 1 or 2 when mavutil is first imported (same rule as mavio/,
-# which logs/ does not import: reference/mavlink-notes.md).
+# pymavlink picks MAVLink 1 or 2 when mavutil is first imported: MAVLink 2 here too,
+# as in mavio/ (logs/ reads logs without a link, so it sets it itself).
 os.environ.setdefault("MAVLINK20", "1")

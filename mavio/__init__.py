@@ -7,5 +7,5 @@ that both ends of a link speak exactly the same dialect. Imports nothing of mint
 import os
 
 # pymavlink chooses MAVLink 1 or 2 when mavutil is first imported; every mintraj process
-# speaks MAVLink 2 (reference/mavlink-notes.md: without it the newer fields fail).
+# speaks MAVLink 2 (MAVLink 1 frames carry no extension fields, which MAVSDK and PX4 use).
 os.environ.setdefault("MAVLINK20", "1")

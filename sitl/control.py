@@ -4,16 +4,15 @@ controller and vehicle together (sitl/vehicles.py).
 * The RPT outer loop (both vehicles): per NED axis an acceleration command
   ``a = a_r - k_p e - k_d de - k_i int(e)``, e = x - x_r, with the gains from Chen's
   robust-perfect-tracking choice in a tuning parameter epsilon: closed-loop error
-  dynamics ``(s + w_i/eps)(s^2 + 2 zeta w_n s/eps + w_n^2/eps^2)`` (reference:
-  shared/reference/helion-model.md, "The flight-test quadrotor and its tracker", which
-  read the structure from the NUS flight code ``ctl.cpp``). Integrators and the
+  dynamics ``(s + w_i/eps)(s^2 + 2 zeta w_n s/eps + w_n^2/eps^2)`` (the structure of the
+  NUS flight code's ``ctl.cpp``, which flew the seed's flight test). Integrators and the
   acceleration command are clamped.
 * The quadrotor's Naza-like attitude loop: the acceleration command becomes a thrust
   direction and magnitude (exact inversion instead of Naza's linear stick map), the
   attitude follows a second-order law of natural frequency w_n, damping zeta (estimates in
   planner/models/quadrotor_params.py), the torques go through the X mixer to the motors.
 * HeLion's inner loop: LQR state feedback on the attitude subsystem of the model's own
-  linearization at hover (see sitl/helion_inner.py), plus the plan's controls as
+  linearization at hover (sitl/helion_vehicle.py), plus the plan's controls as
   feed-forward when the vehicle was given the plan.
 
 Reference vector (``REF_LEN`` floats, NED, SI), as the autopilot fills it: its layout is

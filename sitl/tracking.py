@@ -54,8 +54,8 @@ def plan_reference(plan: Plan, model: Any, t_s: np.ndarray) -> tuple[np.ndarray,
     states and controls: v = R_nb [u v w], a = R_nb (d[u v w]/dt + omega x [u v w]) with
     the derivative from the model's f. The time derivatives of the position polynomials
     are not used for them: a Galerkin plan satisfies the dynamics in the weak sense only,
-    and its position polynomials can wiggle between nodes (the HeLion paper-2 plan of
-    2026-12-13: +-0.45 m/s east and 5 m/s^2 at a segment boundary, 7.9 s). For other
+    and its position polynomials can wiggle between nodes (an early paper-2 plan: +-0.45
+    m/s east and 5 m/s^2 at a segment boundary). For other
     plans (a point mass) the polynomial derivatives are the plan.
     """
     t = np.atleast_1d(np.asarray(t_s, dtype=float))

@@ -32,7 +32,7 @@ OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py",
            "tests/logs/test_damage.py",
            "tests/logs/test_scene.py",
            "tests/gcs/test_setpoints.py", "tests/gcs/test_telemetry.py",
-           "tests/gcs/test_flight_types.py", "tests/test_layout.py",
+           "tests/gcs/test_flight_types.py", "tests/test_layout.py", "tests/test_docs.py",
            "tests/gcs/test_clock_silence.py", "tests/sitl/test_models.py",
            "tests/sitl/test_type_mask.py", "tests/test_hostwatch.py",
            # lockstep flights: no wall-clock pacing; one loads the machine on purpose

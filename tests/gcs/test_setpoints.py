@@ -20,7 +20,7 @@ from planner.kinematics import straight_line_plan
 
 def _independent_position(plan, t_s):
     """Evaluate the plan's position straight from its node values, with the textbook
-    barycentric formula (README, plan file), not through Plan or planner.lgl."""
+    barycentric formula (docs/plan-format.md), not through Plan or planner.lgl."""
     out = []
     for t in np.atleast_1d(t_s):
         seg = next(s for s in plan.segments if s.t0_s - 1e-12 <= t <= s.t1_s + 1e-12)
