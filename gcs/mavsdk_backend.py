@@ -1,20 +1,11 @@
 """The MAVSDK backend: the flight procedure's steps through the ``mavsdk`` package (4.x).
 
-It connects with ``Mavsdk.add_any_connection``, finds the autopilot with
-``first_autopilot`` and flies through MAVSDK's own plugins: ``TelemetryAsync`` (position,
-flight mode, armed, landed state), ``ActionAsync`` (arm, hold, land) and
-``OffboardAsync`` (setpoints, start). MAVSDK's asyncio API runs on a loop of its own
-thread (gcs.mavsdk_loop); the procedure's thread calls into it and waits. Setpoints go out with
-``set_position_velocity_acceleration_ned`` on our absolute-deadline clock, one per tick
-(MAVSDK also re-sends the latest at 20 Hz on its own; that only adds copies).
-
-MAVSDK's flight mode is decoded from the vehicle's HEARTBEAT, so the OFFBOARD check is the
-heartbeat's word, as in the pymavlink backend. MAVSDK flies PX4 offboard; for ArduPilot
-use the pymavlink backend. MAVSDK keeps its own timeouts in wall time; ours are vehicle
-time on ``config.clock()``.
-
-Recording: the log holds MAVLink re-encoded from what MAVSDK reports and from our
-setpoints, not a wire capture (docs/ground-station.md, "Flight logs of each backend").
+``Mavsdk.add_any_connection``, ``first_autopilot``, then MAVSDK's own plugins: telemetry
+(position, flight mode from the heartbeat, armed, landed state), action (arm, hold,
+land), offboard (setpoints at our 50 Hz on absolute deadlines, start). MAVSDK's asyncio
+API runs on a loop of its own thread (gcs/mavsdk_loop.py). PX4 only; MAVSDK's timeouts
+are wall time, ours vehicle time. The log holds MAVLink re-encoded from what MAVSDK
+reports (docs/ground-station.md, "Flight logs of each backend").
 """
 
 from __future__ import annotations

@@ -1,79 +1,11 @@
 """FlightRecorder: one crash-safe MCAP file per flight (topics in logs/topics.py), and the
 same messages to any live sinks (logs/live.py: a Foxglove WebSocket server).
 
-Use::
-
-    from logs.recorder import FlightRecorder
-
-    with FlightRecorder("flight.mcap", metadata={"setup": {"vehicle": "sitl"}}) as rec:
-        rec.attach_plan(plan)                  # attachment, /plan/path, /scene/plan, metadata
-        rec.origin_offset((n, e, d))           # local_ned = plan_ned + this (on /tf)
-        rec.phase("arm", "arming")             # /flight/phase, when the procedure moves on
-        rec.mavlink(msg, "tx")                 # every MAVLink message sent ...
-        rec.mavlink(msg, "rx")                 # ... and received (pymavlink MAVLink_message)
-        rec.reference(t_plan_s=..., position_ned_m=..., velocity_ned_m_s=...,
-                      accel_ned_m_s2=..., yaw_rad=..., vehicle_time_s=...)
-        rec.tracking_error(vehicle_time_s, error_ned_m)
-        rec.event("warning", "setpoint stream late", vehicle_time_s=None)
-        rec.truth(vehicle_time_s, position_ned_m, velocity_ned_m_s, attitude_rpy_rad)
-        rec.write_truth(dataclasses.asdict(sample))   # the same from a mapping
-
-All methods are thread-safe (one lock); the recorder may be shared by a sender thread and
-a receiver thread. Vectors are sequences of three floats; NaN and infinities are written
-as JSON null.
-
-``mavlink(msg, direction)`` writes the frame's bytes (``msg.get_msgbuf()``; a message that
-was never packed is packed with system 0, component 0) on ``/mavlink/raw`` and decodes by
-message type, whichever side records (a ground station sends setpoints and receives
-telemetry; a SITL the other way round):
-
-* SET_POSITION_TARGET_LOCAL_NED -> ``/setpoint`` with every field as on the wire (float32
-  values, NaN as null), its ``type_mask``, packet ``sequence`` and ``direction``;
-* LOCAL_POSITION_NED -> ``/vehicle/local_position`` and ``/vehicle/pose``
-  (``foxglove.PoseInFrame`` in frame ``ned``, oriented by the latest ATTITUDE);
-* ATTITUDE -> ``/vehicle/attitude``;
-* HEARTBEAT not from a ground station (type 6) -> ``/vehicle/mode`` when mode or arming
-  changes (names by ``pymavlink.mavutil.mode_string_v10``, e.g. OFFBOARD, LOITER);
-* STATUSTEXT -> ``/events`` (``foxglove.Log``, MAV_SEVERITY mapped onto LogLevel).
-
-Times. log_time is the recording host's wall clock in ns (``time.time_ns()`` at open,
-advanced by the monotonic clock, so it never runs backwards); a caller may pass
-``log_time_ns`` (same clock) for the moment a message really arrived, and a value earlier
-than the last one written is raised to it, so log_time never decreases. publish_time and
-each message's ``timestamp`` are the vehicle's time: ``time_boot_ms`` of the message where
-it carries one (except setpoint messages, whose ``time_boot_ms`` is the sender's clock);
-otherwise the vehicle clock estimated from the stamps seen (such ``time_boot_ms``, or
-``truth()``'s ``vehicle_time_s``) by mavio/vehicle_clock.py: the least-delayed stamp of
-the last second, advanced at the vehicle clock's measured rate (``vehicle_clock_rate``,
-the SITL's speed factor, until measured; 1 for a real vehicle), so link delay and jitter
-do not bias it.
-Until the first vehicle stamp arrives, the estimate is the host time elapsed since the
-recorder was opened. Methods taking ``vehicle_time_s`` use it as given.
-
-Channels: one description, logs/topics.py, for the file and the sinks. A channel is
-declared (Schema and Channel records, written before the chunk holding its first message)
-when its first message is written, so a file declares only topics it has messages on.
-``FlightRecorder(None, sinks=[...])`` writes no file, only to the sinks. A sink's
-``write(topic, log_time_ns, data, latch)`` is called under the recorder's lock and must
-not block (the live server queues and drops); ``latch`` names messages a viewer joining
-later still needs (the static frames, the plan's scene, the trail so far).
-
-Frames (logs/topics.py): the static ``/tf`` world -> local_ned at open, local_ned ->
-plan_ned by ``origin_offset()``, local_ned -> body_frd with each LOCAL_POSITION_NED
-(oriented by the latest ATTITUDE). The plan's path and scene are in plan_ned; telemetry,
-setpoints and references in local_ned; the vehicle arrow in body_frd; the flown trail
-(``/scene/trail``, one segment per second of vehicle time, points 0.1 s apart) in
-local_ned.
-
-Crash safety: chunks are small (``chunk_size`` bytes, default 32 KiB) and the open chunk
-is written out at least every ``flush_interval_s`` (default 0.25 s; a background thread
-does it while the recorder is idle), so a process killed with SIGKILL loses at most the
-messages of the last ``flush_interval_s``. ``close()`` (or leaving the ``with`` block)
-writes the summary and footer; a file without them is still read by logs.reader.
-``realtime=True`` runs the flush thread at SCHED_RR 4 (best effort), below a ground
-station's link threads and setpoint stream: it holds the recorder's lock while it
-compresses a chunk, and preempted by CPU-bound processes there it would hold up the
-stream thread's own recording.
+Thread-safe (one lock); every MAVLink message sent and received goes to ``/mavlink/raw``
+and, by its type, to the decoded topics; the plan, the frames, references, tracking error,
+events and ground truth have their own calls. Times: log_time is the host's clock and
+never decreases; publish_time is the vehicle's (docs/logs.md, "The recorder's contract",
+has the whole contract: times, channels, frames, crash safety).
 """
 
 from __future__ import annotations
@@ -83,7 +15,6 @@ import contextlib
 import json
 import math
 import os
-import struct
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -92,35 +23,28 @@ from types import TracebackType
 from typing import Any, Protocol
 
 import numpy as np
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
+from logs import json_text as J
 from logs import scene
 from logs import topics as T
+from logs.json_text import metadata_strings as _metadata_strings
+from logs.json_text import n as _n
+from logs.json_text import stamp as _stamp
+from logs.json_text import v3 as _v3
 from logs.mcap_file import McapFileWriter
-from mavio.protocol import MavModeFlag, MavSeverity, MavType
+from mavio.protocol import MavType
 from mavio.vehicle_clock import VehicleClock
 from planner.plan import Plan
-from planner.plan import json_safe as _json_safe
 
 __all__ = ["FlightRecorder", "MessageSink", "RecorderClosedError"]
 
 LIBRARY = "mintraj-logs/1"
-# MAV_SEVERITY -> foxglove.LogLevel.
-_SEVERITY_TO_LEVEL: dict[int, int] = {
-    MavSeverity.EMERGENCY: T.LOG_LEVELS["fatal"], MavSeverity.ALERT: T.LOG_LEVELS["fatal"],
-    MavSeverity.CRITICAL: T.LOG_LEVELS["fatal"], MavSeverity.ERROR: T.LOG_LEVELS["error"],
-    MavSeverity.WARNING: T.LOG_LEVELS["warning"], MavSeverity.NOTICE: T.LOG_LEVELS["info"],
-    MavSeverity.INFO: T.LOG_LEVELS["info"], MavSeverity.DEBUG: T.LOG_LEVELS["debug"]}
-_F32X11 = struct.Struct("<11f")
-_F32X6 = struct.Struct("<6f")
 # Messages whose time_boot_ms is the sender's (ground station's) clock, not the vehicle's.
 _SENDER_CLOCK = frozenset({"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT",
                            "SET_ATTITUDE_TARGET"})
 _IDENTITY_Q = '{"x":0.0,"y":0.0,"z":0.0,"w":1.0}'
 _LATCH_STATIC_TF = "tf/static"
-TRAIL_STEP_NS = 100_000_000  # a trail point every 0.1 s of vehicle time ...
-TRAIL_SEGMENT_NS = 1_000_000_000  # ... and a segment every second
 
 
 class MavlinkMessage(Protocol):
@@ -140,64 +64,6 @@ class MessageSink(Protocol):
 
 class RecorderClosedError(RuntimeError):
     """A call on a recorder after close()."""
-
-
-def _n(value: Any) -> str:
-    """A float as JSON: shortest repr, or null for NaN and infinities."""
-    v = float(value)
-    return repr(v) if v - v == 0.0 else "null"
-
-
-_SETPOINT_FIELDS = '"x":%r,"y":%r,"z":%r,"vx":%r,"vy":%r,"vz":%r,"afx":%r,"afy":%r,' \
-    '"afz":%r,"yaw":%r,"yaw_rate":%r'
-_LOCAL_FIELDS = '"position_ned_m":[%r,%r,%r],"velocity_ned_m_s":[%r,%r,%r]'
-_ATTITUDE_FIELDS = '"roll_rad":%r,"pitch_rad":%r,"yaw_rad":%r,"rollspeed_rad_s":%r,' \
-    '"pitchspeed_rad_s":%r,"yawspeed_rad_s":%r'
-
-
-def _floats_json(template: str, values: tuple[float, ...]) -> str:
-    """``template % values`` with NaN and infinities as null; values are Python floats.
-
-    One formatting call for the whole message; the per-value check runs only when the sum
-    says some value is not finite (float32 values cannot overflow a sum of a dozen).
-    """
-    total = sum(values)
-    if total - total == 0.0:
-        return template % values
-    return template.replace("%r", "%s") % tuple(_n(v) for v in values)
-
-
-def _v3(values: Sequence[float] | np.ndarray) -> str:
-    a, b, c = values
-    return f"[{_n(a)},{_n(b)},{_n(c)}]"
-
-
-def _stamp(ns: int) -> str:
-    sec, nsec = divmod(max(0, ns), 1_000_000_000)
-    return f'{{"sec":{sec},"nsec":{nsec}}}'
-
-
-def _quaternion_xyzw(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """Body FRD orientation in NED from ZYX Euler angles (rad)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
-
-
-def _q_json(q: Sequence[float]) -> str:
-    x, y, z, w = (_n(c) for c in q)
-    return f'{{"x":{x},"y":{y},"z":{z},"w":{w}}}'
-
-
-def _metadata_strings(values: Mapping[str, Any]) -> dict[str, str]:
-    """MCAP metadata is str -> str: strings stay, everything else becomes JSON."""
-    out = {}
-    for key, value in values.items():
-        out[str(key)] = value if isinstance(value, str) else json.dumps(
-            _json_safe(value), sort_keys=True)
-    return out
 
 
 class FlightRecorder:
@@ -241,11 +107,7 @@ class FlightRecorder:
         self.message_count = 0
         self.origin_offset_ned_m: tuple[float, float, float] | None = None
         self._phase = ""
-        self._vehicle_drawn = False
-        self._trail: list[tuple[float, float, float]] = []
-        self._trail_last_ns = -TRAIL_STEP_NS
-        self._trail_start_ns = 0
-        self._trail_segments = 0
+        self._trail = scene.Trail()
 
         self._add_metadata(T.METADATA_RECORDER, {
             "library": LIBRARY, "opened_unix_ns": str(self._wall0_ns),
@@ -352,8 +214,7 @@ class FlightRecorder:
         with self._lock:
             if self._closed:
                 return
-            if self._trail:
-                self._trail_flush(self._last_log_ns)
+            self._write_scene(self._last_log_ns, self._trail.flush())
             self._closed = True
             try:
                 if self._writer is not None:
@@ -372,12 +233,7 @@ class FlightRecorder:
         settings as metadata. Returns notes on what the scene could not draw."""
         text = plan.to_json()
         times = np.unique(np.append(np.arange(0.0, plan.tf_s, path_step_s), plan.tf_s))
-        positions = plan.position_ned_m(times)
-        yaws = plan.yaw_rad(times)
-        poses = ",".join(
-            f'{{"position":{{"x":{_n(p[0])},"y":{_n(p[1])},"z":{_n(p[2])}}},'
-            f'"orientation":{_q_json(_quaternion_xyzw(0.0, 0.0, float(yaw)))}}}'
-            for p, yaw in zip(positions, yaws, strict=True))
+        poses = J.poses(plan.position_ned_m(times), plan.yaw_rad(times))
         settings = {
             "model": plan.model, "tf_s": plan.tf_s, "node_count": plan.node_count,
             "segment_count": len(plan.segments), "converged": plan.converged,
@@ -405,19 +261,7 @@ class FlightRecorder:
     # ---- frames and phases ----------------------------------------------------------
     def _static_frames(self, log_ns: int) -> None:
         """``/tf`` world -> local_ned, and local_ned -> plan_ned once the offset is known."""
-        x, y, z, w = T.NED_IN_ENU_QUATERNION_XYZW
-        zero = _stamp(0)
-        transforms = [
-            f'{{"timestamp":{zero},"parent_frame_id":"{T.FRAME_WORLD_ENU}",'
-            f'"child_frame_id":"{T.FRAME_LOCAL_NED}","translation":{{"x":0.0,"y":0.0,'
-            f'"z":0.0}},"rotation":{{"x":{x!r},"y":{y!r},"z":{z!r},"w":{w!r}}}}}']
-        if self.origin_offset_ned_m is not None:
-            n, e, d = self.origin_offset_ned_m
-            transforms.append(
-                f'{{"timestamp":{zero},"parent_frame_id":"{T.FRAME_LOCAL_NED}",'
-                f'"child_frame_id":"{T.FRAME_PLAN_NED}","translation":{{"x":{_n(n)},'
-                f'"y":{_n(e)},"z":{_n(d)}}},"rotation":{_IDENTITY_Q}}}')
-        self._write(T.TF, log_ns, 0, f'{{"transforms":[{",".join(transforms)}]}}',
+        self._write(T.TF, log_ns, 0, J.static_frames(self.origin_offset_ned_m),
                     latch=_LATCH_STATIC_TF)
 
     def origin_offset(self, offset_ned_m: Sequence[float],
@@ -446,31 +290,9 @@ class FlightRecorder:
                 f'"detail":{json.dumps(detail)}}}'), latch=T.PHASE.name)
             self._maybe_flush()
 
-    def _trail_point(self, log_ns: int, vehicle_ns: int, x: float, y: float, z: float) -> None:
-        if not self._vehicle_drawn:
-            self._vehicle_drawn = True
-            self._write(T.SCENE_VEHICLE, log_ns, vehicle_ns, scene.vehicle_scene(vehicle_ns),
-                        latch=T.SCENE_VEHICLE.name)
-        if vehicle_ns - self._trail_last_ns < TRAIL_STEP_NS and vehicle_ns >= self._trail_last_ns:
-            return
-        self._trail_last_ns = vehicle_ns
-        if not self._trail:
-            self._trail_start_ns = vehicle_ns
-        self._trail.append((x, y, z))
-        if vehicle_ns - self._trail_start_ns >= TRAIL_SEGMENT_NS:
-            self._trail_flush(log_ns, vehicle_ns)
-
-    def _trail_flush(self, log_ns: int, vehicle_ns: int | None = None) -> None:
-        """The points gathered as one segment; the next one starts at its last point."""
-        points = self._trail
-        if len(points) >= 2:
-            k = self._trail_segments
-            self._trail_segments += 1
-            stamp = self._trail_last_ns if vehicle_ns is None else vehicle_ns
-            self._write(T.SCENE_TRAIL, log_ns, stamp,
-                        scene.trail_segment(k, np.asarray(points), stamp), latch=f"trail/{k}")
-        self._trail = points[-1:]
-        self._trail_start_ns = self._trail_last_ns
+    def _write_scene(self, log_ns: int, writes: list[scene.SceneWrite]) -> None:
+        for topic, stamp_ns, data, latch in writes:
+            self._write(topic, log_ns, stamp_ns, data, latch=latch)
 
     # ---- MAVLink -------------------------------------------------------------------
     def mavlink(self, msg: MavlinkMessage, direction: str, log_time_ns: int | None = None) -> None:
@@ -509,49 +331,24 @@ class FlightRecorder:
 
     def _setpoint(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str,
                   direction: str) -> None:
-        # The wire carries float32: record the values as sent, not the sender's float64.
-        values = _F32X11.unpack(_F32X11.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy,
-                                             m.afz, m.yaw, m.yaw_rate))
-        self._write(T.SETPOINT, log_ns, vehicle_ns, (
-            f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_LOCAL_NED}",'
-            f'"direction":"{direction}","sequence":{m.get_seq()},'
-            f'"system_id":{m.get_srcSystem()},'
-            f'"component_id":{m.get_srcComponent()},"time_boot_ms":{int(m.time_boot_ms)},'
-            f'"target_system":{int(m.target_system)},'
-            f'"target_component":{int(m.target_component)},'
-            f'"coordinate_frame":{int(m.coordinate_frame)},"type_mask":{int(m.type_mask)},'
-            + _floats_json(_SETPOINT_FIELDS, values) + "}"))
+        self._write(T.SETPOINT, log_ns, vehicle_ns, J.setpoint(m, stamp, direction))
 
     def _local_position(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
-        values = _F32X6.unpack(_F32X6.pack(m.x, m.y, m.z, m.vx, m.vy, m.vz))  # float32
-        self._write(T.LOCAL_POSITION, log_ns, vehicle_ns, (
-            f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_LOCAL_NED}",'
-            f'"time_boot_ms":{int(m.time_boot_ms)},'
-            + _floats_json(_LOCAL_FIELDS, values) + "}"))
-        finite = sum(values[:3])
-        if finite - finite != 0.0:
+        body, position = J.local_position(m, stamp)
+        self._write(T.LOCAL_POSITION, log_ns, vehicle_ns, body)
+        if position is None:
             return  # no pose, body frame or trail point where the position is not a number
-        x, y, z = values[:3]
-        position = f'{{"x":{x!r},"y":{y!r},"z":{z!r}}}'
-        self._write(T.VEHICLE_POSE, log_ns, vehicle_ns, (
-            f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_LOCAL_NED}","pose":{{"position":'
-            f'{position},"orientation":{self._attitude_q}}}}}'))
-        self._write(T.TF, log_ns, vehicle_ns, (
-            f'{{"transforms":[{{"timestamp":{stamp},"parent_frame_id":"{T.FRAME_LOCAL_NED}",'
-            f'"child_frame_id":"{T.FRAME_BODY_FRD}","translation":{position},'
-            f'"rotation":{self._attitude_q}}}]}}'))
-        self._trail_point(log_ns, vehicle_ns, x, y, z)
+        self._write(T.VEHICLE_POSE, log_ns, vehicle_ns,
+                    J.pose(stamp, J.point(*position), self._attitude_q))
+        self._write(T.TF, log_ns, vehicle_ns,
+                    J.body_transform(stamp, J.point(*position), self._attitude_q))
+        self._write_scene(log_ns, self._trail.point(vehicle_ns, *position))
 
     def _attitude(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
-        values = _F32X6.unpack(_F32X6.pack(m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed,
-                                           m.yawspeed))
-        r, p, y = values[:3]
-        if math.isfinite(r + p + y):
-            self._attitude_q = _q_json(_quaternion_xyzw(r, p, y))
-        self._write(T.ATTITUDE, log_ns, vehicle_ns, (
-            f'{{"timestamp":{stamp},"frame_id":"{T.FRAME_LOCAL_NED}",'
-            f'"time_boot_ms":{int(m.time_boot_ms)},'
-            + _floats_json(_ATTITUDE_FIELDS, values) + "}"))
+        body, q = J.attitude(m, stamp)
+        if q is not None:
+            self._attitude_q = q
+        self._write(T.ATTITUDE, log_ns, vehicle_ns, body)
 
     def _heartbeat(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
         if int(m.type) == MavType.GCS:
@@ -561,17 +358,11 @@ class FlightRecorder:
         if self._modes.get(sysid) == key:
             return
         self._modes[sysid] = key
-        mode = mavutil.mode_string_v10(m)
-        armed = bool(key[0] & MavModeFlag.SAFETY_ARMED)
-        text = f"{mode} {'armed' if armed else 'disarmed'}"
-        self._write(T.MODE, log_ns, vehicle_ns, (
-            f'{{"timestamp":{stamp},"mode":{json.dumps(mode)},'
-            f'"armed":{"true" if armed else "false"},"text":{json.dumps(text)},'
-            f'"base_mode":{key[0]},"custom_mode":{key[1]},"autopilot":{int(m.autopilot)}}}'))
+        self._write(T.MODE, log_ns, vehicle_ns, J.mode_change(m, stamp, key))
 
     def _statustext(self, m: Any, log_ns: int, vehicle_ns: int, stamp: str) -> None:
         text = m.text if isinstance(m.text, str) else bytes(m.text).decode("utf-8", "replace")
-        level = _SEVERITY_TO_LEVEL.get(int(m.severity), T.LOG_LEVELS["unknown"])
+        level = T.SEVERITY_TO_LOG_LEVEL.get(int(m.severity), T.LOG_LEVELS["unknown"])
         self._write_log(log_ns, vehicle_ns, level, text.rstrip("\x00"),
                         f"vehicle {m.get_srcSystem()}")
 
@@ -642,18 +433,13 @@ class FlightRecorder:
               angular_rate_frd_rad_s: Sequence[float] | None = None,
               extra: Mapping[str, float] | None = None, log_time_ns: int | None = None) -> None:
         """The simulator's true state at ``vehicle_time_s`` (also sets the vehicle clock)."""
-        rate = "null" if angular_rate_frd_rad_s is None else _v3(angular_rate_frd_rad_s)
-        more = ",".join(f"{json.dumps(str(k))}:{_n(v)}" for k, v in (extra or {}).items())
         with self._lock:
             log_ns = self._log_time(log_time_ns)
             vns = self._vehicle_ns(vehicle_time_s, log_ns)
             self._vehicle_clock.observe(log_ns, vns)
-            self._write(T.TRUTH, log_ns, vns, (
-                f'{{"timestamp":{_stamp(vns)},"frame_id":"{T.FRAME_LOCAL_NED}",'
-                f'"position_ned_m":{_v3(position_ned_m)},'
-                f'"velocity_ned_m_s":{_v3(velocity_ned_m_s)},'
-                f'"attitude_rpy_rad":{_v3(attitude_rpy_rad)},'
-                f'"angular_rate_frd_rad_s":{rate},"extra":{{{more}}}}}'))
+            self._write(T.TRUTH, log_ns, vns, J.truth(
+                _stamp(vns), position_ned_m, velocity_ned_m_s, attitude_rpy_rad,
+                angular_rate_frd_rad_s, extra or {}))
             self._maybe_flush()
 
     def write_truth(self, sample: Mapping[str, Any], log_time_ns: int | None = None) -> None:
@@ -664,26 +450,10 @@ class FlightRecorder:
         ``body_rates_rad_s``. Every other number, flag or sequence of numbers goes into
         ``extra`` (sequences as ``name_0``, ``name_1`` ...); strings are left out.
         """
-        def first(*keys: str) -> Any:
-            for key in keys:
-                if key in sample:
-                    return sample[key]
-            raise KeyError(f"truth sample lacks {' or '.join(keys)}; has {', '.join(sample)}")
-
-        used = {"vehicle_time_s", "time_s", "position_ned_m", "velocity_ned_m_s",
-                "attitude_rpy_rad", "euler_rad", "angular_rate_frd_rad_s", "body_rates_rad_s"}
-        extra: dict[str, float] = {}
-        for key, value in sample.items():
-            if key in used or isinstance(value, str):
-                continue
-            if isinstance(value, bool | int | float | np.generic):
-                extra[key] = float(value)
-            elif isinstance(value, list | tuple | np.ndarray):
-                for i, v in enumerate(value):
-                    if isinstance(v, bool | int | float | np.generic):
-                        extra[f"{key}_{i}"] = float(v)
+        first = J.first_of(sample)
         rates = next((sample[k] for k in ("angular_rate_frd_rad_s", "body_rates_rad_s")
                       if k in sample), None)
+        extra = J.truth_extra(sample)
         self.truth(float(first("vehicle_time_s", "time_s")), first("position_ned_m"),
                    first("velocity_ned_m_s"), first("attitude_rpy_rad", "euler_rad"),
                    angular_rate_frd_rad_s=rates, extra=extra, log_time_ns=log_time_ns)

@@ -187,3 +187,50 @@ def trail_segment(k: int, points_ned_m: np.ndarray, stamp_ns: int) -> str:
     """Segment ``k`` of the flown trail, (n, 3) points in ``local_ned``."""
     return update([entity(f"trail/{k}", T.FRAME_LOCAL_NED, stamp_ns,
                           {"lines": [line(points_ned_m, TRAIL_RGBA, 0.05)]})])
+
+
+TRAIL_STEP_NS = 100_000_000  # a trail point every 0.1 s of vehicle time ...
+TRAIL_SEGMENT_NS = 1_000_000_000  # ... and a segment every second
+SceneWrite = tuple[T.Topic, int, str, str]  # topic, vehicle time ns, JSON, latch name
+
+
+class Trail:
+    """The flown trail: the vehicle drawn once, then a point every TRAIL_STEP_NS and a
+    segment (``/scene/trail``) every TRAIL_SEGMENT_NS of vehicle time, each latched."""
+
+    def __init__(self) -> None:
+        self._vehicle_drawn = False
+        self._points: list[tuple[float, float, float]] = []
+        self._last_ns = -TRAIL_STEP_NS
+        self._start_ns = 0
+        self._segments = 0
+
+    def point(self, vehicle_ns: int, x: float, y: float, z: float) -> list[SceneWrite]:
+        out: list[SceneWrite] = []
+        if not self._vehicle_drawn:
+            self._vehicle_drawn = True
+            out.append((T.SCENE_VEHICLE, vehicle_ns, vehicle_scene(vehicle_ns),
+                        T.SCENE_VEHICLE.name))
+        if vehicle_ns - self._last_ns < TRAIL_STEP_NS and vehicle_ns >= self._last_ns:
+            return out
+        self._last_ns = vehicle_ns
+        if not self._points:
+            self._start_ns = vehicle_ns
+        self._points.append((x, y, z))
+        if vehicle_ns - self._start_ns >= TRAIL_SEGMENT_NS:
+            out += self.flush(vehicle_ns)
+        return out
+
+    def flush(self, vehicle_ns: int | None = None) -> list[SceneWrite]:
+        """The points gathered as one segment; the next one starts at its last point."""
+        out: list[SceneWrite] = []
+        points = self._points
+        if len(points) >= 2:
+            k = self._segments
+            self._segments += 1
+            stamp_ns = self._last_ns if vehicle_ns is None else vehicle_ns
+            out.append((T.SCENE_TRAIL, stamp_ns, trail_segment(k, np.asarray(points), stamp_ns),
+                        f"trail/{k}"))
+        self._points = points[-1:]
+        self._start_ns = self._last_ns
+        return out

@@ -32,6 +32,8 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
+from mavio.protocol import MavSeverity
+
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 
@@ -180,6 +182,12 @@ FRAME_TRANSFORM = {
 
 # foxglove.LogLevel: UNKNOWN 0, DEBUG 1, INFO 2, WARNING 3, ERROR 4, FATAL 5.
 LOG_LEVELS = {"unknown": 0, "debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
+# STATUSTEXT's MAV_SEVERITY as a foxglove.Log level
+SEVERITY_TO_LOG_LEVEL: dict[int, int] = {
+    MavSeverity.EMERGENCY: LOG_LEVELS["fatal"], MavSeverity.ALERT: LOG_LEVELS["fatal"],
+    MavSeverity.CRITICAL: LOG_LEVELS["fatal"], MavSeverity.ERROR: LOG_LEVELS["error"],
+    MavSeverity.WARNING: LOG_LEVELS["warning"], MavSeverity.NOTICE: LOG_LEVELS["info"],
+    MavSeverity.INFO: LOG_LEVELS["info"], MavSeverity.DEBUG: LOG_LEVELS["debug"]}
 
 LOG = {
     "title": "foxglove.Log",

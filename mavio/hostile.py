@@ -19,7 +19,6 @@ loopback and test addresses should be targets.
 from __future__ import annotations
 
 import contextlib
-import enum
 import math
 import random
 import select
@@ -31,7 +30,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink  # after mavio/__init__: MAVLINK20
 
+from mavio import hostile_mission
 from mavio.connection import ConnectionSpec, parse_connection
+from mavio.hostile_script import Phase, Script
 from mavio.protocol import (
     IGNORE_POSITION,
     IGNORE_VELOCITY,
@@ -40,9 +41,7 @@ from mavio.protocol import (
     MavAutopilot,
     MavCmd,
     MavComponent,
-    MavFrame,
     MavLandedState,
-    MavMissionResult,
     MavMissionType,
     MavModeFlag,
     MavProtocolCapability,
@@ -55,6 +54,8 @@ from mavio.protocol import (
     px4_custom_mode,
 )
 
+__all__ = ["COMPANION_COMPONENT", "HostileVehicle", "Phase", "Script"]
+
 _PX4_LOITER = Px4Mode.HOLD
 _PX4_MISSION = Px4Mode.MISSION
 _PX4_LAND = Px4Mode.LAND
@@ -64,61 +65,6 @@ COMPANION_COMPONENT = MavComponent.ONBOARD_COMPUTER
 OFFBOARD_LOSS_S = 1.0  # PX4's COM_OF_LOSS_T default
 _RATES_HZ = {"heartbeat": 1.0, "position": 30.0, "attitude": 10.0, "extended": 2.0,
              "status": 1.0, "home": 0.5}
-
-
-class Phase(enum.IntEnum):
-    """How far a flight has come, as the vehicle sees it (ordered)."""
-
-    BOOT = 0        # before any ground station was heard
-    CONNECTED = 1   # a ground station's heartbeat arrived
-    ARMED = 2
-    OFFBOARD = 3    # in OFFBOARD (or AUTO.MISSION)
-    STREAMING = 4   # a moving setpoint (the plan itself) arrived
-    HOLDING = 5     # back in hold (or landing) after OFFBOARD
-
-
-COMMAND_BEHAVIOURS = ("answer", "in_progress", "wrong_command", "deny", "ignore")
-TELEMETRY = ("true", "nan", "huge")
-MISSION_REQUESTS = ("answer", "absurd", "repeat_first", "count_lies")
-
-
-@dataclass(frozen=True)
-class Script:
-    """Where the vehicle misbehaves. The defaults fly a plan as a good vehicle would.
-
-    ``commands``: "answer" (ACCEPTED, and act), "in_progress" (IN_PROGRESS every 0.2 s,
-    never a final answer), "wrong_command" (ACCEPTED, but for another command id),
-    "deny" (DENIED) or "ignore" (no ACK at all), for ``command_ids`` (None: every command
-    that is not a message request or interval), from phase ``commands_from`` on.
-    ``telemetry`` from ``telemetry_from`` on: "true", "nan" (every LOCAL_POSITION_NED
-    field NaN) or "huge" (1e30 m, m/s).
-    ``silent_from``: from this phase on the vehicle sends nothing at all. ``companion_hz``:
-    heartbeats of a companion computer (component 191, MAV_TYPE_ONBOARD_CONTROLLER,
-    MAV_AUTOPILOT_INVALID). ``mission_requests``: "absurd" answers MISSION_COUNT with
-    requests for items that do not exist (and the legacy MISSION_REQUEST), forever;
-    "repeat_first" requests item 0 again and again; "count_lies" takes an upload as a
-    good vehicle would, then reports 65535 items when asked. ``noise_datagrams``: random
-    datagrams (some starting like MAVLink 2 frames) sent from the vehicle's own socket
-    once the plan streams.
-    """
-
-    commands: str = "answer"
-    command_ids: frozenset[int] | None = None
-    commands_from: Phase = Phase.BOOT
-    telemetry: str = "true"
-    telemetry_from: Phase = Phase.BOOT
-    silent_from: Phase | None = None
-    companion_hz: float = 0.0
-    mission_requests: str = "answer"
-    noise_datagrams: int = 0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for name, allowed in (("commands", COMMAND_BEHAVIOURS), ("telemetry", TELEMETRY),
-                              ("mission_requests", MISSION_REQUESTS)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"Script.{name} {getattr(self, name)!r}: expected one of "
-                                 f"{', '.join(allowed)}")
 
 
 @dataclass
@@ -159,7 +105,7 @@ class HostileVehicle:
         self.log: list[str] = []  # what it did, one line each (for a test's message)
         self.received: dict[str, int] = {}
         self.noise_sent = 0
-        self._rng = random.Random(self.script.seed)
+        self.rng = random.Random(self.script.seed)
         self._pending: dict[int, tuple[int, int]] = {}  # in-progress command -> requester
         self._due: dict[str, float] = dict.fromkeys(_RATES_HZ, 0.0)
         self._due["companion"] = 0.0
@@ -193,7 +139,7 @@ class HostileVehicle:
         after = self.script.silent_from
         return after is not None and self.phase >= after
 
-    def _send(self, msg: Any, mav: Any = None) -> None:
+    def send(self, msg: Any, mav: Any = None) -> None:
         if self._silent():
             return
         self._raw(bytes(msg.pack(mav or self.mav)))
@@ -229,7 +175,7 @@ class HostileVehicle:
                     self.noise_sent += 1
 
     def _noise(self) -> bytes:
-        rng = self._rng
+        rng = self.rng
         data = bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 280)))
         if data and rng.random() < 0.5:
             data = b"\xfd" + data[1:]  # looks like a MAVLink 2 frame start
@@ -258,45 +204,45 @@ class HostileVehicle:
             if now >= self._due[name]:
                 self._due[name] = now + 1.0 / rate
                 if name == "heartbeat":
-                    self._send(self._heartbeat())
+                    self.send(self._heartbeat())
                 elif name == "position":
-                    self._send(self._local_position(now))
+                    self.send(self._local_position(now))
                 elif name == "attitude":
-                    self._send(self.mav.attitude_encode(self._boot_ms(now), 0.0, 0.0,
+                    self.send(self.mav.attitude_encode(self._boot_ms(now), 0.0, 0.0,
                                                         self.state.yaw_rad, 0.0, 0.0, 0.0))
                 elif name == "extended":
-                    self._send(self.mav.extended_sys_state_encode(
+                    self.send(self.mav.extended_sys_state_encode(
                         MavVtolState.UNDEFINED, self._landed_state()))
                 elif name == "status":
                     sensors = 0x3FFFFFFF
-                    self._send(self.mav.sys_status_encode(sensors, sensors, sensors, 300,
+                    self.send(self.mav.sys_status_encode(sensors, sensors, sensors, 300,
                                                           12000, -1, -1, 0, 0, 0, 0, 0, 0))
                 elif name == "home":
-                    self._send(self._home())
+                    self.send(self._home())
         if self.script.companion_hz > 0 and now >= self._due["companion"]:
             self._due["companion"] = now + 1.0 / self.script.companion_hz
-            self._send(self.companion.heartbeat_encode(
+            self.send(self.companion.heartbeat_encode(
                 MavType.ONBOARD_CONTROLLER, MavAutopilot.INVALID, NO_MODE_FLAGS,
                 NO_CUSTOM_MODE, MavState.ACTIVE), self.companion)
         if self._pending and now >= self._due["in_progress"]:
             self._due["in_progress"] = now + 0.2
             for command, dst in self._pending.items():
-                self._send(self.mav.command_ack_encode(
+                self.send(self.mav.command_ack_encode(
                     command, MavResult.IN_PROGRESS, 0, 0, dst[0], dst[1]))
         if self.script.mission_requests in ("absurd", "repeat_first") and \
                 self.state.upload_count and \
                 now >= self._due["mission"]:
             self._due["mission"] = now + 0.05
-            self._absurd_request()
+            hostile_mission.absurd_request(self)
         if self.state.custom_mode == _PX4_MISSION and now >= self._due["mission"]:
             self._due["mission"] = now + 0.2
-            self._mission_step()
+            hostile_mission.step(self)
 
     def _offboard_loss(self, now: float) -> None:
         st = self.state
         if st.custom_mode == _PX4_OFFBOARD and now - st.setpoint_s > OFFBOARD_LOSS_S:
             self.log.append(f"t {now:.2f} s: offboard lost, holding")
-            self._set_mode(_PX4_LOITER)
+            self.set_mode(_PX4_LOITER)
 
     # ---- messages -----------------------------------------------------------------
     def _boot_ms(self, now: float) -> int:
@@ -328,7 +274,7 @@ class HostileVehicle:
         return self.mav.home_position_encode(473977420, 85455940, 488000, 0.0, 0.0, 0.0,
                                              [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
 
-    def _set_mode(self, custom_mode: int) -> None:
+    def set_mode(self, custom_mode: int) -> None:
         st = self.state
         was_offboard = st.custom_mode in (_PX4_OFFBOARD, _PX4_MISSION)
         st.custom_mode = custom_mode
@@ -344,7 +290,7 @@ class HostileVehicle:
             st.mission_seq = 0
         if custom_mode != _PX4_OFFBOARD:
             st.velocity_ned_m_s = [0.0, 0.0, 0.0]  # holding where it is
-        self._send(self._heartbeat())  # the change shows at once, as PX4 does
+        self.send(self._heartbeat())  # the change shows at once, as PX4 does
 
     def _handle(self, msg: Any, src: tuple[int, int]) -> None:
         kind = msg.get_type()
@@ -354,7 +300,7 @@ class HostileVehicle:
             return
         if kind == "TIMESYNC":
             if msg.tc1 == 0:
-                self._send(self.mav.timesync_encode(max(1, int(self.now_s() * 1e9)), msg.ts1))
+                self.send(self.mav.timesync_encode(max(1, int(self.now_s() * 1e9)), msg.ts1))
             return
         if getattr(msg, "target_system", 1) not in (0, 1):
             return
@@ -363,7 +309,7 @@ class HostileVehicle:
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             self._setpoint(msg)
         elif kind.startswith("MISSION_"):
-            self._mission(msg, src)
+            hostile_mission.answer(self, msg, src)
 
     def _setpoint(self, msg: Any) -> None:
         st, mask = self.state, int(msg.type_mask)
@@ -396,7 +342,7 @@ class HostileVehicle:
             return
         if behaviour == "in_progress":
             self._pending[command] = src
-            self._send(self.mav.command_ack_encode(command, MavResult.IN_PROGRESS,
+            self.send(self.mav.command_ack_encode(command, MavResult.IN_PROGRESS,
                                                    0, 0, src[0], src[1]))
             return
         if behaviour == "deny":
@@ -408,10 +354,10 @@ class HostileVehicle:
         result, after = self._act(command, msg)
         self._ack(command, result, src)
         for reply in after:
-            self._send(reply)
+            self.send(reply)
 
     def _ack(self, command: int, result: int, dst: tuple[int, int]) -> None:
-        self._send(self.mav.command_ack_encode(command, result, 0, 0, dst[0], dst[1]))
+        self.send(self.mav.command_ack_encode(command, result, 0, 0, dst[0], dst[1]))
 
     def _act(self, command: int, msg: Any) -> tuple[int, list[Any]]:
         st = self.state
@@ -426,10 +372,10 @@ class HostileVehicle:
                 return MavResult.DENIED, []
             if mode == _PX4_MISSION and not st.mission:
                 return MavResult.DENIED, []
-            self._set_mode(mode)
+            self.set_mode(mode)
             return MavResult.ACCEPTED, []
         if command == MavCmd.NAV_LAND:
-            self._set_mode(_PX4_LAND)
+            self.set_mode(_PX4_LAND)
             return MavResult.ACCEPTED, []
         if command == MavCmd.REQUEST_MESSAGE:
             if int(msg.param1) == message_id("HOME_POSITION"):
@@ -451,63 +397,3 @@ class HostileVehicle:
                                                  [0] * 8, 0, 0, 1, [0] * 18)
 
     # ---- missions -------------------------------------------------------------------
-    def _mission(self, msg: Any, src: tuple[int, int]) -> None:
-        kind, st, m = msg.get_type(), self.state, self.mav
-        honest = self.script.mission_requests in ("answer", "count_lies")
-        if kind == "MISSION_COUNT":
-            st.upload_count = int(msg.count)
-            st.uploader = src
-            st.mission = []
-            if honest:
-                self._send(m.mission_request_int_encode(src[0], src[1], 0, _MISSION))
-        elif kind == "MISSION_ITEM_INT" and honest:
-            if int(msg.seq) != len(st.mission) or len(st.mission) >= st.upload_count:
-                return
-            st.mission.append(msg)
-            if len(st.mission) < st.upload_count:
-                self._send(m.mission_request_int_encode(src[0], src[1], len(st.mission),
-                                                      _MISSION))
-            else:
-                self._send(m.mission_ack_encode(src[0], src[1],
-                                                MavMissionResult.ACCEPTED, _MISSION))
-                st.upload_count = 0
-        elif kind == "MISSION_REQUEST_LIST":
-            count = 65535 if self.script.mission_requests == "count_lies" else len(st.mission)
-            self._send(m.mission_count_encode(src[0], src[1], count, _MISSION))
-        elif kind == "MISSION_REQUEST_INT" and 0 <= int(msg.seq) < len(st.mission):
-            item = st.mission[int(msg.seq)]
-            self._send(m.mission_item_int_encode(
-                src[0], src[1], item.seq, item.frame, item.command, 0, item.autocontinue,
-                item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z,
-                _MISSION))
-        elif kind == "MISSION_CLEAR_ALL":
-            st.mission = []
-            self._send(m.mission_ack_encode(src[0], src[1], MavMissionResult.ACCEPTED, _MISSION))
-
-    def _absurd_request(self) -> None:
-        m, rng, n = self.mav, self._rng, self.state.upload_count
-        to = self.state.uploader
-        if self.script.mission_requests == "repeat_first":
-            self._send(m.mission_request_int_encode(*to, 0, _MISSION))
-            return
-        seq = rng.choice([n, n + 1, 65535, 30000])
-        if rng.random() < 0.5:
-            self._send(m.mission_request_int_encode(*to, seq, rng.choice([0, 1, 2, 255])))
-        else:
-            self._send(m.mission_request_encode(*to, seq, _MISSION))
-
-    def _mission_step(self) -> None:
-        st = self.state
-        if st.mission_seq >= len(st.mission):
-            self._set_mode(_PX4_LOITER)
-            return
-        item = st.mission[st.mission_seq]
-        if item.frame == MavFrame.GLOBAL_RELATIVE_ALT_INT and \
-                item.command == MavCmd.NAV_WAYPOINT:
-            lat0, lon0 = 47.397742, 8.545594
-            north = math.radians(item.x * 1e-7 - lat0) * 6378137.0
-            east = math.radians(item.y * 1e-7 - lon0) * 6378137.0 * math.cos(math.radians(lat0))
-            st.position_ned_m = [north, east, -float(item.z)]
-        self._send(self.mav.mission_current_encode(st.mission_seq))
-        self._send(self.mav.mission_item_reached_encode(st.mission_seq))
-        st.mission_seq += 1

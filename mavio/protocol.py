@@ -18,13 +18,9 @@ import enum
 from pymavlink import mavutil as _mavutil  # after mavio/__init__ set MAVLINK20
 from pymavlink.dialects.v20 import ardupilotmega as _m
 
-#: pymavlink's dialect module, for the rare caller that needs a whole enum table.
-DIALECT = _m
-
 
 class MavCmd(enum.IntEnum):
     """MAV_CMD: the commands of COMMAND_LONG / COMMAND_INT and mission items."""
-
     NAV_WAYPOINT = _m.MAV_CMD_NAV_WAYPOINT
     NAV_LOITER_TIME = _m.MAV_CMD_NAV_LOITER_TIME
     NAV_RETURN_TO_LAUNCH = _m.MAV_CMD_NAV_RETURN_TO_LAUNCH
@@ -50,7 +46,6 @@ ARM_DISARM_FORCE = 21196
 
 class MavResult(enum.IntEnum):
     """MAV_RESULT: a COMMAND_ACK's answer."""
-
     ACCEPTED = _m.MAV_RESULT_ACCEPTED
     TEMPORARILY_REJECTED = _m.MAV_RESULT_TEMPORARILY_REJECTED
     DENIED = _m.MAV_RESULT_DENIED
@@ -63,7 +58,6 @@ class MavResult(enum.IntEnum):
 
 class MavFrame(enum.IntEnum):
     """MAV_FRAME: the coordinate frame of a setpoint, command or mission item."""
-
     GLOBAL = _m.MAV_FRAME_GLOBAL
     LOCAL_NED = _m.MAV_FRAME_LOCAL_NED
     MISSION = _m.MAV_FRAME_MISSION
@@ -88,7 +82,6 @@ RELATIVE_ALT_FRAMES = frozenset({MavFrame.GLOBAL_RELATIVE_ALT, MavFrame.GLOBAL_R
 
 class MavMissionResult(enum.IntEnum):
     """MAV_MISSION_RESULT: a MISSION_ACK's answer."""
-
     ACCEPTED = _m.MAV_MISSION_ACCEPTED
     ERROR = _m.MAV_MISSION_ERROR
     UNSUPPORTED_FRAME = _m.MAV_MISSION_UNSUPPORTED_FRAME
@@ -109,7 +102,6 @@ class MavMissionResult(enum.IntEnum):
 
 class MavMissionType(enum.IntEnum):
     """MAV_MISSION_TYPE: which plan a mission message is about."""
-
     MISSION = _m.MAV_MISSION_TYPE_MISSION
     FENCE = _m.MAV_MISSION_TYPE_FENCE
     RALLY = _m.MAV_MISSION_TYPE_RALLY
@@ -118,7 +110,6 @@ class MavMissionType(enum.IntEnum):
 
 class MissionState(enum.IntEnum):
     """MISSION_STATE: MISSION_CURRENT.mission_state."""
-
     UNKNOWN = _m.MISSION_STATE_UNKNOWN
     NO_MISSION = _m.MISSION_STATE_NO_MISSION
     NOT_STARTED = _m.MISSION_STATE_NOT_STARTED
@@ -129,7 +120,6 @@ class MissionState(enum.IntEnum):
 
 class MavAutopilot(enum.IntEnum):
     """MAV_AUTOPILOT: HEARTBEAT.autopilot."""
-
     GENERIC = _m.MAV_AUTOPILOT_GENERIC
     ARDUPILOTMEGA = _m.MAV_AUTOPILOT_ARDUPILOTMEGA
     INVALID = _m.MAV_AUTOPILOT_INVALID
@@ -138,7 +128,6 @@ class MavAutopilot(enum.IntEnum):
 
 class MavType(enum.IntEnum):
     """MAV_TYPE: HEARTBEAT.type."""
-
     GENERIC = _m.MAV_TYPE_GENERIC
     QUADROTOR = _m.MAV_TYPE_QUADROTOR
     HELICOPTER = _m.MAV_TYPE_HELICOPTER
@@ -150,7 +139,6 @@ class MavType(enum.IntEnum):
 
 class MavState(enum.IntEnum):
     """MAV_STATE: HEARTBEAT.system_status."""
-
     UNINIT = _m.MAV_STATE_UNINIT
     BOOT = _m.MAV_STATE_BOOT
     STANDBY = _m.MAV_STATE_STANDBY
@@ -160,7 +148,6 @@ class MavState(enum.IntEnum):
 
 class MavModeFlag(enum.IntFlag):
     """MAV_MODE_FLAG: the bits of HEARTBEAT.base_mode."""
-
     CUSTOM_MODE_ENABLED = _m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     TEST_ENABLED = _m.MAV_MODE_FLAG_TEST_ENABLED
     AUTO_ENABLED = _m.MAV_MODE_FLAG_AUTO_ENABLED
@@ -179,7 +166,6 @@ NO_CUSTOM_MODE = 0
 
 class MavLandedState(enum.IntEnum):
     """MAV_LANDED_STATE: EXTENDED_SYS_STATE.landed_state."""
-
     UNDEFINED = _m.MAV_LANDED_STATE_UNDEFINED
     ON_GROUND = _m.MAV_LANDED_STATE_ON_GROUND
     IN_AIR = _m.MAV_LANDED_STATE_IN_AIR
@@ -189,14 +175,12 @@ class MavLandedState(enum.IntEnum):
 
 class MavVtolState(enum.IntEnum):
     """MAV_VTOL_STATE: EXTENDED_SYS_STATE.vtol_state."""
-
     UNDEFINED = _m.MAV_VTOL_STATE_UNDEFINED
     MC = _m.MAV_VTOL_STATE_MC
 
 
 class MavSeverity(enum.IntEnum):
     """MAV_SEVERITY: STATUSTEXT.severity (0 most severe)."""
-
     EMERGENCY = _m.MAV_SEVERITY_EMERGENCY
     ALERT = _m.MAV_SEVERITY_ALERT
     CRITICAL = _m.MAV_SEVERITY_CRITICAL
@@ -209,7 +193,6 @@ class MavSeverity(enum.IntEnum):
 
 class MavParamType(enum.IntEnum):
     """MAV_PARAM_TYPE: PARAM_VALUE / PARAM_SET .param_type."""
-
     UINT8 = _m.MAV_PARAM_TYPE_UINT8
     INT8 = _m.MAV_PARAM_TYPE_INT8
     UINT16 = _m.MAV_PARAM_TYPE_UINT16
@@ -221,7 +204,6 @@ class MavParamType(enum.IntEnum):
 
 class MavProtocolCapability(enum.IntFlag):
     """MAV_PROTOCOL_CAPABILITY: AUTOPILOT_VERSION.capabilities."""
-
     MISSION_INT = _m.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     COMMAND_INT = _m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     PARAM_ENCODE_BYTEWISE = _m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
@@ -232,7 +214,6 @@ class MavProtocolCapability(enum.IntFlag):
 
 class MavSysStatusSensor(enum.IntFlag):
     """MAV_SYS_STATUS_SENSOR: SYS_STATUS.onboard_control_sensors_*."""
-
     GYRO_3D = _m.MAV_SYS_STATUS_SENSOR_3D_GYRO
     ACCEL_3D = _m.MAV_SYS_STATUS_SENSOR_3D_ACCEL
     MAG_3D = _m.MAV_SYS_STATUS_SENSOR_3D_MAG
@@ -246,7 +227,6 @@ class MavSysStatusSensor(enum.IntFlag):
 
 class GpsFixType(enum.IntEnum):
     """GPS_FIX_TYPE: GPS_RAW_INT.fix_type."""
-
     NO_GPS = _m.GPS_FIX_TYPE_NO_GPS
     NO_FIX = _m.GPS_FIX_TYPE_NO_FIX
     FIX_3D = _m.GPS_FIX_TYPE_3D_FIX
@@ -254,7 +234,6 @@ class GpsFixType(enum.IntEnum):
 
 class MavComponent(enum.IntEnum):
     """MAV_COMPONENT: component ids mintraj sends from or listens to."""
-
     ALL = _m.MAV_COMP_ID_ALL
     AUTOPILOT1 = _m.MAV_COMP_ID_AUTOPILOT1
     MISSIONPLANNER = _m.MAV_COMP_ID_MISSIONPLANNER
@@ -349,7 +328,6 @@ class Px4MainMode(enum.IntEnum):
 
 class Px4AutoMode(enum.IntEnum):
     """The sub modes of PX4's AUTO main mode."""
-
     READY = _mavutil.PX4_CUSTOM_SUB_MODE_AUTO_READY
     TAKEOFF = _mavutil.PX4_CUSTOM_SUB_MODE_AUTO_TAKEOFF
     LOITER = _mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LOITER
@@ -378,7 +356,6 @@ def px4_main_sub(custom_mode: int) -> tuple[int, int]:
 
 class Px4Mode(enum.IntEnum):
     """The PX4 custom modes mintraj commands or meets, packed."""
-
     MANUAL = px4_custom_mode(Px4MainMode.MANUAL)
     ALTCTL = px4_custom_mode(Px4MainMode.ALTCTL)
     POSCTL = px4_custom_mode(Px4MainMode.POSCTL)
@@ -410,7 +387,6 @@ def px4_same_mode(a: int, b: int) -> bool:
 
 class CopterMode(enum.IntEnum):
     """ArduCopter's custom_mode (ardupilotmega.xml COPTER_MODE; ArduCopter mode.h)."""
-
     STABILIZE = _m.COPTER_MODE_STABILIZE
     ACRO = _m.COPTER_MODE_ACRO
     ALT_HOLD = _m.COPTER_MODE_ALT_HOLD

@@ -115,3 +115,42 @@ def test_the_scan_sees_a_lazy_circle(tmp_path, monkeypatch):
 
 def test_no_module_imports_itself_back():
     assert import_cycles() == []
+
+
+# ---- files small enough to read in one sitting --------------------------------------------
+
+SIZED = ("gcs", "sitl", "mavio", "logs", "mintraj")
+FILE_LINES = 460      # "about 450"
+FUNCTION_LINES = 80
+
+
+def oversized(roots: tuple[str, ...] = SIZED) -> list[str]:
+    """Files over FILE_LINES lines and functions over FUNCTION_LINES, "path: what"."""
+    out = []
+    for root in roots:
+        for path in sorted((ROOT / root).rglob("*.py")):
+            source = path.read_text()
+            rel = path.relative_to(ROOT).as_posix()
+            lines = len(source.splitlines())
+            if lines > FILE_LINES:
+                out.append(f"{rel}: {lines} lines")
+            for node in ast.walk(ast.parse(source)):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    length = (node.end_lineno or node.lineno) - node.lineno + 1
+                    if length > FUNCTION_LINES:
+                        out.append(f"{rel}: {node.name}() {length} lines")
+    return out
+
+
+def test_files_and_functions_stay_readable():
+    found = oversized()
+    assert not found, "too long to read in one sitting:\n" + "\n".join(found)
+
+
+def test_the_size_check_sees_a_long_function(tmp_path, monkeypatch):
+    (tmp_path / "gcs").mkdir()
+    body = "".join(f"    x{i} = {i}\n" for i in range(FUNCTION_LINES))
+    (tmp_path / "gcs" / "long.py").write_text("def long():\n" + body)
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    where = "/".join(("gcs", "long.py"))  # a file of the sample, not of the repository
+    assert oversized(("gcs",)) == [f"{where}: long() {FUNCTION_LINES + 1} lines"]
