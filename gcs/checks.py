@@ -1,4 +1,5 @@
-"""Checks on a plan before anything is sent: converged, finite, inside the geofence.
+"""Checks on a plan before anything is sent: converged, finite, inside the geofence, and
+fit to fly by its validation's verdict (planner/verdict.py; ``check_verdict``).
 
 A geofence here is in the *plan's* frame (NED metres, the frame of the plan file's
 ``px, py, pz``), so it can be checked before any vehicle is reached:
@@ -12,11 +13,14 @@ Down is positive downwards: 5 m above the origin is ``D = -5``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from planner.plan import Plan
+from planner.verdict import INVALID_PLAN_EXIT, Verdict, judge, verdict_of
 
 
 class PlanRejected(ValueError):
@@ -27,6 +31,17 @@ class PlanRejected(ValueError):
 
 class FenceSpecError(ValueError):
     exit_code = 2
+
+
+class PlanInvalid(ValueError):
+    """The plan's verdict is invalid and it was not to be flown anyway (exit code 4,
+    ``planner.verdict.INVALID_PLAN_EXIT``, as ``mintraj plan`` exits on such a plan)."""
+
+    exit_code = INVALID_PLAN_EXIT
+
+    def __init__(self, message: str, verdict: Verdict) -> None:
+        super().__init__(message)
+        self.verdict = verdict
 
 
 @dataclass(frozen=True)
@@ -120,3 +135,57 @@ def check_plan(plan: Plan, fence: Fence | None = None, samples_per_s: float = 10
         raise PlanRejected(
             f"plan leaves the fence ({fence}) by {excess[k]:.2f} m at t = {t[k]:.2f} s, "
             f"NED ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m")
+
+
+VerdictSource = Literal["stored", "judged", "validated"]
+_SOURCE_WORDS: dict[VerdictSource, str] = {
+    "stored": "", "judged": " (its validation, judged now: the file has no verdict)",
+    "validated": " (validated now: the file has no validation)"}
+
+
+@dataclass(frozen=True)
+class JudgedPlan:
+    """A plan's verdict and where it came from: ``stored`` (the plan file's own),
+    ``judged`` (the file's validation, judged now: a file written before verdicts) or
+    ``validated`` (no validation at all: planner.validate.validate_plan, then judged)."""
+
+    verdict: Verdict
+    source: VerdictSource
+
+
+def judge_plan(plan: Plan) -> JudgedPlan:
+    """The verdict of ``plan``: its own, else its validation's, else a validation's run
+    now (about a second for a point-mass plan, ten for HeLion's). A plan the validator
+    cannot validate has no verdict to fly on: it is invalid ("validation")."""
+    stored = verdict_of(plan)
+    if stored is not None:
+        return JudgedPlan(stored, "stored")
+    if plan.validation:
+        return JudgedPlan(judge(plan.validation), "judged")
+    from planner.validate import validate_plan
+
+    try:
+        validation = validate_plan(plan)
+    except Exception as err:  # e.g. an obstacle of a kind the validator does not know
+        line = (f"INVALID (validation): the validation itself failed: "
+                f"{type(err).__name__}: {err}")
+        return JudgedPlan(Verdict(False, ("validation",), line, {}), "validated")
+    return JudgedPlan(judge(validation), "validated")
+
+
+def check_verdict(plan: Plan, name: str, accept_invalid: bool,
+                  say: Callable[[str], None]) -> Verdict:
+    """The plan's verdict (judge_plan), or PlanInvalid (exit 4) when it is invalid and
+    not ``accept_invalid``. ``say`` gets at most one line: that an invalid plan is flown
+    anyway, or that a plan without validation was validated now."""
+    judged = judge_plan(plan)
+    verdict, where = judged.verdict, _SOURCE_WORDS[judged.source]
+    if not verdict.valid:
+        if not accept_invalid:
+            raise PlanInvalid(f"{name} failed validation{where}: {verdict.line}; fly it "
+                              "anyway with --accept-invalid", verdict)
+        say(f"warning: {name} failed validation{where}: {verdict.line}; flying it anyway "
+            "(--accept-invalid)")
+    elif judged.source == "validated":
+        say(f"{name} has no validation: validated it now: {verdict.line}")
+    return verdict

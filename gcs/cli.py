@@ -8,7 +8,7 @@ import math
 import sys
 from typing import Any
 
-from gcs.checks import check_plan, parse_fence
+from gcs.checks import check_plan, check_verdict, parse_fence
 from gcs.flight import fly_plan
 from gcs.flight_types import FlightConfig, FlightError, FlightResult, Progress
 from gcs.latency import MAX_LEAD_S
@@ -27,7 +27,8 @@ def register(subparsers: Any) -> None:
         description="Check a plan, connect to a PX4 or ArduPilot vehicle, and fly the plan "
                     "as a SET_POSITION_TARGET_LOCAL_NED stream in OFFBOARD/GUIDED (or as a "
                     "mission with --mission). Exit 0 when flown, 1 when the flight was "
-                    "aborted to hold, 2 for bad input or a vehicle that refused.")
+                    "aborted to hold, 2 for bad input or a vehicle that refused, 4 for a "
+                    "plan whose validation verdict is invalid (--accept-invalid).")
     p.add_argument("plan", help="plan file (mintraj-plan/1, from 'mintraj plan')")
     p.add_argument("--connect", default="udpin://0.0.0.0:14540",
                    help="MAVSDK-style connection string (default udpin://0.0.0.0:14540)")
@@ -61,6 +62,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--live", nargs="?", const="8765", metavar="[HOST:]PORT",
                    help="serve the flight live to Foxglove on ws://HOST:PORT (default "
                         "127.0.0.1:8765): the same channels as --log")
+    p.add_argument("--accept-invalid", action="store_true",
+                   help="fly a plan whose validation verdict is invalid (exit 4 without it); "
+                        "one warning line says so")
     p.add_argument("--quiet", action="store_true", help="no live progress")
     p.set_defaults(handler=run)
 
@@ -160,6 +164,9 @@ def _run(args: argparse.Namespace) -> int:
         progress=printer, phase_progress=printer)
     if args.mission and args.backend != "pymavlink":
         raise UsageError("--mission flies with the pymavlink backend only")
+    # Last of the checks (it may validate the plan, a second or more): is it fit to fly?
+    check_verdict(plan, args.plan, args.accept_invalid,
+                  lambda line: print(f"mintraj upload: {line}", file=sys.stderr, flush=True))
     if args.live is not None:
         from logs.live import LiveView
         live = LiveView(address)

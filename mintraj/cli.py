@@ -6,7 +6,9 @@ connection strings, vehicles that refuse) are exceptions with an ``exit_code``
 attribute: they end in one line on stderr and that code, never a traceback.
 
 Exit codes: 0 success, 1 a flight that aborted to hold (or tracked worse than asked),
-2 bad input or a refusal, 3 a solve that did not converge, 130 interrupted.
+2 bad input or a refusal, 3 a solve that did not converge, 4 a plan whose validation
+verdict is invalid (planner/verdict.py; flown or written only with --accept-invalid),
+130 interrupted.
 """
 
 from __future__ import annotations

@@ -22,6 +22,7 @@ import pytest
 
 from mavio.hostile import HostileVehicle, Phase, Script
 from planner.kinematics import straight_line_plan
+from planner.validate import validate_plan
 from tests.conftest import SUBPROCESS_ENV
 from tests.gcs.rig import ROOT, free_udp_port
 
@@ -118,7 +119,9 @@ CASES = (
 @pytest.fixture(scope="module")
 def plan_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("hostile") / "plan.json"
-    straight_line_plan((0, 0, -3), (6, 0, -3), 3.0, 0.8, 0.85).save(path)
+    plan = straight_line_plan((0, 0, -3), (6, 0, -3), 3.0, 0.8, 0.85)
+    # validated once, as `mintraj plan` writes it: else every upload validates it first
+    plan.replace(validation=validate_plan(plan)).save(path)
     return path
 
 
