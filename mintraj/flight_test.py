@@ -12,6 +12,10 @@ The flight itself (SITL, ground station, recording, replay) is mintraj/runner.py
 campaigns fly too; this module adds the plan, the interactive progress and the command
 line. Time base: the SITL runs ``speed`` times faster than the wall clock and the ground
 station's clock is scaled by the same factor (see the runner).
+
+A plan whose validation verdict is invalid (planner/verdict.py) is not flown: the run
+ends before any SITL starts, with gcs.checks.PlanInvalid (exit 4), unless
+``accept_invalid`` (``--accept-invalid``).
 """
 
 from __future__ import annotations
@@ -69,6 +73,7 @@ class FlightTestConfig:
     lead_s: float | None = None  # setpoint lead (gcs.latency); None: measured by TIMESYNC
     quiet: bool = False
     live: str | None = None  # "[HOST:]PORT": serve the flight to Foxglove (logs/live.py)
+    accept_invalid: bool = False  # fly a plan whose validation verdict is invalid
 
     def __post_init__(self) -> None:
         self.flight_spec()  # the runner checks the flight's values
@@ -135,8 +140,15 @@ def conditions(cfg: FlightTestConfig) -> dict[str, Any]:
     return flight_conditions(cfg.flight_spec(), plan_source(cfg))
 
 
+def _warn(text: str) -> None:
+    """A line that --quiet does not silence (an invalid plan flown anyway)."""
+    print(f"mintraj flight-test: {text}", file=sys.stderr, flush=True)
+
+
 def make_plan(cfg: FlightTestConfig, out: Path) -> Any:
-    """Load ``--plan`` (checked), or solve the named example; either way write plan.json."""
+    """Load ``--plan`` (checked), or solve the named example; either way write plan.json.
+    PlanInvalid (exit 4) for a plan whose verdict is invalid, unless cfg.accept_invalid."""
+    from gcs.checks import check_verdict
     from planner.plan import PlanFileError, load_plan
 
     target = out / "plan.json"
@@ -145,9 +157,11 @@ def make_plan(cfg: FlightTestConfig, out: Path) -> Any:
             plan = load_plan(cfg.plan_path)
         except PlanFileError as err:
             raise FlightTestError(str(err)) from None
+        check_verdict(plan, str(cfg.plan_path), cfg.accept_invalid, _warn)
         if Path(cfg.plan_path).resolve() != target.resolve():
             shutil.copyfile(cfg.plan_path, target)
         return plan
+    from gcs.checks import judge_plan
     from planner.examples import example
     from planner.problem import Method
     from planner.solve import solve
@@ -157,10 +171,14 @@ def make_plan(cfg: FlightTestConfig, out: Path) -> Any:
     _say(cfg, f"flight-test: planning {cfg.example} ({ex.description}) ...")
     plan = solve(ex.build(), Method(mesh=ex.mesh, **ex.method))
     plan = plan.replace(validation=validate_plan(plan))
-    plan.save(target)
+    verdict = judge_plan(plan).verdict  # the planner's own, once it stores one
+    plan = plan.replace(validation={**plan.validation, "verdict": verdict.to_dict()})
+    plan.save(target)  # kept either way: the file says why it was not flown
     from planner.cli import summary as plan_summary
 
     _say(cfg, plan_summary(plan))
+    check_verdict(plan, f"the plan of example {cfg.example} ({target})", cfg.accept_invalid,
+                  _warn)
     return plan
 
 
@@ -245,7 +263,8 @@ def register(sub: Any) -> None:
         "flight-test", help="plan, fly in SITL, record MCAP, replay: the whole chain",
         description="Plans (or loads) a trajectory, starts the SITL on a free local UDP "
                     "port, flies it with the ground station while recording MCAP, replays "
-                    "the log against the plan and writes a report.")
+                    "the log against the plan and writes a report. A plan whose validation "
+                    "verdict is invalid is refused (exit 4) unless --accept-invalid.")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--example", default="paper-2", help="named example (default paper-2)")
     src.add_argument("--plan", type=Path, help="fly this plan file instead of planning")
@@ -278,6 +297,9 @@ def register(sub: Any) -> None:
     p.add_argument("--live", nargs="?", const="8765", metavar="[HOST:]PORT",
                    help="serve the flight live to Foxglove on ws://HOST:PORT (default "
                         "127.0.0.1:8765): the same channels as flight.mcap")
+    p.add_argument("--accept-invalid", action="store_true",
+                   help="fly a plan whose validation verdict is invalid (exit 4 without it, "
+                        "before the SITL starts); one warning line says so")
     p.add_argument("--quiet", action="store_true", help="only the summary")
     p.set_defaults(handler=_handle)
 
@@ -309,7 +331,8 @@ def _handle(args: argparse.Namespace) -> int:
         gust_m_s=args.gust_m_s, seed=args.seed, clock_factor=args.speed, out_dir=args.out,
         max_rms_m=args.max_rms_m, abort_error_m=args.abort_error_m,
         signing_key_path=args.signing_key, land=not args.no_land, quiet=args.quiet,
-        link_faults=_link_faults(args), lead_s=_lead(args.lead_s), live=args.live)
+        link_faults=_link_faults(args), lead_s=_lead(args.lead_s), live=args.live,
+        accept_invalid=args.accept_invalid)
     try:
         res = run_flight_test(cfg)
     except ChildError as err:

@@ -22,6 +22,7 @@ from mcap.reader import make_reader
 
 from planner.kinematics import straight_line_plan
 from planner.plan import Plan
+from planner.validate import validate_plan
 from tests.e2e.conftest import ENV, mintraj
 from tests.foxglove_client import Watched, watch
 
@@ -40,6 +41,9 @@ OBSTACLES = [
 
 def line_plan() -> Plan:
     plan = straight_line_plan((0.0, 0.0, -10.0), (12.0, 0.0, -10.0), 3.8, 0.8, 0.85)
+    # Validated as a line, as `mintraj plan` writes a plan (a flight test flies only a
+    # plan fit to fly); the obstacles are the scene's, the box one the planner lacks.
+    plan = plan.replace(validation=validate_plan(plan))
     return plan.replace(problem={**plan.problem, "obstacles": OBSTACLES})
 
 
