@@ -6,7 +6,9 @@ end it for sure. The child reads ``WORKDIR/spec.json``, leaves its files in WORK
 ``WORKDIR/result.json`` last (its presence says the child finished its work).
 
 Exit codes: 0 done (the result says how the run went), 2 bad input, 3 a solve that did
-not converge (both with a result saying so); anything else is a crash.
+not converge, 4 a plan whose verdict is invalid (planner/verdict.py; its status
+``invalid: <the verdict's line>``, and it is not flown), each with a result saying so;
+anything else is a crash.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from typing import Any
 
 from campaign import planning
 from campaign.config import RunSpec
+from planner.verdict import INVALID_PLAN_EXIT
 
 
 def _write(workdir: Path, result: dict[str, Any]) -> None:
@@ -41,11 +44,14 @@ def plan(workdir: Path, spec: dict[str, Any]) -> int:
             return 3
         raise
     (workdir / "plan.json").write_text(solved.plan_json)
-    _write(workdir, {"status": "ok", "tf_s": solved.tf_s, "iterations": solved.iterations,
+    valid = solved.verdict.valid
+    _write(workdir, {"status": "ok" if valid else f"invalid: {solved.verdict.line}",
+                     "tf_s": solved.tf_s, "iterations": solved.iterations,
                      "solve_time_s": solved.solve_time_s,
                      "rk_max_position_deviation_m": solved.rk_max_position_deviation_m,
+                     "verdict": solved.verdict.to_dict(),
                      "wall_s": time.perf_counter() - started})
-    return 0
+    return 0 if valid else INVALID_PLAN_EXIT
 
 
 def fly(workdir: Path, spec: dict[str, Any]) -> int:

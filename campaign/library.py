@@ -253,6 +253,9 @@ def _query(args: argparse.Namespace) -> int:
         s = answer.solved
         print(f"solved warm from {e.name} ({answer.distance_m:.3f} m away by displacement): "
               f"t_f {s.tf_s:.4f} s, {s.iterations} iterations, {s.solve_time_s:.2f} s")
+    if answer.solved is not None and not answer.solved.verdict.valid:
+        print(f"  its verdict: {answer.solved.verdict.line} (mintraj upload and flight-test "
+              "refuse it without --accept-invalid)")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         tmp = args.out.with_name(args.out.name + ".tmp")

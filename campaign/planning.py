@@ -3,9 +3,13 @@
 The planner's public API is used and nothing else: ``planner.examples.example``, the
 problem-file reader ``planner.problem_file.load_problem``, ``planner.problem.Method`` and
 ``Mesh``, ``planner.solve.solve``, ``planner.validate.validate_plan``, ``planner.plan``'s
-``Plan``/``plan_from_dict``, and for the library's warm start ``planner.refine.refine``
-(the planner's own warm solve from a plan). When the planner grows (a warm start from any
-plan, a validation verdict), this module is what changes.
+``Plan``/``plan_from_dict``, ``planner.verdict`` (is a validated plan fit to fly), and for
+the library's warm start ``planner.refine.refine`` (the planner's own warm solve from a
+plan). When the planner grows (a warm start from any plan), this module is what changes.
+
+Every solved plan carries its verdict (``validation.verdict``, the planner's own when it
+stores one, else its validation judged here); a campaign does not fly an invalid one
+(campaign/child.py: status ``invalid: <the verdict's line>``).
 
 A plan is defined by a named example with method overrides, or by a problem-file table
 (the planner's format, as a dict: problem files are read on the client and their content
@@ -24,6 +28,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from planner.problem import PlanningInputError
+from planner.verdict import Verdict
 
 __all__ = ["PlanningInputError", "SolvedPlan", "check", "read_problem_file", "solve_plan"]
 
@@ -40,6 +45,7 @@ class SolvedPlan:
     iterations: int
     solve_time_s: float  # the planner's own figure (build and IPOPT)
     rk_max_position_deviation_m: float | None
+    verdict: Verdict  # fit to fly? (also in the plan file's validation.verdict)
 
 
 def read_problem_file(path: Path) -> dict[str, Any]:
@@ -127,12 +133,17 @@ def solve_plan(example: str | None, problem: dict[str, Any] | None,
 
 
 def _solved(plan: Any, wall_s: float) -> SolvedPlan:
+    from planner.verdict import judge, verdict_of
+
+    verdict = verdict_of(plan) or judge(plan.validation)
+    plan = plan.replace(validation={**plan.validation, "verdict": verdict.to_dict()})
     solver = dict(plan.solver)
     rk = plan.validation.get("rk_max_position_deviation_m")
     return SolvedPlan(plan_json=plan.to_json(), tf_s=float(plan.tf_s),
                       iterations=int(solver.get("iterations", 0)),
                       solve_time_s=float(solver.get("wall_time_s", wall_s)),
-                      rk_max_position_deviation_m=None if rk is None else float(rk))
+                      rk_max_position_deviation_m=None if rk is None else float(rk),
+                      verdict=verdict)
 
 
 def load(plan_json: str) -> Any:

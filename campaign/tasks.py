@@ -101,7 +101,9 @@ def solve_task(plan: dict[str, Any], timeout_s: float, stop_event: str | None = 
         out: dict[str, Any] = {"status": why or "failed: no result", "plan_json": None}
         if result is not None:
             out.update(result)
-            if result.get("status") == "ok":
+            status = str(result.get("status"))
+            # an invalid plan travels too: its runs' folders hold it, unflown
+            if status == "ok" or status.startswith("invalid: "):
                 out["plan_json"] = (workdir / "plan.json").read_text()
     out.update(worker=_where(), started_unix_s=started, ended_unix_s=time.time())
     return out
@@ -112,9 +114,10 @@ def fly_task(run: dict[str, Any], solved: dict[str, Any], timeout_s: float,
     """Fly one run of a solved plan; the outcome with the run folder's files as bytes."""
     started = time.time()
     out: dict[str, Any] = {"run_id": run["run_id"], "files": {}, "worker": _where()}
-    if solved.get("status") != "ok":
-        out.update(status=f"plan failed: {solved.get('status')}", started_unix_s=started,
-                   ended_unix_s=time.time())
+    status = str(solved.get("status"))
+    if status != "ok":  # not flown; an invalid plan's status is its verdict ("invalid: ...")
+        out.update(status=status if status.startswith("invalid: ") else
+                   f"plan failed: {status}", started_unix_s=started, ended_unix_s=time.time())
         return out
     with tempfile.TemporaryDirectory(prefix="mintraj-run-") as tmp:
         workdir = Path(tmp)
