@@ -25,11 +25,14 @@ def register(sub: Any) -> None:
     src.add_argument("--example", help="a named example: paper-1, paper-2")
     src.add_argument("--problem", help="a problem file (TOML or JSON, see README)")
     plan.add_argument("--nodes", type=int,
-                      help="node budget N (the seed's polynomial order): segments of the "
-                           "chosen degree until N intervals are covered")
-    plan.add_argument("--segments", type=int, help="number of LGL elements (1 = the seed's "
-                                                   "global polynomial of degree --nodes)")
-    plan.add_argument("--degree", type=int, help="degree of each element (default 5)")
+                      help="pin the mesh to a node budget N (the seed's polynomial order): "
+                           "segments of the chosen degree until N intervals are covered")
+    plan.add_argument("--segments", type=int,
+                      help="pin the mesh: this many LGL elements (1 = the seed's global "
+                           "polynomial of degree --nodes); without --segments, --degree, "
+                           "--degrees or --nodes the planner picks the mesh and refines it")
+    plan.add_argument("--degree", type=int, help="pin the mesh: degree of each element "
+                                                 "(default 5)")
     plan.add_argument("--degrees", help="one degree per element, comma-separated, KxD for "
                                         "K elements of degree D (an hp mesh, e.g. "
                                         "8,3x5,8); instead of --segments, --degree and "
@@ -55,11 +58,31 @@ def register(sub: Any) -> None:
     plan.add_argument("--max-iterations", type=int, metavar="N",
                       help="solver iteration limit (default 1000)")
     plan.add_argument("--dense-points", type=int, metavar="K",
-                      help="bound-check rows at K points inside each node interval "
-                           "(default 5; odd puts one at the midpoint)")
+                      help="bound-check rows at K points inside every node interval from "
+                           "the start (default 0: only where the bound exchange finds "
+                           "a bound exceeded)")
+    plan.add_argument("--exchange-rounds", type=int, metavar="N",
+                      help="re-solves that add check points where a bound is exceeded "
+                           "(default 6)")
+    plan.add_argument("--max-meshes", type=int, metavar="N",
+                      help="meshes the self-refinement may try (default 4)")
+    plan.add_argument("--max-wall-time-s", type=float, metavar="S",
+                      help="IPOPT gives up (not converged) on a stage after S seconds")
+    plan.add_argument("--dense-tolerance", type=float, metavar="X",
+                      help="a valid plan exceeds no bound by more than X (relative, "
+                           "default 0.01)")
+    plan.add_argument("--rk-tolerance-m", type=float, metavar="M",
+                      help="a valid plan's open-loop exact-model deviation (default 0.05)")
+    plan.add_argument("--tf-tolerance", type=float, metavar="X",
+                      help="self-refinement stops when t_f moves by at most X between two "
+                           "meshes (relative, default 0.0005)")
+    plan.add_argument("--accept-invalid", action="store_true",
+                      help="write a plan that fails validation anyway (marked so; still "
+                           "exit 4)")
     plan.add_argument("--transcription", choices=("galerkin", "collocation"))
     plan.add_argument("--solver", choices=("ipopt", "sqp"))
-    plan.add_argument("--quiet", action="store_true", help="no solver iteration table")
+    plan.add_argument("--quiet", action="store_true", help="no progress lines")
+    plan.add_argument("--verbose", action="store_true", help="IPOPT's own iteration table")
     plan.add_argument("--out", required=True, help="plan file to write (JSON)")
     plan.set_defaults(handler=_plan)
     val = sub.add_parser("validate", help="RK check and dense bound check of a plan file")
@@ -88,14 +111,40 @@ def hp_mesh_arg(text: str) -> Any:
 
 
 def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
+    from planner.verdict import Tolerances
+
     if args.degrees is not None:
         if args.segments is not None or args.degree is not None or args.nodes is not None:
             raise PlannerCliError("--degrees gives the whole mesh; drop --segments, --degree "
                                   "and --nodes")
         mesh = hp_mesh_arg(args.degrees)
+    elif args.segments is None and args.degree is None and args.nodes is None:
+        mesh = method.mesh  # the problem file's, or None: self-refined
     else:
         mesh = _uniform_mesh(args, method)
-    changes: dict[str, Any] = {"mesh": mesh, "verbose": not args.quiet}
+    changes: dict[str, Any] = {"mesh": mesh, "verbose": bool(args.verbose)}
+    for flag, key in (("exchange_rounds", "exchange_rounds"), ("max_meshes", "max_meshes")):
+        value = getattr(args, flag)
+        if value is not None:
+            if value < (0 if key == "exchange_rounds" else 1):
+                raise PlannerCliError(f"--{flag.replace('_', '-')} must be >= "
+                                      f"{0 if key == 'exchange_rounds' else 1}, got {value}")
+            changes[key] = value
+    if args.max_wall_time_s is not None:
+        if not args.max_wall_time_s > 0:
+            raise PlannerCliError(f"--max-wall-time-s must be > 0, got {args.max_wall_time_s}")
+        changes["max_wall_time_s"] = args.max_wall_time_s
+    tol: dict[str, float] = {}
+    for flag, key in (("dense_tolerance", "dense_excess"), ("rk_tolerance_m", "rk_m"),
+                      ("tf_tolerance", "tf_change")):
+        value = getattr(args, flag)
+        if value is not None:
+            if not (value > 0 and math.isfinite(value)):
+                raise PlannerCliError(f"--{flag.replace('_', '-')} must be > 0, got {value}")
+            tol[key] = value
+    if tol:
+        changes["tolerances"] = replace(method.tolerances, **tol) if method.tolerances \
+            else Tolerances(**tol)
     if args.dense_points is not None:
         if args.dense_points < 0:
             raise PlannerCliError(f"--dense-points must be >= 0, got {args.dense_points}")
@@ -133,7 +182,13 @@ def _split_arg(args: argparse.Namespace) -> tuple[int, ...]:
 def _uniform_mesh(args: argparse.Namespace, method: Any) -> Any:
     from planner.problem import Mesh
 
-    degree = args.degree or method.mesh.degree
+    for flag in ("segments", "degree", "nodes"):
+        value = getattr(args, flag)
+        if value is not None and value < 1:
+            raise PlannerCliError(f"--{flag} must be a positive number of "
+                                  f"{'elements' if flag == 'segments' else flag}, got {value}")
+    default = method.mesh or Mesh(12, 5)
+    degree = args.degree if args.degree is not None else default.degree
     segments = args.segments
     if args.nodes is not None:
         if args.nodes < 2:
@@ -144,7 +199,7 @@ def _uniform_mesh(args: argparse.Namespace, method: Any) -> Any:
             segments = max(1, math.ceil(args.nodes / degree))
         else:
             degree = max(2, math.ceil(args.nodes / segments))
-    segments = segments or method.mesh.segments
+    segments = segments if segments is not None else default.segments
     if segments < 1 or degree < 2:
         raise PlannerCliError(f"--segments must be >= 1 and --degree >= 2, got "
                               f"{segments} and {degree}")
@@ -163,7 +218,16 @@ def summary(plan: Plan) -> str:
     lines.append(f"  mesh {mesh} = {plan.node_count} "
                  f"nodes, {m.get('transcription')}, {s.get('name')}: {s.get('status')} after "
                  f"{s.get('iterations')} iterations, {s.get('wall_time_s', 0):.1f} s wall "
-                 f"({s.get('build_time_s', 0):.1f} s build)")
+                 f"({s.get('build_time_s', 0):.1f} s build), {s.get('exchange_rounds', 0)} "
+                 f"exchange rounds, {s.get('check_points', 0)} check points")
+    ref = s.get("refinement") or {}
+    if ref and not ref.get("pinned"):
+        steps = " -> ".join(str(r.get("mesh")) for r in ref.get("meshes", []))
+        change = ref.get("tf_change")
+        lines.append(f"  self-refined: {steps}; t_f moved "
+                     + ("(no finer mesh solved)" if change is None
+                        else f"{100 * abs(change):.3f} % on the last")
+                     + f"; {s.get('total_wall_time_s', 0):.1f} s in all")
     sens = s.get("limit_sensitivity_s") or {}
     if sens:
         # largest first: what 1 % more of each limit would save (first order)
@@ -200,6 +264,12 @@ def summary(plan: Plan) -> str:
                 + f"acceleration vector up to {mk['accel_vector_max_m_s2']:.3f} m/s^2 "
                 f"(t = {mk['accel_vector_max_at_s']:.2f} s), jerk vector up to "
                 f"{mk['jerk_vector_max_m_s3']:.3f} m/s^3 (t = {mk['jerk_vector_max_at_s']:.2f} s)")
+        for c in v.get("clearances") or []:
+            lines.append(f"  {c['obstacle']}: closest {c['clearance_m']:.3f} m from its "
+                         f"surface (margin {c['margin_m']:g} m) at t = {c['at_s']:.2f} s")
+        verdict = v.get("verdict")
+        if verdict:
+            lines.append(f"  {verdict['line']}")
     return "\n".join(lines)
 
 
@@ -207,13 +277,14 @@ def _plan(args: argparse.Namespace) -> int:
     from planner.problem import Method, PlanningInputError
     from planner.solve import SolveError, solve
     from planner.validate import validate_plan
+    from planner.verdict import INVALID_PLAN_EXIT
 
     try:
         if args.example:
             from planner.examples import example
 
             ex = example(args.example)
-            problem, method = ex.build(), Method(mesh=ex.mesh, **ex.method)
+            problem, method = ex.build(), Method(**ex.method)
         else:
             from planner.problem_file import load_problem
 
@@ -223,6 +294,7 @@ def _plan(args: argparse.Namespace) -> int:
         out = Path(args.out)
         if out.exists() and out.is_dir():
             raise PlannerCliError(f"--out {out} is a directory; expected a file name")
+        progress = None if args.quiet else _progress
         if args.refine is not None:
             from planner.refine import refine
 
@@ -235,17 +307,43 @@ def _plan(args: argparse.Namespace) -> int:
                 raise PlannerCliError(str(err), 2) from None
             plan = refine(problem, method, parent, split, args.joints or "plan")
         else:
-            plan = solve(problem, method)
+            if progress is not None:
+                mesh = method.mesh.describe() if method.mesh else "chosen and refined"
+                progress(f"{problem.name}: {problem.model.name}, "
+                         f"{problem.distance_m:.1f} m, mesh {mesh}")
+            plan = solve(problem, method, progress)
     except PlanningInputError as err:
         raise PlannerCliError(str(err), 2) from None
     except SolveError as err:
         raise PlannerCliError(str(err), 3) from None
+    if not args.quiet:
+        _progress("validating (exact-model RK, dense check, clearances) ...")
     plan = plan.replace(validation=validate_plan(plan))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    plan.save(out)
+    valid = bool(plan.validation["verdict"]["valid"])
     print(summary(plan))
-    print(f"  wrote {out}")
-    return 0
+    if not valid and not args.accept_invalid:
+        print("  no plan written (the verdict failed; --accept-invalid writes it)")
+        return INVALID_PLAN_EXIT
+    if not valid:
+        plan = plan.replace(validation={**plan.validation, "accepted_invalid": True})
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _save_atomically(plan, out)
+    print(f"  wrote {out}" + ("" if valid else " (INVALID, written with --accept-invalid)"))
+    return 0 if valid else INVALID_PLAN_EXIT
+
+
+def _progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _save_atomically(plan: Plan, out: Path) -> None:
+    """Write next to ``out`` and rename: an interrupted write leaves no half plan."""
+    tmp = out.with_name(f".{out.name}.partial")
+    try:
+        plan.save(tmp)
+        tmp.replace(out)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -262,4 +360,6 @@ def _validate(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
     else:
         print(summary(plan.replace(validation=result)))
-    return 0
+    from planner.verdict import INVALID_PLAN_EXIT
+
+    return 0 if result["verdict"]["valid"] else INVALID_PLAN_EXIT

@@ -103,7 +103,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"planner.diagnostics: {exc}", file=sys.stderr)
         return 2
     tr = Transcription(ex.build(), method)
-    print(f"{ex.name}, mesh {method.mesh.describe()}, {method.dense_points} dense points, "
+    mesh = method.mesh.describe() if method.mesh else "self-refined"
+    print(f"{ex.name}, mesh {mesh}, {method.dense_points} dense points, "
           f"at the kinematic guess ({tr.w.shape[0]} variables, {tr.lbg.size} rows)")
     print(format_table(conditioning(tr)))
     return 0

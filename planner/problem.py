@@ -20,6 +20,7 @@ from typing import Any, Literal
 import numpy as np
 
 from planner.models.base import FloatArray, VehicleModel
+from planner.verdict import Tolerances
 
 Interval = tuple[float, float]
 
@@ -32,19 +33,34 @@ class PlanningInputError(ValueError):
 
 @dataclass(frozen=True)
 class Sphere:
-    """Keep-out ball: |p - centre| >= radius (NED, m)."""
+    """Keep-out ball: |p - centre| >= radius + margin (NED, m). ``clearance_m`` is this
+    obstacle's margin; None takes the problem's ``clearance_m``."""
 
     centre_ned_m: tuple[float, float, float]
     radius_m: float
+    clearance_m: float | None = None
 
-    def clearance_sq(self, p: Any) -> Any:
-        """|p - c|^2 - r^2 (>= 0 outside); ``p`` rows of (north, east, down) or symbols."""
+    def clearance_sq(self, p: Any, margin_m: float = 0.0) -> Any:
+        """|p - c|^2 - (r + margin)^2 (>= 0 outside); ``p`` rows of (north, east, down)."""
         c = self.centre_ned_m
-        return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 + (p[2] - c[2]) ** 2 - self.radius_m ** 2
+        r = self.radius_m + margin_m
+        return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 + (p[2] - c[2]) ** 2 - r ** 2
+
+    def distance_m(self, p: FloatArray) -> FloatArray:
+        """Distance from the surface (negative inside) of points ``p`` (m, 3)."""
+        return np.asarray(np.linalg.norm(np.asarray(p)[:, 0:3] - np.asarray(self.centre_ned_m),
+                                         axis=1) - self.radius_m)
+
+    def describe(self) -> str:
+        c = self.centre_ned_m
+        return f"sphere r {self.radius_m:g} m at ({c[0]:g}, {c[1]:g}, {c[2]:g})"
 
     def to_dict(self) -> dict[str, Any]:
-        return {"type": "sphere", "centre_ned_m": list(self.centre_ned_m),
-                "radius_m": self.radius_m}
+        out: dict[str, Any] = {"type": "sphere", "centre_ned_m": list(self.centre_ned_m),
+                               "radius_m": self.radius_m}
+        if self.clearance_m is not None:
+            out["clearance_m"] = self.clearance_m
+        return out
 
 
 @dataclass(frozen=True)
@@ -53,14 +69,39 @@ class VerticalCylinder:
 
     centre_ne_m: tuple[float, float]
     radius_m: float
+    clearance_m: float | None = None
 
-    def clearance_sq(self, p: Any) -> Any:
+    def clearance_sq(self, p: Any, margin_m: float = 0.0) -> Any:
         c = self.centre_ne_m
-        return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 - self.radius_m ** 2
+        r = self.radius_m + margin_m
+        return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 - r ** 2
+
+    def distance_m(self, p: FloatArray) -> FloatArray:
+        """Horizontal distance from the surface (negative inside) of points ``p`` (m, 3)."""
+        return np.asarray(np.linalg.norm(np.asarray(p)[:, 0:2] - np.asarray(self.centre_ne_m),
+                                         axis=1) - self.radius_m)
+
+    def describe(self) -> str:
+        c = self.centre_ne_m
+        return f"vertical cylinder r {self.radius_m:g} m at ({c[0]:g}, {c[1]:g})"
 
     def to_dict(self) -> dict[str, Any]:
-        return {"type": "vertical-cylinder", "centre_ne_m": list(self.centre_ne_m),
-                "radius_m": self.radius_m}
+        out: dict[str, Any] = {"type": "vertical-cylinder", "centre_ne_m": list(self.centre_ne_m),
+                               "radius_m": self.radius_m}
+        if self.clearance_m is not None:
+            out["clearance_m"] = self.clearance_m
+        return out
+
+
+def obstacle_from_dict(data: Mapping[str, Any]) -> Sphere | VerticalCylinder:
+    """The obstacle of a plan file's (or problem's ``to_dict``) entry."""
+    margin = data.get("clearance_m")
+    margin = None if margin is None else float(margin)
+    if data.get("type") == "sphere":
+        c = data["centre_ned_m"]
+        return Sphere((float(c[0]), float(c[1]), float(c[2])), float(data["radius_m"]), margin)
+    c = data["centre_ne_m"]
+    return VerticalCylinder((float(c[0]), float(c[1])), float(data["radius_m"]), margin)
 
 
 Obstacle = Sphere | VerticalCylinder
@@ -118,12 +159,21 @@ class Mesh:
 class Method:
     """How to transcribe and solve. Defaults are what ``mintraj plan`` uses."""
 
-    mesh: Mesh = field(default_factory=lambda: Mesh(12, 5))
+    mesh: Mesh | None = None           # None: the planner picks the first mesh from the
+    #                                    problem and refines it to the tolerances; given:
+    #                                    solved on that mesh only (pinned)
+    tolerances: Tolerances = field(default_factory=Tolerances)  # what a valid plan meets
     transcription: Literal["galerkin", "collocation"] = "galerkin"
     solver: Literal["ipopt", "sqp"] = "ipopt"
     smoothing_m_s: float = 0.02        # width of the model's smooth stand-ins
-    dense_points: int = 5              # extra bound-check points per node interval (odd:
-    #                                    one at the midpoint; 4 let rates overshoot 3 %)
+    dense_points: int = 0              # bound-check points per node interval in every
+    #                                    element from the start (the exchange adds more
+    #                                    where a bound is exceeded)
+    exchange_rounds: int = 6           # re-solves adding check points where exceeded
+    exchange_threshold: float = 0.004  # add a check point where a bound is exceeded by
+    #                                    more than this (relative)
+    max_meshes: int = 4                # meshes the self-refinement may try
+    max_nodes: int = 200               # ... and the most nodes one of them may have
     moving_mesh: bool = True           # element durations are unknowns (joints find the
     #                                    switches of a bang-bang jerk)
     align_joints: bool = True          # start the joints at the guess's jerk switches
@@ -160,8 +210,15 @@ class Method:
                 and all(isinstance(n, str) for n in self.c1_states)):
             raise PlanningInputError(f"c1_states must be a tuple of state names, got "
                                      f"{self.c1_states!r}")
-        if self.dense_points < 0:
-            raise PlanningInputError(f"dense_points must be >= 0, got {self.dense_points}")
+        for key in ("dense_points", "exchange_rounds"):
+            if getattr(self, key) < 0:
+                raise PlanningInputError(f"{key} must be >= 0, got {getattr(self, key)}")
+        for key in ("max_meshes", "max_nodes", "max_iterations"):
+            if getattr(self, key) < 1:
+                raise PlanningInputError(f"{key} must be >= 1, got {getattr(self, key)}")
+        if not self.exchange_threshold > 0:
+            raise PlanningInputError(f"exchange_threshold must be > 0, got "
+                                     f"{self.exchange_threshold}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -187,7 +244,8 @@ class Problem:
     jerk_max_m_s3: float | None = None
     obstacles: tuple[Obstacle, ...] = ()
     wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    tf_max_s: float = 600.0
+    tf_max_s: float = 3600.0
+    clearance_m: float = 1.0           # obstacle margin where an obstacle gives none
     name: str = "problem"
     description: str = ""
 
@@ -199,6 +257,10 @@ class Problem:
         """The three velocity states whose norm is |V| (body u, v, w for HeLion)."""
         names = getattr(self.model, "velocity_names", ("u", "v", "w"))
         return (names[0], names[1], names[2])
+
+    def margin_m(self, obstacle: Obstacle) -> float:
+        """The clearance margin an obstacle is kept at (its own, else the problem's)."""
+        return self.clearance_m if obstacle.clearance_m is None else obstacle.clearance_m
 
     @property
     def distance_m(self) -> float:
@@ -243,7 +305,10 @@ class Problem:
             "speed_max_m_s": opt(self.speed_max_m_s),
             "accel_max_m_s2": opt(self.accel_max_m_s2),
             "jerk_max_m_s3": opt(self.jerk_max_m_s3),
-            "obstacles": [o.to_dict() for o in self.obstacles],
+            "obstacles": [{**o.to_dict(), "clearance_m": self.margin_m(o)}
+                          for o in self.obstacles],
+            "clearance_m": self.clearance_m,
+            "tf_max_s": self.tf_max_s,
             "wind_ned_m_s": list(self.wind_ned_m_s),
             "kinematic_bound_s": self.kinematic_bound_s(),
         }
@@ -332,12 +397,20 @@ def check_problem(p: Problem) -> None:
         raise PlanningInputError(f"model {m.name} lacks the velocity states {vel}")
     if p.distance_m <= 0:
         raise PlanningInputError("start and goal positions coincide; nothing to plan")
+    if not (p.clearance_m >= 0 and math.isfinite(p.clearance_m)):
+        raise PlanningInputError(f"clearance_m must be >= 0 m, got {p.clearance_m}")
     for ob in p.obstacles:
         if not (ob.radius_m > 0 and math.isfinite(ob.radius_m)):
             raise PlanningInputError(f"obstacle radius must be > 0, got {ob.radius_m}")
+        if ob.clearance_m is not None and not (ob.clearance_m >= 0
+                                               and math.isfinite(ob.clearance_m)):
+            raise PlanningInputError(f"obstacle clearance_m must be >= 0 m, got "
+                                     f"{ob.clearance_m} ({ob.describe()})")
+        margin = p.margin_m(ob)
         for label, state in (("start", p.start_state), ("goal", p.goal_state)):
-            if float(ob.clearance_sq(state[0:3])) <= 0:
-                raise PlanningInputError(f"the {label} position lies inside obstacle "
-                                         f"{ob.to_dict()}")
+            if float(ob.clearance_sq(state[0:3], margin)) <= 0:
+                raise PlanningInputError(
+                    f"the {label} position lies inside {ob.describe()} or its "
+                    f"{margin:g} m clearance margin; move it or lower clearance_m")
     if not (p.tf_max_s > 0 and math.isfinite(p.tf_max_s)):
         raise PlanningInputError(f"tf_max_s must be > 0, got {p.tf_max_s}")

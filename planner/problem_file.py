@@ -25,7 +25,9 @@ from planner.problem import (
 
 TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_rad",
             "speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3", "state_bounds",
-            "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method"}
+            "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method",
+            "clearance_m", "tf_max_s"}
+OBSTACLE_KEYS = {"type", "radius_m", "centre_ned_m", "centre_ne_m", "clearance_m"}
 METHOD_KEYS = {"segments", "degree", "degrees", "transcription", "solver", "smoothing_m_s",
                "dense_points", "max_iterations", "tolerance", "kink_weight", "c1_states",
                "moving_mesh", "end_jerk_lifted", "c1_controls", "node_speed_rows"}
@@ -71,6 +73,15 @@ def _intervals(key: str, table: Any) -> dict[str, Interval]:
     return out
 
 
+def _optional_numbers(data: dict[str, Any], keys: tuple[str, ...]) -> dict[str, float]:
+    out = {}
+    for key in keys:
+        value = _number(key, data.get(key))
+        if value is not None:
+            out[key] = value
+    return out
+
+
 def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     unknown = set(data) - TOP_KEYS
     if unknown:
@@ -92,15 +103,20 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
         if not isinstance(ob, dict):
             raise PlanningInputError(f"obstacles[{i}]: expected a table")
         kind = ob.get("type")
+        bad = set(ob) - OBSTACLE_KEYS
+        if bad:
+            raise PlanningInputError(f"obstacles[{i}]: unknown key(s) {', '.join(sorted(bad))}; "
+                                     f"expected some of {', '.join(sorted(OBSTACLE_KEYS))}")
         radius = _number(f"obstacles[{i}].radius_m", ob.get("radius_m"))
         if radius is None:
             raise PlanningInputError(f"obstacles[{i}]: missing radius_m")
+        margin = _number(f"obstacles[{i}].clearance_m", ob.get("clearance_m"))
         if kind == "sphere":
             c3 = _vector(f"obstacles[{i}].centre_ned_m", ob.get("centre_ned_m"), 3)
-            obstacles.append(Sphere((c3[0], c3[1], c3[2]), radius))
+            obstacles.append(Sphere((c3[0], c3[1], c3[2]), radius, margin))
         elif kind == "vertical-cylinder":
             c2 = _vector(f"obstacles[{i}].centre_ne_m", ob.get("centre_ne_m"), 2)
-            obstacles.append(VerticalCylinder((c2[0], c2[1]), radius))
+            obstacles.append(VerticalCylinder((c2[0], c2[1]), radius, margin))
         else:
             raise PlanningInputError(f"obstacles[{i}].type: expected \"sphere\" or "
                                      f"\"vertical-cylinder\", got {kind!r}")
@@ -116,6 +132,7 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
             accel_max_m_s2=_number("accel_max_m_s2", data.get("accel_max_m_s2")),
             jerk_max_m_s3=_number("jerk_max_m_s3", data.get("jerk_max_m_s3")),
             obstacles=tuple(obstacles), wind_ned_m_s=(wind[0], wind[1], wind[2]),
+            **_optional_numbers(data, ("clearance_m", "tf_max_s")),
             name=str(data.get("name", "problem")),
             description=str(data.get("description", "")))
     except RuntimeError as err:  # a trim that does not converge

@@ -27,7 +27,7 @@ from planner import kinematics
 from planner.models.base import FloatArray
 from planner.plan import Plan, json_safe
 from planner.problem import Method, PlanningInputError, Problem
-from planner.solve import not_converged, package, solver_info, solver_options, stage_report
+from planner.stages import not_converged, package, solver_info, solver_options, stage_report
 from planner.transcription import Transcription, phase_fractions
 
 WARM_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-6,
@@ -118,6 +118,8 @@ def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = 
     base = (phase_fractions(bound_profile(problem), len(plan.segments))
             if joints == "bound" else None)
     fractions = refined_fractions(plan, split, base)
+    if method.mesh is None:
+        raise PlanningInputError("refining a plan needs the refined mesh (Method.mesh)")
     if method.mesh.segments != fractions.size:
         raise PlanningInputError(
             f"refining a plan of {len(plan.segments)} segments with {len(split)} split "

@@ -1,267 +1,327 @@
-"""Solve a Problem by a Method: IPOPT (exact Hessian) or CasADi's SQP, never a failed plan.
+"""Solve a Problem: on a pinned mesh, or on meshes the planner chooses and refines.
 
-``solve`` returns a :class:`planner.plan.Plan` only when the solver certified a local
-optimum; otherwise it raises :class:`SolveError` (exit code 3) carrying the solver's
-status. Progress (iteration, objective, constraint violation) is the solver's own
-iteration table, printed when ``method.verbose``.
+On one mesh (:func:`solve_on_mesh`) the between-node bounds are imposed where they bind
+(a bound exchange): the first solve has rows at the nodes only (and at
+``method.dense_points`` per interval), then every bound the plan's polynomials exceed by
+more than ``method.exchange_threshold`` on the validation's dense grid gets a check point
+at each peak, and the NLP with those rows appended is solved again, warm from the last
+optimum and its multipliers; until nothing is exceeded or ``exchange_rounds`` are spent.
+
+Without a pinned mesh (:func:`solve`), the first mesh comes from the problem (one element
+per ~1.6 s of the guess's duration, degree 5) and each next one splits the third of the
+elements whose dynamics residual between the nodes is largest, solved warm from the last
+plan, until t_f moves by at most ``tolerances.tf_change`` between two meshes (the
+refinement history goes in the plan's ``solver.refinement``).
+
+Only a certified optimum becomes a plan; otherwise :class:`SolveError` (exit 3). Whether
+the plan is fit to fly is the validation's verdict (planner.verdict), not this module's.
 """
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
-from planner.plan import Plan, Segment
-from planner.problem import Method, Problem
-from planner.transcription import Transcription
+from planner.models.base import FloatArray
+from planner.plan import Plan
+from planner.problem import Mesh, Method, Problem
+from planner.stages import (
+    Progress,
+    SolveError,
+    not_converged,
+    package,
+    run_stage,
+    solver_info,
+    solver_options,
+)
+from planner.transcription import Transcription, guess_profile, phase_fractions
 
+__all__ = ["SolveError", "initial_mesh", "solve", "solve_on_mesh", "solver_options"]
 
-class SolveError(RuntimeError):
-    """The solver stopped without a certified optimum (status in the message)."""
-
-    exit_code = 3
-
-    def __init__(self, message: str, stats: dict[str, Any] | None = None) -> None:
-        super().__init__(message)
-        self.stats = stats or {}
-
-
-# The C1 pass starts from the C0 pass's optimum with its multipliers (the new rows' at
-# 0): IPOPT's warm start, with a barrier parameter near where the C0 pass ended.
-# Measured 2026-12-14: from the point alone with IPOPT's defaults (mu_init 0.1), paper-1's
-# C1 pass climbed to t_f x 1.7 with dual infeasibility 1e14 in 40 iterations; from the
-# point with mu_init 1e-4 and bound_push 1e-8 it converged on paper-1 (272 iterations)
-# but took 1697 on the point mass, whose C0 pass takes 20. With the multipliers: paper-1
-# 194 iterations, the point mass 31.
+# A round's warm start: IPOPT from the last optimum and its multipliers (the new rows'
+# at 0), its barrier parameter near where the last round ended.
 WARM_START_OPTIONS: dict[str, Any] = {
     "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6,
     "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
+# a warm start from a point alone (a new mesh): a monotone barrier from near the end
+WARM_POINT_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-6,
+                                      "ipopt.bound_push": 1e-9, "ipopt.bound_frac": 1e-9}
+SECONDS_PER_ELEMENT = 1.6
+EXCHANGE_GRID = 20  # samples per node interval where the exchange looks for excess
+ELEMENT_POINTS = 3  # check points per node interval of an element when it first exceeds
 
 
-def solver_options(method: Method) -> tuple[str, dict[str, Any]]:
-    """The nlpsol plugin and its options for ``method``."""
-    if method.solver == "ipopt":
-        extra: dict[str, Any] = ({"ipopt.max_wall_time": float(method.max_wall_time_s)}
-                                 if method.max_wall_time_s else {})
-        return "ipopt", {
-            **extra,
-            "expand": True,
-            "print_time": False,
-            "ipopt.print_level": 5 if method.verbose else 0,
-            "ipopt.sb": "yes",
-            "ipopt.tol": method.tolerance,
-            "ipopt.max_iter": method.max_iterations,
-            "ipopt.linear_solver": "mumps",
-            "ipopt.mu_strategy": "adaptive",
-        }
-    # CasADi's sqpmethod (exact Hessian, qpOASES sparse). It does NOT converge on this
-    # NLP (README, Planner, "Solvers"); the path exists so that the failure is reported
-    # (SolveError, exit 3), never returned as a plan. Measured on the point mass
-    # (Mesh(12, 5)), why:
-    # * the exact Lagrangian Hessian is indefinite (the lifted speed rows s^2 = |V|^2 are
-    #   saddles, the h_k f products bilinear): eigenvalues down to -1.4e4 at IPOPT's
-    #   optimum, -2e2 after 10 iterations. "regularize" shifts it by its Gershgorin
-    #   bound (-1.4e4 at the optimum), so every QP step is a short gradient step (||d||
-    #   ~5e-5, about inf_du / 2e2): t_f creeps down 1.5e-5 per iteration with inf_du
-    #   stuck at 1e-2 (100 iterations, 250 s, no optimum). Without convexification the
-    #   QP is unbounded and the line search takes a 1e16 step. eigen-clip crashed in
-    #   CasADi; limited-memory makes the QP dense.
-    # * the optimum is degenerate: the equality Jacobian has rank 833 of 846 (2 rows
-    #   from psi, whose dynamics are zero with both ends pinned; 11 where s = |vx| on
-    #   the straight line makes the s, a rows repeat the velocity rows), 1415 strongly
-    #   active rows and bounds have rank 906 (dense-point bounds all active on a
-    #   bang-bang arc), and the reduced Hessian is ~0 (|eig| < 1e-5) on the 126-dim null
-    #   space: no LICQ, no second-order sufficiency, which active-set QPs (qpOASES,
-    #   blocksqp's qpOASES/LDL: "Initialisation failed") do not survive.
-    # Also tried (none converges): qpsol piqp (multipliers diverge to 1e42), an IPOPT QP
-    # via qpsol "nlpsol" (same creep; on paper-2 multipliers diverge, 40 s/iteration),
-    # feasiblesqpmethod (CasADi assertion lb <= ub). On paper-2 qpOASES does not finish
-    # the first QP in 290 s.
-    return "sqpmethod", {
-        "expand": True,
-        "print_time": False,
-        "print_header": method.verbose,
-        "print_iteration": method.verbose,
-        "print_status": method.verbose,
-        "hessian_approximation": "exact",
-        "convexify_strategy": "regularize",
-        "convexify_margin": 1e-6,
-        "max_iter": method.max_iterations,
-        "tol_pr": method.tolerance,
-        "tol_du": 1e-6,
-        "qpsol": "qpoases",
-        "qpsol_options": {"printLevel": "none", "sparse": True, "error_on_fail": False,
-                          "nWSR": 100000},
-        "error_on_fail": False,
-    }
+def initial_mesh(problem: Problem) -> Mesh:
+    """One degree-5 element per ~1.6 s of the guess's duration, 6 to 30 elements."""
+    duration = guess_profile(problem).duration_s
+    return Mesh(int(min(30, max(6, round(duration / SECONDS_PER_ELEMENT)))), 5)
 
 
-def solve(problem: Problem, method: Method | None = None) -> Plan:
-    """Transcribe, solve and package as a Plan (validation not yet filled in).
-
-    With ``method.moving_mesh`` the element durations are unknowns; if that solve does not
-    converge, the same NLP is solved again with the durations held at the guess's
-    phase-aligned split (more robust, a little slower plan). With ``method.c1_states`` or
-    ``method.c1_controls`` each of these is two passes: without their joint rows (C0),
-    then with them, warm from
-    the first pass (from the kinematic guess IPOPT did not converge on paper-1 with them);
-    if either pass fails, the full NLP once more from the kinematic guess.
-    Only a certified optimum becomes a plan; ``solver.stages`` records what ran.
-    """
+def solve(problem: Problem, method: Method | None = None,
+          progress: Progress | None = None) -> Plan:
+    """The plan of ``problem``: on ``method.mesh`` when given, else self-refined."""
     method = method or Method()
     t0 = time.perf_counter()
-    tr = Transcription(problem, method)
+    if method.mesh is not None:
+        plan = solve_on_mesh(problem, method, progress)
+        return _with_refinement(plan, [_mesh_record(plan)], None, True, t0)
+    mesh = initial_mesh(problem)
+    fractions: FloatArray | None = None
+    history: list[dict[str, Any]] = []
+    best: Plan | None = None
+    change = math.nan  # no finer mesh compared yet
+    for i in range(method.max_meshes):
+        if progress is not None:
+            progress(f"mesh {i + 1}: {mesh.describe()} ({mesh.node_count} nodes)")
+        try:
+            plan = solve_on_mesh(problem, replace(method, mesh=mesh), progress, warm=best,
+                                 fractions=fractions)
+        except SolveError as err:
+            if best is None:
+                raise
+            history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
+                            "failed": str(err)})
+            break
+        history.append(_mesh_record(plan))
+        if best is not None:
+            change = plan.tf_s / best.tf_s - 1.0
+            history[-1]["tf_change"] = change
+        best = plan
+        if not math.isnan(change) and abs(change) <= method.tolerances.tf_change:
+            break
+        mesh, fractions = refined_mesh(problem, plan)
+        if mesh.node_count > method.max_nodes:
+            history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
+                            "failed": f"over max_nodes {method.max_nodes}"})
+            break
+    assert best is not None
+    return _with_refinement(best, history, change, False, t0)
+
+
+def _mesh_record(plan: Plan) -> dict[str, Any]:
+    s = plan.solver
+    return {"mesh": plan.problem["method"]["mesh"], "nodes": plan.node_count,
+            "tf_s": plan.tf_s, "iterations": s["iterations"], "wall_time_s": s["wall_time_s"],
+            "exchange_rounds": s.get("exchange_rounds", 0),
+            "check_points": s.get("check_points", 0),
+            "dense_max_excess": s.get("dense_max_excess")}
+
+
+def _with_refinement(plan: Plan, history: list[dict[str, Any]], change: float | None,
+                     pinned: bool, t0: float) -> Plan:
+    solver = dict(plan.solver)
+    solver["refinement"] = {"pinned": pinned, "meshes": history,
+                            "tf_change": None if change is None or math.isnan(change)
+                            else change,
+                            "converged": pinned or (change is not None
+                                                    and not math.isnan(change))}
+    solver["total_wall_time_s"] = time.perf_counter() - t0
+    return plan.replace(solver=solver)
+
+
+def refined_mesh(problem: Problem, plan: Plan) -> tuple[Mesh, FloatArray]:
+    """The next mesh and its elements' shares of t_f: the third of the plan's elements
+    with the largest dynamics residual between their nodes each split in two (degrees
+    kept)."""
+    residual = element_residuals(problem, plan)
+    k = len(plan.segments)
+    worst = set(np.argsort(residual)[::-1][:max(1, math.ceil(k / 3))].tolist())
+    degrees: list[int] = []
+    shares: list[float] = []
+    for i, seg in enumerate(plan.segments):
+        n = 2 if i in worst else 1
+        degrees += [seg.tau.size - 1] * n
+        shares += [(seg.t1_s - seg.t0_s) / n] * n
+    mesh = (Mesh.of_degrees(degrees) if len(set(degrees)) > 1
+            else Mesh(len(degrees), degrees[0]))
+    d = np.asarray(shares)
+    return mesh, np.asarray(d / d.sum())
+
+
+def element_residuals(problem: Problem, plan: Plan, per_interval: int = 4) -> FloatArray:
+    """Per element: the largest |x' - f(x, u)| between its nodes, each state scaled by the
+    largest |x'| of the plan (the collocation defect an element leaves unresolved)."""
+    import casadi as ca
+
+    from planner.validate import sample_points
+
+    model = problem.model
+    _, X, U, seg_of, _ = sample_points(plan, per_interval)
+    xs = ca.SX.sym("x", X[0].shape[1])
+    us = ca.SX.sym("u", U[0].shape[1])
+    f = ca.Function("f", [xs, us], [model.f(xs, us, ca.DM(list(problem.wind_ned_m_s)),
+                                            0.02)]).map(X[0].shape[0])
+    fx = np.asarray(f(X[0].T, U[0].T)).T
+    scale = np.maximum(np.max(np.abs(X[1]), axis=0), 1e-3)
+    err = np.max(np.abs(X[1] - fx) / scale, axis=1)
+    return np.array([float(np.max(err[seg_of == k], initial=0.0))
+                     for k in range(len(plan.segments))])
+
+
+def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = None,
+                  warm: Plan | None = None, fractions: FloatArray | None = None) -> Plan:
+    """One mesh, with the bound exchange (module doc); ``warm``: a plan to start from,
+    ``fractions``: the elements' initial shares of t_f."""
+    assert method.mesh is not None
+    t0 = time.perf_counter()
     plugin, opts = solver_options(method)
-    two_pass = tr.c0_rows < tr.lbg.size
-    # the full NLP; with c1_states it is only ever started warm from the C0 pass
-    full = ca.nlpsol("mintraj", plugin, tr.nlp, {**opts, **WARM_START_OPTIONS}
-                     if two_pass and method.solver == "ipopt" else opts)
-    solver_c0 = ca.nlpsol("mintraj_c0", plugin, tr.nlp_c0, opts) if two_pass else None
-    t_build = time.perf_counter() - t0
-    t1 = time.perf_counter()
+    if fractions is None:
+        fractions = _fractions(problem, method)
     stages: list[dict[str, Any]] = []
-    cold: dict[str, Any] = {}  # the full NLP without warm-start options, built if needed
+    checks: list[list[FloatArray]] = []
+    tr = Transcription(problem, method, fractions)
+    sol, moving = _first_solve(problem, method, tr, plugin, opts, stages, progress, warm)
+    plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
+    rounds = 0
+    for _ in range(method.exchange_rounds):
+        new = exchange_points(plan, method.exchange_threshold, checks)
+        if not any(p.size for p in new):
+            break
+        checks.append(new)
+        rounds += 1
+        tr2 = Transcription(problem, method, fractions, checks)
+        lbg, ubg = _bounds(tr2, moving)
+        lam_g = np.concatenate([np.asarray(sol["lam_g"]).reshape(-1),
+                                np.zeros(tr2.lbg.size - tr.lbg.size)])
+        name = f"exchange round {rounds} (+{sum(p.size for p in new)} check points)"
+        warm_opts = {**opts, **WARM_START_OPTIONS} if plugin == "ipopt" else opts
+        sol2, report = run_stage(name, tr2, tr2.nlp, plugin, warm_opts, lbg, ubg, progress,
+                                 sol["x"], sol["lam_x"], lam_g)
+        stages.append(report)
+        if not report["success"]:
+            # from the last optimum's point alone, a monotone barrier
+            point_opts = {**opts, **WARM_POINT_OPTIONS} if plugin == "ipopt" else opts
+            sol2, report = run_stage(f"{name}, restarted", tr2, tr2.nlp, plugin, point_opts,
+                                     lbg, ubg, progress, sol["x"])
+            stages.append(report)
+            if not report["success"]:
+                break  # keep the last certified plan; its verdict says what it exceeds
+        tr, sol = tr2, sol2
+        plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
+    solver = dict(plan.solver)
+    solver["exchange_rounds"] = rounds
+    solver["check_points"] = int(sum(p.size for c in checks for p in c))
+    _, _, each = _excess(plan)
+    solver["dense_max_excess"] = max((float(np.max(v, initial=0.0)) for v in each.values()),
+                                     default=0.0)
+    return plan.replace(solver=solver)
 
-    def run(lbg: Any, ubg: Any, name: str) -> Any:
-        if solver_c0 is None:
-            sol = full(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
-            stages.append(stage_report(full, sol, tr, lbg, ubg, name))
-            return sol
-        n0 = tr.c0_rows
-        sol0 = solver_c0(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg[:n0], ubg=ubg[:n0])
-        stages.append(stage_report(solver_c0, sol0, tr, lbg[:n0], ubg[:n0],
-                                    f"{name}, C0 joints"))
-        if stages[-1]["success"]:
-            lam_g = np.concatenate([np.asarray(sol0["lam_g"]).reshape(-1),
-                                    np.zeros(lbg.size - n0)])
-            sol = full(x0=sol0["x"], lam_x0=sol0["lam_x"], lam_g0=lam_g, lbx=tr.lbw,
-                       ubx=tr.ubw, lbg=lbg, ubg=ubg)
-            stages.append(stage_report(full, sol, tr, lbg, ubg, f"{name}, C1 joints"))
-            if stages[-1]["success"]:
-                return sol
-        # Either pass failed: the full NLP from the kinematic guess, IPOPT's own start.
-        # Measured 2026-12-15 (paper-1, fixed joints): on 8 x 5 the warm C1 pass needs
-        # 1472 iterations (22.407 s) where this takes 501 (22.833 s); on 16 x 5 (the
-        # example) this does not converge and the two passes do.
-        if "solver" not in cold:  # built once, on the first fallback
-            cold["solver"] = ca.nlpsol("mintraj_cold", plugin, tr.nlp, opts)
-        sol = cold["solver"](x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
-        stages.append(stage_report(cold["solver"], sol, tr, lbg, ubg,
-                                    f"{name}, C1 joints from the guess"))
-        return sol
 
-    best = None
-    if method.moving_mesh:
-        sol = run(tr.lbg, tr.ubg, "moving joints")
-        if stages[-1]["success"]:
-            best = sol
-    if best is None:
-        lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
+def _fractions(problem: Problem, method: Method) -> FloatArray | None:
+    """Initial element split: the guess's jerk switches (align_joints), else equal."""
+    assert method.mesh is not None
+    if method.align_joints:
+        return phase_fractions(guess_profile(problem), method.mesh.segments)
+    return None
+
+
+def _bounds(tr: Transcription, moving: bool) -> tuple[FloatArray, FloatArray]:
+    lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
+    if not moving:
         lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
-        sol = run(lbg, ubg, "fixed joints")
-        if not stages[-1]["success"]:
-            raise not_converged(method, f"on {problem.name}", stages)
-        best = sol
-    values = tr.decode(np.asarray(best["x"]).reshape(-1))
-    info = solver_info(method, plugin, stages, tr, best, t_build, time.perf_counter() - t1)
+    return lbg, ubg
+
+
+def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: str,
+                 opts: dict[str, Any], stages: list[dict[str, Any]],
+                 progress: Progress | None, warm: Plan | None) -> tuple[Any, bool]:
+    """The mesh's first NLP: joints moving (if the method says so), else held; from the
+    warm plan or the guess; with c1_states, a C0 pass then the full NLP warm from it."""
+    from planner.refine import warm_start
+
+    attempts: list[tuple[str, bool, Any, dict[str, Any]]] = []
+    if warm is not None:
+        point = warm_start(tr, warm)
+        warm_opts = {**opts, **WARM_POINT_OPTIONS} if plugin == "ipopt" else opts
+        attempts.append(("joints held, warm from the last mesh", False, point, warm_opts))
+    if method.moving_mesh:
+        attempts.append(("joints moving", True, tr.w0, opts))
+    attempts.append(("joints held", False, tr.w0, opts))
+    for name, moving, x0, o in attempts:
+        sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, moving, x0)
+        if stages[-1]["success"]:
+            return sol, moving
+    raise not_converged(method, f"on {problem.name}, mesh {tr.method.mesh.describe()}"
+                        if tr.method.mesh else f"on {problem.name}", stages)
+
+
+def _solve_c0_c1(name: str, tr: Transcription, plugin: str, opts: dict[str, Any],
+                 base_opts: dict[str, Any], stages: list[dict[str, Any]],
+                 progress: Progress | None, moving: bool, x0: Any) -> Any:
+    lbg, ubg = _bounds(tr, moving)
+    if not (tr.c0_mask.size and not tr.c0_mask.all()):
+        sol, report = run_stage(name, tr, tr.nlp, plugin, opts, lbg, ubg, progress, x0)
+        stages.append(report)
+        return sol
+    mask = tr.c0_mask
+    sol0, report = run_stage(f"{name}, C0 joints", tr, tr.nlp_c0, plugin, opts, lbg[mask],
+                             ubg[mask], progress, x0)
+    stages.append(report)
+    if not report["success"]:
+        return sol0
+    lam_g = np.zeros(lbg.size)
+    lam_g[mask] = np.asarray(sol0["lam_g"]).reshape(-1)
+    warm_opts = {**base_opts, **WARM_START_OPTIONS} if plugin == "ipopt" else base_opts
+    sol, report = run_stage(f"{name}, C1 joints", tr, tr.nlp, plugin, warm_opts, lbg, ubg,
+                            progress, sol0["x"], sol0["lam_x"], lam_g)
+    stages.append(report)
+    return sol
+
+
+def _plan(problem: Problem, method: Method, tr: Transcription, sol: Any,
+          stages: list[dict[str, Any]], plugin: str, t0: float, moving: bool) -> Plan:
+    values = tr.decode(np.asarray(sol["x"]).reshape(-1))
+    build = sum(s.get("build_s", 0.0) for s in stages)
+    info = solver_info(method, plugin, stages, tr, sol, build, time.perf_counter() - t0 - build)
+    info["joints"] = "moving" if moving else "held"
     return package(problem, method, tr, values, info)
 
 
-def not_converged(method: Method, what: str, stages: list[dict[str, Any]]) -> SolveError:
-    """The SolveError of a solve whose last stage failed (``what``: on which problem)."""
-    st = stages[-1]
-    return SolveError(
-        f"{method.solver} did not converge {what}: {st['status']} after "
-        f"{sum(x['iterations'] for x in stages)} iterations (constraint violation "
-        f"{st['violation']:.2e}); no plan written",
-        {"status": st["status"], "iterations": st["iterations"]})
+def _excess(plan: Plan) -> Any:
+    from planner.validate import excess_at_samples
+
+    return excess_at_samples(plan, EXCHANGE_GRID)
 
 
-def solver_info(method: Method, plugin: str, stages: list[dict[str, Any]], tr: Transcription,
-                sol: Any, t_build: float, t_solve: float) -> dict[str, Any]:
-    """The plan's ``solver`` record for the solution ``sol`` of the last stage."""
-    chosen = stages[-1]
-    return {
-        "name": method.solver,
-        "plugin": plugin,
-        "status": chosen["status"],
-        "success": True,
-        "iterations": int(sum(s["iterations"] for s in stages)),
-        "wall_time_s": t_build + t_solve,
-        "build_time_s": t_build,
-        "solve_time_s": t_solve,
-        "constraint_violation": chosen["violation"],
-        "variables": int(tr.w.shape[0]),
-        "constraints": int(tr.lbg.size),
-        "stages": stages,
-        "plan_from_stage": chosen["stage"],
-        # d t_f / d ln(limit), s, per limit: which limits the time is bought with
-        "limit_sensitivity_s": tr.limit_sensitivity_s(sol["x"], sol["lam_x"], sol["lam_g"]),
-    }
-
-
-def stage_report(solver: Any, sol: Any, tr: Transcription, lbg: Any, ubg: Any,
-                  stage: str) -> dict[str, Any]:
-    stats = solver.stats()
-    w = np.asarray(sol["x"]).reshape(-1)
-    g = np.asarray(sol["g"]).reshape(-1)
-    violation = float(np.max(np.concatenate([[0.0], lbg - g, g - ubg, tr.lbw - w,
-                                             w - tr.ubw])))
-    return {"stage": stage, "status": str(stats.get("return_status", "unknown")),
-            "success": bool(stats.get("success", False)),
-            "iterations": int(stats.get("iter_count", -1)),
-            "objective": float(sol["f"]), "violation": violation,
-            "tf_s": float(sol["f"]) * tr.st}
-
-
-def package(problem: Problem, method: Method, tr: Transcription, values: dict[str, Any],
-            record: dict[str, Any]) -> Plan:
-    from planner import lgl
-
-    mm = tr.mm
-    tf = values["tf_s"]
-    h = values["durations_s"]
-    starts = np.concatenate([[0.0], np.cumsum(h)[:-1]])
-    segments: list[Segment] = []
-    for k, idx in enumerate(mm.element_nodes):
-        tau = lgl.nodes(mm.degrees[k])
-        t = starts[k] + (tau + 1.0) * h[k] / 2.0
-        t[0] = 0.0 if k == 0 else segments[-1].t_s[-1]
-        rows = values["control_rows"][:, mm.element_rows(k)]
-        segments.append(Segment(tau=tau.copy(), t_s=t, states=values["states"][:, idx].T.copy(),
-                                controls=rows.T.copy()))
-    bound = problem.kinematic_bound_s()
-    info = dict(record)
-    info["tf_s"] = tf
-    if bound is not None:
-        info["kinematic_bound_s"] = bound
-        info["gap_to_bound"] = tf / bound - 1.0
-    problem_info = problem.to_dict()
-    problem_info["method"] = {
-        "transcription": method.transcription,
-        "segments": method.mesh.segments,
-        "degree": method.mesh.degree,
-        **({"degrees": list(method.mesh.degrees)} if method.mesh.degrees else {}),
-        "nodes": method.mesh.node_count,
-        "dense_points": method.dense_points,
-        "continuous_controls": tr.continuous_controls,
-        "smoothing_m_s": method.smoothing_m_s,
-        "c1_states": list(method.c1_states),
-        "c1_controls": method.c1_controls,
-        "node_speed_rows": method.node_speed_rows,
-        "end_jerk_lifted": tr.end_jerk_lifted,
-        "tolerance": method.tolerance,
-    }
-    return Plan(model=problem.model.name, state_names=tuple(problem.model.state_names),
-                control_names=tuple(problem.model.control_names),
-                segments=tuple(segments), problem=problem_info, solver=info)
-
-
-def with_mesh(method: Method, segments: int, degree: int) -> Method:
-    from planner.problem import Mesh
-
-    return replace(method, mesh=Mesh(segments, degree))
+def exchange_points(plan: Plan, threshold: float,
+                    have: Sequence[Sequence[FloatArray]]) -> list[FloatArray]:
+    """Per element, the tau of each local peak where a bound is exceeded by more than
+    ``threshold`` on the dense grid and no check point is yet (within 1e-3 in tau)."""
+    seg_of, tau, each = _excess(plan)
+    k = len(plan.segments)
+    new: list[list[float]] = [[] for _ in range(k)]
+    for values in each.values():
+        over = values > threshold
+        if not over.any():
+            continue
+        for e in range(k):
+            idx = np.flatnonzero(seg_of == e)
+            v = values[idx]
+            for j in np.flatnonzero(over[idx]):
+                left = v[j - 1] if j > 0 else -np.inf
+                right = v[j + 1] if j + 1 < v.size else -np.inf
+                if v[j] >= left and v[j] >= right:
+                    t = float(np.clip(tau[idx][j], -0.999, 0.999))
+                    new[e].append(t)
+    out = []
+    for e in range(k):
+        known = np.concatenate([np.asarray(c[e]) for c in have] + [np.zeros(0)])
+        candidates = sorted(set(new[e]))
+        if candidates and known.size == 0:
+            # an element's first excess: check points all along it (the excess moves to
+            # a neighbouring point when only its peak is held), then the peaks
+            nodes = plan.segments[e].tau
+            s = np.arange(1, ELEMENT_POINTS + 1) / (ELEMENT_POINTS + 1)
+            candidates = sorted(set(candidates) | set(
+                (nodes[:-1, None] + s[None, :] * np.diff(nodes)[:, None]).ravel().tolist()))
+        pts: list[float] = []
+        for t in candidates:
+            if np.all(np.abs(known - t) > 1e-3) and all(abs(p - t) > 1e-3 for p in pts):
+                pts.append(t)
+        out.append(np.asarray(pts, dtype=float))
+    return out

@@ -51,6 +51,7 @@ from planner.problem import Method, PlanningInputError, Problem
 
 GRAVITY_M_S2 = 9.781
 OBSTACLE_POINTS = 15  # obstacle clearance check points per node interval
+OBSTACLE_PAD_M = 0.01  # obstacle rows keep this beyond the margin (the chord between points)
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,8 +95,12 @@ def _interval_points(tau: FloatArray, points: int) -> FloatArray:
 
 
 def mesh_matrices(segments: int, degree: int | Sequence[int], dense_points: int,
-                  fractions: FloatArray | None = None) -> MeshMatrices:
-    """The matrices of ``segments`` elements of ``degree`` (one for all, or one each)."""
+                  fractions: FloatArray | None = None,
+                  points: Sequence[FloatArray] | None = None) -> MeshMatrices:
+    """The matrices of ``segments`` elements of ``degree`` (one for all, or one each).
+
+    The between-node ("dense") matrices are at ``dense_points`` equally spaced points in
+    every node interval, or, with ``points``, at those tau in (-1, 1) of each element."""
     K = segments
     degs = (degree,) * K if isinstance(degree, int) else tuple(int(n) for n in degree)
     if len(degs) != K:
@@ -110,7 +115,12 @@ def mesh_matrices(segments: int, degree: int | Sequence[int], dense_points: int,
     nn, nr = int(node_start[-1]) + 1, int(row_start[-1])
     elem = [np.arange(node_start[k], node_start[k] + degs[k] + 1) for k in range(K)]
     m = dense_points
-    per = [n * m for n in degs]
+    if points is not None and len(points) != K:
+        raise ValueError(f"check points for {len(points)} elements of {K}")
+    at_of = [np.sort(np.asarray(points[k], dtype=float)) if points is not None
+             else (_interval_points(rules[degs[k]].tau, m) if m else np.zeros(0))
+             for k in range(K)]
+    per = [a.size for a in at_of]
     dense_start = np.concatenate([[0], np.cumsum(per)])
     npts = int(dense_start[-1])
     gal, mass = np.zeros((nn, nn)), np.zeros(nn)
@@ -133,8 +143,8 @@ def mesh_matrices(segments: int, degree: int | Sequence[int], dense_points: int,
         node_mass[idx, k] += L.w / 2.0
         scatter[idx, np.arange(rows.start, rows.stop)] = L.w
         row_half[rows], row_elem[rows] = frac[k] / 2.0, k
-        if m:
-            at = _interval_points(L.tau, m)
+        if at_of[k].size:
+            at = at_of[k]
             interp = lgl.interpolation_matrix(L.tau, at)
             pts = slice(int(dense_start[k]), int(dense_start[k + 1]))
             dense[pts, idx] = interp
@@ -318,9 +328,13 @@ class Transcription:
     """The NLP of one problem on one mesh. ``nlp``, bounds and ``w0`` feed ``ca.nlpsol``."""
 
     def __init__(self, problem: Problem, method: Method,
-                 fractions: FloatArray | None = None) -> None:
+                 fractions: FloatArray | None = None,
+                 checks: Sequence[Sequence[FloatArray]] = ()) -> None:
+        """``checks``: check-point sets of the exchange rounds, each tau per element."""
         self.problem, self.method = problem, method
         model = problem.model
+        if method.mesh is None:
+            raise PlanningInputError("a transcription needs a mesh (Method.mesh)")
         mesh = method.mesh
         profile = guess_profile(problem)
         if fractions is None and method.align_joints:
@@ -394,10 +408,10 @@ class Transcription:
         h_start = nx * nn + nu * nr + nz * nr
         self.h_slice = slice(h_start, h_start + K)
         lbw = [lbx.ravel(order="F"), lbu.ravel(order="F"), np.full(nz * nr, -inf),
-               0.25 * h_guess * K / st]
+               0.05 * h_guess * K / st]
+        # no cap from the guess: a slow problem takes what it needs, up to tf_max_s
         ubw = [ubx.ravel(order="F"), ubu.ravel(order="F"), np.full(nz * nr, inf),
-               np.minimum(4.0 * h_guess, problem.tf_max_s)
-               * K / st]
+               np.full(K, problem.tf_max_s) * K / st]
         w0 = [(guess.states / sx[:, None]).ravel(order="F"),
               (guess.controls / su[:, None]).ravel(order="F"),
               (z_guess / sz[:, None]).ravel(order="F") if nz else np.zeros(0),
@@ -593,77 +607,78 @@ class Transcription:
             add(rate, np.repeat(r_lo, nr, 1), np.repeat(r_hi, nr, 1), rate_limits,
                 block="control rates at nodes")
 
-        # ---- between the nodes
-        if method.dense_points:
-            E = ca.DM(mm.dense)
-            npts = mm.dense.shape[0]
+        # ---- between the nodes: rows at check points, one set per exchange round
+        def between(pm: MeshMatrices, where: str) -> None:
+            """Every bound at the check points of ``pm`` (its dense matrices)."""
+            E = ca.DM(pm.dense)
+            npts = pm.dense.shape[0]
+            if npts == 0:
+                return
             xb = [i for i, (lo_, hi_) in enumerate(x_lohi)
                   if math.isfinite(lo_) or math.isfinite(hi_)]
             if xb:
                 lo = np.array([x_lohi[i][0] for i in xb]) / sx[xb]
                 hi = np.array([x_lohi[i][1] for i in xb]) / sx[xb]
                 add(Xi[xb, :] @ E.T, np.repeat(lo[:, None], npts, 1),
-                    np.repeat(hi[:, None], npts, 1), block="state boxes between nodes")
+                    np.repeat(hi[:, None], npts, 1), block=f"state boxes {where}")
             ub_ = [i for i, (lo_, hi_) in enumerate(u_lohi)
                    if math.isfinite(lo_) or math.isfinite(hi_)]
             if ub_:
                 lo = np.array([u_lohi[i][0] for i in ub_]) / su[ub_]
                 hi = np.array([u_lohi[i][1] for i in ub_]) / su[ub_]
-                add(Ui[ub_, :] @ ca.DM(mm.dense_elem_rows).T, np.repeat(lo[:, None], npts, 1),
-                    np.repeat(hi[:, None], npts, 1), block="control boxes between nodes")
+                add(Ui[ub_, :] @ ca.DM(pm.dense_elem_rows).T, np.repeat(lo[:, None], npts, 1),
+                    np.repeat(hi[:, None], npts, 1), block=f"control boxes {where}")
             if rate_names:
-                dh = halves(mm.dense_elem)
-                rate = (U[ridx, :] @ ca.DM(mm.dense_elem_rows_d).T) / ca.repmat(dh, len(ridx), 1)
+                dh = halves(pm.dense_elem)
+                rate = (U[ridx, :] @ ca.DM(pm.dense_elem_rows_d).T) / ca.repmat(dh, len(ridx), 1)
                 add(rate, np.repeat(r_lo, npts, 1), np.repeat(r_hi, npts, 1), rate_limits,
-                    block="control rates between nodes")
+                    block=f"control rates {where}")
             if kin:
                 if problem.speed_max_m_s is not None:
                     Vd = X[vel_idx, :] @ E.T
                     add(ca.sum1(Vd ** 2) / vs ** 2, -inf, (problem.speed_max_m_s / vs) ** 2,
-                        "speed", power=2, block="|V| between nodes")
+                        "speed", power=2, block=f"|V| {where}")
                     add(Si.T @ E.T, 0.0, problem.speed_max_m_s / vs, "speed",
-                        block="lifted s between nodes")
+                        block=f"lifted s {where}")
                 # The speed's true derivatives between nodes, from the velocity
-                # polynomials, with the division by |V| multiplied out (smooth, and
-                # defined at hover). In units of the scales (Vn = V / vs, An = V' / a_sc,
-                # Jn = V'' / j_sc): qn = Vn.Vn, pn = Vn.An, a = a_sc pn / sqrt(qn), and
-                # J = j_sc (c (An.An) qn + (Vn.Jn) qn - c pn^2) / qn^(3/2), c = a_sc^2 /
-                # (vs j_sc). Both are imposed with the division multiplied out
-                # (|pn| <= amax sqrt(qn), |num| <= jmax qn^(3/2): no 0/0 near hover),
-                # each divided by the guess's qn at its point so that it stays O(1)
-                # where the speed is small near hover. The
-                # lifted s, a, J equal |V| and its derivatives only at the nodes; without
-                # this the jerk of the velocity polynomials broke its bound by 48 %.
+                # polynomials, with the division by |V| multiplied out (speed_rows); the
+                # lifted s, a, J equal |V| and its derivatives only at the nodes.
                 Vt = X[vel_idx, :]
-                dh = halves(mm.dense_elem)
-                speed_rows(Vt @ E.T, (Vt @ ca.DM(mm.dense_deriv).T) / ca.repmat(dh, 3, 1),
-                           (Vt @ ca.DM(mm.dense_deriv2).T) / ca.repmat(dh ** 2, 3, 1),
-                           mm.dense_fraction, "between nodes",
-                           (Ai.T @ E.T, Ji.T @ ca.DM(mm.dense_elem_rows).T))
-                if method.node_speed_rows:
-                    # the same rows at the element rows themselves (each element's own
-                    # derivatives, so both sides of a joint), but the two hover ends
-                    rows = list(range(1, nr - 1))
-                    hr = half[rows]
-                    d1 = mm.colloc[rows]
-                    d2 = (mm.block_d @ mm.colloc)[rows]
-                    speed_rows(Vt[:, list(mm.row_node[rows])],
-                               (Vt @ ca.DM(d1).T) / ca.repmat(hr, 3, 1),
-                               (Vt @ ca.DM(d2).T) / ca.repmat(hr ** 2, 3, 1),
-                               mm.node_fraction[mm.row_node[rows]], "at element nodes")
-        if problem.obstacles:
-            P = X[0:3, :]
-            if method.dense_points:
-                # a curved path cuts the chord between check points: obstacles get
-                # OBSTACLE_POINTS per interval (one row each; 5 let a path 1.4 % inside)
-                grid = interior_interpolation(mm, max(method.dense_points, OBSTACLE_POINTS))
-                P = ca.horzcat(P, X[0:3, :] @ ca.DM(grid).T)
-            for ob in problem.obstacles:
-                add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]]) / ob.radius_m ** 2, 0.0, inf,
-                    block="obstacle clearance")
+                dh = halves(pm.dense_elem)
+                speed_rows(Vt @ E.T, (Vt @ ca.DM(pm.dense_deriv).T) / ca.repmat(dh, 3, 1),
+                           (Vt @ ca.DM(pm.dense_deriv2).T) / ca.repmat(dh ** 2, 3, 1),
+                           pm.dense_fraction, where,
+                           (Ai.T @ E.T, Ji.T @ ca.DM(pm.dense_elem_rows).T))
+            obstacle_rows(X[0:3, :] @ E.T, where)
 
-        # c1_states and control-slope rows last, so that the NLP without them is a
-        # prefix of this one: solve.solve starts from its optimum, multipliers and all
+        def obstacle_rows(P: Any, where: str) -> None:
+            for ob in problem.obstacles:
+                r = ob.radius_m + problem.margin_m(ob)
+                add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]], problem.margin_m(ob)
+                                    + OBSTACLE_PAD_M) / r ** 2, 0.0, inf,
+                    block=f"obstacle clearance {where}")
+
+        if method.node_speed_rows and kin:
+            # the speed rows at the element rows themselves (each element's own
+            # derivatives, so both sides of a joint), but the two hover ends
+            Vt = X[vel_idx, :]
+            rows = list(range(1, nr - 1))
+            hr = half[rows]
+            d1 = mm.colloc[rows]
+            d2 = (mm.block_d @ mm.colloc)[rows]
+            speed_rows(Vt[:, list(mm.row_node[rows])],
+                       (Vt @ ca.DM(d1).T) / ca.repmat(hr, 3, 1),
+                       (Vt @ ca.DM(d2).T) / ca.repmat(hr ** 2, 3, 1),
+                       mm.node_fraction[mm.row_node[rows]], "at element nodes")
+        if problem.obstacles:
+            # at the nodes, and (a curved path cuts the chord between check points) at
+            # OBSTACLE_POINTS per node interval
+            grid = interior_interpolation(mm, OBSTACLE_POINTS)
+            obstacle_rows(ca.horzcat(X[0:3, :], X[0:3, :] @ ca.DM(grid).T), "on the grid")
+        between(mm, "between nodes")
+
+        # c1_states and control-slope rows after these, so that the NLP without them is
+        # a prefix of this one: solve.solve starts from its optimum, multipliers and all
         self.c0_rows = sum(int(e.shape[0]) for e in g)
         self.nlp_c0 = {"x": w, "f": tf / st + kink, "g": ca.vertcat(*g)}
         if method.transcription == "galerkin" and mesh.segments > 1 and c1_extra:
@@ -673,6 +688,19 @@ class Transcription:
             add(dU[:, left] / ca.repmat(half[left], nu, 1)
                 - dU[:, right] / ca.repmat(half[right], nu, 1), 0.0, 0.0,
                 block="control slopes continuous at joints")
+        # the exchange rounds' check points last, one set after the other, so that a
+        # round's NLP extends the last one's and starts from its multipliers
+        n_before = sum(int(e.shape[0]) for e in g)
+        for r, pts in enumerate(checks):
+            pm = mesh_matrices(mesh.segments, mesh.element_degrees, 0, fractions, pts)
+            between(pm, f"at check points (round {r + 1})")
+        n_all = sum(int(e.shape[0]) for e in g)
+        self.c0_mask = np.ones(n_all, dtype=bool)
+        self.c0_mask[self.c0_rows:n_before] = False  # the C1 rows
+        self.check_rows = n_all - n_before
+        if n_all > n_before:
+            self.nlp_c0 = {"x": w, "f": tf / st + kink,
+                           "g": ca.vertcat(*g)[np.flatnonzero(self.c0_mask).tolist()]}
         self.w = w
         exprs = [d for (_, _, _, d, _) in self.limit_rows if d is not None]
         self._limit_row_derivatives = ca.Function(
@@ -735,7 +763,7 @@ class Transcription:
         element rows that meet there), and V'' at the hover ends when they are lifted.
         """
         _, _, nz, nn, _ = self.sizes
-        mm, K = self.mm, self.method.mesh.segments
+        mm, K = self.mm, self.mm.fractions.size
         h = np.asarray(durations_s, dtype=float)
         parts = [(states / self.sx[:, None]).ravel(order="F"),
                  (control_rows / self.su[:, None]).ravel(order="F"),
@@ -770,7 +798,7 @@ class Transcription:
         o += nu * nr
         Z = v[o:o + nz * nr].reshape((nz, nr), order="F") * (self.sz[:, None] if nz else 1)
         o += nz * nr
-        K = self.method.mesh.segments
+        K = self.mm.fractions.size
         h = v[o:o + K] * self.st / K
         o += K
         out: dict[str, Any] = {"states": X, "control_rows": U, "algebraic": Z,

@@ -127,14 +127,19 @@ def dense_times(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL) -> F
 
 
 def _excess(values: FloatArray, lo: float | None, hi: float | None) -> float:
-    out = 0.0
-    for bound, over in ((hi, values - (hi if hi is not None else 0.0)),
-                        (lo, (lo if lo is not None else 0.0) - values)):
+    return float(np.max(excess_each(values, lo, hi), initial=0.0))
+
+
+def excess_each(values: FloatArray, lo: float | None, hi: float | None) -> FloatArray:
+    """Relative excess of each value over [lo, hi] (0 inside; divided by the magnitude of
+    the violated bound, by 1 in its unit when that bound is 0)."""
+    out = np.zeros(np.shape(values))
+    for bound, sign in ((hi, 1.0), (lo, -1.0)):
         if bound is None or not math.isfinite(bound):
             continue
         scale = abs(bound) if bound != 0.0 else 1.0
-        out = max(out, float(np.max(over)) / scale)
-    return max(out, 0.0)
+        out = np.maximum(out, sign * (np.asarray(values) - bound) / scale)
+    return out
 
 
 def _bound(pair: Any) -> tuple[float | None, float | None]:
@@ -145,6 +150,15 @@ def _bound(pair: Any) -> tuple[float | None, float | None]:
 def _samples(plan: Plan, points_per_interval: int
              ) -> tuple[FloatArray, list[FloatArray], list[FloatArray]]:
     """(t, [x, x', x''], [u, u']) at ``points_per_interval`` points per node interval."""
+    t, X, U, _, _ = sample_points(plan, points_per_interval)
+    return t, X, U
+
+
+def sample_points(plan: Plan, points_per_interval: int
+                  ) -> tuple[FloatArray, list[FloatArray], list[FloatArray], np.ndarray,
+                             FloatArray]:
+    """:func:`_samples` and, for each sample, its segment and its tau in that segment
+    (both ends of every segment included, so both sides of every joint)."""
     per_seg = []
     s = np.linspace(0.0, 1.0, points_per_interval + 1)
     for seg in plan.segments:
@@ -153,11 +167,13 @@ def _samples(plan: Plan, points_per_interval: int
         x = [lgl.evaluate(seg.tau, seg.states, tau, k) * scale ** k for k in range(3)]
         u = [lgl.evaluate(seg.tau, seg.controls, tau, k) * scale ** k for k in range(2)]
         t = seg.t0_s + (tau + 1.0) / scale
-        per_seg.append((t, x, u))
+        per_seg.append((t, x, u, tau))
     t_all = np.concatenate([p[0] for p in per_seg])
     X = [np.vstack([p[1][k] for p in per_seg]) for k in range(3)]
     U = [np.vstack([p[2][k] for p in per_seg]) for k in range(2)]
-    return t_all, X, U
+    seg_of = np.concatenate([np.full(p[3].size, k) for k, p in enumerate(per_seg)])
+    tau_all = np.concatenate([p[3] for p in per_seg])
+    return t_all, X, U, seg_of, tau_all
 
 
 def exact_motion(model: Any, x: FloatArray, u: FloatArray, u_rate: FloatArray,
@@ -278,38 +294,73 @@ def _wind(plan: Plan) -> FloatArray:
     return np.asarray(plan.problem.get("wind_ned_m_s") or [0.0, 0.0, 0.0], dtype=float)
 
 
-def dense_check(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL,
-                velocity_names: tuple[str, ...] | None = None) -> dict[str, float]:
-    """Largest relative excess per bound on a grid of >= 20 points per node interval."""
+def excess_at_samples(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL,
+                      velocity_names: tuple[str, ...] | None = None
+                      ) -> tuple[np.ndarray, FloatArray, dict[str, FloatArray]]:
+    """(segment, tau, {bound: relative excess at each sample}) on the dense grid: box
+    bounds, control rates, |V|, a, J of the velocity polynomials, and each obstacle's
+    margin (``obstacle_k``: how far inside radius + margin, over the radius)."""
     prob: Mapping[str, Any] = plan.problem
-    out: dict[str, float] = {}
-    _, X, U = _samples(plan, points_per_interval)
+    out: dict[str, FloatArray] = {}
+    _, X, U, seg_of, tau = sample_points(plan, points_per_interval)
     for name, pair in (prob.get("state_bounds") or {}).items():
         if name in plan.state_names:
             lo, hi = _bound(pair)
-            out[name] = _excess(X[0][:, plan.state_names.index(name)], lo, hi)
+            out[name] = excess_each(X[0][:, plan.state_names.index(name)], lo, hi)
     for name, pair in (prob.get("control_bounds") or {}).items():
         if name in plan.control_names:
             lo, hi = _bound(pair)
-            out[name] = _excess(U[0][:, plan.control_names.index(name)], lo, hi)
+            out[name] = excess_each(U[0][:, plan.control_names.index(name)], lo, hi)
     for name, pair in (prob.get("control_rate_bounds_per_s") or {}).items():
         if name in plan.control_names:
             lo, hi = _bound(pair)
-            out[f"d({name})/dt"] = _excess(U[1][:, plan.control_names.index(name)], lo, hi)
+            out[f"d({name})/dt"] = excess_each(U[1][:, plan.control_names.index(name)], lo, hi)
     if velocity_names is None:
         model = model_for(plan.model)
         velocity_names = getattr(model, "velocity_names", ("u", "v", "w"))
     if all(n in plan.state_names for n in velocity_names):
         idx = [plan.state_names.index(n) for n in velocity_names]
-        out.update(_speed_limit_excess(plan, X[0][:, idx], X[1][:, idx], X[2][:, idx]))
+        speed, accel, jerk = speed_derivatives(X[0][:, idx], X[1][:, idx], X[2][:, idx])
+        for key, values, limit in (("speed", speed, prob.get("speed_max_m_s")),
+                                   ("a", accel, prob.get("accel_max_m_s2")),
+                                   ("J", jerk, prob.get("jerk_max_m_s3"))):
+            if limit is not None:
+                out[key] = excess_each(values, -float(limit), float(limit))
     pos = X[0][:, [plan.state_names.index(n) for n in ("px", "py", "pz")]]
-    for k, ob in enumerate(prob.get("obstacles") or []):
-        r = float(ob["radius_m"])
-        if ob.get("type") == "sphere":
-            d = np.linalg.norm(pos - np.asarray(ob["centre_ned_m"]), axis=1)
-        else:
-            d = np.linalg.norm(pos[:, 0:2] - np.asarray(ob["centre_ne_m"]), axis=1)
-        out[f"obstacle_{k}"] = max(0.0, float(np.max(r - d)) / r)
+    for k, ob in enumerate(_obstacles(plan)):
+        margin = float((prob.get("obstacles") or [])[k].get("clearance_m") or 0.0)
+        out[f"obstacle_{k}"] = np.maximum(0.0, (margin - ob.distance_m(pos)) / ob.radius_m)
+    return seg_of, tau, out
+
+
+def _obstacles(plan: Plan) -> list[Any]:
+    from planner.problem import obstacle_from_dict
+
+    return [obstacle_from_dict(o) for o in plan.problem.get("obstacles") or []]
+
+
+def dense_check(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL,
+                velocity_names: tuple[str, ...] | None = None) -> dict[str, float]:
+    """Largest relative excess per bound on a grid of >= 20 points per node interval."""
+    _, _, each = excess_at_samples(plan, points_per_interval, velocity_names)
+    return {name: float(np.max(v, initial=0.0)) for name, v in each.items()}
+
+
+def clearances(plan: Plan, points_per_interval: int = 4 * POINTS_PER_INTERVAL
+               ) -> list[dict[str, Any]]:
+    """Per obstacle: the smallest distance of the planned path from its surface, where
+    (time and NED position), and the margin it was to keep."""
+    out = []
+    raw = plan.problem.get("obstacles") or []
+    t, X, _, _, _ = sample_points(plan, points_per_interval)
+    pos = X[0][:, [plan.state_names.index(n) for n in ("px", "py", "pz")]]
+    for k, ob in enumerate(_obstacles(plan)):
+        d = ob.distance_m(pos)
+        i = int(np.argmin(d))
+        out.append({"obstacle": f"obstacle {k} ({ob.describe()})", "index": k,
+                    "clearance_m": float(d[i]), "margin_m": float(raw[k].get("clearance_m")
+                                                                   or 0.0),
+                    "at_s": float(t[i]), "at_ned_m": pos[i].tolist()})
     return out
 
 
@@ -329,6 +380,7 @@ def validate_plan(plan: Plan, model: Any = None,
                         getattr(model, "velocity_names", None) if model is not None else None)
     result["dense_excess"] = dense
     result["dense_max_excess"] = max(dense.values(), default=0.0)
+    result["clearances"] = clearances(plan)
     result["dense_points_per_interval"] = points_per_interval
     if model is not None:
         result["model_kinematics"] = model_kinematics(plan, model, points_per_interval)
@@ -336,4 +388,17 @@ def validate_plan(plan: Plan, model: Any = None,
                             points_per_interval)
         if slack is not None:
             result["limit_slack"] = slack
+    result["verdict"] = judge_plan(plan, result).to_dict()
     return result
+
+
+def judge_plan(plan: Plan, validation: Mapping[str, Any]) -> Any:
+    """The verdict of ``validation`` by the tolerances the plan was solved to, with the
+    change of t_f on the planner's last mesh refinement (when it refined)."""
+    from planner.verdict import Tolerances, judge
+
+    tol = (plan.problem.get("method") or {}).get("tolerances") or {}
+    tolerances = Tolerances(**{k: float(v) for k, v in tol.items()
+                               if k in Tolerances.__dataclass_fields__})
+    change = (plan.solver.get("refinement") or {}).get("tf_change")
+    return judge(validation, tolerances, None if change is None else float(change))
