@@ -170,7 +170,7 @@ class Method:
     #                                    element from the start (the exchange adds more
     #                                    where a bound is exceeded)
     exchange_rounds: int = 6           # re-solves adding check points where exceeded
-    exchange_threshold: float = 0.004  # add a check point where a bound is exceeded by
+    exchange_threshold: float = 0.005  # add a check point where a bound is exceeded by
     #                                    more than this (relative)
     max_meshes: int = 4                # meshes the self-refinement may try
     max_nodes: int = 200               # ... and the most nodes one of them may have

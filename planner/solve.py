@@ -180,6 +180,8 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     rounds = 0
     for _ in range(method.exchange_rounds):
         new = exchange_points(plan, method.exchange_threshold, checks)
+        if progress is not None:
+            progress(f"  worst excess between nodes: {_worst_line(plan)}")
         if not any(p.size for p in new):
             break
         checks.append(new)
@@ -234,13 +236,15 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
     warm plan or the guess; with c1_states, a C0 pass then the full NLP warm from it."""
     from planner.refine import warm_start
 
+    # From the guess first: on paper-2's second mesh the last plan's point alone (no
+    # multipliers) took 523 iterations (30 s), the guess 215 on the first mesh.
     attempts: list[tuple[str, bool, Any, dict[str, Any]]] = []
+    if method.moving_mesh:
+        attempts.append(("joints moving", True, tr.w0, opts))
     if warm is not None:
         point = warm_start(tr, warm)
         warm_opts = {**opts, **WARM_POINT_OPTIONS} if plugin == "ipopt" else opts
         attempts.append(("joints held, warm from the last mesh", False, point, warm_opts))
-    if method.moving_mesh:
-        attempts.append(("joints moving", True, tr.w0, opts))
     attempts.append(("joints held", False, tr.w0, opts))
     for name, moving, x0, o in attempts:
         sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, moving, x0)
@@ -280,6 +284,13 @@ def _plan(problem: Problem, method: Method, tr: Transcription, sol: Any,
     info = solver_info(method, plugin, stages, tr, sol, build, time.perf_counter() - t0 - build)
     info["joints"] = "moving" if moving else "held"
     return package(problem, method, tr, values, info)
+
+
+def _worst_line(plan: Plan) -> str:
+    _, _, each = _excess(plan)
+    name, worst = max(((k, float(np.max(v, initial=0.0))) for k, v in each.items()),
+                      key=lambda kv: kv[1], default=("-", 0.0))
+    return f"{100 * worst:.2f} % ({name})"
 
 
 def _excess(plan: Plan) -> Any:

@@ -68,8 +68,13 @@ def rk_deviation(plan: Plan, model: Any, rtol: float = 1e-10,
     of interpolant does to an open-loop unstable vehicle, not an error of the plan (on
     paper-2 it was 2.2 m against 1.2 cm).
     """
-    out = _integrate(plan, model, lambda t: plan.controls_at(np.array([t]))[0], rtol, atol)
-    cubic = _integrate(plan, model, control_spline(plan), rtol, atol)
+    def own(k: int, t: float) -> FloatArray:  # segment k's polynomial, up to its end
+        seg = plan.segments[k]
+        return np.asarray(lgl.evaluate(seg.tau, seg.controls, seg.to_tau(np.array([t])))[0])
+
+    spline = control_spline(plan)
+    out = _integrate(plan, model, own, rtol, atol)
+    cubic = _integrate(plan, model, lambda k, t: spline(t), rtol, atol)
     out["rk_cubic_spline_deviation_m"] = cubic["rk_max_position_deviation_m"]
     return out
 
@@ -77,9 +82,10 @@ def rk_deviation(plan: Plan, model: Any, rtol: float = 1e-10,
 def _integrate(plan: Plan, model: Any, spline: Any, rtol: float,
                atol: float) -> dict[str, Any]:
     wind = _wind(plan)
+    seg_k = [0]
     if hasattr(model, "f_numeric"):
         def rhs(t: float, x: FloatArray) -> FloatArray:
-            return np.asarray(model.f_numeric(x, spline(t), wind))
+            return np.asarray(model.f_numeric(x, spline(seg_k[0], t), wind))
     else:
         import casadi as ca
 
@@ -88,14 +94,27 @@ def _integrate(plan: Plan, model: Any, spline: Any, rtol: float,
         fun = ca.Function("f", [xs, us], [model.f(xs, us, ca.DM(wind), 0.0)])
 
         def rhs(t: float, x: FloatArray) -> FloatArray:
-            return np.asarray(fun(x, spline(t))).reshape(-1)
+            return np.asarray(fun(x, spline(seg_k[0], t))).reshape(-1)
+    # one integration per segment, each from where the last ended: the controls may
+    # jump at a joint, and one step across it (DOP853's steps grow to seconds on a
+    # smooth stretch) would blur the jump
     t_eval = dense_times(plan)
-    sol = solve_ivp(rhs, (0.0, plan.tf_s), plan.start_state, method="DOP853", t_eval=t_eval,
-                    rtol=rtol, atol=atol)
-    if not sol.success:
-        return {"rk_max_position_deviation_m": math.inf, "rk_status": sol.message}
+    x = np.asarray(plan.start_state, dtype=float)
+    ys: list[FloatArray] = []
+    for k, seg in enumerate(plan.segments):
+        seg_k[0] = k
+        inside = (t_eval >= seg.t0_s) & (t_eval < seg.t1_s)
+        times = np.concatenate([t_eval[inside], [seg.t1_s]])
+        sol = solve_ivp(rhs, (seg.t0_s, seg.t1_s), x, method="DOP853", t_eval=times,
+                        rtol=rtol, atol=atol)
+        if not sol.success:
+            return {"rk_max_position_deviation_m": math.inf, "rk_status": sol.message}
+        ys.append(sol.y[:, :-1])
+        x = sol.y[:, -1]
+    ys += [x[:, None]] * int(np.sum(t_eval >= plan.tf_s))  # the goal instant
+    y = np.concatenate(ys, axis=1)
     planned = plan.states_at(t_eval, ("px", "py", "pz"))
-    dev = np.linalg.norm(sol.y[0:3].T - planned, axis=1)
+    dev = np.linalg.norm(y[0:3].T - planned, axis=1)
     return {"rk_max_position_deviation_m": float(np.max(dev)),
             "rk_final_position_deviation_m": float(dev[-1])}
 

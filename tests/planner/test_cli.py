@@ -73,6 +73,16 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
      "method.c1_controls: expected true or false"),
     (["--problem", "{dir}/node_rows_not_a_bool.toml"],
      "method.node_speed_rows: expected true or false"),
+    (["--problem", "{dir}/hop.toml", "--segments", "0"], "--segments must be a positive"),
+    (["--problem", "{dir}/hop.toml", "--degree", "0"], "--degree must be a positive"),
+    (["--problem", "{dir}/hop.toml", "--nodes", "-3"], "--nodes must be a positive"),
+    (["--problem", "{dir}/hop.toml", "--max-meshes", "0"], "--max-meshes must be >= 1"),
+    (["--problem", "{dir}/hop.toml", "--exchange-rounds", "-1"],
+     "--exchange-rounds must be >= 0"),
+    (["--problem", "{dir}/hop.toml", "--tf-tolerance", "0"], "--tf-tolerance must be > 0"),
+    (["--problem", "{dir}/obstacle_key.toml"], "obstacles[0]: unknown key(s) centre"),
+    (["--problem", "{dir}/negative_margin.toml"], "clearance_m must be >= 0"),
+    (["--problem", "{dir}/start_in_margin.toml"], "clearance margin"),
 ])
 def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, message):
     (tmp_path / "bad.toml").write_text("model = [")
@@ -91,6 +101,11 @@ def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, m
     (tmp_path / "c1_controls_not_a_bool.toml").write_text(POINT_MASS_TOML + "c1_controls = 1\n")
     (tmp_path / "node_rows_not_a_bool.toml").write_text(
         POINT_MASS_TOML + 'node_speed_rows = "yes"\n')
+    (tmp_path / "obstacle_key.toml").write_text(POINT_MASS_TOML.replace("centre_ned_m", "centre"))
+    (tmp_path / "negative_margin.toml").write_text(POINT_MASS_TOML.replace(
+        "radius_m = 1.0", "radius_m = 1.0\nclearance_m = -0.5"))
+    (tmp_path / "start_in_margin.toml").write_text(POINT_MASS_TOML.replace(
+        "radius_m = 1.0", "radius_m = 1.0\nclearance_m = 12.0"))
     (tmp_path / "moving_not_a_bool.toml").write_text(
         POINT_MASS_TOML.replace("moving_mesh = false", 'moving_mesh = "no"'))
     out = tmp_path / "plan.json"
@@ -123,3 +138,83 @@ def test_degrees_take_k_x_d_for_k_elements_of_degree_d():
 
     assert hp_mesh_arg("8,3x5,8").degrees == (8, 5, 5, 5, 8)
     assert hp_mesh_arg("2x12, 10x5 ,2x12").node_count == 4 * 12 + 10 * 5 + 1
+
+
+def test_an_invalid_plan_exits_4_and_is_written_only_when_accepted(tmp_path, capsys):
+    # the same hop held to a dense tolerance no plan meets between its nodes (1e-9 of
+    # a bound) and with no exchange rounds: solved, judged invalid, exit 4
+    problem = tmp_path / "hop.toml"
+    problem.write_text(POINT_MASS_TOML)
+    out = tmp_path / "plan.json"
+    strict = ["--dense-tolerance", "1e-9", "--exchange-rounds", "0", "--quiet"]
+    assert main(["plan", "--problem", str(problem), *strict, "--out", str(out)]) == 4
+    printed = capsys.readouterr().out
+    assert "INVALID (dense" in printed and "no plan written" in printed
+    assert not out.exists() and not list(tmp_path.glob(".*partial"))
+    assert main(["plan", "--problem", str(problem), *strict, "--accept-invalid",
+                 "--out", str(out)]) == 4
+    stored = json.loads(out.read_text())
+    assert stored["validation"]["accepted_invalid"] is True
+    assert stored["validation"]["verdict"]["valid"] is False
+    assert "dense" in stored["validation"]["verdict"]["failed"]
+    capsys.readouterr()
+    assert main(["validate", str(out)]) == 4  # judged by the tolerances it was solved to
+    assert "INVALID (dense" in capsys.readouterr().out
+
+
+def test_a_slow_feasible_problem_solves_past_the_guess(tmp_path):
+    # The guess flies at the kinematic limits it knows (here none: about 1.8 m/s^2);
+    # the north acceleration state is held to 0.02 m/s^2, so t_f is ~7x the guess's.
+    # t_f used to be capped at 4x the guess, and this reported infeasible.
+    problem = tmp_path / "slow.toml"
+    problem.write_text("""
+model = "point-mass"
+start_ned_m = [0.0, 0.0, -5.0]
+goal_ned_m = [4.0, 0.0, -5.0]
+[state_bounds]
+ax = [-0.02, 0.02]
+[control_bounds]
+jx = [-1.0, 1.0]
+jy = [-1.0, 1.0]
+jz = [-1.0, 1.0]
+[method]
+segments = 6
+degree = 5
+""")
+    out = tmp_path / "plan.json"
+    assert main(["plan", "--problem", str(problem), "--quiet", "--out", str(out)]) == 0
+    plan = json.loads(out.read_text())
+    tf = plan["solver"]["tf_s"]
+    # no faster than bang-bang in ax (28.3 s; a jump the 6 x 5 mesh's polynomials can
+    # only approach: 30.26 s measured)
+    assert 2 * (4.0 / 0.02) ** 0.5 <= tf <= 1.1 * 2 * (4.0 / 0.02) ** 0.5
+    assert plan["validation"]["verdict"]["valid"] is True
+
+
+def test_ctrl_c_during_a_solve_exits_130_at_once_and_writes_no_plan(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "plan.json"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "mintraj", "plan", "--example", "paper-2",
+                             "--out", str(out)], stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + 120
+        seen = ""
+        assert proc.stderr is not None
+        while "iteration" not in seen:  # IPOPT is iterating (a progress line)
+            assert time.monotonic() < deadline and proc.poll() is None, seen
+            seen = proc.stderr.readline()
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=10)
+        took = time.monotonic() - sent
+    finally:
+        proc.kill()
+        proc.wait()
+    assert code == 130 and took < 5.0, (code, took)
+    assert not out.exists() and not list(tmp_path.iterdir())

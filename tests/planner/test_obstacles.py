@@ -9,8 +9,8 @@ from planner.solve import solve
 from planner.validate import validate_plan
 from tests.planner.test_transcription import A_MAX, J_MAX, V_MAX, point_mass_problem
 
-SPHERE = Sphere((12.0, 0.5, -10.0), 2.0)
-CYLINDER = VerticalCylinder((12.0, -0.5), 2.0)
+SPHERE = Sphere((12.0, 0.5, -10.0), 2.0)  # the problem's default margin, 1 m
+CYLINDER = VerticalCylinder((12.0, -0.5), 2.0, clearance_m=0.5)  # its own margin
 # The cylinder on 10 elements is the case where, before the true a and J of the velocity
 # polynomials were bounded between nodes, the detour beat the straight-line bound
 # (11.997 s against 12.007 s, measured again 2026-12-16 with those rows taken out; on 6
@@ -32,17 +32,23 @@ def obstacle_plans():
 
 
 @pytest.mark.parametrize("name", sorted(OBSTACLE_MESHES))
-def test_plans_go_around_obstacles_everywhere(obstacle_plans, name):
+def test_plans_keep_the_clearance_margin_everywhere_between_nodes(obstacle_plans, name):
     obstacle = OBSTACLE_MESHES[name][0]
+    margin = 1.0 if obstacle.clearance_m is None else obstacle.clearance_m
     plan = obstacle_plans(name)
-    t = np.linspace(0.0, plan.tf_s, 4001)
+    t = np.linspace(0.0, plan.tf_s, 20 * plan.node_count)  # >= 20 points per node
     p = plan.position_ned_m(t)
     if isinstance(obstacle, Sphere):
         d = np.linalg.norm(p - np.array(obstacle.centre_ned_m), axis=1)
     else:
         d = np.linalg.norm(p[:, :2] - np.array(obstacle.centre_ne_m), axis=1)
-    assert np.min(d) >= obstacle.radius_m * (1 - 1e-3)
-    assert validate_plan(plan)["dense_excess"]["obstacle_0"] < 1e-3
+    assert np.min(d) >= obstacle.radius_m + margin - 0.005
+    v = validate_plan(plan)
+    (clear,) = v["clearances"]
+    assert clear["margin_m"] == margin and clear["clearance_m"] >= margin - 0.005
+    assert clear["clearance_m"] == pytest.approx(np.min(d) - obstacle.radius_m, abs=2e-3)
+    assert "clearance" not in v["verdict"]["failed"]
+    assert plan.problem["obstacles"][0]["clearance_m"] == margin
 
 
 def test_a_detour_cannot_beat_the_straight_line_bound(obstacle_plans):
