@@ -19,7 +19,7 @@ import numpy as np
 
 from planner.plan import Plan, Segment
 from planner.problem import Method, Problem
-from planner.transcription import Transcription
+from planner.transcription import Transcription, guess_path
 
 Progress = Callable[[str], None]
 
@@ -209,6 +209,8 @@ def package(problem: Problem, method: Method, tr: Transcription, values: dict[st
         "exchange_threshold": method.exchange_threshold,
         "kink_weight": method.kink_weight,
         "moving_mesh": method.moving_mesh,
+        # the side of each obstacle the initial guess (and so, mostly, the plan) took
+        "path_sides": guess_path(problem)[1],
         "dense_points": method.dense_points,
         "continuous_controls": tr.continuous_controls,
         "smoothing_m_s": method.smoothing_m_s,

@@ -185,14 +185,68 @@ class Guess:
     jerk_rows: FloatArray
 
 
+def guess_path(problem: Problem) -> tuple[FloatArray, list[str]]:
+    """The polyline the guess follows (corners (m, 3), NED) and, per obstacle, the side it
+    passes on: the straight line, except that an obstacle (with its margin) across it
+    is passed on the side its centre leaves more room, three corners at 1.15 x (radius +
+    margin) + 0.3 m off the line, over the obstacle's along-line extent. IPOPT starts on
+    that side: the homotopy is the guess's (recorded in the plan)."""
+    p0, p1 = problem.start_state[0:3], problem.goal_state[0:3]
+    d = p1 - p0
+    length = float(np.linalg.norm(d))
+    along = d / length
+    side = np.array([-along[1], along[0], 0.0])
+    if np.linalg.norm(side) < 1e-6:  # a vertical line: go round to the east
+        side = np.array([0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    corners: list[tuple[float, FloatArray]] = []
+    sides: list[str] = []
+    for ob in problem.obstacles:
+        reach = ob.radius_m + problem.margin_m(ob)
+        centre = np.array(ob.centre_ned_m if hasattr(ob, "centre_ned_m")
+                          else (*ob.centre_ne_m, float(p0[2])))
+        t_c = float(np.clip((centre - p0) @ along, 0.0, length))
+        closest = p0 + t_c * along
+        gap = centre - closest
+        if not hasattr(ob, "centre_ned_m"):
+            gap[2] = 0.0
+        if float(np.linalg.norm(gap)) >= reach:
+            sides.append("clear of the line")
+            continue
+        offset = float(gap @ side)
+        sign = -1.0 if offset >= 0.0 else 1.0  # away from the centre
+        sides.append("right" if sign > 0 else "left")
+        lateral = sign * (1.15 * reach + 0.3 + abs(offset))
+        for dt in (-reach, 0.0, reach):
+            t = float(np.clip(t_c + dt, 0.0, length))
+            corners.append((t, p0 + t * along + lateral * side))
+    inner = [c for t, c in sorted(corners, key=lambda tc: tc[0]) if 0.0 < t < length]
+    return np.vstack([p0, *inner, p1]), sides
+
+
+def _along_path(path: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Positions (3, m) and unit tangents (3, m) at arc lengths ``s`` along ``path``."""
+    legs = np.diff(path, axis=0)
+    lengths = np.linalg.norm(legs, axis=1)
+    keep = lengths > 1e-9
+    legs, lengths = legs[keep], lengths[keep]
+    starts = np.concatenate([[0.0], np.cumsum(lengths)])
+    k = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, lengths.size - 1)
+    tangent = legs[k] / lengths[k][:, None]
+    base = path[:-1][keep][k]
+    pos = base + (np.clip(s, 0.0, starts[-1]) - starts[k])[:, None] * tangent
+    return pos.T, tangent.T
+
+
 def guess_profile(problem: Problem) -> kinematics.JerkLimitedProfile:
-    """The jerk-limited rest-to-rest profile the guess follows along the straight line.
+    """The jerk-limited rest-to-rest profile the guess follows along its path
+    (:func:`guess_path`).
 
     Limits slightly inside the problem's (98 %), so the guess itself is feasible for the
     kinematic bounds; where the problem sets none, ones the model's bounds allow.
     """
-    p0, p1 = problem.start_state[0:3], problem.goal_state[0:3]
-    dist = float(np.linalg.norm(p1 - p0))
+    path, _ = guess_path(problem)
+    dist = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
     v_lim = problem.speed_max_m_s
     if v_lim is None:
         his = [problem.state_bounds.get(n, (-math.inf, math.inf))[1]
@@ -227,9 +281,7 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
     """The profile at the nodes, attitude from its acceleration (pitch -atan(a/g))."""
     m = problem.model
     names = m.state_names
-    p0, p1 = problem.start_state[0:3], problem.goal_state[0:3]
-    dist = float(np.linalg.norm(p1 - p0))
-    direction = (p1 - p0) / dist
+    path, _ = guess_path(problem)
     tf = prof.duration_s
     t = mm.node_fraction * tf
     s, v, a, _ = prof.sample(t)
@@ -243,13 +295,14 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
     nn = t.size
     w = (mm.node_fraction)[None, :]
     X = (1.0 - w) * problem.start_state[:, None] + w * problem.goal_state[:, None]
-    X[0:3] = p0[:, None] + s[None, :] * direction[:, None]
+    pos, direction = _along_path(path, s)
+    X[0:3] = pos
     psi = float(problem.start_state[names.index("psi")]) if "psi" in names else 0.0
     c, sn = math.cos(psi), math.sin(psi)
     yaw_t = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])  # NED -> heading frame
-    vel_ned = v[None, :] * direction[:, None]
-    acc_h = yaw_t @ (a[None, :] * direction[:, None])
-    jerk_h = yaw_t @ (j[None, :] * direction[:, None])
+    vel_ned = v[None, :] * direction
+    acc_h = yaw_t @ (a[None, :] * direction)
+    jerk_h = yaw_t @ (j[None, :] * direction)
     vn = problem.velocity_names
     vel_b = yaw_t @ vel_ned if vn == ("u", "v", "w") else vel_ned
     for i, name in enumerate(vn):
@@ -272,11 +325,11 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
     else:
         U = np.zeros((nu, nn))
     if m.control_names == ("jx", "jy", "jz"):
-        U = j[None, :] * direction[:, None]
+        U = j[None, :] * direction
     X[:, 0], X[:, -1] = problem.start_state, problem.goal_state
     U_rows = U[:, mm.row_node].copy()
     if m.control_names == ("jx", "jy", "jz"):
-        U_rows = j_rows[None, :] * direction[:, None]
+        U_rows = j_rows[None, :] * direction[:, mm.row_node]
     if problem.start_control is not None:
         U_rows[:, 0] = problem.start_control
     if problem.goal_control is not None:

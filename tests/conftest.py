@@ -162,13 +162,15 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
 
 
 def _plan_paper2(out: Path) -> None:
+    # pinned to the first mesh the planner picks (12 x 5, a third of the time of the
+    # plain command's two meshes; bench/planner_bench.py times the plain command)
     done = subprocess.run([sys.executable, "-m", "mintraj", "plan", "--example", "paper-2",
-                           "--out", str(out)], env=SUBPROCESS_ENV, capture_output=True, text=True,
-                          timeout=600)
+                           "--segments", "12", "--degree", "5", "--quiet", "--out", str(out)],
+                          env=SUBPROCESS_ENV, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-2000:]
 
 
-# One paper-2 plan per run, `mintraj plan --example paper-2` exactly as a user runs it:
+# One paper-2 plan per run, `mintraj plan --example paper-2` as a user runs it (on 12 x 5):
 # the planner's example tests read it, and the end-to-end tests fly it. Under xdist, or
 # in `make test`'s three runs, the first to ask solves it and the others wait for the file
 # (under a lock).

@@ -153,13 +153,9 @@ def test_upload_as_a_mission_flies_every_waypoint(capsys, tmp_path):
     straight_line_plan((0, 0, -5), (30, 10, -8), 3.8, 0.8, 0.85).save(plan_path)
     port = free_udp_port()
     log = tmp_path / "mission.mcap"
-    # --accept-invalid: validate_plan calls this exact line 10.9 m off its path (its RK
-    # integration steps over a whole jerk phase of the piecewise-constant controls; under
-    # the cubic spline, or with max_step 0.5 s, it is 0.0 cm), so upload refuses it
     with Tap(port) as tap, SitlProcess(tap.port, clock_factor=6.0):
         code = main(["upload", str(plan_path), "--connect", f"udpin://127.0.0.1:{port}",
-                     "--speed", "6", "--mission", "--quiet", "--log", str(log),
-                     "--accept-invalid"])
+                     "--speed", "6", "--mission", "--quiet", "--log", str(log)])
     out = capsys.readouterr()
     assert code == 0, out.err
     assert "completed" in out.out and "mission" in out.out, out.out

@@ -40,10 +40,10 @@ def test_paper_1_rigid_body_derivatives_are_continuous_at_the_joints(paper_1):
     for name in (*RIGID_BODY_C1, "u", "v", "w"):
         assert worst[name] < 1e-5, name
     stages = [s["stage"] for s in paper_1.solver["stages"]]
-    assert stages == ["fixed joints, C0 joints", "fixed joints, C1 joints"]
-    c0, c1 = paper_1.solver["stages"]
+    assert stages[:2] == ["joints held, C0 joints", "joints held, C1 joints"], stages
+    c0, c1 = paper_1.solver["stages"][:2]
     assert c1["tf_s"] > c0["tf_s"]  # the kinks were worth time; the plan is the C1 one
-    assert paper_1.tf_s == pytest.approx(c1["tf_s"], rel=1e-9)
+    assert paper_1.tf_s == pytest.approx(paper_1.solver["stages"][-1]["tf_s"], rel=1e-9)
 
 
 def _worst_joint_jumps(plan):

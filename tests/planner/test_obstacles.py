@@ -56,3 +56,20 @@ def test_a_detour_cannot_beat_the_straight_line_bound(obstacle_plans):
     # velocity polynomials were bounded between nodes, this detour beat the bound.
     plan = obstacle_plans("cylinder")
     assert plan.tf_s >= kinematics.rest_to_rest_time_s(24.0, V_MAX, A_MAX, J_MAX)
+
+
+def test_the_guess_goes_round_an_obstacle_on_the_line_and_the_plan_says_which_side():
+    from planner.transcription import guess_path
+
+    on_line = VerticalCylinder((12.0, 0.0), 2.0)
+    off_line = Sphere((6.0, 8.0, -10.0), 1.0)  # 8 m away: no detour
+    problem = point_mass_problem(distance_m=24.0, obstacles=(on_line, off_line))
+    path, sides = guess_path(problem)
+    assert sides == ["left", "clear of the line"]  # dead ahead: west of a northward line
+    # the polyline keeps the cylinder's radius and margin everywhere along it
+    s = np.linspace(0.0, 1.0, 200)[:, None]
+    points = np.vstack([a + s * (b - a) for a, b in zip(path[:-1], path[1:], strict=True)])
+    assert np.min(on_line.distance_m(points)) >= 1.0
+    plan = solve(problem, Method(mesh=Mesh(8, 5), moving_mesh=False))
+    assert plan.problem["method"]["path_sides"] == sides
+    assert np.all(plan.position_ned_m(np.linspace(0, plan.tf_s, 50))[:, 1] <= 1e-6)

@@ -43,3 +43,16 @@ def test_exact_motion_is_the_time_derivative_along_a_trajectory_of_the_exact_mod
     # central differences, O(h^2): 1e-6 of the magnitudes
     np.testing.assert_allclose((Vp - Vm) / (2 * h), A, atol=1e-5)
     np.testing.assert_allclose((Ap - Am) / (2 * h), J, atol=1e-4)
+
+
+def test_rk_restarts_at_every_joint_so_a_jerk_switch_is_not_stepped_over():
+    # The jerk-limited line as a plan: its polynomials are the profile exactly, its
+    # controls (the jerk) jump at each phase joint. Integrated in one go, DOP853's steps
+    # grew across whole phases and called this exact plan 10.9 m off its path.
+    from planner.kinematics import straight_line_plan
+    from planner.validate import validate_plan
+
+    plan = straight_line_plan((0, 0, -5), (30, 10, -8), 3.8, 0.8, 0.85)
+    v = validate_plan(plan)
+    assert v["rk_max_position_deviation_m"] < 1e-6
+    assert v["verdict"]["valid"], v["verdict"]["line"]

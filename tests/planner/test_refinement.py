@@ -1,0 +1,67 @@
+"""The planner's own loops: the bound exchange on one mesh and the mesh refinement."""
+
+import numpy as np
+import pytest
+
+from planner.problem import Mesh, Method, Sphere
+from planner.solve import carry_checks, initial_mesh, solve
+from planner.validate import dense_check, validate_plan
+from tests.planner.test_transcription import point_mass_problem
+
+
+@pytest.fixture(scope="module")
+def self_refined():
+    plan = solve(point_mass_problem(), Method())
+    return plan.replace(validation=validate_plan(plan))
+
+
+def test_the_plain_method_refines_until_t_f_settles_and_says_how(self_refined):
+    ref = self_refined.solver["refinement"]
+    assert ref["pinned"] is False and ref["converged"] is True
+    assert len(ref["meshes"]) >= 2
+    nodes = [m["nodes"] for m in ref["meshes"]]
+    assert nodes == sorted(nodes) and nodes[0] < nodes[-1]
+    assert abs(ref["tf_change"]) <= 5e-4
+    assert ref["meshes"][-1]["tf_s"] == pytest.approx(self_refined.tf_s)
+    verdict = self_refined.validation["verdict"]
+    assert verdict["valid"], verdict["line"]
+    assert "mesh converged" in verdict["line"]
+    # the history goes in the plan file
+    from planner.plan import plan_from_dict
+
+    assert plan_from_dict(self_refined.to_dict()).solver["refinement"] == ref
+
+
+def test_the_exchange_holds_every_bound_between_nodes_with_rows_only_where_needed():
+    # a hop around a ball just off the line: its J between nodes is 7.9 % over the
+    # limit with rows at the nodes only (measured 2026-12-22)
+    problem = point_mass_problem(distance_m=20.0,
+                                 obstacles=(Sphere((10.0, 0.3, -10.0), 1.0),))
+    nodes_only = solve(problem, Method(mesh=Mesh(6, 5), moving_mesh=False, exchange_rounds=0))
+    exchanged = solve(problem, Method(mesh=Mesh(6, 5), moving_mesh=False))
+    before = max(dense_check(nodes_only).values())
+    after = max(v for k, v in dense_check(exchanged).items() if not k.startswith("obst"))
+    assert before > 0.02 and after <= 0.01, (before, after)
+    rounds = exchanged.solver["exchange_rounds"]
+    points = exchanged.solver["check_points"]
+    assert rounds >= 1 and 0 < points < 6 * 5 * 5  # fewer than dense_points 5 everywhere
+    assert [s["stage"].split(" (")[0] for s in exchanged.solver["stages"]][1:] == [
+        f"exchange round {k}" for k in range(1, rounds + 1)]
+    assert all(s["success"] for s in exchanged.solver["stages"])
+    assert exchanged.tf_s >= nodes_only.tf_s * (1 - 1e-6)  # more rows never buy time
+
+
+def test_check_points_follow_their_element_when_it_is_split():
+    checks = [np.array([-0.5, 0.2]), np.array([0.0, 0.9])]
+    out = carry_checks(checks, [True, False])
+    assert len(out) == 3
+    np.testing.assert_allclose(out[0], [0.0])          # -0.5 in the first half
+    np.testing.assert_allclose(out[1], [-0.6])         # 0.2 in the second half
+    np.testing.assert_allclose(out[2], [0.0, 0.9])
+
+
+def test_the_first_mesh_grows_with_the_guess_duration_within_limits():
+    short = initial_mesh(point_mass_problem(distance_m=3.0))
+    long_ = initial_mesh(point_mass_problem(distance_m=200.0))
+    assert short.segments == 6 and short.degree == 5
+    assert short.segments < long_.segments <= 30
