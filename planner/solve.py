@@ -72,7 +72,6 @@ def solve(problem: Problem, method: Method | None = None,
         return _with_refinement(plan, [_mesh_record(plan)], None, True, t0)
     mesh = initial_mesh(problem)
     fractions: FloatArray | None = None
-    carried: list[FloatArray] = []
     history: list[dict[str, Any]] = []
     best: Plan | None = None
     change = math.nan  # no finer mesh compared yet
@@ -80,8 +79,8 @@ def solve(problem: Problem, method: Method | None = None,
         if progress is not None:
             progress(f"mesh {i + 1}: {mesh.describe()} ({mesh.node_count} nodes)")
         try:
-            plan, checks = _solve_mesh(problem, replace(method, mesh=mesh), progress, best,
-                                       fractions, carried)
+            plan = solve_on_mesh(problem, replace(method, mesh=mesh), progress, best,
+                                 fractions)
         except SolveError as err:
             if best is None:
                 raise
@@ -95,8 +94,7 @@ def solve(problem: Problem, method: Method | None = None,
         best = plan
         if not math.isnan(change) and abs(change) <= method.tolerances.tf_change:
             break
-        mesh, fractions, split = refined_mesh(problem, plan)
-        carried = carry_checks(checks, split)
+        mesh, fractions = refined_mesh(problem, plan)
         if mesh.node_count > method.max_nodes:
             history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                             "failed": f"over max_nodes {method.max_nodes}"})
@@ -126,22 +124,10 @@ def _with_refinement(plan: Plan, history: list[dict[str, Any]], change: float | 
     return plan.replace(solver=solver)
 
 
-def carry_checks(checks: list[FloatArray], split: Sequence[bool]) -> list[FloatArray]:
-    """Check points (tau per element) onto the mesh where the elements ``split`` were
-    halved: a point of a split element goes to the half it lies in."""
-    out: list[FloatArray] = []
-    for taus, halved in zip(checks, split, strict=True):
-        if not halved:
-            out.append(taus)
-            continue
-        out += [2.0 * taus[taus < 0.0] + 1.0, 2.0 * taus[taus >= 0.0] - 1.0]
-    return [np.clip(t, -0.999, 0.999) for t in out]
-
-
-def refined_mesh(problem: Problem, plan: Plan) -> tuple[Mesh, FloatArray, list[bool]]:
-    """The next mesh, its elements' shares of t_f and which of the plan's elements were
-    split: the third with the largest dynamics residual between their nodes, each in
-    two (degrees kept)."""
+def refined_mesh(problem: Problem, plan: Plan) -> tuple[Mesh, FloatArray]:
+    """The next mesh and its elements' shares of t_f: the third of the plan's elements
+    with the largest dynamics residual between their nodes each split in two (degrees
+    kept)."""
     residual = element_residuals(problem, plan)
     k = len(plan.segments)
     worst = set(np.argsort(residual)[::-1][:max(1, math.ceil(k / 3))].tolist())
@@ -154,7 +140,7 @@ def refined_mesh(problem: Problem, plan: Plan) -> tuple[Mesh, FloatArray, list[b
     mesh = (Mesh.of_degrees(degrees) if len(set(degrees)) > 1
             else Mesh(len(degrees), degrees[0]))
     d = np.asarray(shares)
-    return mesh, np.asarray(d / d.sum()), [i in worst for i in range(k)]
+    return mesh, np.asarray(d / d.sum())
 
 
 def element_residuals(problem: Problem, plan: Plan, per_interval: int = 4) -> FloatArray:
@@ -182,22 +168,14 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     """One mesh, with the bound exchange (module doc); ``warm``: the last mesh's plan
     (its joints then held at ``fractions`` first), ``fractions``: the elements' initial
     shares of t_f."""
-    return _solve_mesh(problem, method, progress, warm, fractions, [])[0]
-
-
-def _solve_mesh(problem: Problem, method: Method, progress: Progress | None,
-                warm: Plan | None, fractions: FloatArray | None,
-                carried: list[FloatArray]) -> tuple[Plan, list[FloatArray]]:
-    """:func:`solve_on_mesh` starting with ``carried`` check points (tau per element;
-    [] for none); (plan, every check point it ended with, per element)."""
     assert method.mesh is not None
     t0 = time.perf_counter()
     plugin, opts = solver_options(method)
     if fractions is None:
         fractions = _fractions(problem, method)
     stages: list[dict[str, Any]] = []
-    checks: list[list[FloatArray]] = [carried] if any(c.size for c in carried) else []
-    tr = Transcription(problem, method, fractions, checks)
+    checks: list[list[FloatArray]] = []
+    tr = Transcription(problem, method, fractions)
     sol, moving = _first_solve(problem, method, tr, plugin, opts, stages, progress, warm)
     plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
     rounds = 0
@@ -231,12 +209,10 @@ def _solve_mesh(problem: Problem, method: Method, progress: Progress | None,
     solver = dict(plan.solver)
     solver["exchange_rounds"] = rounds
     solver["check_points"] = int(sum(p.size for c in checks for p in c))
-    every = [np.sort(np.concatenate([c[e] for c in checks] + [np.zeros(0)]))
-             for e in range(method.mesh.segments)]
     _, _, each = _excess(plan)
     solver["dense_max_excess"] = max((float(np.max(v, initial=0.0)) for v in each.values()),
                                      default=0.0)
-    return plan.replace(solver=solver), every
+    return plan.replace(solver=solver)
 
 
 def _fractions(problem: Problem, method: Method) -> FloatArray | None:
@@ -261,9 +237,11 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
     warm plan or the guess; with c1_states, a C0 pass then the full NLP warm from it."""
     from planner.refine import warm_start
 
-    # A refined mesh holds its joints at the last plan's (split) first, from the guess:
-    # on paper-2's second mesh the moving joints took 514 iterations from the guess and
-    # 523 held from the last plan's point alone (no multipliers).
+    # A refined mesh holds its joints at the last plan's (split) first, from the guess
+    # with rows at the nodes only. On paper-2's second mesh (16 x 5) that took 67 s to
+    # a valid plan with its exchange rounds; the moving joints 514 iterations (131 s)
+    # for their first solve alone, the last plan's point alone (no multipliers) 523,
+    # and held with the last mesh's check points carried over it diverged (2026-12-22).
     attempts: list[tuple[str, bool, Any, dict[str, Any]]] = []
     if warm is not None:
         attempts.append(("joints held at the last plan's", False, tr.w0, opts))

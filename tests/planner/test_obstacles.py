@@ -1,5 +1,7 @@
 """Obstacles: plans go around spheres and vertical cylinders everywhere, not only at nodes."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -68,7 +70,7 @@ def test_the_guess_goes_round_an_obstacle_on_the_line_and_the_plan_says_which_si
     assert sides == ["left", "clear of the line"]  # dead ahead: west of a northward line
     # the polyline keeps the cylinder's radius and margin everywhere along it
     s = np.linspace(0.0, 1.0, 200)[:, None]
-    points = np.vstack([a + s * (b - a) for a, b in zip(path[:-1], path[1:], strict=True)])
+    points = np.vstack([a + s * (b - a) for a, b in itertools.pairwise(path)])
     assert np.min(on_line.distance_m(points)) >= 1.0
     plan = solve(problem, Method(mesh=Mesh(8, 5), moving_mesh=False))
     assert plan.problem["method"]["path_sides"] == sides

@@ -1,10 +1,9 @@
 """The planner's own loops: the bound exchange on one mesh and the mesh refinement."""
 
-import numpy as np
 import pytest
 
 from planner.problem import Mesh, Method, Sphere
-from planner.solve import carry_checks, initial_mesh, solve
+from planner.solve import initial_mesh, solve
 from planner.validate import dense_check, validate_plan
 from tests.planner.test_transcription import point_mass_problem
 
@@ -49,15 +48,6 @@ def test_the_exchange_holds_every_bound_between_nodes_with_rows_only_where_neede
         f"exchange round {k}" for k in range(1, rounds + 1)]
     assert all(s["success"] for s in exchanged.solver["stages"])
     assert exchanged.tf_s >= nodes_only.tf_s * (1 - 1e-6)  # more rows never buy time
-
-
-def test_check_points_follow_their_element_when_it_is_split():
-    checks = [np.array([-0.5, 0.2]), np.array([0.0, 0.9])]
-    out = carry_checks(checks, [True, False])
-    assert len(out) == 3
-    np.testing.assert_allclose(out[0], [0.0])          # -0.5 in the first half
-    np.testing.assert_allclose(out[1], [-0.6])         # 0.2 in the second half
-    np.testing.assert_allclose(out[2], [0.0, 0.9])
 
 
 def test_the_first_mesh_grows_with_the_guess_duration_within_limits():
