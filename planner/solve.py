@@ -281,6 +281,14 @@ def _solve_c0_c1(name: str, tr: Transcription, plugin: str, opts: dict[str, Any]
     sol, report = run_stage(f"{name}, C1 joints", tr, tr.nlp, plugin, warm_opts, lbg, ubg,
                             progress, sol0["x"], sol0["lam_x"], lam_g)
     stages.append(report)
+    if report["success"]:
+        return sol
+    # the full NLP from the start point, IPOPT's own start (on paper-1's 8 x 5 the warm
+    # C1 pass took 1472 iterations where this takes 501; on 16 x 5 only the two passes
+    # converged, 2026-12-15)
+    sol, report = run_stage(f"{name}, C1 joints from the guess", tr, tr.nlp, plugin,
+                            base_opts, lbg, ubg, progress, x0)
+    stages.append(report)
     return sol
 
 

@@ -10,7 +10,8 @@ from tests.planner.test_transcription import point_mass_problem
 
 def _transcription(end_degree):
     degrees = (end_degree,) + (5,) * 10 + (end_degree,)
-    return Transcription(point_mass_problem(), Method(mesh=Mesh.of_degrees(degrees)))
+    return Transcription(point_mass_problem(), Method(mesh=Mesh.of_degrees(degrees),
+                                                      dense_points=5))
 
 
 def test_row_blocks_tile_the_constraints_in_order():

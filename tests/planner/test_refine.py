@@ -12,7 +12,7 @@ from planner.solve import solve
 from planner.transcription import Transcription, phase_fractions
 from tests.planner.test_transcription import J_MAX, point_mass_problem
 
-LIFTED = Method(mesh=Mesh(12, 5), end_jerk_lifted=True)
+LIFTED = Method(mesh=Mesh(12, 5), end_jerk_lifted=True, dense_points=5)  # refine: no exchange
 END_SPLIT = (0, 11)
 FINER_ENDS = Mesh.of_degrees((8, 8) + (5,) * 10 + (8, 8))
 
@@ -50,7 +50,7 @@ def test_encode_is_decode_inverted_at_an_optimum(lifted_plan):
 
 
 def test_refining_the_ends_converges_warm_with_the_joints_held(lifted_plan, tmp_path):
-    plan = refine(point_mass_problem(), Method(mesh=FINER_ENDS, end_jerk_lifted=True),
+    plan = refine(point_mass_problem(), Method(mesh=FINER_ENDS, end_jerk_lifted=True, dense_points=5),
                   lifted_plan, END_SPLIT)
     assert plan.solver["success"] and plan.solver["iterations"] < 200
     assert len(plan.segments) == 14 and plan.node_count == 83
@@ -106,7 +106,8 @@ def test_cli_refine_at_the_bounds_switches_gives_the_bound_and_refuses_bad_input
     parent = tmp_path / "parent.json"
     lifted_plan.save(parent)
     out = tmp_path / "refined.json"
-    base = ["plan", "--problem", str(problem), "--quiet", "--out", str(out)]
+    base = ["plan", "--problem", str(problem), "--quiet", "--dense-points", "5", "--out",
+            str(out)]
     # For the point mass the bound's jerk switches are the optimum's: held there, the
     # refined plan is at the bound. (At the guess's, whose profile is at 98 % of the
     # limits, it is not: 18.8593 s, 0.054 % over, measured 2026-12-17.)

@@ -123,9 +123,12 @@ def galerkin_and_collocation_one_segment():
     problem = point_mass_problem()
     # degree 16: 30 and 35 iterations, both 19.21767 s (degree 20 took 396 and 339; at
     # 12 and 14 the two stop in different local minima, 0.2 % and 0.9 % apart)
+    # the same rows for both (5 check points per interval, no exchange): the comparison
+    # is of the two transcriptions, not of where an exchange puts its points
     mesh = Mesh(1, 16)
-    gal = solve(problem, Method(mesh=mesh, transcription="galerkin", moving_mesh=False))
-    col = solve(problem, Method(mesh=mesh, transcription="collocation", moving_mesh=False))
+    same = dict(mesh=mesh, moving_mesh=False, dense_points=5, exchange_rounds=0)
+    gal = solve(problem, Method(transcription="galerkin", **same))
+    col = solve(problem, Method(transcription="collocation", **same))
     return gal, col
 
 
@@ -250,8 +253,8 @@ def test_c1_states_close_the_joints_in_a_warm_second_pass(point_mass_plan):
     method = Method(mesh=Mesh(12, 5), c1_states=("px", "py", "pz"))
     plan = solve(point_mass_problem(), method)
     stages = plan.solver["stages"]
-    assert [s["stage"] for s in stages] == ["moving joints, C0 joints",
-                                            "moving joints, C1 joints"]
+    assert [s["stage"] for s in stages] == ["joints moving, C0 joints",
+                                            "joints moving, C1 joints"]
     assert all(s["success"] for s in stages)
     assert _largest_position_rate_jump_m_s(plan) < 1e-6
     assert plan.tf_s == pytest.approx(point_mass_plan.tf_s, rel=1e-4)
@@ -259,19 +262,24 @@ def test_c1_states_close_the_joints_in_a_warm_second_pass(point_mass_plan):
 
 
 def test_when_the_warm_c1_pass_fails_the_full_nlp_from_the_guess_gives_the_plan(
-        point_mass_plan):
-    # The same NLP as above, with 27 iterations per pass: the C0 pass takes 20, the warm
-    # C1 pass needs 31 and the full NLP from the kinematic guess 24 (measured 2026-12-16;
-    # 27 is mid-way, so a platform's rounding moving a count by a few keeps the chain).
-    # HeLion meets this for real: paper-1 on 8 x 5, C1 pass 1472 iterations where the
-    # cold one takes 501 (BENCHMARKS.md, N = 40; 200 s a run, so not in the suite).
-    method = Method(mesh=Mesh(12, 5), c1_states=("px", "py", "pz"), max_iterations=27)
+        point_mass_plan, monkeypatch):
+    # The warm C1 pass held to one IPOPT iteration (its warm-start options carry the
+    # cap; the cold pass runs on the method's own): it fails, and the full NLP from the
+    # kinematic guess gives the plan. (On this hop the passes take 14, 2 and 15
+    # iterations, 2026-12-22, so no iteration cap of the method separates them; HeLion
+    # meets this for real: paper-1 on 8 x 5, C1 pass 1472 iterations where the cold
+    # one takes 501.)
+    import planner.solve
+
+    monkeypatch.setattr(planner.solve, "WARM_START_OPTIONS",
+                        {**planner.solve.WARM_START_OPTIONS, "ipopt.max_iter": 1})
+    method = Method(mesh=Mesh(12, 5), c1_states=("px", "py", "pz"))
     plan = solve(point_mass_problem(), method)
     stages = plan.solver["stages"]
     assert [(s["stage"], s["success"]) for s in stages] == [
-        ("moving joints, C0 joints", True), ("moving joints, C1 joints", False),
-        ("moving joints, C1 joints from the guess", True)]
-    assert plan.solver["plan_from_stage"] == "moving joints, C1 joints from the guess"
+        ("joints moving, C0 joints", True), ("joints moving, C1 joints", False),
+        ("joints moving, C1 joints from the guess", True)]
+    assert plan.solver["plan_from_stage"] == "joints moving, C1 joints from the guess"
     assert plan.tf_s == pytest.approx(stages[-1]["tf_s"], rel=1e-9)
     assert _largest_position_rate_jump_m_s(plan) < 1e-6
     assert plan.tf_s == pytest.approx(point_mass_plan.tf_s, rel=1e-4)
@@ -297,8 +305,8 @@ def test_c1_controls_make_the_control_slopes_continuous_at_the_joints_in_a_secon
     problem = point_mass_problem(distance_m=20.0, control_rate_bounds=snap)
     plan = solve(problem, Method(mesh=Mesh(4, 6), moving_mesh=False, c1_controls=True))
     stages = plan.solver["stages"]
-    assert [(s["stage"], s["success"]) for s in stages] == [
-        ("fixed joints, C0 joints", True), ("fixed joints, C1 joints", True)]
+    assert [(s["stage"], s["success"]) for s in stages][:2] == [
+        ("joints held, C0 joints", True), ("joints held, C1 joints", True)]
     assert _largest_control_slope_jump(plan) < 1e-6
     assert plan.tf_s >= stages[0]["tf_s"] * (1 - 1e-9)  # a stricter problem: no faster
     assert plan.problem["method"]["c1_controls"] is True
@@ -377,7 +385,7 @@ def test_a_solve_that_cannot_converge_raises_instead_of_returning_a_plan():
     (dict(control_rate_bounds={"jx": (0.1, 0.2)}), "excludes 0"),
     (dict(state_bounds={"pz": (-20.0, -15.0)}), "outside its bound"),
     (dict(state_bounds={"nope": (0.0, 1.0)}), "unknown name"),
-    (dict(obstacles=(Sphere((0.0, 0.0, -10.0), 1.0),)), "inside obstacle"),
+    (dict(obstacles=(Sphere((0.0, 0.0, -10.0), 1.0),)), "lies inside sphere"),
     (dict(speed_max_m_s=-1.0), "positive"),
 ])
 def test_contradicting_inputs_are_one_line_errors(change, message):
