@@ -1,170 +1,125 @@
-"""Planner benchmark: convergence in the node budget, and mintraj against rockit.
+"""Planner benchmark: the plain `mintraj plan` on the paper's examples against a rockit
+reference solve timed in the same run, the trade-off of gap against wall time along
+the planner's own stages, and the seeded corpus of user problems (bench/corpus.py).
 
-Run with OMP_NUM_THREADS=1 (the Makefile sets it). Each IPOPT stage is capped in
-iterations (``ITERATIONS``; at N = 120 ``FINE_ITERATIONS``), so that the table says the
-same on a slow host as on a fast one; the wall-time caps (``SAFETY_S``, ``FINE_SAFETY_S``)
-are only there against a stalled host. The module took 51 min on a 2-core AMD EPYC
-host (2026-12-17), most of it the N = 120 rows. A capped or failed solve is reported with
-its status, never as a result.
+Every solve runs as a user runs it, `mintraj plan --example NAME --out FILE` in a
+subprocess (imports, build, solve, refinement and validation in the wall time), one at a
+time. The reference is issue 19's: rockit, multiple shooting, 60 intervals, paper-2's
+point mass (triple integrator, |V| <= 3.8, per-axis |a| <= 0.8, |jerk| <= 0.85, free
+t_f, IPOPT, build included), the median of three runs.
 """
 
 from __future__ import annotations
 
-import math
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
-from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
-from bench.rockit_peer import CAP_S as PEER_CAP_S  # the same for both tools there
-from planner.examples import EXAMPLES
-from planner.plan import Plan
-from planner.problem import Mesh, Method, Problem
-from planner.refine import refine
-from planner.solve import SolveError, solve
-from planner.validate import validate_plan
-
-NODE_BUDGETS = (20, 40, 60, 80, 120)
-DEGREE = 5
-ITERATIONS = 1000
-# The wall-time cap per stage only guards against a stalled host: in the run of
-# 2026-12-17 a 120 s cap stopped paper-2 at N = 80 on a host 2-2.7x slower than the one
-# before, where alone it converges in 483 iterations (117 s).
-SAFETY_S = 900.0
-# N = 120 from the guess needs more than the cap: paper-1's C0 pass took 2854 iterations
-# and its C1 pass 272 (t_f 19.0825 s, 674 s alone, measured 2026-12-17), so it gets
-# FINE_SAFETY_S and FINE_ITERATIONS. paper-2's moving-joint solve had not converged after
-# 3000 iterations (18 min; its fixed-joint fallback then stalls in IPOPT's inertia
-# correction, regularization 1e16, MUMPS reallocating), so its cold row is a short probe
-# (COLD_PROBE_S, below) and a second row refines its own N = 60 plan, every element
-# halved, the joints held (GPOPS-II's route to a finer mesh; planner/refine.py).
-FINE_NODES = 120
-FINE_SAFETY_S = 1800.0
-FINE_ITERATIONS = 4000
-REFINED_FROM = {"paper-2": 60}
-# paper-2's cold solve at N = 120 is kept in the table to show that it fails there; it
-# runs up to four stages (moving and fixed joints, each with its restart from the guess)
-# and the fixed-joint ones stall, so it keeps a short wall cap (a row that says "not
-# converged" either way).
-COLD_PROBE_S = 120.0
+ROOT = Path(__file__).resolve().parent.parent
+PAPER_2_BOUND_S = 18.8490712
+TIMEOUT_S = 3600.0
+CORPUS_TIMEOUT_S = 900.0
 
 
-def _capped(method: Method, cap_s: float, iterations: int = ITERATIONS) -> Method:
-    return replace(method, max_iterations=iterations, max_wall_time_s=cap_s)
+def plain_plan(example: str, extra: tuple[str, ...] = ()) -> dict[str, Any]:
+    """`mintraj plan --example NAME` in a subprocess: exit code, wall, the plan file."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "plan.json"
+        t0 = time.perf_counter()
+        done = subprocess.run([sys.executable, "-m", "mintraj", "plan", "--example", example,
+                               "--quiet", "--accept-invalid", *extra, "--out", str(out)],
+                              capture_output=True, text=True, timeout=TIMEOUT_S, cwd=ROOT,
+                              env={**os.environ, "OMP_NUM_THREADS": "1"})
+        wall = time.perf_counter() - t0
+        plan = json.loads(out.read_text()) if out.exists() else None
+    return {"exit": done.returncode, "wall_s": wall, "plan": plan,
+            "last_line": (done.stderr or done.stdout).strip().splitlines()[-1:]}
 
 
-def _row(name: str, plan: Plan, wall: float, how: str) -> list[str]:
-    v = validate_plan(plan)
-    worst = max(v["dense_excess"].items(), key=lambda kv: kv[1])
-    return [name, str(plan.node_count - 1), f"{plan.tf_s:.4f}", f"{wall:.1f}",
-            str(plan.solver["iterations"]), f"{100 * v['rk_max_position_deviation_m']:.1f}",
-            f"{100 * v['rk_cubic_spline_deviation_m']:.1f}",
-            f"{100 * worst[1]:.2f} ({worst[0]})", how]
+def reference() -> dict[str, Any]:
+    """The rockit reference, three runs: median wall and its t_f."""
+    from bench.rockit_peer import rockit_reference_s
+
+    runs = [rockit_reference_s() for _ in range(3)]
+    return {"tf_s": runs[0][0], "wall_s": statistics.median(w for _, w in runs),
+            "walls_s": [w for _, w in runs]}
 
 
-def _failed_row(name: str, nodes: int, wall: float, err: SolveError) -> list[str]:
-    return [name, str(nodes), "-", f"{wall:.1f}", str(err.stats.get("iterations", "?")),
-            "-", "-", "-", f"not converged ({err.stats.get('status', '?')})"]
+def _verdict(plan: dict[str, Any] | None) -> str:
+    if plan is None:
+        return "no plan"
+    return str(plan["validation"]["verdict"]["line"])
 
 
-def _mesh(nodes: int) -> Mesh:
-    return Mesh(max(1, math.ceil(nodes / DEGREE)), DEGREE)
+def example_lines(name: str, run: dict[str, Any], ref_wall_s: float) -> list[str]:
+    plan = run["plan"]
+    if plan is None:
+        return [f"- `{name}`: exit {run['exit']} after {run['wall_s']:.0f} s, no plan "
+                f"({' '.join(run['last_line'])})"]
+    solver = plan["solver"]
+    ref = solver.get("refinement") or {}
+    gap = solver.get("gap_to_bound")
+    meshes = " -> ".join(f"{m['mesh']} ({m['nodes']} nodes)" for m in ref.get("meshes", []))
+    change = ref.get("tf_change")
+    return [f"- `mintraj plan --example {name}`: exit {run['exit']}, **{run['wall_s']:.0f} s** "
+            f"wall ({run['wall_s'] / ref_wall_s:.0f}x the reference), t_f "
+            f"{plan['tf_s']:.4f} s" + (f" ({100 * gap:+.3f} % over the jerk-limited bound)"
+                                       if gap is not None else "")
+            + f"; meshes {meshes}"
+            + (f", t_f moved {100 * abs(change):.3f} % on the last" if change is not None
+               else ""),
+            f"  - verdict: {_verdict(plan)}"]
 
 
-def _mintraj_row(name: str, nodes: int) -> tuple[list[str], Plan | None]:
-    ex = EXAMPLES[name]
-    base = Method(mesh=_mesh(nodes), **ex.method)
-    if nodes < FINE_NODES:
-        method = _capped(base, SAFETY_S)
-    elif name in REFINED_FROM:
-        method = _capped(base, COLD_PROBE_S)
-    else:
-        method = _capped(base, FINE_SAFETY_S, FINE_ITERATIONS)
-    t0 = time.perf_counter()
-    try:
-        plan = solve(ex.build(), method)
-    except SolveError as err:
-        return _failed_row(name, nodes, time.perf_counter() - t0, err), None
-    wall = time.perf_counter() - t0
-    return _row(name, plan, wall, str(plan.solver.get("plan_from_stage"))), plan
+def tradeoff_lines(plan: dict[str, Any], bound_s: float | None) -> list[str]:
+    """One row per IPOPT stage of the plain command: cumulative solver seconds, t_f and
+    gap (build and solve of the stages; imports and validation are outside)."""
+    rows = ["| mesh | stage | cumulative s | t_f (s) | gap (%) |", "|---|---|---|---|---|"]
+    total = 0.0
+    for mesh in (plan["solver"].get("refinement") or {}).get("meshes", []):
+        for st in mesh.get("stages", []):
+            total += float(st["seconds"])
+            gap = "" if bound_s is None else f"{100 * (st['tf_s'] / bound_s - 1):+.3f}"
+            ok = "" if st["success"] else " (not converged)"
+            rows.append(f"| {mesh['mesh']} | {st['stage']}{ok} | {total:.1f} | "
+                        f"{st['tf_s']:.4f} | {gap} |")
+    return rows
 
 
-def _refined_row(name: str, nodes: int, parent: Plan) -> list[str]:
-    """``parent`` refined to ``nodes`` intervals: every element halved, joints held."""
-    ex = EXAMPLES[name]
-    method = _capped(Method(mesh=_mesh(nodes), **ex.method), FINE_SAFETY_S,
-                      FINE_ITERATIONS)
-    split = tuple(range(len(parent.segments)))
-    t0 = time.perf_counter()
-    try:
-        plan = refine(ex.build(), method, parent, split, joints="plan")
-    except SolveError as err:
-        return _failed_row(name, nodes, time.perf_counter() - t0, err)
-    wall = time.perf_counter() - t0
-    return _row(name, plan, wall, f"refined from N = {parent.node_count - 1} (its wall "
-                f"time not counted), every element halved, joints held "
-                f"({plan.solver['status']})")
+def corpus_lines() -> list[str]:
+    """The corpus (bench/corpus.py) through the real CLI, two at a time."""
+    from bench import corpus
 
-
-def rockit_solve(problem: Problem, intervals: int, smoothing: float) -> dict[str, Any]:
-    """The same HeLion problem in rockit (bench/rockit_peer.py): multiple shooting, RK4,
-    the same dynamics, pinned ends, boxes, control rates, |V|, a and J limits, guess and
-    IPOPT options; tf_s, wall_s, status, iterations and the dense validation."""
-    from bench.rockit_peer import rockit_solve as peer_solve
-
-    return peer_solve(problem, intervals, smoothing, max_wall_time_s=PEER_CAP_S)
+    with tempfile.TemporaryDirectory() as tmp:
+        table = corpus.run_corpus(out_dir=Path(tmp), jobs=2, timeout_s=CORPUS_TIMEOUT_S)
+    return table.splitlines()
 
 
 def run() -> str:
+    ref = reference()
     lines = ["## Planner", "",
-             "HeLion (planner/models/helion.py), hover to hover north at 10 m, Table 3 "
-             "bounds; paper-2 adds the control-rate, |V|, a and J limits. Mesh: "
-             f"ceil(N/{DEGREE}) LGL elements of degree {DEGREE} (N intervals, N + 1 nodes), "
-             "Galerkin, IPOPT (MUMPS), moving joints with the fixed-joint fallback, "
-             f"{ITERATIONS} IPOPT iterations per stage at most ({SAFETY_S:.0f} s of wall "
-             f"time only against a stalled host; N = {FINE_NODES}: {FINE_ITERATIONS} "
-             f"iterations, {FINE_SAFETY_S:.0f} s; paper-2's cold N = {FINE_NODES} solve, "
-             f"which does not converge, {ITERATIONS} or {COLD_PROBE_S:.0f} s, and a second "
-             f"row refines its N = {REFINED_FROM['paper-2']} plan, every element halved, "
-             "the joints held). Wall time "
-             "includes building the NLP. RK: open-loop "
-             "exact-model integration under the plan's own control polynomials (RK "
-             "cubic: under a cubic spline through the node controls, the seed's choice); "
-             "dense: "
-             "worst relative excess over all bounds at 20 points per node interval.", "",
-             "### Convergence in the node budget", "",
-             "| example | N | t_f (s) | wall (s) | iterations | RK dev (cm) | RK cubic (cm) "
-             "| dense excess (%) | joints |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    bound = EXAMPLES["paper-2"].build().kinematic_bound_s()
-    for name in ("paper-2", "paper-1"):
-        plans: dict[int, Plan | None] = {}
-        for nodes in NODE_BUDGETS:
-            row, plans[nodes] = _mintraj_row(name, nodes)
-            lines.append("| " + " | ".join(row) + " |")
-            parent = plans.get(REFINED_FROM.get(name, -1))
-            if nodes >= FINE_NODES and parent is not None:
-                lines.append("| " + " | ".join(_refined_row(name, nodes, parent)) + " |")
-    lines += ["", f"paper-2 lower bound (jerk-limited rest-to-rest, 50 m, 3.8/0.8/0.85): "
-              f"{bound:.4f} s.", "",
-              "### mintraj against rockit (same problem, guess, node budget and IPOPT "
-              "options)", ""]
-    from bench.rockit_peer import comparison, comparison_lines
-
-    lines += ["rockit (bench/rockit_peer.py): multiple shooting, one RK4 step per interval, "
-              "the same smoothed HeLion f, pinned hover ends, Table 3 boxes; controls "
-              "piecewise linear (rockit states driven by piecewise-constant rates) as "
-              "mintraj's are continuous on both examples; paper-2's rate bounds on the "
-              "rates, |V|, a = d|V|/dt and J = da/dt (division by |V| multiplied out) at "
-              "the shooting nodes, J = |V''| at the hover ends; mintraj's guess, scales, "
-              "IPOPT options, 1000 iterations and "
-              f"{PEER_CAP_S:.0f} s. Wall times include building. rockit's dense excess: every "
-              "interval re-integrated from rockit's node state under its own controls "
-              "(20 RK4 substeps), worst relative excess over all bounds at the substep "
-              "points; at nodes: the same at the shooting nodes only (what rockit "
-              "imposes). mintraj's: planner.validate, 20 points per node interval.", ""]
-    lines += comparison_lines(comparison(("paper-1", "paper-2"), PEER_CAP_S))
-    lines += ["", "Goal: ratio <= 0.5 for a t_f as good; a ratio means little where either "
-              "side did not converge."]
+             f"Reference (issue 19): rockit, multiple shooting, 60 intervals, paper-2's point "
+             f"mass, IPOPT, build included: t_f {ref['tf_s']:.4f} s, median wall "
+             f"**{ref['wall_s']:.2f} s** of three "
+             f"({', '.join(f'{w:.2f}' for w in ref['walls_s'])})."
+             f" The planner's runs are the plain command in a subprocess (imports, build, "
+             f"solve, refinement, validation), one at a time.", ""]
+    runs = {name: plain_plan(name) for name in ("paper-2", "paper-1")}
+    for name, run_ in runs.items():
+        lines += example_lines(name, run_, ref["wall_s"])
+    p2 = runs["paper-2"]["plan"]
+    if p2 is not None:
+        lines += ["", "paper-2's trade-off, gap over the bound against solver time, one "
+                  "row per IPOPT stage of the plain command (each exchange round adds "
+                  "check points where a bound was exceeded; the second mesh starts from "
+                  "the guess):", "", *tradeoff_lines(p2, PAPER_2_BOUND_S)]
+    lines += ["", "### Corpus", "", *corpus_lines()]
     return "\n".join(lines)
 
 

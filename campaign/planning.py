@@ -87,8 +87,8 @@ def _example(name: str, overrides: dict[str, Any]) -> tuple[Any, Any]:
         raise PlanningInputError(f"method: unknown key {unknown[0]!r} for an example; "
                                  f"expected some of {', '.join(EXAMPLE_METHOD_KEYS)}")
     ex = example(name)
-    method = Method(mesh=ex.mesh, **ex.method)
-    mesh = method.mesh
+    method = Method(mesh=ex.mesh, **ex.method)  # a campaign pins the example's mesh
+    mesh = method.mesh or ex.mesh
     if "segments" in overrides or "degree" in overrides:
         try:
             mesh = Mesh(int(overrides.get("segments", mesh.segments)),

@@ -25,7 +25,8 @@ class Example:
     name: str
     description: str
     build: Callable[[], Problem]
-    mesh: Mesh               # what `mintraj plan --example` uses by default
+    mesh: Mesh               # the mesh tests and campaigns pin; `mintraj plan --example`
+    #                          picks its own and refines it (planner/solve.py)
     paper_nodes: int         # the seed's polynomial order N
     method: dict[str, Any] = field(default_factory=dict)  # Method overrides
 

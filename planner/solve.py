@@ -109,7 +109,11 @@ def _mesh_record(plan: Plan) -> dict[str, Any]:
             "tf_s": plan.tf_s, "iterations": s["iterations"], "wall_time_s": s["wall_time_s"],
             "exchange_rounds": s.get("exchange_rounds", 0),
             "check_points": s.get("check_points", 0),
-            "dense_max_excess": s.get("dense_max_excess")}
+            "dense_max_excess": s.get("dense_max_excess"),
+            # each IPOPT run: its t_f and seconds (build + solve), for the trade-off
+            "stages": [{"stage": st["stage"], "success": st["success"], "tf_s": st["tf_s"],
+                        "seconds": st.get("build_s", 0.0) + st.get("solve_s", 0.0)}
+                       for st in s.get("stages", [])]}
 
 
 def _with_refinement(plan: Plan, history: list[dict[str, Any]], change: float | None,

@@ -50,8 +50,8 @@ def test_encode_is_decode_inverted_at_an_optimum(lifted_plan):
 
 
 def test_refining_the_ends_converges_warm_with_the_joints_held(lifted_plan, tmp_path):
-    plan = refine(point_mass_problem(), Method(mesh=FINER_ENDS, end_jerk_lifted=True, dense_points=5),
-                  lifted_plan, END_SPLIT)
+    method = Method(mesh=FINER_ENDS, end_jerk_lifted=True, dense_points=5)
+    plan = refine(point_mass_problem(), method, lifted_plan, END_SPLIT)
     assert plan.solver["success"] and plan.solver["iterations"] < 200
     assert len(plan.segments) == 14 and plan.node_count == 83
     assert plan.solver["refined_from"] == {"segments": 12, "split": [0, 11],
