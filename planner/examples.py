@@ -61,7 +61,11 @@ EXAMPLES: dict[str, Example] = {
     # RK deviation on 20 x 5, 20 cm on 16 x 5 (README, Planner)
     "paper-1": Example("paper-1", "70 m north, Table 3 bounds only", paper_1, Mesh(16, 5), 80,
                        {"moving_mesh": False, "continuous_controls": True,
-                        "align_joints": False, "c1_states": RIGID_BODY_C1}),
+                        "align_joints": False, "c1_states": RIGID_BODY_C1,
+                        # its bang-bang controls need rows between the nodes from the
+                        # start: with the nodes' alone the C0 and C1 passes on 16 x 5 ran
+                        # 2796 iterations without converging (2026-12-22)
+                        "dense_points": 5}),
     # paper-2 prices the joints' position-derivative jumps (README, Planner): 0.007 % of
     # t_f for a path that does not zig-zag; on paper-1's bang-bang controls IPOPT did not
     # converge with it
