@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -28,9 +29,13 @@ TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_ra
             "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method",
             "clearance_m", "tf_max_s"}
 OBSTACLE_KEYS = {"type", "radius_m", "centre_ned_m", "centre_ne_m", "clearance_m"}
-METHOD_KEYS = {"segments", "degree", "degrees", "transcription", "solver", "smoothing_m_s",
-               "dense_points", "max_iterations", "tolerance", "kink_weight", "c1_states",
-               "moving_mesh", "end_jerk_lifted", "c1_controls", "node_speed_rows"}
+# every Method field is a method key (parsed by its type, below), but the mesh, which
+# is segments and degree or degrees, the tolerances, which are their own keys, and
+# verbose, which is the command line's
+METHOD_KEYS = ({f.name for f in fields(Method)} - {"mesh", "tolerances", "verbose"}) | {
+    "segments", "degree", "degrees", "dense_tolerance", "rk_tolerance_m", "tf_tolerance"}
+TOLERANCE_KEYS = {"dense_tolerance": "dense_excess", "rk_tolerance_m": "rk_m",
+                  "tf_tolerance": "tf_change"}
 
 
 def _model(name: Any) -> Any:
@@ -144,30 +149,39 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     if unknown:
         raise PlanningInputError(f"unknown method key(s) {', '.join(sorted(unknown))}; "
                                  f"expected some of {', '.join(sorted(METHOD_KEYS))}")
-    kwargs: dict[str, Any] = {}
-    for key in ("transcription", "solver"):
-        if key in method_data:
-            kwargs[key] = str(method_data[key])
-    for key in ("smoothing_m_s", "tolerance", "kink_weight"):
-        if key in method_data:
-            kwargs[key] = _number(f"method.{key}", method_data[key])
-    for key in ("dense_points", "max_iterations"):
-        if key in method_data:
-            kwargs[key] = int(_number(f"method.{key}", method_data[key]) or 0)
-    for key in ("moving_mesh", "end_jerk_lifted", "c1_controls", "node_speed_rows"):
-        if key in method_data:
-            flag = method_data[key]
-            if not isinstance(flag, bool):
-                raise PlanningInputError(f"method.{key}: expected true or false, "
-                                         f"got {flag!r}")
-            kwargs[key] = flag
-    if "c1_states" in method_data:
-        names = method_data["c1_states"]
-        if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
-            raise PlanningInputError(f"method.c1_states: expected a list of state names, "
-                                     f"got {names!r}")
-        kwargs["c1_states"] = tuple(names)
-    return problem, Method(mesh=_mesh(method_data), **kwargs)
+    kwargs = {f.name: _method_value(f.name, str(f.type), method_data[f.name])
+              for f in fields(Method) if f.name in method_data}
+    tolerances = {TOLERANCE_KEYS[k]: float(_number(f"method.{k}", v) or 0.0)
+                  for k, v in method_data.items() if k in TOLERANCE_KEYS}
+    if tolerances:
+        from planner.verdict import Tolerances
+
+        kwargs["tolerances"] = Tolerances(**tolerances)
+    mesh = _mesh(method_data) if ({"segments", "degree", "degrees"} & set(method_data)) else None
+    return problem, Method(mesh=mesh, **kwargs)
+
+
+def _method_value(key: str, kind: str, value: Any) -> Any:
+    """A method key's value, checked against its Method field's type."""
+    if kind == "bool" or kind == "bool | None":
+        if not isinstance(value, bool):
+            raise PlanningInputError(f"method.{key}: expected true or false, got {value!r}")
+        return value
+    if kind == "int":
+        number = _number(f"method.{key}", value)
+        if number is None or number != int(number):
+            raise PlanningInputError(f"method.{key}: expected a whole number, got {value!r}")
+        return int(number)
+    if kind in ("float", "float | None"):
+        return _number(f"method.{key}", value)
+    if kind.startswith("tuple[str"):
+        if not (isinstance(value, list) and all(isinstance(n, str) for n in value)):
+            raise PlanningInputError(f"method.{key}: expected a list of state names, "
+                                     f"got {value!r}")
+        return tuple(value)
+    if not isinstance(value, str):  # a Literal of names (transcription, solver)
+        raise PlanningInputError(f"method.{key}: expected a name, got {value!r}")
+    return value
 
 
 def _mesh(method_data: dict[str, Any]) -> Mesh:
