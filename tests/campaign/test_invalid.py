@@ -12,7 +12,8 @@ import pytest
 from tests.campaign.conftest import campaign_file, rows, run_mintraj
 
 # Solved (IPOPT converges in about 20 iterations), but on 2 elements without dense bound
-# rows its acceleration exceeds 0.8 m/s^2 by about 9 % between the nodes.
+# rows (and no bound exchange to add them) its acceleration exceeds 0.8 m/s^2 by about
+# 9 % between the nodes.
 COARSE = """
 [[plans]]
 name = "coarse"
@@ -20,7 +21,7 @@ model = "point-mass"
 start_ned_m = [0.0, 0.0, -5.0]
 displacements_ned_m = [[12.0, 0.0, 0.0]]
 limits = ["brisk"]
-method = { segments = 2, degree = 5, dense_points = 0 }
+method = { segments = 2, degree = 5, dense_points = 0, exchange_rounds = 0 }
 """
 
 

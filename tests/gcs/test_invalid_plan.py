@@ -15,7 +15,7 @@ import pytest
 from gcs.clock import Clock
 from gcs.link import Link, LinkConfig
 from gcs.telemetry import VehicleStatus
-from mavio.protocol import MASK_TRAJECTORY, MavAutopilot
+from mavio.protocol import MASK_TRAJECTORY, MavAutopilot, MavCmd
 from mintraj.cli import main
 from planner.verdict import INVALID_PLAN_EXIT
 from tests.conftest import SUBPROCESS_ENV
@@ -97,7 +97,7 @@ def test_accept_invalid_flies_it_with_one_warning_line(capsys):
         f"mintraj upload: warning: {plan} failed validation (its validation, judged now: "
         "the file has no verdict): INVALID (dense): dense: a exceeded by 8.86 % (> 1 %); "
         "RK 0.0 cm; flying it anyway (--accept-invalid)"], out.err
-    assert tap.to_vehicle_commands(400), "never armed"  # MAV_CMD_COMPONENT_ARM_DISARM
+    assert tap.to_vehicle_commands(MavCmd.COMPONENT_ARM_DISARM), "never armed"
     plan_setpoints = [d for _, d in tap.arrivals("SET_POSITION_TARGET_LOCAL_NED")
                       if int.from_bytes(d[58:60], "little") == int(MASK_TRAJECTORY)]
     assert len(plan_setpoints) >= 9.0 * 50 * 0.9  # t_f 9.09 s at 50 Hz
