@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from planner.models.base import FloatArray, VehicleModel
+from planner.models.base import FloatArray, VehicleModel, velocity_names
 from planner.verdict import Tolerances
 
 Interval = tuple[float, float]
@@ -255,8 +255,7 @@ class Problem:
     @property
     def velocity_names(self) -> tuple[str, str, str]:
         """The three velocity states whose norm is |V| (body u, v, w for HeLion)."""
-        names = getattr(self.model, "velocity_names", ("u", "v", "w"))
-        return (names[0], names[1], names[2])
+        return velocity_names(self.model)
 
     def margin_m(self, obstacle: Obstacle) -> float:
         """The clearance margin an obstacle is kept at (its own, else the problem's)."""

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from planner import kinematics
-from planner.models.base import FloatArray
+from planner.models.base import FloatArray, ImplicitModel
 from planner.plan import Plan, json_safe
 from planner.problem import Method, PlanningInputError, Problem
 from planner.stages import not_converged, package, solver_info, solver_options, stage_report
@@ -72,10 +72,10 @@ def warm_start(tr: Transcription, plan: Plan) -> FloatArray:
         inside = np.clip(t, starts[k] + 1e-9 * h, starts[k] + (1.0 - 1e-9) * h)
         U[:, mm.element_rows(k)] = plan.controls_at(inside).T
     Z = np.zeros((nz, nr))
-    if nz:
+    if nz and isinstance(model, ImplicitModel):
         wind = np.asarray(tr.problem.wind_ned_m_s, dtype=float)
         for r in range(nr):
-            Z[:, r] = np.asarray(model.inflow(  # type: ignore[attr-defined]
+            Z[:, r] = np.asarray(model.inflow(
                 X[:, mm.row_node[r]], U[:, r], wind, tr.method.smoothing_m_s)).reshape(-1)
     return tr.encode(X, U, Z, durations)
 

@@ -46,8 +46,8 @@ import casadi as ca
 import numpy as np
 
 from planner import kinematics, lgl
-from planner.models.base import FloatArray
-from planner.problem import Method, PlanningInputError, Problem
+from planner.models.base import FloatArray, ImplicitModel
+from planner.problem import Method, PlanningInputError, Problem, Sphere
 
 GRAVITY_M_S2 = 9.781
 OBSTACLE_POINTS = 15  # obstacle clearance check points per node interval
@@ -203,12 +203,13 @@ def guess_path(problem: Problem) -> tuple[FloatArray, list[str]]:
     sides: list[str] = []
     for ob in problem.obstacles:
         reach = ob.radius_m + problem.margin_m(ob)
-        centre = np.array(ob.centre_ned_m if hasattr(ob, "centre_ned_m")
+        sphere = isinstance(ob, Sphere)
+        centre = np.array(ob.centre_ned_m if isinstance(ob, Sphere)
                           else (*ob.centre_ne_m, float(p0[2])))
         t_c = float(np.clip((centre - p0) @ along, 0.0, length))
         closest = p0 + t_c * along
         gap = centre - closest
-        if not hasattr(ob, "centre_ned_m"):
+        if not sphere:
             gap[2] = 0.0
         if float(np.linalg.norm(gap)) >= reach:
             sides.append("clear of the line")
@@ -397,8 +398,7 @@ class Transcription:
         nx, nu = len(model.state_names), len(model.control_names)
         nn = mm.node_fraction.size
         nr = mm.row_node.size
-        implicit = hasattr(model, "f_implicit")
-        nz = len(getattr(model, "algebraic_names", ())) if implicit else 0
+        nz = len(model.algebraic_names) if isinstance(model, ImplicitModel) else 0
         kin = any(v is not None for v in (problem.speed_max_m_s, problem.accel_max_m_s2,
                                            problem.jerk_max_m_s3))
         self.kinematic = kin
@@ -409,12 +409,12 @@ class Transcription:
 
         # ---- dynamics function at one node (SX), mapped over the nodes
         xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-        if nz:
+        if nz and isinstance(model, ImplicitModel):
             zs = ca.SX.sym("z", nz)
-            fdot, res = model.f_implicit(xs, us, zs, wind, eps)  # type: ignore[attr-defined]
+            fdot, res = model.f_implicit(xs, us, zs, wind, eps)
             node_fun = ca.Function("node", [xs, us, zs], [fdot, res])
             z_guess = np.column_stack([
-                np.asarray(model.inflow(guess.states[:, mm.row_node[r]],  # type: ignore[attr-defined]
+                np.asarray(model.inflow(guess.states[:, mm.row_node[r]],
                                         guess.controls[:, r], wind, eps)).reshape(-1)
                 for r in range(nr)])
         else:

@@ -37,7 +37,8 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
 from planner import lgl
-from planner.models.base import FloatArray
+from planner.models.base import FloatArray, NumericModel
+from planner.models.base import velocity_names as model_velocity_names
 from planner.plan import Plan
 
 POINTS_PER_INTERVAL = 20
@@ -83,7 +84,7 @@ def _integrate(plan: Plan, model: Any, spline: Any, rtol: float,
                atol: float) -> dict[str, Any]:
     wind = _wind(plan)
     seg_k = [0]
-    if hasattr(model, "f_numeric"):
+    if isinstance(model, NumericModel):
         def rhs(t: float, x: FloatArray) -> FloatArray:
             return np.asarray(model.f_numeric(x, spline(seg_k[0], t), wind))
     else:
@@ -336,7 +337,7 @@ def excess_at_samples(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL
             out[f"d({name})/dt"] = excess_each(U[1][:, plan.control_names.index(name)], lo, hi)
     if velocity_names is None:
         model = model_for(plan.model)
-        velocity_names = getattr(model, "velocity_names", ("u", "v", "w"))
+        velocity_names = model_velocity_names(model)
     if all(n in plan.state_names for n in velocity_names):
         idx = [plan.state_names.index(n) for n in velocity_names]
         speed, accel, jerk = speed_derivatives(X[0][:, idx], X[1][:, idx], X[2][:, idx])
@@ -396,14 +397,14 @@ def validate_plan(plan: Plan, model: Any = None,
         result["rk_max_position_deviation_m"] = None
         result["rk_status"] = f"no model {plan.model!r} in mintraj to integrate"
     dense = dense_check(plan, points_per_interval,
-                        getattr(model, "velocity_names", None) if model is not None else None)
+                        model_velocity_names(model) if model is not None else None)
     result["dense_excess"] = dense
     result["dense_max_excess"] = max(dense.values(), default=0.0)
     result["clearances"] = clearances(plan)
     result["dense_points_per_interval"] = points_per_interval
     if model is not None:
         result["model_kinematics"] = model_kinematics(plan, model, points_per_interval)
-        slack = limit_slack(plan, tuple(getattr(model, "velocity_names", ("u", "v", "w"))),
+        slack = limit_slack(plan, model_velocity_names(model),
                             points_per_interval)
         if slack is not None:
             result["limit_slack"] = slack

@@ -56,3 +56,33 @@ class VehicleModel(Protocol):
     def default_bounds(self) -> Bounds:
         """The model's physical bounds (for HeLion: the seed's Table 3)."""
         ...
+
+
+@runtime_checkable
+class ImplicitModel(Protocol):
+    """A model whose optimizer form carries algebraic unknowns z (HeLion's induced
+    velocities): ``f_implicit`` gives (dx/dt, residual(z) = 0); ``inflow`` solves z."""
+
+    algebraic_names: tuple[str, ...]
+
+    def f_implicit(self, x: Any, u: Any, z: Any, wind_ned_m_s: Any,
+                   smoothing: float) -> tuple[Any, Any]:
+        ...
+
+    def inflow(self, x: Any, u: Any, wind_ned_m_s: Any, smoothing: float) -> Any:
+        ...
+
+
+@runtime_checkable
+class NumericModel(Protocol):
+    """A model with a fast numpy right-hand side for integration (the exact model)."""
+
+    def f_numeric(self, x: FloatArray, u: FloatArray, wind_ned_m_s: Any) -> FloatArray:
+        ...
+
+
+def velocity_names(model: Any) -> tuple[str, str, str]:
+    """The three states whose norm is |V|: the model's ``velocity_names`` (NED vx, vy, vz
+    for the point mass), else HeLion's body u, v, w."""
+    names = tuple(getattr(model, "velocity_names", ("u", "v", "w")))
+    return (names[0], names[1], names[2])
