@@ -46,28 +46,6 @@ def register(sub: Any) -> None:
                       help="with --refine: hold the joints at the plan's (default) or at "
                            "the jerk switches of the jerk-limited bound, or let them move "
                            "from the plan's (free)")
-    plan.add_argument("--end-jerk-lifted", action="store_true",
-                      help="V'' at the hover ends as unknowns (lets finer end elements "
-                           "converge; README, Planner, \"Finer ends\")")
-    plan.add_argument("--c1-controls", action="store_true",
-                      help="control slopes continuous at element joints too (so the "
-                           "model's jerk does not jump there; README, Planner)")
-    plan.add_argument("--node-speed-rows", action="store_true",
-                      help="bound the velocity polynomials' a and J at the element nodes "
-                           "too, not only between them (README, Planner)")
-    plan.add_argument("--max-iterations", type=int, metavar="N",
-                      help="solver iteration limit (default 1000)")
-    plan.add_argument("--dense-points", type=int, metavar="K",
-                      help="bound-check rows at K points inside every node interval from "
-                           "the start (default 0: only where the bound exchange finds "
-                           "a bound exceeded)")
-    plan.add_argument("--exchange-rounds", type=int, metavar="N",
-                      help="re-solves that add check points where a bound is exceeded "
-                           "(default 6)")
-    plan.add_argument("--max-meshes", type=int, metavar="N",
-                      help="meshes the self-refinement may try (default 4)")
-    plan.add_argument("--max-wall-time-s", type=float, metavar="S",
-                      help="IPOPT gives up (not converged) on a stage after S seconds")
     plan.add_argument("--dense-tolerance", type=float, metavar="X",
                       help="a valid plan exceeds no bound by more than X (relative, "
                            "default 0.01)")
@@ -79,8 +57,7 @@ def register(sub: Any) -> None:
     plan.add_argument("--accept-invalid", action="store_true",
                       help="write a plan that fails validation anyway (marked so; still "
                            "exit 4)")
-    plan.add_argument("--transcription", choices=("galerkin", "collocation"))
-    plan.add_argument("--solver", choices=("ipopt", "sqp"))
+    add_method_options(plan)
     plan.add_argument("--quiet", action="store_true", help="no progress lines")
     plan.add_argument("--verbose", action="store_true", help="IPOPT's own iteration table")
     plan.add_argument("--out", required=True, help="plan file to write (JSON)")
@@ -89,6 +66,55 @@ def register(sub: Any) -> None:
     val.add_argument("plan", help="plan file")
     val.add_argument("--json", action="store_true", help="print one JSON object")
     val.set_defaults(handler=_validate)
+
+
+def add_method_options(parser: Any) -> None:
+    """One option per Method field that says how it is used (planner.problem._opt)."""
+    import typing
+    from dataclasses import fields
+
+    from planner.problem import Method
+
+    for f in fields(Method):
+        if "cli" not in f.metadata:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        kind = str(f.type)
+        default = f.default
+        shown = f"{f.metadata['cli']} (default {default!r})"
+        if kind == "bool":
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=None,
+                                help=shown)
+        elif kind.startswith("Literal"):
+            choices = typing.get_args(typing.get_type_hints(Method)[f.name])
+            parser.add_argument(flag, choices=choices, default=None, help=shown)
+        elif kind.startswith("tuple[str"):
+            parser.add_argument(flag, default=None, metavar="A,B", help=shown,
+                                type=lambda text: tuple(n.strip() for n in text.split(",")
+                                                        if n.strip()))
+        else:
+            parser.add_argument(flag, type=int if kind == "int" else float, default=None,
+                                metavar="N" if kind == "int" else "X", help=shown)
+
+
+def method_changes(args: argparse.Namespace, method: Any) -> dict[str, Any]:
+    """The Method fields the command line set, each checked by Method itself (one line
+    naming the option when it is refused)."""
+    from dataclasses import fields
+
+    from planner.problem import PlanningInputError
+
+    changes: dict[str, Any] = {}
+    for f in fields(method):
+        value = getattr(args, f.name, None) if "cli" in f.metadata else None
+        if value is None:
+            continue
+        try:
+            replace(method, **{f.name: value})
+        except PlanningInputError as err:
+            raise PlannerCliError(f"--{f.name.replace('_', '-')}: {err}") from None
+        changes[f.name] = value
+    return changes
 
 
 def hp_mesh_arg(text: str) -> Any:
@@ -122,18 +148,8 @@ def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
         mesh = method.mesh  # the problem file's, or None: self-refined
     else:
         mesh = _uniform_mesh(args, method)
-    changes: dict[str, Any] = {"mesh": mesh, "verbose": bool(args.verbose)}
-    for flag, key in (("exchange_rounds", "exchange_rounds"), ("max_meshes", "max_meshes")):
-        value = getattr(args, flag)
-        if value is not None:
-            if value < (0 if key == "exchange_rounds" else 1):
-                raise PlannerCliError(f"--{flag.replace('_', '-')} must be >= "
-                                      f"{0 if key == 'exchange_rounds' else 1}, got {value}")
-            changes[key] = value
-    if args.max_wall_time_s is not None:
-        if not args.max_wall_time_s > 0:
-            raise PlannerCliError(f"--max-wall-time-s must be > 0, got {args.max_wall_time_s}")
-        changes["max_wall_time_s"] = args.max_wall_time_s
+    changes: dict[str, Any] = {"mesh": mesh, "verbose": bool(args.verbose),
+                               **method_changes(args, method)}
     tol: dict[str, float] = {}
     for flag, key in (("dense_tolerance", "dense_excess"), ("rk_tolerance_m", "rk_m"),
                       ("tf_tolerance", "tf_change")):
@@ -143,26 +159,7 @@ def _method_from_args(args: argparse.Namespace, method: Any) -> Any:
                 raise PlannerCliError(f"--{flag.replace('_', '-')} must be > 0, got {value}")
             tol[key] = value
     if tol:
-        changes["tolerances"] = replace(method.tolerances, **tol) if method.tolerances \
-            else Tolerances(**tol)
-    if args.dense_points is not None:
-        if args.dense_points < 0:
-            raise PlannerCliError(f"--dense-points must be >= 0, got {args.dense_points}")
-        changes["dense_points"] = args.dense_points
-    if args.transcription:
-        changes["transcription"] = args.transcription
-    if args.solver:
-        changes["solver"] = args.solver
-    if args.end_jerk_lifted:
-        changes["end_jerk_lifted"] = True
-    if args.c1_controls:
-        changes["c1_controls"] = True
-    if args.node_speed_rows:
-        changes["node_speed_rows"] = True
-    if args.max_iterations is not None:
-        if args.max_iterations < 1:
-            raise PlannerCliError(f"--max-iterations must be >= 1, got {args.max_iterations}")
-        changes["max_iterations"] = args.max_iterations
+        changes["tolerances"] = replace(method.tolerances or Tolerances(), **tol)
     return replace(method, **changes)
 
 

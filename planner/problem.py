@@ -155,6 +155,11 @@ class Mesh:
                 f">= 2, the largest equal to degree {self.degree} (use Mesh.of_degrees)")
 
 
+def _opt(default: Any, help_text: str) -> Any:
+    """A Method field that is also a command-line option and a problem-file key."""
+    return field(default=default, metadata={"cli": help_text})
+
+
 @dataclass(frozen=True)
 class Method:
     """How to transcribe and solve. Defaults are what ``mintraj plan`` uses."""
@@ -163,39 +168,41 @@ class Method:
     #                                    problem and refines it to the tolerances; given:
     #                                    solved on that mesh only (pinned)
     tolerances: Tolerances = field(default_factory=Tolerances)  # what a valid plan meets
-    transcription: Literal["galerkin", "collocation"] = "galerkin"
-    solver: Literal["ipopt", "sqp"] = "ipopt"
-    smoothing_m_s: float = 0.02        # width of the model's smooth stand-ins
-    dense_points: int = 0              # bound-check points per node interval in every
-    #                                    element from the start (the exchange adds more
-    #                                    where a bound is exceeded)
-    exchange_rounds: int = 6           # re-solves adding check points where exceeded
-    exchange_threshold: float = 0.005  # add a check point where a bound is exceeded by
-    #                                    more than this (relative)
-    max_meshes: int = 4                # meshes the self-refinement may try
-    max_nodes: int = 200               # ... and the most nodes one of them may have
-    moving_mesh: bool = True           # element durations are unknowns (joints find the
-    #                                    switches of a bang-bang jerk)
-    align_joints: bool = True          # start the joints at the guess's jerk switches
+    # Every field with a ``cli`` help is an option of `mintraj plan` (--name-with-dashes,
+    # planner/cli.py) and a key of a problem file's [method] (planner/problem_file.py):
+    # a new option is one field here.
+    transcription: Literal["galerkin", "collocation"] = _opt(
+        "galerkin", "the seed's continuous Galerkin form, or plain LGL collocation")
+    solver: Literal["ipopt", "sqp"] = _opt("ipopt", "IPOPT, or CasADi's SQP (does not "
+                                                    "converge here: docs/planner.md)")
+    smoothing_m_s: float = _opt(0.02, "width of the model's smooth stand-ins")
+    dense_points: int = _opt(0, "check points per node interval in every element from the "
+                                "start (the bound exchange adds more where a bound is "
+                                "exceeded)")
+    exchange_rounds: int = _opt(6, "re-solves that add check points where a bound is "
+                                   "exceeded")
+    exchange_threshold: float = _opt(0.005, "add check points where a bound is exceeded by "
+                                            "more than this (relative)")
+    max_meshes: int = _opt(4, "meshes the self-refinement may try")
+    max_nodes: int = _opt(200, "the most nodes a refined mesh may have")
+    moving_mesh: bool = _opt(True, "element durations are unknowns (joints find the "
+                                   "switches of a bang-bang jerk)")
+    align_joints: bool = _opt(True, "start the joints at the guess's jerk switches")
     continuous_controls: bool | None = None  # None: continuous iff control rates bounded
-    kink_weight: float = 0.0           # objective price per (m/s)^2 of position-derivative
-    #                                    jump at element joints (Galerkin; see README)
-    c1_states: tuple[str, ...] = ()    # Galerkin: states whose time derivative is also
-    #                                    continuous at element joints (the velocities'
-    #                                    always is); two passes, the second warm from
-    #                                    the first (README, Planner)
-    c1_controls: bool = False          # Galerkin, continuous controls: their slopes
-    #                                    continuous at joints too, so that the model's
-    #                                    jerk, which takes (df/du) u', does not jump there
-    #                                    (rows in the second pass, as c1_states')
-    node_speed_rows: bool = False      # the velocity polynomials' a and J bounded at
-    #                                    the element nodes too, not only between them
-    end_jerk_lifted: bool = False      # V'' at the hover ends as variables (linear rows
-    #                                    and |Y| <= J_max): finer end elements converge
-    #                                    (README, Planner, "Finer ends")
-    max_iterations: int = 1000
-    max_wall_time_s: float | None = None  # IPOPT stops (not converged) after this
-    tolerance: float = 1e-8
+    kink_weight: float = _opt(0.0, "objective price per (m/s)^2 of position-derivative "
+                                   "jump at element joints (Galerkin)")
+    c1_states: tuple[str, ...] = _opt((), "states whose time derivative is also continuous "
+                                          "at element joints (comma-separated; two passes)")
+    c1_controls: bool = _opt(False, "control slopes continuous at joints too (needs "
+                                    "continuous controls: control-rate bounds)")
+    node_speed_rows: bool = _opt(False, "bound the velocity polynomials' a and J at the "
+                                        "element nodes too")
+    end_jerk_lifted: bool = _opt(False, "V'' at the hover ends as unknowns (lets finer end "
+                                        "elements converge)")
+    max_iterations: int = _opt(1000, "IPOPT iterations per stage")
+    max_wall_time_s: float | None = _opt(None, "IPOPT gives up (not converged) on a stage "
+                                               "after this many seconds")
+    tolerance: float = _opt(1e-8, "IPOPT's tolerance")
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -216,6 +223,12 @@ class Method:
         for key in ("max_meshes", "max_nodes", "max_iterations"):
             if getattr(self, key) < 1:
                 raise PlanningInputError(f"{key} must be >= 1, got {getattr(self, key)}")
+        for key in ("tolerance", "max_wall_time_s"):
+            value = getattr(self, key)
+            if value is not None and not (value > 0 and math.isfinite(value)):
+                raise PlanningInputError(f"{key} must be > 0, got {value}")
+        if not (self.kink_weight >= 0 and math.isfinite(self.kink_weight)):
+            raise PlanningInputError(f"kink_weight must be >= 0, got {self.kink_weight}")
         if not self.exchange_threshold > 0:
             raise PlanningInputError(f"exchange_threshold must be > 0, got "
                                      f"{self.exchange_threshold}")

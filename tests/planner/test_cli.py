@@ -57,13 +57,13 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     (["--problem", "{dir}/hop.toml", "--degrees", "7,x,7"], "comma-separated degrees or KxD"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,0x5,7"], "comma-separated degrees or KxD"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,x5,7"], "comma-separated degrees or KxD"),
-    (["--problem", "{dir}/hop.toml", "--max-iterations", "0"], "--max-iterations must be >= 1"),
+    (["--problem", "{dir}/hop.toml", "--max-iterations", "0"], "--max-iterations: max_iterations must be >= 1"),
     (["--problem", "{dir}/lifted_not_a_bool.toml"],
      "method.end_jerk_lifted: expected true or false"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,1,7"], "must be >= 2"),
     (["--problem", "{dir}/hop.toml", "--degrees", "7,7", "--segments", "2"],
      "--degrees gives the whole mesh"),
-    (["--problem", "{dir}/hop.toml", "--dense-points", "-1"], "--dense-points must be >= 0"),
+    (["--problem", "{dir}/hop.toml", "--dense-points", "-1"], "--dense-points: dense_points must be >= 0"),
     (["--problem", "{dir}/degrees_not_a_list.toml"], "method.degrees: expected a list"),
     (["--problem", "{dir}/degrees_and_segments.toml"], "not both"),
     (["--problem", "{dir}/segments_not_a_number.toml"], "method.segments: expected a number"),
@@ -76,10 +76,14 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     (["--problem", "{dir}/hop.toml", "--segments", "0"], "--segments must be a positive"),
     (["--problem", "{dir}/hop.toml", "--degree", "0"], "--degree must be a positive"),
     (["--problem", "{dir}/hop.toml", "--nodes", "-3"], "--nodes must be a positive"),
-    (["--problem", "{dir}/hop.toml", "--max-meshes", "0"], "--max-meshes must be >= 1"),
+    (["--problem", "{dir}/hop.toml", "--max-meshes", "0"], "--max-meshes: max_meshes must be >= 1"),
     (["--problem", "{dir}/hop.toml", "--exchange-rounds", "-1"],
-     "--exchange-rounds must be >= 0"),
+     "--exchange-rounds: exchange_rounds must be >= 0"),
     (["--problem", "{dir}/hop.toml", "--tf-tolerance", "0"], "--tf-tolerance must be > 0"),
+    (["--problem", "{dir}/hop.toml", "--kink-weight", "-1"],
+     "--kink-weight: kink_weight must be >= 0"),
+    (["--problem", "{dir}/hop.toml", "--max-wall-time-s", "0"],
+     "--max-wall-time-s: max_wall_time_s must be > 0"),
     (["--problem", "{dir}/obstacle_key.toml"], "obstacles[0]: unknown key(s) centre"),
     (["--problem", "{dir}/negative_margin.toml"], "clearance_m must be >= 0"),
     (["--problem", "{dir}/start_in_margin.toml"], "clearance margin"),
@@ -218,3 +222,28 @@ def test_ctrl_c_during_a_solve_exits_130_at_once_and_writes_no_plan(tmp_path):
         proc.wait()
     assert code == 130 and took < 5.0, (code, took)
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_every_method_option_is_a_command_line_option_and_a_problem_file_key():
+    # one place: a Method field with a `cli` help (planner.problem._opt)
+    import argparse
+    from dataclasses import fields
+
+    from planner.cli import add_method_options
+    from planner.problem import Method
+    from planner.problem_file import METHOD_KEYS, problem_from_dict
+
+    parser = argparse.ArgumentParser()
+    add_method_options(parser)
+    flags = {a.dest for a in parser._actions}
+    options = [f.name for f in fields(Method) if "cli" in f.metadata]
+    assert len(options) >= 15 and set(options) <= flags and set(options) <= METHOD_KEYS
+    args = parser.parse_args(["--no-moving-mesh", "--c1-states", "px,py", "--max-nodes", "90",
+                              "--exchange-threshold", "0.003"])
+    assert (args.moving_mesh, args.c1_states, args.max_nodes) == (False, ("px", "py"), 90)
+    _, method = problem_from_dict({"model": "point-mass", "start_ned_m": [0, 0, -5],
+                                   "goal_ned_m": [5, 0, -5],
+                                   "method": {"max_nodes": 90, "exchange_threshold": 0.003,
+                                              "moving_mesh": False, "c1_states": ["px"]}})
+    assert (method.max_nodes, method.exchange_threshold, method.moving_mesh,
+            method.c1_states, method.mesh) == (90, 0.003, False, ("px",), None)
