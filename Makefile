@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 export OMP_NUM_THREADS ?= 1
 export MAVLINK20 := 1
 
-.PHONY: demo test lint bench clean venv
+.PHONY: demo test test-fast lint bench clean venv
 
 venv: $(STAMP)
 
@@ -55,6 +55,11 @@ test: lint
 	rm -rf $$shared; \
 	echo "make test: real-time tests exit $$realtime, offline tests exit $$offline, plan flights exit $$flights"; \
 	test "$$offline" -eq 0 && test "$$realtime" -eq 0 && test "$$flights" -eq 0
+
+# The developers' loop: lint and the offline tests but the slowest files
+# (tests/conftest.py's SLOWEST_OFFLINE), on $(TEST_WORKERS) workers; a few minutes.
+test-fast: lint
+	MINTRAJ_TEST_FAST=1 $(PYTEST) -n $(TEST_WORKERS) -m 'not realtime' tests
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

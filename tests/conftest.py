@@ -45,7 +45,7 @@ SLOWEST_OFFLINE = ("tests/planner/test_examples.py", "tests/planner/test_transcr
                    "tests/planner/test_example_paper1.py", "tests/planner/test_obstacles.py",
                    "tests/test_rockit_peer.py", "tests/planner/test_cli.py",
                    "tests/planner/test_helion.py", "tests/campaign/test_campaign.py",
-                   "tests/campaign/test_faults.py")
+                   "tests/campaign/test_faults.py", "tests/planner/test_refinement.py")
 # A real-time test that fails while the host itself was disturbed (tests/hostwatch.py:
 # a stalled wake-up or the hypervisor taking CPU) gets up to this many more attempts; on
 # a quiet host, or after the last attempt, its failure stands.
@@ -55,6 +55,7 @@ PLAN_WAIT_S = 900.0  # another worker's paper-2 solve (600 s subprocess timeout)
 # `make test` points its three pytest runs here, so that the paper-2 plan the offline run
 # solves is the one the plan flights fly.
 SHARED_ENV = "MINTRAJ_TEST_SHARED"
+FAST_ENV = "MINTRAJ_TEST_FAST"  # set by `make test-fast`
 
 
 def _host_was_disturbed(item: pytest.Item) -> Callable[[], bool]:
@@ -88,6 +89,13 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         return (1, 1 if "paper2_plan_path" in item.fixturenames else 0)
 
     items.sort(key=rank)
+    if os.environ.get(FAST_ENV):
+        # `make test-fast`: the offline tests but the slowest files (the developers'
+        # loop; `make test` runs everything)
+        slow = [item for item in items if rel_path[id(item)] in SLOWEST_OFFLINE]
+        if slow:
+            config.hook.pytest_deselected(items=slow)
+            items[:] = [item for item in items if rel_path[id(item)] not in SLOWEST_OFFLINE]
 
 
 # `make test` sets this to "idle" for the offline run: SCHED_IDLE (Linux), inherited by
