@@ -93,12 +93,23 @@ def tradeoff_lines(plan: dict[str, Any], bound_s: float | None) -> list[str]:
 
 
 def corpus_lines() -> list[str]:
-    """The corpus (bench/corpus.py) through the real CLI, two at a time."""
-    from bench import corpus
-
+    """The corpus (bench/corpus.py) through the real CLI, two items at a time; or the
+    finished run in ``$MINTRAJ_BENCH_CORPUS`` (a `python -m bench.corpus --out` folder),
+    said so."""
+    given = os.environ.get("MINTRAJ_BENCH_CORPUS")
+    if given and (Path(given) / "corpus.md").exists():
+        table = (Path(given) / "corpus.md").read_text()
+        stamp = time.strftime("%Y-%m-%d %H:%M UTC",
+                              time.gmtime((Path(given) / "corpus.md").stat().st_mtime))
+        return [f"(the corpus run finished {stamp}, `python -m bench.corpus --jobs 1`, "
+                f"beside other jobs on this host)", "", *table.splitlines()]
     with tempfile.TemporaryDirectory() as tmp:
-        table = corpus.run_corpus(out_dir=Path(tmp), jobs=2, timeout_s=CORPUS_TIMEOUT_S)
-    return table.splitlines()
+        subprocess.run([sys.executable, "-m", "bench.corpus", "--jobs", "2", "--timeout-s",
+                        str(CORPUS_TIMEOUT_S), "--out", tmp], cwd=ROOT, check=False,
+                       timeout=40 * CORPUS_TIMEOUT_S, capture_output=True)
+        path = Path(tmp) / "corpus.md"
+        return path.read_text().splitlines() if path.exists() else ["(the corpus did not "
+                                                                    "finish)"]
 
 
 def run() -> str:
