@@ -187,10 +187,11 @@ class Guess:
 
 def guess_path(problem: Problem) -> tuple[FloatArray, list[str]]:
     """The polyline the guess follows (corners (m, 3), NED) and, per obstacle, the side it
-    passes on: the straight line, except that an obstacle (with its margin) across it
-    is passed on the side its centre leaves more room, three corners at 1.15 x (radius +
-    margin) + 0.3 m off the line, over the obstacle's along-line extent. IPOPT starts on
-    that side: the homotopy is the guess's (recorded in the plan)."""
+    passes on: the straight line, except around the obstacles whose radius plus margin
+    reaches it. Those whose along-line extents overlap go round together, on the side
+    that needs the smaller detour; corners 1.15 x that detour + 0.3 m off the line, at
+    the group's ends and at each obstacle's centre. IPOPT starts on that side: the
+    homotopy is the guess's (recorded in the plan)."""
     p0, p1 = problem.start_state[0:3], problem.goal_state[0:3]
     d = p1 - p0
     length = float(np.linalg.norm(d))
@@ -199,27 +200,37 @@ def guess_path(problem: Problem) -> tuple[FloatArray, list[str]]:
     if np.linalg.norm(side) < 1e-6:  # a vertical line: go round to the east
         side = np.array([0.0, 1.0, 0.0])
     side /= np.linalg.norm(side)
-    corners: list[tuple[float, FloatArray]] = []
-    sides: list[str] = []
-    for ob in problem.obstacles:
+    blocking: list[tuple[float, float, float, int]] = []  # (t_c, offset, reach, index)
+    sides = ["clear of the line"] * len(problem.obstacles)
+    for i, ob in enumerate(problem.obstacles):
         reach = ob.radius_m + problem.margin_m(ob)
         sphere = isinstance(ob, Sphere)
         centre = np.array(ob.centre_ned_m if isinstance(ob, Sphere)
                           else (*ob.centre_ne_m, float(p0[2])))
         t_c = float(np.clip((centre - p0) @ along, 0.0, length))
-        closest = p0 + t_c * along
-        gap = centre - closest
+        gap = centre - (p0 + t_c * along)
         if not sphere:
             gap[2] = 0.0
-        if float(np.linalg.norm(gap)) >= reach:
-            sides.append("clear of the line")
-            continue
-        offset = float(gap @ side)
-        sign = -1.0 if offset >= 0.0 else 1.0  # away from the centre
-        sides.append("right" if sign > 0 else "left")
-        lateral = sign * (1.15 * reach + 0.3 + abs(offset))
-        for dt in (-reach, 0.0, reach):
-            t = float(np.clip(t_c + dt, 0.0, length))
+        if float(np.linalg.norm(gap)) < reach:
+            blocking.append((t_c, float(gap @ side), reach, i))
+    groups: list[list[tuple[float, float, float, int]]] = []
+    for ob_ in sorted(blocking):
+        if groups and ob_[0] - ob_[2] <= max(g[0] + g[2] for g in groups[-1]):
+            groups[-1].append(ob_)
+        else:
+            groups.append([ob_])
+    corners: list[tuple[float, FloatArray]] = []
+    for group in groups:
+        need_plus = max(o + r for _, o, r, _ in group)    # lateral >= this on +side
+        need_minus = max(r - o for _, o, r, _ in group)   # |lateral| >= this on -side
+        sign = 1.0 if need_plus < need_minus else -1.0
+        lateral = sign * (1.15 * min(need_plus, need_minus) + 0.3)
+        for *_, i in group:
+            sides[i] = "right" if sign > 0 else "left"
+        ts = [min(t - r for t, _, r, _ in group), *(t for t, *_ in group),
+              max(t + r for t, _, r, _ in group)]
+        for t in ts:
+            t = float(np.clip(t, 0.0, length))
             corners.append((t, p0 + t * along + lateral * side))
     inner = [c for t, c in sorted(corners, key=lambda tc: tc[0]) if 0.0 < t < length]
     return np.vstack([p0, *inner, p1]), sides
