@@ -41,9 +41,9 @@ def test_paper_2_converges_to_no_less_than_the_bound(paper_2):
     assert paper_2.tf_s <= PAPER_2_BOUND_S * 1.005  # within 0.5 %
 
 
-@pytest.mark.xfail(strict=True, reason="the example's one solve on 12 x 5 is 0.25 % above "
-                   "the bound; refined (mintraj plan --refine, README) 0.087 %, a 28-min "
-                   "solve that bench/refine_bench.py repeats")
+@pytest.mark.xfail(strict=True, reason="on 12 x 5 with the bound exchange 0.20 % above the "
+                   "bound; the plain command's self-refinement (12 x 5 -> 16 x 5) 0.16 % "
+                   "(BENCHMARKS.md); issue 19's 0.1 % is not met")
 def test_paper_2_example_alone_is_within_a_tenth_of_a_percent_of_the_bound(paper_2):
     assert paper_2.tf_s <= PAPER_2_BOUND_S * 1.001
 
@@ -157,8 +157,9 @@ def test_paper_2_beats_the_straight_line_by_north_motion_the_speeds_limits_do_no
     assert np.max(np.abs(J[~near, 0])) < 0.85 * 1.07
 
 
-@pytest.mark.xfail(strict=True, reason="known gap (README): by the model's equations "
-                   "paper-2's J is 4.9 % over its bound; by its polynomials 0.7 %")
+@pytest.mark.xfail(strict=True, reason="known gap (docs/planner.md, the verdict): by the "
+                   "model's equations paper-2's J is over its bound by more than 1 % where "
+                   "its polynomials' is under 1 % (they meet f only at the nodes)")
 def test_paper_2_holds_j_within_one_percent_by_the_models_equations(paper_2):
     assert paper_2.validation["model_kinematics"]["excess"]["J"] <= 0.01
 
