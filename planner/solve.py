@@ -93,7 +93,15 @@ def solve(problem: Problem, method: Method | None = None,
             history[-1]["tf_change"] = change
         best = plan
         if not math.isnan(change) and abs(change) <= method.tolerances.tf_change:
-            break
+            # t_f has settled; refine on while the exact model flies off the path (the
+            # dense rows hold by the exchange; the RK check is the other tolerance)
+            rk = _rk_deviation_m(plan)
+            history[-1]["rk_m"] = rk
+            if rk is None or rk <= method.tolerances.rk_m:
+                break
+            if progress is not None:
+                progress(f"  t_f settled, but the exact model is {100 * rk:.1f} cm off the "
+                         f"path (> {100 * method.tolerances.rk_m:g} cm): refining on")
         mesh, fractions = refined_mesh(problem, plan)
         if mesh.node_count > method.max_nodes:
             history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
@@ -101,6 +109,16 @@ def solve(problem: Problem, method: Method | None = None,
             break
     assert best is not None
     return _with_refinement(best, history, change, False, t0)
+
+
+def _rk_deviation_m(plan: Plan) -> float | None:
+    """The validation's open-loop exact-model deviation of ``plan`` (None: no model)."""
+    from planner.validate import model_for, rk_deviation
+
+    model = model_for(plan.model)
+    if model is None:
+        return None
+    return float(rk_deviation(plan, model)["rk_max_position_deviation_m"])
 
 
 def _mesh_record(plan: Plan) -> dict[str, Any]:
