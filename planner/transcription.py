@@ -618,6 +618,8 @@ class Transcription:
                 kink = method.kink_weight * ca.sum2(ca.sum1(joint_jumps(X[0:3, :]) ** 2))
         if nz:
             add(R, 0.0, 0.0, block="algebraic (inflow)")
+        # the only cap on t_f (an element's box alone would let their sum reach K x it)
+        add(tf / st, -inf, problem.tf_max_s / st, block="t_f <= tf_max_s")
         # fixed-joint mode: h_k = frac_k t_f (rows made equalities by the solve's bounds)
         g_start = sum(int(e.shape[0]) for e in g)
         add(Hi - ca.DM(K * mm.fractions) * ca.sum1(Hi) / K, -inf, inf, block="fixed-joint split")

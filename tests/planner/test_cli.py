@@ -249,3 +249,14 @@ def test_every_method_option_is_a_command_line_option_and_a_problem_file_key():
                                               "moving_mesh": False, "c1_states": ["px"]}})
     assert (method.max_nodes, method.exchange_threshold, method.moving_mesh,
             method.c1_states, method.mesh) == (90, 0.003, False, ("px",), None)
+
+
+def test_an_infeasible_problem_says_so_and_names_the_rows_that_conflict(tmp_path, capsys):
+    # 20 m under |V| <= 3 m/s cannot be flown within tf_max_s = 3 s
+    problem = tmp_path / "hop.toml"
+    problem.write_text(POINT_MASS_TOML.replace('name = "hop"', 'name = "hop"\ntf_max_s = 3.0'))
+    out = tmp_path / "plan.json"
+    assert main(["plan", "--problem", str(problem), "--quiet", "--out", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "infeasible" in err and "t_f <= tf_max_s" in err and err.count("\n") == 1, err
+    assert not out.exists()
