@@ -75,6 +75,11 @@ class CorpusItem:
     def obstacles(self) -> list[dict[str, Any]]:
         return list(self.problem.get("obstacles", []))
 
+    @property
+    def obstacles_on_line(self) -> int:
+        """How many obstacles have their centre on the straight start-goal segment."""
+        return sum(line_distance_m(ob, self.start, self.goal) < 1e-6 for ob in self.obstacles)
+
 
 def _round(x: float, digits: int = 1) -> float:
     return float(round(float(x), digits))

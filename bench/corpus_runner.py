@@ -28,11 +28,12 @@ import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from bench.corpus import CorpusItem, line_distance_m
+if TYPE_CHECKING:  # bench.corpus runs this module (its command), not the other way
+    from bench.corpus import CorpusItem
 
 STATUS_BY_EXIT = {0: "solved", 2: "bad-input", 3: "not-converged", 4: "invalid",
                   130: "interrupted"}
@@ -226,12 +227,10 @@ def run_one(item: CorpusItem, workdir: Path, timeout_s: float) -> CorpusResult:
     last = _last_line(stderr, stdout)
     if code is None:
         last = f"killed after {timeout_s:.0f} s" + (f" ({last})" if last else "")
-    on_line = sum(1 for ob in item.obstacles
-                  if line_distance_m(ob, item.start, item.goal) < 1e-6)
     return CorpusResult(
         name=item.name, model=item.model, description=item.description,
         distance_m=item.distance_m, climb_m=item.climb_m, obstacles=len(item.obstacles),
-        obstacles_on_line=on_line, status=status, exit_code=code, wall_s=wall,
+        obstacles_on_line=item.obstacles_on_line, status=status, exit_code=code, wall_s=wall,
         tf_s=None if plan is None else float(plan["tf_s"]),
         gap_to_bound=solver.get("gap_to_bound"), solver_status=solver.get("status"),
         iterations=solver.get("iterations"), verdict_line=verdict.get("line"),

@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py", "tests/mavio/",
            "tests/test_supervise.py", "tests/test_vehicle_clock.py", "tests/logs/test_recorder.py",
            "tests/logs/test_replay.py", "tests/logs/test_tlog.py", "tests/logs/test_mcap_file.py",
-           "tests/logs/test_damage.py",
+           "tests/logs/test_damage.py", "tests/test_corpus.py",
            "tests/logs/test_scene.py",
            "tests/gcs/test_setpoints.py", "tests/gcs/test_telemetry.py",
            "tests/gcs/test_flight_types.py", "tests/test_layout.py", "tests/test_docs.py",
