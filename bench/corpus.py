@@ -233,9 +233,23 @@ def _write(out: Path, args: argparse.Namespace, results: dict[int, Any],
     tmp.replace(out / "corpus.json")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from bench.corpus_runner import kill_all, run_one, table_lines
+def _resumed(out: Path, args: argparse.Namespace) -> dict[int, Any]:
+    """The records of an earlier run into ``out`` of the same corpus and timeout."""
+    from bench.corpus_runner import CorpusResult
 
+    path = out / "corpus.json"
+    if not path.exists():
+        return {}
+    body = json.loads(path.read_text())
+    same = (body.get("seed"), body.get("count"), body.get("timeout_s"))
+    if same != (args.seed, args.count, args.timeout_s):
+        raise SystemExit(f"--resume: {path} is of seed, count, timeout {same}, not "
+                         f"{(args.seed, args.count, args.timeout_s)}")
+    return {int(r["index"]): CorpusResult.from_dict(r) for r in body["records"]
+            if r["status"] != "interrupted"}
+
+
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m bench.corpus", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seed", type=int, default=2026)
@@ -246,7 +260,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--only", choices=(HELION, POINT_MASS))
     ap.add_argument("--items", help="comma-separated indices (default: all)")
     ap.add_argument("--timeout-s", type=float, default=600.0)
-    args = ap.parse_args(argv)
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the records of DIR/corpus.json (same seed, count and "
+                         "timeout) and run only the items it lacks")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from bench.corpus_runner import kill_all, run_one, table_lines
+
+    args = _parser().parse_args(argv)
     if args.jobs < 1:
         raise SystemExit(f"--jobs must be >= 1, got {args.jobs}")
     corpus = problems(args.seed, args.count)
@@ -257,7 +280,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     (out / "problems.json").write_text(json.dumps(
         [{"index": i, "name": c.name, "problem": c.problem} for i, c in enumerate(corpus)],
         indent=1) + "\n")
-    results: dict[int, Any] = {}
+    results: dict[int, Any] = _resumed(out, args) if args.resume else {}
+    todo = [i for i in todo if i not in results]
+    resumed = len(results)
     lock = threading.Lock()
     signal.signal(signal.SIGTERM, _interrupt)
     pool = ThreadPoolExecutor(max_workers=args.jobs)
@@ -273,7 +298,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 with lock:
                     results[i] = r
                     _write(out, args, results, done=False)
-                print(f"[{len(results)}/{len(todo)}] {r.name}: {r.status} "
+                print(f"[{len(results) - resumed}/{len(todo)}] {r.name}: {r.status} "
                       f"{r.wall_s:.1f} s" + (f", t_f {r.tf_s:.3f} s" if r.tf_s else "")
                       + ("" if r.recheck_valid is None else
                          f", re-check {'valid' if r.recheck_valid else 'INVALID'}"),
@@ -282,12 +307,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         kill_all()
         pool.shutdown(wait=True, cancel_futures=True)
         _write(out, args, results, done=False)
-        print(f"interrupted: {len(results)} of {len(todo)} items done, children killed; "
+        print(f"interrupted: {len(results) - resumed} of {len(todo)} items done, children killed; "
               f"{out / 'corpus.json'} holds those", file=sys.stderr)
         return 130
     pool.shutdown()
     _write(out, args, results, done=True)
-    what = f"{len(todo)} of {args.count}" if len(todo) < args.count else f"{args.count}"
+    n = len(results)
+    what = f"{n} of {args.count}" if n < args.count else f"{args.count}"
+    if resumed:
+        what += f" ({resumed} of them from an earlier run, resumed)"
     text = "\n".join(table_lines([results[i] for i in sorted(results)],
                                  f"Corpus: seed {args.seed}, {what} items, timeout "
                                  f"{args.timeout_s:.0f} s, {args.jobs} at a time")) + "\n"

@@ -26,7 +26,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -40,6 +40,7 @@ STATUS_BY_EXIT = {0: "solved", 2: "bad-input", 3: "not-converged", 4: "invalid",
 STATUSES = ("solved", "invalid", "not-converged", "timeout", "bad-input", "crash",
             "interrupted")
 RECHECK_TIMEOUT_S = 300.0
+POLL_S = 0.05  # how often a run is polled for its exit
 CHILD_ENV = {"OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
 
 # the process groups running now, so that an interrupt can kill them all
@@ -62,6 +63,8 @@ class CorpusResult:
     status: str                    # one of STATUSES
     exit_code: int | None          # None on a timeout
     wall_s: float                  # the `mintraj plan` process, start to exit
+    cpu_s: float | None            # its CPU time (user + system); None: not measured
+    load_1min: tuple[float, float] | None  # the host's 1-min load at its start and end
     tf_s: float | None             # from the plan file, when one was written
     gap_to_bound: float | None     # t_f / the jerk-limited straight-line bound - 1
     solver_status: str | None
@@ -84,6 +87,16 @@ class CorpusResult:
 
     def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "success": self.success, "exit0_invalid": self.exit0_invalid}
+
+    @staticmethod
+    def from_dict(data: dict[str, Any]) -> CorpusResult:
+        """A record of corpus.json (one written before CPU times were kept has None)."""
+        names = {f.name for f in fields(CorpusResult)}
+        values = {k: v for k, v in data.items() if k in names}
+        values.setdefault("cpu_s", None)
+        load = values.get("load_1min")
+        values["load_1min"] = None if load is None else (float(load[0]), float(load[1]))
+        return CorpusResult(**values)
 
 
 def mintraj_command() -> list[str]:
@@ -117,16 +130,41 @@ def kill_all() -> None:
 
 
 def _kill_group(proc: subprocess.Popen[bytes]) -> None:
+    """SIGKILL to the group; the thread running it reaps it."""
     with contextlib.suppress(ProcessLookupError, PermissionError):  # already gone
         os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
 
 
-def _run(cmd: list[str], cwd: Path, stdout: Path, stderr: Path,
-         timeout_s: float) -> tuple[int | None, float]:
-    """Run ``cmd`` in its own process group; (exit code or None on timeout, wall s)."""
+@dataclass(frozen=True)
+class _Run:
+    code: int | None   # None on a timeout
+    wall_s: float
+    cpu_s: float       # user + system of the process (and its reaped children)
+
+
+def _wait(proc: subprocess.Popen[bytes], timeout_s: float) -> tuple[int | None, float]:
+    """Reap ``proc`` by wait4 (for its CPU time); (exit code or None on timeout, CPU s).
+    On a timeout its process group is killed first."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if pid:
+            break
+        if time.monotonic() >= deadline:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            _, status, usage = os.wait4(proc.pid, 0)
+            break
+        time.sleep(POLL_S)
+    proc.returncode = os.waitstatus_to_exitcode(status)  # Popen.wait() returns it now
+    timed_out = not pid
+    return None if timed_out else proc.returncode, usage.ru_utime + usage.ru_stime
+
+
+def _run(cmd: list[str], cwd: Path, stdout: Path, stderr: Path, timeout_s: float) -> _Run:
+    """Run ``cmd`` in its own process group, killed after ``timeout_s``."""
     if _STOPPING.is_set():
-        return 130, 0.0
+        return _Run(130, 0.0, 0.0)
     with stdout.open("wb") as out, stderr.open("wb") as err:
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, cwd=cwd, stdout=out, stderr=err, env=_env(),
@@ -134,17 +172,14 @@ def _run(cmd: list[str], cwd: Path, stdout: Path, stderr: Path,
         with _LOCK:
             _RUNNING[proc.pid] = proc
         try:
-            code: int | None = proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            _kill_group(proc)
-            code = None
+            code, cpu = _wait(proc, timeout_s)
         finally:
             with _LOCK:
                 _RUNNING.pop(proc.pid, None)
         wall = time.perf_counter() - t0
     if _STOPPING.is_set() and code is not None and code < 0:
         code = 130  # killed by kill_all
-    return code, wall
+    return _Run(code, wall, cpu)
 
 
 def _last_line(*paths: Path) -> str:
@@ -184,10 +219,11 @@ def recheck(plan_path: Path, plan: dict[str, Any], workdir: Path
     from planner.verdict import judge
 
     out, err = workdir / "validate.json", workdir / "validate.stderr"
-    code, wall = _run([*mintraj_command(), "validate", "--json", str(plan_path)], workdir,
-                      out, err, RECHECK_TIMEOUT_S)
-    if code != 0:
-        return None, f"re-check failed: mintraj validate exit {code}: " \
+    run = _run([*mintraj_command(), "validate", "--json", str(plan_path)], workdir,
+               out, err, RECHECK_TIMEOUT_S)
+    wall = run.wall_s
+    if run.code != 0:
+        return None, f"re-check failed: mintraj validate exit {run.code}: " \
                      f"{_last_line(err, out)}", wall
     validation = json.loads(out.read_text())
     validation = with_obstacle_clearances(validation, plan["problem"].get("obstacles") or [])
@@ -210,7 +246,9 @@ def run_one(item: CorpusItem, workdir: Path, timeout_s: float) -> CorpusResult:
     if accepts_invalid():
         cmd.append("--accept-invalid")
     stdout, stderr = d / "plan.stdout", d / "plan.stderr"
-    code, wall = _run(cmd, d, stdout, stderr, timeout_s)
+    load_before = os.getloadavg()[0]
+    run = _run(cmd, d, stdout, stderr, timeout_s)
+    code, wall = run.code, run.wall_s
     status = _status(code)
     plan: dict[str, Any] | None = None
     if code in (0, 4) and plan_path.exists():
@@ -231,6 +269,7 @@ def run_one(item: CorpusItem, workdir: Path, timeout_s: float) -> CorpusResult:
         name=item.name, model=item.model, description=item.description,
         distance_m=item.distance_m, climb_m=item.climb_m, obstacles=len(item.obstacles),
         obstacles_on_line=item.obstacles_on_line, status=status, exit_code=code, wall_s=wall,
+        cpu_s=run.cpu_s, load_1min=(load_before, os.getloadavg()[0]),
         tf_s=None if plan is None else float(plan["tf_s"]),
         gap_to_bound=solver.get("gap_to_bound"), solver_status=solver.get("status"),
         iterations=solver.get("iterations"), verdict_line=verdict.get("line"),
@@ -255,11 +294,21 @@ def table_lines(results: list[CorpusResult], title: str) -> list[str]:
     for model in sorted({r.model for r in results}):
         mine = [r for r in results if r.model == model]
         w = [r.wall_s for r in mine]
+        c = [r.cpu_s for r in mine if r.cpu_s is not None]
         lines.append(f"  - {model}: {_rate(mine)}; wall median {_pct(w, 50)} s, "
-                     f"p90 {_pct(w, 90)} s")
+                     f"p90 {_pct(w, 90)} s" + (f"; CPU median {_pct(c, 50)} s, p90 "
+                                              f"{_pct(c, 90)} s" if c else ""))
+    cpus = [r.cpu_s for r in results if r.cpu_s is not None]
+    loads = [x for r in results for x in r.load_1min or ()]
+    cpu_note = (f" (CPU of {len(cpus)} items: the others' runs did not record it)"
+                if len(cpus) < len(results) else "")
     lines.append(f"- wall (all items, a timeout counted at its timeout): median "
                  f"{_pct(walls, 50)} s, p90 {_pct(walls, 90)} s, total "
-                 f"{sum(walls) / 60:.1f} min")
+                 f"{sum(walls) / 60:.1f} min" + (f"; CPU median {_pct(cpus, 50)} s, p90 "
+                                                 f"{_pct(cpus, 90)} s{cpu_note}" if cpus else ""))
+    if loads:
+        lines.append(f"- host load (1-min average at each start and end): median "
+                     f"{_pct(loads, 50)}, max {max(loads):.1f} (on {os.cpu_count()} cores)")
     counts = {s: sum(r.status == s for r in results) for s in STATUSES}
     lines.append("- status: " + ", ".join(f"{s} {n}" for s, n in counts.items() if n))
     lines.append(f"- exit 0 but judged invalid by the re-check: "
@@ -268,13 +317,14 @@ def table_lines(results: list[CorpusResult], title: str) -> list[str]:
     if bad:
         lines.append(f"- **GENERATOR BUG: exit 2 (bad input) on {', '.join(bad)}**")
     lines += ["", "| item | model | distance (m) | obstacles (on line) | status | t_f (s) "
-              "| gap to bound | wall (s) | verdict |", "|---|---|---|---|---|---|---|---|---|"]
+              "| gap to bound | wall (s) | CPU (s) | verdict |", "|---" * 10 + "|"]
     for r in results:
         verdict = (r.verdict_line or (f"re-check: {r.recheck_line}" if r.recheck_line
                                       else r.last_line)).replace("|", "/")
         tf = "-" if r.tf_s is None else f"{r.tf_s:.3f}"
+        cpu = "-" if r.cpu_s is None else f"{r.cpu_s:.1f}"
         gap = "-" if r.gap_to_bound is None else f"{100 * r.gap_to_bound:+.2f} %"
         lines.append(f"| {r.name} | {r.model} | {r.distance_m:.1f} | {r.obstacles} "
                      f"({r.obstacles_on_line}) | {r.status} | {tf} | {gap} | {r.wall_s:.1f} "
-                     f"| {verdict[:160]} |")
+                     f"| {cpu} | {verdict[:160]} |")
     return lines
