@@ -477,3 +477,71 @@ def evaluate_constraints(peer: RockitPeer, X: Any, U: Any, R: Any,
     return {"equality_residual": float(np.max(np.abs(g - lo)[eq], initial=0.0)),
             "inequality_violation": float(max(0.0, np.max(ineq_excess, initial=0.0))),
             "rows": float(g.size)}
+
+
+# The reference of issue 19: the point-mass version of paper-2 (a 3-D triple integrator
+# over paper-2's 50 m, |V| <= 3.8 m/s, per-axis |a| <= 0.8 m/s^2 and |jerk| <= 0.85
+# m/s^3, rest to rest, free final time) in rockit multiple shooting on 60 intervals,
+# IPOPT; its wall time, build included, is what mintraj's paper-2 wall time is held to.
+REFERENCE_DISTANCE_M = 50.0
+REFERENCE_LIMITS = (3.8, 0.8, 0.85)   # |V| (norm), a and jerk (per axis)
+REFERENCE_INTERVALS = 60
+
+
+def rockit_reference_s() -> tuple[float, float]:
+    """(t_f, wall) in seconds of the reference solve; the wall time runs from posing the
+    problem to the solution (posing, transcription and IPOPT; not Python's one-time import
+    of rockit). Raises if IPOPT does not converge."""
+    from rockit import FreeTime, MultipleShooting, Ocp
+
+    vmax, amax, jmax = REFERENCE_LIMITS
+    goal = [REFERENCE_DISTANCE_M, 0.0, 0.0]
+    guess_s = REFERENCE_DISTANCE_M / vmax + vmax / amax + amax / jmax  # a rough bound
+    t0 = time.perf_counter()
+    ocp = Ocp(T=FreeTime(guess_s))
+    p, v, a = ocp.state(3), ocp.state(3), ocp.state(3)
+    j = ocp.control(3)
+    ocp.set_der(p, v)
+    ocp.set_der(v, a)
+    ocp.set_der(a, j)
+    rest = [0.0, 0.0, 0.0]
+    for x, end in ((p, goal), (v, rest), (a, rest)):
+        ocp.subject_to(ocp.at_t0(x) == rest)
+        ocp.subject_to(ocp.at_tf(x) == end)
+    ocp.subject_to(ca.sumsqr(v) <= vmax ** 2)
+    ocp.subject_to(-amax <= (a <= amax))
+    ocp.subject_to(-jmax <= (j <= jmax))
+    ocp.subject_to(ocp.T >= 0.0)
+    ocp.add_objective(ocp.T)
+    s = np.linspace(0.0, 1.0, REFERENCE_INTERVALS + 1)
+    ocp.set_initial(p, np.outer(goal, s))
+    ocp.solver("ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"})
+    ocp.method(MultipleShooting(N=REFERENCE_INTERVALS, intg="rk"))
+    sol = ocp.solve()
+    tf = float(sol.value(ocp.T))
+    return tf, time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m bench.rockit_peer")
+    ap.add_argument("--reference", action="store_true",
+                    help="solve issue 19's rockit reference (point-mass paper-2, multiple "
+                         "shooting, 60 intervals) and print its t_f and wall time")
+    args = ap.parse_args(argv)
+    if not args.reference:
+        ap.print_help()
+        return 2
+    tf, wall = rockit_reference_s()
+    print(f"rockit reference (point-mass paper-2: 3-D triple integrator, {REFERENCE_DISTANCE_M:g}"
+          f" m, |V| <= {REFERENCE_LIMITS[0]}, per-axis |a| <= {REFERENCE_LIMITS[1]}, "
+          f"|jerk| <= {REFERENCE_LIMITS[2]}; multiple shooting, {REFERENCE_INTERVALS} "
+          f"intervals, IPOPT, build included): t_f = {tf:.4f} s, wall = {wall:.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
