@@ -74,6 +74,10 @@ class Child:
         deadline = time.monotonic() + timeout_s
         while not self._ready.wait(0.05):
             if self.proc.poll() is not None:
+                # its last words may still be in the pipe: the reader ends at EOF
+                self._reader.join(timeout=2.0)
+                if any(marker in line for line in self._tail):
+                    return
                 raise ChildError(f"{self.name} exited with code {self.proc.returncode} before "
                                  f"it was ready: {self.last_lines(3)}")
             if time.monotonic() > deadline:
