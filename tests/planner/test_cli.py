@@ -122,13 +122,21 @@ def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, m
     assert not out.exists()
 
 
-def test_a_solve_that_does_not_converge_exits_3_and_writes_nothing(tmp_path, capsys):
+@pytest.mark.parametrize("edit, said", [
+    # two iterations cannot converge
+    (("[method]", "[method]\nmax_iterations = 2"), ("did not converge",)),
+    # 20 m under |V| <= 3 m/s cannot be flown within tf_max_s = 3 s: infeasible, and the
+    # line names the row that conflicts
+    (('name = "hop"', 'name = "hop"\ntf_max_s = 3.0'), ("infeasible", "t_f <= tf_max_s")),
+])
+def test_a_solve_without_a_plan_exits_3_says_why_and_writes_nothing(tmp_path, capsys, edit,
+                                                                    said):
     problem = tmp_path / "hop.toml"
-    problem.write_text(POINT_MASS_TOML.replace("[method]", "[method]\nmax_iterations = 2"))
+    problem.write_text(POINT_MASS_TOML.replace(*edit))
     out = tmp_path / "plan.json"
     assert main(["plan", "--problem", str(problem), "--quiet", "--out", str(out)]) == 3
     err = capsys.readouterr().err
-    assert "did not converge" in err and err.count("\n") == 1
+    assert all(s in err for s in said) and err.count("\n") == 1, err
     assert not out.exists()
 
 
@@ -249,14 +257,3 @@ def test_every_method_option_is_a_command_line_option_and_a_problem_file_key():
                                               "moving_mesh": False, "c1_states": ["px"]}})
     assert (method.max_nodes, method.exchange_threshold, method.moving_mesh,
             method.c1_states, method.mesh) == (90, 0.003, False, ("px",), None)
-
-
-def test_an_infeasible_problem_says_so_and_names_the_rows_that_conflict(tmp_path, capsys):
-    # 20 m under |V| <= 3 m/s cannot be flown within tf_max_s = 3 s
-    problem = tmp_path / "hop.toml"
-    problem.write_text(POINT_MASS_TOML.replace('name = "hop"', 'name = "hop"\ntf_max_s = 3.0'))
-    out = tmp_path / "plan.json"
-    assert main(["plan", "--problem", str(problem), "--quiet", "--out", str(out)]) == 3
-    err = capsys.readouterr().err
-    assert "infeasible" in err and "t_f <= tf_max_s" in err and err.count("\n") == 1, err
-    assert not out.exists()
