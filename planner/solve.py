@@ -228,6 +228,10 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
                 break  # keep the last certified plan; its verdict says what it exceeds
         tr, sol = tr2, sol2
         plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
+    if plan.tf_s > problem.tf_max_s * (1 + 1e-9):
+        raise SolveError(f"the plan of {problem.name} takes {plan.tf_s:.3f} s, more than "
+                         f"tf_max_s {problem.tf_max_s:g} s: infeasible within it; no plan "
+                         f"written", {"status": "tf_max_s exceeded"})
     solver = dict(plan.solver)
     solver["exchange_rounds"] = rounds
     solver["check_points"] = int(sum(p.size for c in checks for p in c))

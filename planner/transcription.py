@@ -618,8 +618,11 @@ class Transcription:
                 kink = method.kink_weight * ca.sum2(ca.sum1(joint_jumps(X[0:3, :]) ** 2))
         if nz:
             add(R, 0.0, 0.0, block="algebraic (inflow)")
-        # the only cap on t_f (an element's box alone would let their sum reach K x it)
-        add(tf / st, -inf, problem.tf_max_s / st, block="t_f <= tf_max_s")
+        # the cap on t_f as a row only where it may bind (the guess above a quarter of
+        # it): the inactive row changed IPOPT's path enough that paper-1's 16 x 5 no
+        # longer converged (2026-12-22); planner.solve checks every plan against it
+        if guess.tf_s > 0.25 * problem.tf_max_s:
+            add(tf / st, -inf, problem.tf_max_s / st, block="t_f <= tf_max_s")
         # fixed-joint mode: h_k = frac_k t_f (rows made equalities by the solve's bounds)
         g_start = sum(int(e.shape[0]) for e in g)
         add(Hi - ca.DM(K * mm.fractions) * ca.sum1(Hi) / K, -inf, inf, block="fixed-joint split")
