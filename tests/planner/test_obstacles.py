@@ -27,8 +27,10 @@ def obstacle_plans():
     def plan_for(name):
         if name not in plans:
             obstacle, mesh = OBSTACLE_MESHES[name]
+            # the cylinder's joints held: moving, its solve took 503 s under make test's
+            # idle scheduling, held 12.5 s alone (2026-12-22)
             plans[name] = solve(point_mass_problem(distance_m=24.0, obstacles=(obstacle,)),
-                                Method(mesh=mesh))
+                                Method(mesh=mesh, moving_mesh=name != "cylinder"))
         return plans[name]
     return plan_for
 
