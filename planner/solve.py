@@ -30,6 +30,7 @@ import numpy as np
 from planner.models.base import FloatArray
 from planner.plan import Plan
 from planner.problem import Mesh, Method, Problem
+from planner.refine import WARM_OPTIONS, warm_start
 from planner.stages import (
     Progress,
     SolveError,
@@ -48,9 +49,8 @@ __all__ = ["SolveError", "initial_mesh", "solve", "solve_on_mesh", "solver_optio
 WARM_START_OPTIONS: dict[str, Any] = {
     "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6,
     "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
-# a warm start from a point alone (a new mesh): a monotone barrier from near the end
-WARM_POINT_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-6,
-                                      "ipopt.bound_push": 1e-9, "ipopt.bound_frac": 1e-9}
+# a warm start from a point alone: refine's monotone barrier from near the end
+WARM_POINT_OPTIONS = WARM_OPTIONS
 SECONDS_PER_ELEMENT = 1.6
 EXCHANGE_GRID = 20  # samples per node interval where the exchange looks for excess
 ELEMENT_POINTS = 3  # check points per node interval of an element when it first exceeds
@@ -69,7 +69,7 @@ def solve(problem: Problem, method: Method | None = None,
     t0 = time.perf_counter()
     if method.mesh is not None:
         plan = solve_on_mesh(problem, method, progress)
-        return _with_refinement(plan, [_mesh_record(plan)], None, True, t0)
+        return _with_refinement(plan, [_mesh_record(plan)], None, True, t0, True)
     mesh = initial_mesh(problem)
     fractions: FloatArray | None = None
     history: list[dict[str, Any]] = []
@@ -108,7 +108,8 @@ def solve(problem: Problem, method: Method | None = None,
                             "failed": f"over max_nodes {method.max_nodes}"})
             break
     assert best is not None
-    return _with_refinement(best, history, change, False, t0)
+    return _with_refinement(best, history, change, False, t0,
+                            abs(change) <= method.tolerances.tf_change)
 
 
 def _rk_deviation_m(plan: Plan) -> float | None:
@@ -135,13 +136,12 @@ def _mesh_record(plan: Plan) -> dict[str, Any]:
 
 
 def _with_refinement(plan: Plan, history: list[dict[str, Any]], change: float | None,
-                     pinned: bool, t0: float) -> Plan:
+                     pinned: bool, t0: float, converged: bool) -> Plan:
+    """``converged``: pinned, or t_f settled within its tolerance on the last mesh."""
     solver = dict(plan.solver)
     solver["refinement"] = {"pinned": pinned, "meshes": history,
                             "tf_change": None if change is None or math.isnan(change)
-                            else change,
-                            "converged": pinned or (change is not None
-                                                    and not math.isnan(change))}
+                            else change, "converged": bool(converged)}
     solver["total_wall_time_s"] = time.perf_counter() - t0
     return plan.replace(solver=solver)
 
@@ -202,9 +202,10 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
     rounds = 0
     for _ in range(method.exchange_rounds):
-        new = exchange_points(plan, method.exchange_threshold, checks)
+        excess = _excess(plan)
+        new = exchange_points(plan, excess, method.exchange_threshold, checks)
         if progress is not None:
-            progress(f"  worst excess between nodes: {_worst_line(plan)}")
+            progress(f"  worst excess between nodes: {_worst_line(excess[2])}")
         if not any(p.size for p in new):
             break
         checks.append(new)
@@ -261,8 +262,6 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
                  progress: Progress | None, warm: Plan | None) -> tuple[Any, bool]:
     """The mesh's first NLP: joints moving (if the method says so), else held; from the
     warm plan or the guess; with c1_states, a C0 pass then the full NLP warm from it."""
-    from planner.refine import warm_start
-
     # A refined mesh holds its joints at the last plan's (split) first, from the guess
     # with rows at the nodes only. On paper-2's second mesh (16 x 5) that took 67 s to
     # a valid plan with its exchange rounds; the moving joints 514 iterations (131 s)
@@ -327,8 +326,7 @@ def _plan(problem: Problem, method: Method, tr: Transcription, sol: Any,
     return package(problem, method, tr, values, info)
 
 
-def _worst_line(plan: Plan) -> str:
-    _, _, each = _excess(plan)
+def _worst_line(each: dict[str, FloatArray]) -> str:
     name, worst = max(((k, float(np.max(v, initial=0.0))) for k, v in each.items()),
                       key=lambda kv: kv[1], default=("-", 0.0))
     return f"{100 * worst:.2f} % ({name})"
@@ -340,11 +338,12 @@ def _excess(plan: Plan) -> Any:
     return excess_at_samples(plan, EXCHANGE_GRID)
 
 
-def exchange_points(plan: Plan, threshold: float,
+def exchange_points(plan: Plan, excess: Any, threshold: float,
                     have: Sequence[Sequence[FloatArray]]) -> list[FloatArray]:
     """Per element, the tau of each local peak where a bound is exceeded by more than
-    ``threshold`` on the dense grid and no check point is yet (within 1e-3 in tau)."""
-    seg_of, tau, each = _excess(plan)
+    ``threshold`` on the dense grid (``excess``: planner.validate.excess_at_samples of
+    ``plan``) and no check point is yet (within 1e-3 in tau)."""
+    seg_of, tau, each = excess
     k = len(plan.segments)
     new: list[list[float]] = [[] for _ in range(k)]
     for values in each.values():

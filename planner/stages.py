@@ -268,7 +268,6 @@ class _Iterations(ca.Callback):
         self.progress, self.every_s = progress, every_s
         self.iteration, self.started = 0, time.perf_counter()
         self.last_print = self.started
-        self.interrupted = False
         self.construct(name, {})
 
     def get_n_in(self) -> int:
@@ -336,8 +335,7 @@ def run_stage(name: str, tr: Transcription, nlp: dict[str, Any], plugin: str,
     report = stage_report(solver, sol, tr, np.asarray(lbg), np.asarray(ubg), name)
     report["build_s"] = build_s
     report["solve_s"] = time.perf_counter() - t1
-    if report["status"] in ("User_Requested_Stop", "Stop_At_Tiny_Step_User") \
-            or report["status"].startswith("User"):
+    if report["status"] == "User_Requested_Stop":  # CasADi's own SIGINT check
         raise KeyboardInterrupt
     if progress is not None:
         progress(f"  {name}: {report['status']} after {report['iterations']} iterations, "

@@ -30,9 +30,11 @@ hover-to-hover problem solvable at all); on every element (frac_k t_f / 2) a = d
 
 Between nodes: every box bound, the control rates, |V| (from the state polynomials, not
 only s), a, J (the lifted ones and the true d|V|/dt, d2|V|/dt2 of the velocity
-polynomials) and obstacles are also imposed at ``dense_points`` equally spaced points
-inside each node interval, through the (linear) interpolation matrices of the element.
-At the hover ends, where |V| = 0, J is |V''|, bounded there.
+polynomials) and obstacles are also imposed at check points, through the (linear)
+interpolation matrices of the element: ``dense_points`` equally spaced in each node
+interval, then the ``checks`` the bound exchange adds (planner/solve.py), each set's rows
+after all others. Obstacles also get OBSTACLE_POINTS per interval. At the hover ends,
+where |V| = 0, J is |V''|, bounded there.
 """
 
 from __future__ import annotations

@@ -241,15 +241,22 @@ def speed_derivatives(V: FloatArray, dV: FloatArray, ddV: FloatArray
 
 def _speed_limit_excess(plan: Plan, V: FloatArray, dV: FloatArray,
                         ddV: FloatArray) -> dict[str, float]:
-    """Excess of |V|, a and J (:func:`speed_derivatives`) over the plan's limits."""
+    """Largest excess of |V|, a and J (:func:`speed_derivatives`) over the plan's limits."""
+    return {k: float(np.max(v, initial=0.0))
+            for k, v in _speed_limit_excess_each(plan, V, dV, ddV).items()}
+
+
+def _speed_limit_excess_each(plan: Plan, V: FloatArray, dV: FloatArray,
+                             ddV: FloatArray) -> dict[str, FloatArray]:
+    """Excess of |V|, a and J over the plan's limits at each sample (limited ones only)."""
     prob: Mapping[str, Any] = plan.problem
     speed, accel, jerk = speed_derivatives(V, dV, ddV)
-    out: dict[str, float] = {}
+    out: dict[str, FloatArray] = {}
     for key, values, limit in (("speed", speed, prob.get("speed_max_m_s")),
                                ("a", accel, prob.get("accel_max_m_s2")),
                                ("J", jerk, prob.get("jerk_max_m_s3"))):
         if limit is not None:
-            out[key] = _excess(values, -float(limit), float(limit))
+            out[key] = excess_each(values, -float(limit), float(limit))
     return out
 
 
@@ -340,12 +347,7 @@ def excess_at_samples(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL
         velocity_names = model_velocity_names(model)
     if all(n in plan.state_names for n in velocity_names):
         idx = [plan.state_names.index(n) for n in velocity_names]
-        speed, accel, jerk = speed_derivatives(X[0][:, idx], X[1][:, idx], X[2][:, idx])
-        for key, values, limit in (("speed", speed, prob.get("speed_max_m_s")),
-                                   ("a", accel, prob.get("accel_max_m_s2")),
-                                   ("J", jerk, prob.get("jerk_max_m_s3"))):
-            if limit is not None:
-                out[key] = excess_each(values, -float(limit), float(limit))
+        out.update(_speed_limit_excess_each(plan, X[0][:, idx], X[1][:, idx], X[2][:, idx]))
     pos = X[0][:, [plan.state_names.index(n) for n in ("px", "py", "pz")]]
     for k, ob in enumerate(_obstacles(plan)):
         margin = float((prob.get("obstacles") or [])[k].get("clearance_m") or 0.0)

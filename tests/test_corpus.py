@@ -17,12 +17,7 @@ from planner.problem_file import problem_from_dict
 
 SEED, COUNT = 2026, 40
 CORPUS = problems(SEED, COUNT)
-POINT_MASS_SLICE = [i for i, c in enumerate(CORPUS) if c.model == POINT_MASS][:4]
-HELION_SLICE = [min((i for i, c in enumerate(CORPUS) if c.model == HELION),
-                    key=lambda i: CORPUS[i].distance_m)]
-# a plan of the slice takes seconds (point mass) to a minute (HeLion) when it solves;
-# the timeouts only bound a failing run
-TIMEOUT_S = {POINT_MASS: 60.0, HELION: 150.0}
+
 
 
 def test_generation_is_deterministic_and_an_item_does_not_depend_on_the_count():
