@@ -24,13 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from mavio.relay import FaultRelay, Faults, Tap
-from mintraj.supervise import (
-    Child,
-    dying_with_parent,
-    free_udp_port,
-    python_module_argv,
-    supervised,
-)
+from mintraj.ports import free_udp_port
+from mintraj.supervise import Child, dying_with_parent, python_module_argv, supervised
 
 DEFAULT_SPEED = 4.0
 SITL_READY = "sitl: ready"

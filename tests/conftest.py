@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parent.parent
 # (below), as a flight beside a solve of the same priority misses its limits on a slow
 # host. A new file is real-time until it is listed here.
 OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py", "tests/mavio/",
-           "tests/test_supervise.py", "tests/test_vehicle_clock.py", "tests/logs/test_recorder.py",
+           "tests/test_supervise.py", "tests/test_ports.py", "tests/test_vehicle_clock.py",
+           "tests/logs/test_recorder.py",
            "tests/logs/test_replay.py", "tests/logs/test_tlog.py", "tests/logs/test_mcap_file.py",
            "tests/logs/test_damage.py", "tests/test_corpus.py",
            "tests/logs/test_scene.py",

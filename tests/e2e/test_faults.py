@@ -33,7 +33,8 @@ from mavio.protocol import (
 )
 from mavio.relay import Faults
 from mintraj.flight_test import FlightTestConfig, LinkFaults, run_flight_test, summary
-from mintraj.supervise import Child, free_udp_port, python_module_argv, supervised
+from mintraj.ports import free_udp_port
+from mintraj.supervise import Child, python_module_argv, supervised
 from tests.e2e.conftest import ENV, mintraj
 
 COM_OF_LOSS_T_S = 1.0  # the SITL's default, as PX4's

@@ -24,14 +24,6 @@ def paper2():
     return load_plan(os.environ.get("MINTRAJ_PAPER2_PLAN", DATA / "paper2_snapshot.json"))
 
 
-def free_udp_port():
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Peer:
     """The far end of a link in a test: a raw pymavlink UDP endpoint playing a vehicle
     (autopilot PX4 heartbeat from component 1). Not a model of any autopilot: it only

@@ -25,12 +25,6 @@ from mavio.protocol import message_id
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 class SitlProcess:
     def __init__(self, gcs_port: int, clock_factor: float = 1.0, autopilot: str = "px4",
                  vehicle: str = "quadrotor", extra: tuple[str, ...] = ()) -> None:

@@ -12,8 +12,9 @@ from logs.reader import read_flight
 from logs.replay import replay
 from mavio.protocol import MASK_TRAJECTORY, MavAutopilot
 from mintraj.cli import main
+from mintraj.ports import free_udp_port
 from planner.kinematics import straight_line_plan
-from tests.gcs.rig import SitlProcess, Tap, free_udp_port
+from tests.gcs.rig import SitlProcess, Tap
 
 
 @pytest.fixture

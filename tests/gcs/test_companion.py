@@ -10,8 +10,9 @@ import pytest
 from mavio.connection import open_connection
 from mavio.protocol import NO_CUSTOM_MODE, NO_MODE_FLAGS, MavAutopilot, MavState, MavType
 from mintraj.cli import main
+from mintraj.ports import free_udp_port
 from planner.kinematics import straight_line_plan
-from tests.gcs.rig import SitlProcess, free_udp_port
+from tests.gcs.rig import SitlProcess
 
 pytestmark = pytest.mark.timeout(150)
 

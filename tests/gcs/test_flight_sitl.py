@@ -20,7 +20,8 @@ from mavio.protocol import (
     Px4Mode,
     set_mode_params,
 )
-from tests.gcs.rig import SitlProcess, Tap, free_udp_port
+from mintraj.ports import free_udp_port
+from tests.gcs.rig import SitlProcess, Tap
 
 pytestmark = pytest.mark.timeout(120)
 

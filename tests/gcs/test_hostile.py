@@ -21,10 +21,11 @@ from pathlib import Path
 import pytest
 
 from mavio.hostile import HostileVehicle, Phase, Script
+from mintraj.ports import free_udp_port
 from planner.kinematics import straight_line_plan
 from planner.validate import validate_plan
 from tests.conftest import SUBPROCESS_ENV
-from tests.gcs.rig import ROOT, free_udp_port
+from tests.gcs.rig import ROOT
 
 SPEED = 4.0
 BOTH = ("pymavlink", "mavsdk")

@@ -17,10 +17,11 @@ from gcs.link import Link, LinkConfig
 from gcs.telemetry import VehicleStatus
 from mavio.protocol import MASK_TRAJECTORY, MavAutopilot, MavCmd
 from mintraj.cli import main
+from mintraj.ports import free_udp_port
 from planner.verdict import INVALID_PLAN_EXIT
 from tests.conftest import SUBPROCESS_ENV
 from tests.gcs.conftest import DATA
-from tests.gcs.rig import ROOT, SitlProcess, Tap, free_udp_port
+from tests.gcs.rig import ROOT, SitlProcess, Tap
 
 RK_LINE = "INVALID (rk): RK: exact model 60.2 cm off the path (> 5 cm)"
 

@@ -10,8 +10,9 @@ from gcs.clock import Clock
 from gcs.latency import LatencyProbe
 from gcs.link import Link, LinkConfig
 from mavio.relay import FaultRelay, Faults
+from mintraj.ports import free_udp_port
 from tests.gcs.conftest import Peer
-from tests.gcs.rig import SitlProcess, free_udp_port
+from tests.gcs.rig import SitlProcess
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -7,7 +7,8 @@ from gcs.link import CommandRefused, Link, LinkConfig, LinkTimeout
 from mavio.connection import ConnectionStringError
 from mavio.protocol import MavCmd, MavResult
 from mavio.signing import key_from_passphrase
-from tests.gcs.conftest import Peer, free_udp_port
+from mintraj.ports import free_udp_port
+from tests.gcs.conftest import Peer
 
 ARM = MavCmd.COMPONENT_ARM_DISARM
 

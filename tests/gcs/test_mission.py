@@ -27,9 +27,10 @@ from mavio.protocol import (
     Px4Mode,
 )
 from mavio.relay import FaultRelay, Faults
+from mintraj.ports import free_udp_port
 from planner import lgl
 from planner.plan import Plan, Segment
-from tests.gcs.rig import SitlProcess, free_udp_port
+from tests.gcs.rig import SitlProcess
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, (0.0, 0.0, 0.0))  # PX4 SITL's default home
 

@@ -17,7 +17,8 @@ from gcs.pymavlink_backend import PymavlinkBackend
 from gcs.recording import NullLog
 from gcs.telemetry import Autopilot
 from mavio.protocol import MavCmd, MavModeFlag, MavResult, Px4Mode
-from tests.gcs.conftest import Peer, free_udp_port
+from mintraj.ports import free_udp_port
+from tests.gcs.conftest import Peer
 
 
 def _vehicle(peer: Peer, show_from: int, stop: threading.Event) -> int:

@@ -13,8 +13,9 @@ from mavio.protocol import (
     MavComponent,
     MavFrame,
 )
+from mintraj.ports import free_udp_port
 from planner.kinematics import straight_line_plan
-from tests.gcs.conftest import Peer, free_udp_port
+from tests.gcs.conftest import Peer
 
 
 def _short_plan():

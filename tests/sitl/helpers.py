@@ -1,10 +1,9 @@
-"""Shared pieces of the SITL tests: free ports, a SITL in a thread or a process, a
+"""Shared pieces of the SITL tests: a SITL in a thread or a process, a
 pymavlink ground station. Everything over real loopback UDP sockets."""
 
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -16,16 +15,10 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from mavio.connection import open_connection
 from mavio.protocol import MavCmd, MavComponent, MavResult, set_mode_params
+from mintraj.ports import free_udp_port
 from sitl import Sitl, SitlConfig
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def free_udp_port() -> int:
-    """A port the OS just gave us (bound to port 0, then released)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @contextmanager

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.sitl.helpers import REPO, free_udp_port, sitl_process
+from mintraj.ports import free_udp_port
+from tests.sitl.helpers import REPO, sitl_process
 
 ENV = dict(os.environ, MAVLINK20="1", OMP_NUM_THREADS="1")
 

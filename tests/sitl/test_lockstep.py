@@ -9,8 +9,9 @@ import time
 
 from gcs.link import Link, LinkConfig
 from gcs.lockstep import LockstepClock
+from mintraj.ports import free_udp_port
 from sitl import Sitl, SitlConfig
-from tests.sitl.helpers import free_udp_port, sitl_thread, wait_for
+from tests.sitl.helpers import sitl_thread, wait_for
 
 
 def _fence(gcs, ident: int) -> float:  # type: ignore[no-untyped-def]

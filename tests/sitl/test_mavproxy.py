@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.sitl.helpers import free_udp_port, sitl_process
+from mintraj.ports import free_udp_port
+from tests.sitl.helpers import sitl_process
 
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
 pytest.importorskip("mavsdk")

@@ -26,8 +26,9 @@ from mavio.signing import (
     key_from_passphrase,
     now_ticks,
 )
+from mintraj.ports import free_udp_port
 from sitl import Sitl, SitlConfig
-from tests.sitl.helpers import free_udp_port, wait_for
+from tests.sitl.helpers import wait_for
 
 KEY = key_from_passphrase("mintraj sitl test key")
 WRONG = key_from_passphrase("not the key")
