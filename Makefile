@@ -27,7 +27,7 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 # Three runs of pytest. First, side by side: the offline tests (solves, encoders, logs:
-# tests/conftest.py's OFFLINE) on $(TEST_WORKERS) xdist workers under SCHED_IDLE, one file
+# the modules marked offline) on $(TEST_WORKERS) xdist workers under SCHED_IDLE, one file
 # per worker at a time, and the real-time tests (flights, streams, probes: paced against
 # the wall clock) in one process at normal priority, so that a solve only gets the CPU a
 # flight leaves. Then, alone, the real-time tests that fly the solved paper-2 plan (the
@@ -56,10 +56,10 @@ test: lint
 	echo "make test: real-time tests exit $$realtime, offline tests exit $$offline, plan flights exit $$flights"; \
 	test "$$offline" -eq 0 && test "$$realtime" -eq 0 && test "$$flights" -eq 0
 
-# The developers' loop: lint and the offline tests but the slowest files
-# (tests/conftest.py's SLOWEST_OFFLINE), on $(TEST_WORKERS) workers; a few minutes.
+# The developers' loop: lint and the offline tests but the slowest modules (marked
+# slow), on $(TEST_WORKERS) workers; a few minutes.
 test-fast: lint
-	MINTRAJ_TEST_FAST=1 $(PYTEST) -n $(TEST_WORKERS) -m 'not realtime' tests
+	$(PYTEST) -n $(TEST_WORKERS) -m 'not realtime and not slow' tests
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

@@ -20,33 +20,17 @@ SUBPROCESS_ENV = {**os.environ, "MAVLINK20": "1", "OMP_NUM_THREADS": "1",
 
 
 ROOT = Path(__file__).resolve().parent.parent
-# Files with no wall-clock limit in them: solves, matrices, encoders, synthetic logs,
-# UDP peers that only wait for answers. Every other test flies or paces something against
-# the wall clock and is marked ``realtime``. `make test` runs the two sets side by side:
+# Every test module says what kind it is, with a marker (pyproject.toml registers them):
+# ``pytestmark = pytest.mark.offline`` (no wall-clock limit in it: solves, matrices,
+# encoders, synthetic logs, lockstep flights, UDP peers that only wait for answers) or
+# ``pytest.mark.realtime`` (it flies or paces something against the wall clock). A test
+# with neither or both stops the collection. `make test` runs the two kinds side by side:
 # the real-time ones in one process, the offline ones on two workers under SCHED_IDLE
 # (below), as a flight beside a solve of the same priority misses its limits on a slow
-# host. A new file is real-time until it is listed here.
-OFFLINE = ("tests/planner/", "tests/test_rockit_peer.py", "tests/test_mavio.py", "tests/mavio/",
-           "tests/test_supervise.py", "tests/test_ports.py", "tests/test_vehicle_clock.py",
-           "tests/logs/test_recorder.py",
-           "tests/logs/test_replay.py", "tests/logs/test_tlog.py", "tests/logs/test_mcap_file.py",
-           "tests/logs/test_damage.py", "tests/test_corpus.py",
-           "tests/logs/test_scene.py",
-           "tests/gcs/test_setpoints.py", "tests/gcs/test_telemetry.py",
-           "tests/gcs/test_flight_types.py", "tests/test_layout.py", "tests/test_docs.py",
-           "tests/gcs/test_clock_silence.py", "tests/sitl/test_models.py",
-           "tests/sitl/test_type_mask.py", "tests/test_hostwatch.py",
-           # lockstep flights: no wall-clock pacing; one loads the machine on purpose
-           "tests/test_runner.py", "tests/campaign/")
-# The slowest offline files, longest first (clean-clone run of 2026-12-16, beside the
-# real-time run): paper-2's solve 226 s, paper-1's 178, the rest of the transcription
-# tests about 230 in all, the obstacles 130, rockit 62, the CLI's solves 60; the
-# campaign's 2-worker campaign and its fault tests about 100 each (2026-12-21).
-SLOWEST_OFFLINE = ("tests/planner/test_examples.py", "tests/planner/test_transcription.py",
-                   "tests/planner/test_example_paper1.py", "tests/planner/test_obstacles.py",
-                   "tests/test_rockit_peer.py", "tests/planner/test_cli.py",
-                   "tests/planner/test_helion.py", "tests/campaign/test_campaign.py",
-                   "tests/campaign/test_faults.py", "tests/planner/test_refinement.py")
+# host. The slowest offline modules are also ``pytest.mark.slow(rank=N)``: `make
+# test-fast` leaves them out, and `make test`'s workers take them first, rank 1 first
+# (the longest), so that a long one taken last does not leave a worker idle at the end.
+KINDS = ("offline", "realtime")
 # A real-time test that fails while the host itself was disturbed (tests/hostwatch.py:
 # a stalled wake-up or the hypervisor taking CPU) gets up to this many more attempts; on
 # a quiet host, or after the last attempt, its failure stands.
@@ -56,7 +40,6 @@ PLAN_WAIT_S = 900.0  # another worker's paper-2 solve (600 s subprocess timeout)
 # `make test` points its three pytest runs here, so that the paper-2 plan the offline run
 # solves is the one the plan flights fly.
 SHARED_ENV = "MINTRAJ_TEST_SHARED"
-FAST_ENV = "MINTRAJ_TEST_FAST"  # set by `make test-fast`
 
 
 def _host_was_disturbed(item: pytest.Item) -> Callable[[], bool]:
@@ -66,37 +49,45 @@ def _host_was_disturbed(item: pytest.Item) -> Callable[[], bool]:
     return disturbed
 
 
+def _kinds(item: pytest.Item) -> list[str]:
+    return [kind for kind in KINDS if item.get_closest_marker(kind) is not None]
+
+
+def unclassified(items: list[pytest.Item]) -> list[str]:
+    """Test ids with neither or both of the two kinds, and the kinds they have."""
+    return [f"{item.nodeid}: {' and '.join(_kinds(item)) or 'neither'}"
+            for item in items if len(_kinds(item)) != 1]
+
+
+def _slow_rank(item: pytest.Item) -> int | None:
+    mark = item.get_closest_marker("slow")
+    return None if mark is None else int(mark.kwargs.get("rank", 99))
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    offline: set[int] = set()
-    rel_path = {id(item): Path(str(item.fspath)).resolve().relative_to(ROOT).as_posix()
-                for item in items}
+    wrong = unclassified(items)
+    if wrong:
+        raise pytest.UsageError(
+            "every test module needs exactly one of pytest.mark.offline and "
+            "pytest.mark.realtime (tests/conftest.py): " + "; ".join(wrong[:10]))
     for item in items:
-        if rel_path[id(item)].startswith(OFFLINE):
-            offline.add(id(item))
-        else:
-            item.add_marker(pytest.mark.realtime)
+        if item.get_closest_marker("realtime") is not None:
             item.add_marker(pytest.mark.flaky(reruns=REALTIME_RERUNS,
                                               condition=_host_was_disturbed(item)))
             if "paper2_plan_path" in item.fixturenames:
                 item.add_marker(pytest.mark.plan_flight)
-    # The offline files longest first: `make test`'s two workers take whole files in this
-    # order, and a long one taken last leaves the other worker idle at the end. The
-    # real-time tests that fly the paper-2 plan run last (alone, in make test).
+
+    # The offline files, the slow ones first by rank: `make test`'s two workers take
+    # whole files in this order. The real-time tests that fly the paper-2 plan run last
+    # (alone, in make test).
     def rank(item: pytest.Item) -> tuple[int, int]:
-        rel = rel_path[id(item)]
-        if id(item) in offline:
-            return (0, SLOWEST_OFFLINE.index(rel) if rel in SLOWEST_OFFLINE else 99)
+        if item.get_closest_marker("offline") is not None:
+            slow = _slow_rank(item)
+            return (0, 99 if slow is None else slow)
         return (1, 1 if "paper2_plan_path" in item.fixturenames else 0)
 
     items.sort(key=rank)
-    if os.environ.get(FAST_ENV):
-        # `make test-fast`: the offline tests but the slowest files (the developers'
-        # loop; `make test` runs everything)
-        slow = [item for item in items if rel_path[id(item)] in SLOWEST_OFFLINE]
-        if slow:
-            config.hook.pytest_deselected(items=slow)
-            items[:] = [item for item in items if rel_path[id(item)] not in SLOWEST_OFFLINE]
 
 
 # `make test` sets this to "idle" for the offline run: SCHED_IDLE (Linux), inherited by

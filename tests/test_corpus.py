@@ -11,9 +11,12 @@ zero speed, docs/planner-experiments.md), which make test cannot afford. It is a
 import math
 
 import numpy as np
+import pytest
 
 from bench.corpus import HELION, POINT_MASS, item, line_distance_m, problems
 from planner.problem_file import problem_from_dict
+
+pytestmark = pytest.mark.offline
 
 SEED, COUNT = 2026, 40
 CORPUS = problems(SEED, COUNT)

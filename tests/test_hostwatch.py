@@ -4,7 +4,11 @@ import os
 import signal
 import time
 
+import pytest
+
 from tests.hostwatch import STALL_S, HostReport, HostWatch
+
+pytestmark = pytest.mark.offline
 
 
 def test_a_stopped_watcher_reports_the_stall_and_calls_the_host_disturbed():

@@ -11,6 +11,10 @@ import ast
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.offline
+
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("planner", "gcs", "sitl", "logs", "mavio", "mintraj", "campaign")
 

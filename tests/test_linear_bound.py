@@ -8,6 +8,8 @@ import pytest
 from bench.linear_bound_bench import helion_longitudinal, point_mass
 from planner.models.helion import HelionModel
 
+pytestmark = pytest.mark.realtime
+
 D, V, A, J = 50.0, 3.8, 0.8, 0.85
 STEPS = 600  # 31-32 ms steps: the LP's grid costs it 4e-5 of t_f here (300: 1.6e-4)
 

@@ -5,6 +5,8 @@ from mavio.protocol import (
     MavComponent,
 )
 
+pytestmark = pytest.mark.offline
+
 
 @pytest.mark.parametrize("text, scheme, host, port", [
     ("udpin://0.0.0.0:14540", "udpin", "0.0.0.0", 14540),

@@ -13,6 +13,8 @@ import pytest
 
 from mintraj import ports
 
+pytestmark = pytest.mark.offline
+
 
 @pytest.fixture
 def fresh(monkeypatch: pytest.MonkeyPatch):

@@ -7,6 +7,8 @@ import pytest
 
 from mavio.relay import FaultRelay, Faults
 
+pytestmark = pytest.mark.realtime
+
 
 def _pair():
     target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

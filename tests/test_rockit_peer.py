@@ -9,6 +9,8 @@ from planner.models.helion import HelionModel
 from planner.problem import Mesh, Method, hover_to_hover
 from planner.solve import solve
 
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=5)]
+
 INTERVALS = 40
 STEPS = 2  # RK4 steps per interval: h / M ~ 0.08 s, inside HeLion's fast flap modes
 

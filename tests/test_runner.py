@@ -14,6 +14,8 @@ import pytest
 from mintraj.runner import FlightSpec, RunError, fly
 from planner.kinematics import straight_line_plan
 
+pytestmark = pytest.mark.offline
+
 # Metres: what "the same figures" means (they came out bit-identical on this machine).
 SAME_M = 1e-3
 BURNER = "import time\nend = time.monotonic() + 120\nwhile time.monotonic() < end: pass\n"

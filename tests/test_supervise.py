@@ -8,6 +8,8 @@ import pytest
 
 from mintraj.supervise import Child, ChildError, supervised
 
+pytestmark = pytest.mark.offline
+
 SLEEPER = textwrap.dedent("""
     import signal, sys, time
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # a stubborn child: SIGTERM is needed

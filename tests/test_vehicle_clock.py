@@ -5,6 +5,8 @@ import pytest
 
 from mavio.vehicle_clock import VehicleClock
 
+pytestmark = pytest.mark.offline
+
 
 @pytest.mark.parametrize("rate", [1.0, 4.0])
 def test_estimate_tracks_the_least_delayed_arrival_under_jitter(rate):

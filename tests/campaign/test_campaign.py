@@ -12,6 +12,8 @@ import pytest
 
 from tests.campaign.conftest import campaign_file, hop, rows, run_mintraj
 
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=8)]
+
 SAME_M = 1e-3
 
 

@@ -13,6 +13,8 @@ import pytest
 from tests.campaign.conftest import campaign_file, hop, rows, run_mintraj
 from tests.conftest import SUBPROCESS_ENV
 
+pytestmark = pytest.mark.offline
+
 SAME_M = 1e-3
 
 

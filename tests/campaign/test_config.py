@@ -9,6 +9,8 @@ import pytest
 from campaign.config import CampaignError, load_campaign
 from tests.campaign.conftest import campaign_file, hop, run_mintraj
 
+pytestmark = pytest.mark.offline
+
 
 def test_grid_times_flights_gives_every_run_once_with_stable_ids(tmp_path: Path) -> None:
     path = campaign_file(tmp_path, plans=hop("g", "[[10.0, 0.0, 0.0], [0.0, 10.0, 0.0]]"),

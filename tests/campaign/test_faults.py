@@ -24,6 +24,8 @@ from tests.campaign.conftest import (
     wait_for,
 )
 
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=9)]
+
 
 def _finish(proc, timeout_s: float = 600) -> tuple[int, str]:  # type: ignore[no-untyped-def]
     _, err = proc.communicate(timeout=timeout_s)

@@ -11,6 +11,8 @@ import pytest
 
 from tests.campaign.conftest import campaign_file, rows, run_mintraj
 
+pytestmark = pytest.mark.offline
+
 # Solved (IPOPT converges in about 20 iterations), but on 2 elements without dense bound
 # rows (and no bound exchange to add them) its acceleration exceeds 0.8 m/s^2 by about
 # 9 % between the nodes.

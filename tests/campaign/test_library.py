@@ -11,6 +11,8 @@ import pytest
 from planner.plan import load_plan
 from tests.campaign.conftest import campaign_file, hop, run_mintraj
 
+pytestmark = pytest.mark.offline
+
 
 @pytest.mark.timeout(900)
 def test_build_then_query_the_nearest_plan_or_a_warm_solve_from_it(tmp_path: Path) -> None:

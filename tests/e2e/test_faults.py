@@ -37,6 +37,8 @@ from mintraj.ports import free_udp_port
 from mintraj.supervise import Child, python_module_argv, supervised
 from tests.e2e.conftest import ENV, mintraj
 
+pytestmark = pytest.mark.realtime
+
 COM_OF_LOSS_T_S = 1.0  # the SITL's default, as PX4's
 
 

@@ -14,6 +14,8 @@ from mcap.reader import make_reader
 
 from tests.e2e.conftest import ENV, mintraj, pid_alive
 
+pytestmark = pytest.mark.realtime
+
 
 def test_flight_test_leaves_every_artifact_and_a_one_screen_summary(tmp_path, paper2_plan_path):
     out = tmp_path / "run"

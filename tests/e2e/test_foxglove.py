@@ -26,7 +26,7 @@ from planner.validate import validate_plan
 from tests.e2e.conftest import ENV, mintraj
 from tests.foxglove_client import Watched, watch
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.realtime, pytest.mark.timeout(300)]
 
 # Beside the 12 m line north at 10 m up in the plan's frame (flown at 5 m: the vehicle
 # takes off to 5 m, so local_ned = plan_ned + (0, 0, 5)): a sphere 2 m east of it with a

@@ -11,6 +11,8 @@ import pytest
 from mintraj.flight_test import FlightTestConfig, make_plan
 from tests.e2e.conftest import mintraj
 
+pytestmark = pytest.mark.realtime
+
 DATA = Path(__file__).resolve().parents[1] / "gcs" / "data"
 RK_LINE = "INVALID (rk): RK: exact model 60.2 cm off the path (> 5 cm)"
 

@@ -16,6 +16,8 @@ from mintraj.ports import free_udp_port
 from planner.kinematics import straight_line_plan
 from tests.gcs.rig import SitlProcess, Tap
 
+pytestmark = pytest.mark.realtime
+
 
 @pytest.fixture
 def listener():

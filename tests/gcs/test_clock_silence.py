@@ -1,6 +1,10 @@
 """The lost-telemetry test of a faster-than-real-time clock has a wall-clock floor."""
 
+import pytest
+
 from gcs.clock import MIN_WALL_SILENCE_S, Clock
+
+pytestmark = pytest.mark.offline
 
 
 def test_real_time_silence_is_judged_by_the_timeout_alone():

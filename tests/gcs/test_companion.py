@@ -14,7 +14,7 @@ from mintraj.ports import free_udp_port
 from planner.kinematics import straight_line_plan
 from tests.gcs.rig import SitlProcess
 
-pytestmark = pytest.mark.timeout(150)
+pytestmark = [pytest.mark.realtime, pytest.mark.timeout(150)]
 
 
 class Companion:

@@ -23,7 +23,7 @@ from mavio.protocol import (
 from mintraj.ports import free_udp_port
 from tests.gcs.rig import SitlProcess, Tap
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.realtime, pytest.mark.timeout(120)]
 
 
 def _decode(data: bytes):

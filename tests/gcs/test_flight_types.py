@@ -12,6 +12,8 @@ from gcs.flight_types import PHASES, FlightTimings, Step
 from gcs.recording import GuardedLog, NullLog
 from logs.recorder import FlightRecorder
 
+pytestmark = pytest.mark.offline
+
 
 def test_every_timing_step_is_a_field_and_every_field_a_step():
     assert set(get_args(Step)) == {f.name for f in dataclasses.fields(FlightTimings)}

@@ -27,6 +27,8 @@ from planner.validate import validate_plan
 from tests.conftest import SUBPROCESS_ENV
 from tests.gcs.rig import ROOT
 
+pytestmark = pytest.mark.realtime
+
 SPEED = 4.0
 BOTH = ("pymavlink", "mavsdk")
 NO_POSITION = (r"no valid local position \(LOCAL_POSITION_NED: finite, within 100000 m and "

@@ -23,6 +23,8 @@ from tests.conftest import SUBPROCESS_ENV
 from tests.gcs.conftest import DATA
 from tests.gcs.rig import ROOT, SitlProcess, Tap
 
+pytestmark = pytest.mark.realtime
+
 RK_LINE = "INVALID (rk): RK: exact model 60.2 cm off the path (> 5 cm)"
 
 

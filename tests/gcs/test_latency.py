@@ -14,7 +14,7 @@ from mintraj.ports import free_udp_port
 from tests.gcs.conftest import Peer
 from tests.gcs.rig import SitlProcess
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.realtime, pytest.mark.timeout(60)]
 
 
 def _probe(link: Link, answers: int, timeout_s: float) -> LatencyProbe:

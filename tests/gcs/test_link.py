@@ -10,6 +10,8 @@ from mavio.signing import key_from_passphrase
 from mintraj.ports import free_udp_port
 from tests.gcs.conftest import Peer
 
+pytestmark = pytest.mark.realtime
+
 ARM = MavCmd.COMPONENT_ARM_DISARM
 
 

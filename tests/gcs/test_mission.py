@@ -32,6 +32,8 @@ from planner import lgl
 from planner.plan import Plan, Segment
 from tests.gcs.rig import SitlProcess
 
+pytestmark = pytest.mark.realtime
+
 ORIGIN = GeoOrigin(47.397742, 8.545594, (0.0, 0.0, 0.0))  # PX4 SITL's default home
 
 

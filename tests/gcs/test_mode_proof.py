@@ -20,6 +20,8 @@ from mavio.protocol import MavCmd, MavModeFlag, MavResult, Px4Mode
 from mintraj.ports import free_udp_port
 from tests.gcs.conftest import Peer
 
+pytestmark = pytest.mark.realtime
+
 
 def _vehicle(peer: Peer, show_from: int, stop: threading.Event) -> int:
     commands = 0

@@ -17,6 +17,8 @@ from mavio.protocol import (
 from planner import lgl
 from planner.kinematics import straight_line_plan
 
+pytestmark = pytest.mark.offline
+
 
 def _independent_position(plan, t_s):
     """Evaluate the plan's position straight from its node values, with the textbook

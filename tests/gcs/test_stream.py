@@ -17,6 +17,8 @@ from mintraj.ports import free_udp_port
 from planner.kinematics import straight_line_plan
 from tests.gcs.conftest import Peer
 
+pytestmark = pytest.mark.realtime
+
 
 def _short_plan():
     return straight_line_plan((0, 0, -5), (4, 0, -5), 3.8, 0.8, 0.85)  # ~4.6 s

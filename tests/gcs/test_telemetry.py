@@ -6,6 +6,8 @@ from gcs.telemetry import VehicleStatus, mode_name, pilot_or_safety_mode, same_m
 from mavio.protocol import CopterMode as Copter
 from mavio.protocol import MavAutopilot, MavModeFlag, MavState, Px4Mode
 
+pytestmark = pytest.mark.offline
+
 
 def test_modes_are_named_as_px4_and_ardupilot_name_them():
     # the packing itself is checked against pymavlink's decoder in tests/mavio

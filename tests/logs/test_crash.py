@@ -19,6 +19,8 @@ from mcap.reader import NonSeekingReader, make_reader
 from logs.reader import LogReadError, read_flight
 from logs.replay import replay
 
+pytestmark = pytest.mark.realtime
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -21,6 +21,8 @@ from mcap.records import MessageIndex
 from logs.reader import read_flight
 from logs.replay import replay
 
+pytestmark = pytest.mark.offline
+
 COPIES = 50
 
 

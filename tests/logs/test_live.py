@@ -18,7 +18,7 @@ from planner.plan import Plan
 from tests.foxglove_client import watch
 from tests.logs.conftest import FLIGHT, HOST_START_NS
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.realtime, pytest.mark.timeout(60)]
 
 
 class Collect:

@@ -13,6 +13,8 @@ from mcap.records import MessageIndex
 
 from logs.mcap_file import McapFileWriter
 
+pytestmark = pytest.mark.offline
+
 
 @pytest.mark.parametrize("compression", ["zstd", "lz4", ""])
 def test_a_written_file_has_a_summary_the_mcap_reader_trusts(compression: str) -> None:

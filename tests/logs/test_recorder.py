@@ -33,6 +33,8 @@ from mavio.protocol import (
 )
 from planner.plan import Plan, plan_from_dict
 
+pytestmark = pytest.mark.offline
+
 WELL_KNOWN = {
     "/tf": "foxglove.FrameTransforms",
     "/plan/path": "foxglove.PosesInFrame",

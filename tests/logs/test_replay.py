@@ -27,6 +27,8 @@ from planner.plan import Plan, plan_from_dict
 
 from .conftest import FLIGHT, record_flight
 
+pytestmark = pytest.mark.offline
+
 
 def _raw_frames(path: Path) -> tuple[list[tuple[int, tuple[str, Any]]], Plan]:
     """(publish_time, (direction, pymavlink message)) of every raw frame; the attached plan."""

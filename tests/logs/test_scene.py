@@ -15,6 +15,8 @@ from logs.obstacles import clearances, plan_obstacles
 from logs.scene import plan_scene
 from planner.kinematics import straight_line_plan
 
+pytestmark = pytest.mark.offline
+
 OBSTACLES = [
     {"type": "sphere", "centre_ned_m": [5.0, 0.0, -5.0], "radius_m": 1.0},
     {"type": "vertical-cylinder", "centre_ne_m": [0.0, 3.0], "radius_m": 0.5,

@@ -16,6 +16,8 @@ from planner.plan import Plan
 
 from .conftest import FLIGHT, HOST_START_NS
 
+pytestmark = pytest.mark.offline
+
 
 def write_tlog(path: Path, plan: Plan, flight: synthetic.SyntheticFlight) -> int:
     """The flight as MAVProxy logs it: 8-byte big-endian host µs, then the frame's bytes.

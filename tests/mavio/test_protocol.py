@@ -20,6 +20,8 @@ from pymavlink.dialects.v20 import ardupilotmega as pymavlink
 
 import mavio.protocol as P
 
+pytestmark = pytest.mark.offline
+
 ROOT = Path(__file__).resolve().parents[2]
 
 # Each class of mavio.protocol -> (pymavlink's enum table, the prefix of its entries, entry

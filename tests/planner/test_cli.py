@@ -6,6 +6,8 @@ import pytest
 
 from mintraj.cli import main
 
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=6)]
+
 POINT_MASS_TOML = """
 model = "point-mass"
 name = "hop"

@@ -7,6 +7,8 @@ from planner.problem import Mesh, Method
 from planner.transcription import Transcription
 from tests.planner.test_transcription import point_mass_problem
 
+pytestmark = pytest.mark.offline
+
 
 def _transcription(end_degree):
     degrees = (end_degree,) + (5,) * 10 + (end_degree,)

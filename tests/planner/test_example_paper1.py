@@ -10,7 +10,7 @@ from planner.validate import validate_plan
 
 # the module's one solve, 92 s alone at nice 19 (2026-12-22), over 300 s under make test's
 # SCHED_IDLE beside two other solves: the fixture's setup counts against the first test
-pytestmark = pytest.mark.timeout(1200)
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=3), pytest.mark.timeout(1200)]
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,8 @@ from planner.models.helion import HelionModel
 from planner.plan import plan_from_dict
 from planner.problem import PlanningInputError
 
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=1)]
+
 PAPER_2_BOUND_S = 18.8490712  # jerk-limited rest-to-rest, tests/planner/test_transcription.py
 
 

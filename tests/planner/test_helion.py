@@ -7,6 +7,8 @@ import pytest
 from planner.models.base import VehicleModel
 from planner.models.helion import CONTROL_NAMES, STATE_NAMES, HelionModel
 
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=7)]
+
 # Seed paper, Table 4, with the a_s/b_s relabelling (reference/helion-model.md) and the
 # control order (delta_col, delta_lat, delta_lon, delta_ped) of DESIGN.md's seed errata.
 TABLE_4 = {"phi": 0.038944, "theta": 0.0008856, "b_s": 0.0049121, "a_s": -0.00087278,

@@ -3,6 +3,8 @@ import pytest
 
 from planner import kinematics
 
+pytestmark = pytest.mark.offline
+
 
 def test_paper_2_bound_is_the_closed_form_sum():
     t = kinematics.rest_to_rest_time_s(50.0, 3.8, 0.8, 0.85)

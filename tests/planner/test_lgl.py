@@ -4,6 +4,8 @@ from numpy.polynomial import legendre as L
 
 from planner import lgl
 
+pytestmark = pytest.mark.offline
+
 
 @pytest.mark.parametrize("n", [1, 2, 5, 20, 60, 80, 120])
 def test_nodes_are_the_ends_and_the_roots_of_the_legendre_derivative(n):

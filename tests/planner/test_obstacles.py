@@ -11,6 +11,8 @@ from planner.solve import solve
 from planner.validate import validate_plan
 from tests.planner.test_transcription import A_MAX, J_MAX, V_MAX, point_mass_problem
 
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=4)]
+
 SPHERE = Sphere((12.0, 0.5, -10.0), 2.0)  # the problem's default margin, 1 m
 CYLINDER = VerticalCylinder((12.0, -0.5), 2.0, clearance_m=0.5)  # its own margin
 # The cylinder on 10 elements is the case where, before the true a and J of the velocity

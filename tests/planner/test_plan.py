@@ -6,6 +6,8 @@ import pytest
 from planner import kinematics, lgl
 from planner.plan import PlanFileError, load_plan
 
+pytestmark = pytest.mark.offline
+
 
 @pytest.fixture
 def line_plan():

@@ -12,6 +12,8 @@ from planner.solve import solve
 from planner.transcription import Transcription, phase_fractions
 from tests.planner.test_transcription import J_MAX, point_mass_problem
 
+pytestmark = pytest.mark.offline
+
 LIFTED = Method(mesh=Mesh(12, 5), end_jerk_lifted=True, dense_points=5)  # refine: no exchange
 END_SPLIT = (0, 11)
 FINER_ENDS = Mesh.of_degrees((8, 8) + (5,) * 10 + (8, 8))

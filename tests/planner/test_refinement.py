@@ -7,6 +7,8 @@ from planner.solve import initial_mesh, solve
 from planner.validate import dense_check, validate_plan
 from tests.planner.test_transcription import point_mass_problem
 
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=10)]
+
 
 @pytest.fixture(scope="module")
 def self_refined():

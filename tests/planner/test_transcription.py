@@ -20,6 +20,8 @@ from planner.solve import SolveError, solve
 from planner.transcription import Transcription, interior_interpolation, mesh_matrices
 from planner.validate import speed_derivatives, validate_plan
 
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=2)]
+
 V_MAX, A_MAX, J_MAX = 3.8, 0.8, 0.85
 
 

@@ -2,10 +2,13 @@
 the time derivatives of V and A along a trajectory of the exact model."""
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 from planner.models.helion import HelionModel
 from planner.validate import exact_motion
+
+pytestmark = pytest.mark.offline
 
 # per control (delta_col, delta_lat, delta_lon, delta_ped): amplitude, rad/s, phase
 WAVE = np.array([[0.01, 2.0, 0.3], [0.015, 3.0, 1.1], [0.02, 2.5, 0.0], [0.01, 1.5, 2.0]])

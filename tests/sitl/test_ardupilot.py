@@ -27,6 +27,8 @@ from tests.sitl.helpers import (
     wait_for,
 )
 
+pytestmark = pytest.mark.realtime
+
 SPEED = 4.0
 
 

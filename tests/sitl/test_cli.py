@@ -16,6 +16,8 @@ import pytest
 from mintraj.ports import free_udp_port
 from tests.sitl.helpers import REPO, sitl_process
 
+pytestmark = pytest.mark.realtime
+
 ENV = dict(os.environ, MAVLINK20="1", OMP_NUM_THREADS="1")
 
 

@@ -30,6 +30,8 @@ from tests.sitl.helpers import (
     wait_for,
 )
 
+pytestmark = pytest.mark.realtime
+
 BAD_FLOATS = (math.nan, math.inf, -math.inf, 1e30, -1e30, 3.4e38, 0.0, -0.0)
 
 

@@ -7,11 +7,15 @@ from __future__ import annotations
 import threading
 import time
 
+import pytest
+
 from gcs.link import Link, LinkConfig
 from gcs.lockstep import LockstepClock
 from mintraj.ports import free_udp_port
 from sitl import Sitl, SitlConfig
 from tests.sitl.helpers import sitl_thread, wait_for
+
+pytestmark = pytest.mark.realtime
 
 
 def _fence(gcs, ident: int) -> float:  # type: ignore[no-untyped-def]

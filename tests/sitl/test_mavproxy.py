@@ -23,6 +23,8 @@ from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 
+pytestmark = pytest.mark.realtime
+
 
 async def _until(what: str, timeout_s: float, probe) -> None:  # type: ignore[no-untyped-def]
     end = time.monotonic() + timeout_s

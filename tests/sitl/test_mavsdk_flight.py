@@ -16,6 +16,8 @@ from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 
+pytestmark = pytest.mark.realtime
+
 MAVSDK_LOG: list[str] = []
 
 

@@ -18,6 +18,8 @@ from mavio.protocol import (
 from sitl.guidance import ned_to_global
 from tests.sitl.helpers import command, heartbeat_mode, sitl_thread, wait_for
 
+pytestmark = pytest.mark.realtime
+
 BOGUS_FRAME_NUMBER = 99  # no MAV_FRAME has this number
 WAYPOINTS_NED = [(0.0, 0.0, -4.0), (8.0, 0.0, -4.0), (8.0, 6.0, -6.0)]
 

@@ -13,6 +13,8 @@ from sitl.helion_vehicle import make_helion
 from sitl.tracking import start_in_hover
 from sitl.vehicles import make_quadrotor
 
+pytestmark = pytest.mark.offline
+
 
 def _f(model: QuadrotorModel, x: np.ndarray, u: np.ndarray, wind=None) -> np.ndarray:  # type: ignore[no-untyped-def]
     return np.asarray(model.f(x, u, wind)).ravel()

@@ -26,6 +26,8 @@ from tests.sitl.helpers import (
     wait_for,
 )
 
+pytestmark = pytest.mark.realtime
+
 SPEED = 4.0
 
 

@@ -19,6 +19,8 @@ from mavio.protocol import (
 )
 from tests.sitl.helpers import command, latest, set_mode, sitl_thread, wait_for
 
+pytestmark = pytest.mark.realtime
+
 NO_SUCH_COMMAND = 42424  # not a command of the MAVLink dialects
 
 

@@ -24,6 +24,8 @@ from tests.sitl.helpers import (
     wait_for,
 )
 
+pytestmark = pytest.mark.realtime
+
 SPEED = 8.0
 
 

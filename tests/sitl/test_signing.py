@@ -30,6 +30,8 @@ from mintraj.ports import free_udp_port
 from sitl import Sitl, SitlConfig
 from tests.sitl.helpers import wait_for
 
+pytestmark = pytest.mark.realtime
+
 KEY = key_from_passphrase("mintraj sitl test key")
 WRONG = key_from_passphrase("not the key")
 

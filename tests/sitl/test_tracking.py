@@ -32,6 +32,8 @@ from tests.sitl.helpers import (
     wait_for,
 )
 
+pytestmark = pytest.mark.realtime
+
 HELION_PLAN = Path(__file__).parent / "data" / "helion_paper2.json"
 
 

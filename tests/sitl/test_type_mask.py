@@ -23,6 +23,8 @@ from sitl.control import REF_LEN, Ref
 from sitl.modes import Mode
 from sitl.vehicles import make_quadrotor
 
+pytestmark = pytest.mark.offline
+
 IGNORE_POS, IGNORE_VEL, IGNORE_ACC = IGNORE_POSITION, IGNORE_VELOCITY, IGNORE_ACCELERATION
 IGNORE_YAW, IGNORE_RATE, FORCE = _I.YAW, _I.YAW_RATE, _I.FORCE_SET
 
