@@ -1,4 +1,6 @@
 import threading
+import time
+from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
@@ -24,12 +26,47 @@ def _short_plan():
     return straight_line_plan((0, 0, -5), (4, 0, -5), 3.8, 0.8, 0.85)  # ~4.6 s
 
 
-@pytest.mark.parametrize("speed", [4.0])
-def test_stream_sends_every_sample_once_in_order_then_holds_the_end(speed):
+@dataclass(frozen=True)
+class _StallingClock(Clock):
+    """A clock whose every ``stall_every``-th sleep overruns by 3.5 periods of 50 Hz, as
+    on a host that stalled: the streamer must skip those ticks (and count them)."""
+
+    stall_every: int = 0
+    _sleeps: list[int] = field(default_factory=lambda: [0], compare=False)
+
+    def sleep_until(self, deadline_s: float, stop: threading.Event | None = None) -> float:
+        lateness = super().sleep_until(deadline_s, stop)
+        self._sleeps[0] += 1
+        if self.stall_every and self._sleeps[0] % self.stall_every == 0:
+            time.sleep(self.wall_s(0.07))
+            return self.now_s() - deadline_s
+        return lateness
+
+
+def _samples_sent(played: list, stream) -> list[int]:  # type: ignore[type-arg]
+    """The stream sample each played setpoint is (position, velocity and acceleration,
+    to float32), searched forward from the previous one's: no two samples of the short
+    plan are alike, so this is the sample the streamer chose for that tick."""
+    want = np.column_stack([stream.position_ned_m, stream.velocity_ned_m_s,
+                            stream.acceleration_ned_m_s2])
+    got = np.array([[m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy, m.afz] for m in played])
+    out: list[int] = []
+    j = 0
+    for n, row in enumerate(got):
+        match = np.flatnonzero(np.all(np.abs(want[j:] - row) <= 1e-5, axis=1))
+        assert match.size, f"setpoint {n} sent while playing is no sample after {j - 1}: {row}"
+        j += int(match[0])
+        out.append(j)
+        j += 1
+    return out
+
+
+@pytest.mark.parametrize("stall_every", [0, 37], ids=["steady", "stalling"])
+def test_stream_sends_every_sample_once_in_order_then_holds_the_end(stall_every):
     plan = _short_plan()
     stream = sample_plan(plan, 50.0)
     port = free_udp_port()
-    clock = Clock(speed)
+    clock = _StallingClock(4.0, stall_every=stall_every)
     with Link(LinkConfig(f"udpin://127.0.0.1:{port}", clock=clock)) as link:
         peer = Peer(f"udpout://127.0.0.1:{port}")
         peer.heartbeat()
@@ -44,16 +81,21 @@ def test_stream_sends_every_sample_once_in_order_then_holds_the_end(speed):
         stats = streamer.stop()
         reader.join()
         peer.close()
+    if stall_every:
+        assert stats.skipped > 0, "the stalls made the streamer skip nothing"
     sps = [m for _, m in peer.of("SET_POSITION_TARGET_LOCAL_NED")]
     masks = [m.type_mask for m in sps]
     first = masks.index(int(MASK_TRAJECTORY))
-    played = sps[first:first + len(stream)]
-    assert stats.skipped == 0 or len(played) >= len(stream) - stats.skipped
+    played = [m for m in sps if m.type_mask == int(MASK_TRAJECTORY)]
+    assert masks[first:first + len(played)] == [int(MASK_TRAJECTORY)] * len(played)
+    # Each tick while playing sent the stream's sample for it: every one a sample, in
+    # order, none twice; a sample is missing only for a tick skipped (counted). On a
+    # quiet host none is skipped, and that is every sample once.
+    sent = _samples_sent(played, stream)
+    assert len(stream) - len(sent) <= stats.skipped, (len(stream), len(sent), stats)
     if stats.skipped == 0:
-        xs = np.array([m.x for m in played])
-        assert np.allclose(xs, stream.position_ned_m[:, 0], atol=1e-5)  # float32 on the wire
-        assert np.allclose([m.vx for m in played], stream.velocity_ned_m_s[:, 0], atol=1e-5)
-    tail = sps[first + len(stream):]
+        assert sent == list(range(len(stream)))
+    tail = sps[first + len(played):]
     assert tail, "no hold after the stream"
     assert all(m.type_mask == int(MASK_POSITION_YAW) for m in tail)
     assert all(abs(m.x - stream.position_ned_m[-1, 0]) < 1e-5 for m in tail)
