@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 export OMP_NUM_THREADS ?= 1
 export MAVLINK20 := 1
 
-.PHONY: demo test test-fast lint bench clean venv
+.PHONY: demo test test-fast lint bench clean venv paper2-plan
 
 venv: $(STAMP)
 
@@ -23,7 +23,7 @@ demo: $(STAMP)
 	$(BIN)/mintraj demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check planner gcs sitl logs mavio mintraj campaign tests bench
+	$(BIN)/ruff check planner gcs sitl logs mavio mintraj campaign tests bench scripts
 	$(BIN)/mypy
 
 # Three runs of pytest. First, side by side: the offline tests (solves, encoders, logs:
@@ -34,23 +34,23 @@ lint: $(STAMP)
 # end-to-end flight tests: several processes each, MAVSDK's among them); beside the
 # solves, even idle ones, they fell behind real time (tests/conftest.py, tests/e2e). The
 # offline run's report is printed when it ends. Any run failing (or collecting nothing:
-# exit 5) fails the target; all three always run. They share one paper-2 plan through
-# MINTRAJ_TEST_SHARED. A real-time test that fails while the host itself stalled runs
-# again, at most twice (tests/hostwatch.py).
+# exit 5) fails the target; all three always run. The flights fly the stored paper-2
+# plan (tests/data/paper2-12x5.json; `make paper2-plan` remakes it). A real-time test
+# that fails while the host itself stalled runs again, at most twice (tests/hostwatch.py).
 TEST_WORKERS ?= 2
 PYTEST := $(BIN)/python -m pytest --durations=10
 test: lint
 	@shared=$$(mktemp -d); \
-	( MINTRAJ_TEST_SHARED=$$shared MINTRAJ_TEST_SCHED=idle $(PYTEST) -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder \
+	( MINTRAJ_TEST_SCHED=idle $(PYTEST) -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder \
 	    -m 'not realtime' tests > $$shared/offline.log 2>&1; echo $$? > $$shared/offline.rc ) & \
-	MINTRAJ_TEST_SHARED=$$shared $(PYTEST) -p no:xdist -m 'realtime and not plan_flight' tests; \
+	$(PYTEST) -p no:xdist -m 'realtime and not plan_flight' tests; \
 	realtime=$$?; \
 	wait; \
 	echo "==================== the offline tests (SCHED_IDLE, $(TEST_WORKERS) workers) ===================="; \
 	cat $$shared/offline.log; \
 	offline=$$(cat $$shared/offline.rc); \
 	echo "==================== the flights of the solved plan, alone ===================="; \
-	MINTRAJ_TEST_SHARED=$$shared $(PYTEST) -p no:xdist -m plan_flight tests; \
+	$(PYTEST) -p no:xdist -m plan_flight tests; \
 	flights=$$?; \
 	rm -rf $$shared; \
 	echo "make test: real-time tests exit $$realtime, offline tests exit $$offline, plan flights exit $$flights"; \
@@ -60,6 +60,11 @@ test: lint
 # slow), on $(TEST_WORKERS) workers; a few minutes.
 test-fast: lint
 	$(PYTEST) -n $(TEST_WORKERS) -m 'not realtime and not slow' tests
+
+# The paper-2 plan the flight tests fly, remade by the real `mintraj plan` of this
+# checkout (1-3 min); the script records the command and the commit beside it.
+paper2-plan: $(STAMP)
+	$(BIN)/python scripts/regen_paper2_plan.py
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

@@ -27,7 +27,7 @@ from mavio.protocol import (
 
 os.environ.setdefault("MAVLINK20", "1")
 ROOT = Path(__file__).resolve().parent.parent
-PLAN = ROOT / "tests" / "sitl" / "data" / "helion_paper2.json"
+PLAN = ROOT / "tests" / "data" / "paper2-12x5.json"  # the stored paper-2 plan (tests/data)
 
 
 def _cpu_s(pid: int | None = None) -> float:

@@ -1,14 +1,10 @@
-import fcntl
 import os
-import subprocess
 import sys
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 
-from planner.plan import Plan, load_plan
 from tests.hostwatch import HostReport, HostWatch
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -36,10 +32,6 @@ KINDS = ("offline", "realtime")
 # a quiet host, or after the last attempt, its failure stands.
 REALTIME_RERUNS = 2
 HOST_REPORT = pytest.StashKey[HostReport]()
-PLAN_WAIT_S = 900.0  # another worker's paper-2 solve (600 s subprocess timeout) and then some
-# `make test` points its three pytest runs here, so that the paper-2 plan the offline run
-# solves is the one the plan flights fly.
-SHARED_ENV = "MINTRAJ_TEST_SHARED"
 
 
 def _host_was_disturbed(item: pytest.Item) -> Callable[[], bool]:
@@ -161,50 +153,15 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
             terminalreporter.line(f"{nodeid}: {host}")
 
 
-def _plan_paper2(out: Path) -> None:
-    # pinned to the first mesh the planner picks (12 x 5, a third of the time of the
-    # plain command's two meshes; bench/planner_bench.py times the plain command)
-    done = subprocess.run([sys.executable, "-m", "mintraj", "plan", "--example", "paper-2",
-                           "--segments", "12", "--degree", "5", "--quiet", "--out", str(out)],
-                          env=SUBPROCESS_ENV, capture_output=True, text=True, timeout=900)
-    assert done.returncode == 0, done.stderr[-2000:]
-
-
-# One paper-2 plan per run, `mintraj plan --example paper-2` as a user runs it (on 12 x 5):
-# the planner's example tests read it, and the end-to-end tests fly it. Under xdist, or
-# in `make test`'s three runs, the first to ask solves it and the others wait for the file
-# (under a lock).
-@pytest.fixture(scope="session")
-def paper2_plan_path(request: pytest.FixtureRequest,
-                     tmp_path_factory: pytest.TempPathFactory) -> Path:
-    if os.environ.get(SHARED_ENV):
-        shared = Path(os.environ[SHARED_ENV])
-    elif hasattr(request.config, "workerinput"):
-        shared = tmp_path_factory.getbasetemp().parent / "shared-plan"
-    else:  # one process, nobody to share with
-        out = tmp_path_factory.mktemp("plan") / "paper-2.json"
-        _plan_paper2(out)
-        return out
-    shared.mkdir(parents=True, exist_ok=True)
-    out = shared / "paper-2.json"
-    deadline = time.monotonic() + PLAN_WAIT_S
-    with open(shared / "lock", "w") as lock:
-        while True:
-            try:
-                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                break
-            except BlockingIOError:
-                if time.monotonic() > deadline:
-                    pytest.fail(f"waited {PLAN_WAIT_S:.0f} s for another worker's paper-2 plan")
-                time.sleep(0.5)
-        try:
-            if not out.exists():
-                _plan_paper2(out)
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
-    return out
+# The paper-2 plan the flights fly: one stored output of `mintraj plan --example paper-2
+# --segments 12 --degree 5`, made by scripts/regen_paper2_plan.py, which records how
+# beside it (paper2-12x5.source.json). The solve itself is tests/planner/test_examples.py's
+# (tests/planner/conftest.py); tests/test_stored_plan.py checks that this file still loads
+# and validates.
+PAPER2_PLAN = ROOT / "tests" / "data" / "paper2-12x5.json"
 
 
 @pytest.fixture(scope="session")
-def paper2_plan(paper2_plan_path: Path) -> Plan:
-    return load_plan(paper2_plan_path)
+def paper2_plan_path() -> Path:
+    """The stored paper-2 plan; a real-time test that takes it is a ``plan_flight``."""
+    return PAPER2_PLAN

@@ -1,4 +1,3 @@
-import os
 from pathlib import Path
 
 import pytest
@@ -6,6 +5,7 @@ import pytest
 from mavio.protocol import NO_CUSTOM_MODE, MavAutopilot, MavModeFlag, MavState, MavType
 from planner.kinematics import straight_line_plan
 from planner.plan import load_plan
+from tests.conftest import PAPER2_PLAN
 
 DATA = Path(__file__).parent / "data"
 
@@ -19,9 +19,10 @@ def paper2_line():
 
 @pytest.fixture(scope="session")
 def paper2():
-    """The planner's paper-2 plan: MINTRAJ_PAPER2_PLAN if set (e.g. a fresh `mintraj plan
-    --example paper-2` output), else the snapshot in tests/gcs/data (see its README)."""
-    return load_plan(os.environ.get("MINTRAJ_PAPER2_PLAN", DATA / "paper2_snapshot.json"))
+    """The planner's paper-2 plan, the stored one the end-to-end flights fly too
+    (tests/conftest.py's PAPER2_PLAN; not through paper2_plan_path, which would make
+    these ground-station tests plan flights)."""
+    return load_plan(PAPER2_PLAN)
 
 
 class Peer:

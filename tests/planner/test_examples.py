@@ -1,4 +1,4 @@
-"""The seed's paper-2 example on HeLion, solved once per session (tests/conftest.py), and
+"""The seed's paper-2 example on HeLion, solved once per session (tests/planner/conftest.py), and
 what both examples share. paper-1 is in test_example_paper1.py: one file per solve, so
 that make test's two offline workers (one file each at a time) can solve them side by
 side."""
@@ -18,8 +18,8 @@ PAPER_2_BOUND_S = 18.8490712  # jerk-limited rest-to-rest, tests/planner/test_tr
 
 @pytest.fixture(scope="session")
 def paper_2(paper2_plan):
-    # `mintraj plan --example paper-2` (tests/conftest.py): the same solve and
-    # validation as _solve, through the CLI, shared with the end-to-end tests
+    # `mintraj plan --example paper-2` (tests/planner/conftest.py): the same solve and
+    # validation as _solve, through the CLI
     return paper2_plan
 
 

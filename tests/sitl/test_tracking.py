@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,6 +22,7 @@ from sitl.environment import EnvironmentConfig
 from sitl.helion_vehicle import make_helion
 from sitl.tracking import plan_reference, track_plan
 from sitl.vehicles import make_quadrotor
+from tests.conftest import PAPER2_PLAN
 from tests.sitl.helpers import (
     command,
     latest,
@@ -34,7 +34,7 @@ from tests.sitl.helpers import (
 
 pytestmark = pytest.mark.realtime
 
-HELION_PLAN = Path(__file__).parent / "data" / "helion_paper2.json"
+HELION_PLAN = PAPER2_PLAN  # HeLion's paper-2, the plan the end-to-end tests fly
 
 
 def paper2_kinematics():  # type: ignore[no-untyped-def]
