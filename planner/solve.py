@@ -30,7 +30,7 @@ import numpy as np
 from planner.models.base import FloatArray
 from planner.plan import Plan
 from planner.problem import Mesh, Method, Problem
-from planner.refine import WARM_OPTIONS, warm_start
+from planner.refine import warm_start
 from planner.stages import (
     Progress,
     SolveError,
@@ -49,11 +49,27 @@ __all__ = ["SolveError", "initial_mesh", "solve", "solve_on_mesh", "solver_optio
 WARM_START_OPTIONS: dict[str, Any] = {
     "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6,
     "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
-# a warm start from a point alone: refine's monotone barrier from near the end
-WARM_POINT_OPTIONS = WARM_OPTIONS
+# a warm start from a point alone (another mesh's plan): IPOPT's adaptive barrier from
+# a small mu. Refine's monotone mu_init 1e-6 diverged (t_f to 1e4 s) on a HeLion hop's
+# third mesh where this converged in 289 iterations (2026-12-22).
+WARM_POINT_OPTIONS: dict[str, Any] = {"ipopt.mu_init": 1e-2, "ipopt.bound_push": 1e-4,
+                                      "ipopt.bound_frac": 1e-4}
 SECONDS_PER_ELEMENT = 1.6
 EXCHANGE_GRID = 20  # samples per node interval where the exchange looks for excess
 ELEMENT_POINTS = 3  # check points per node interval of an element when it first exceeds
+# IPOPT iterations for a stage that has a fallback behind it (a warm exchange round, the
+# moving-joint attempt of a mesh): one that has not converged by then was diverging
+# (a warm round that converges took 10-250 iterations, a first solve 100-400; the
+# failures ran to the 1000-iteration limit with constraint violation 1e4, 2026-12-22)
+WARM_ROUND_ITERATIONS = 300
+ATTEMPT_ITERATIONS = 400
+# Check points per interval from the start when a mesh's exchange fails. Nodes-only rows
+# first: 3 everywhere made a bang-bang optimum degenerate (the point mass's exact 16 x 5
+# plan did not converge in 1800 iterations, paper-2's 12 x 5 not in 400), but where the
+# polynomials wiggle between the nodes the exchange chased the excess from point to
+# point until IPOPT diverged (J 1e4 % over on a 32 m climb), which 3 from the start
+# solved in 10 s (2026-12-22).
+FALLBACK_DENSE_POINTS = 3
 
 
 def initial_mesh(problem: Problem) -> Mesh:
@@ -88,6 +104,10 @@ def solve(problem: Problem, method: Method | None = None,
                             "failed": str(err)})
             break
         history.append(_mesh_record(plan))
+        if method.moving_mesh and plan.solver.get("joints") == "held":
+            # the joints could not move on this mesh: hold them on the finer ones too
+            # rather than spend ATTEMPT_ITERATIONS on each
+            method = replace(method, moving_mesh=False)
         if best is not None:
             change = plan.tf_s / best.tf_s - 1.0
             history[-1]["tf_change"] = change
@@ -201,6 +221,7 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     sol, moving = _first_solve(problem, method, tr, plugin, opts, stages, progress, warm)
     plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
     rounds = 0
+    failed = False
     for _ in range(method.exchange_rounds):
         excess = _excess(plan)
         new = exchange_points(plan, excess, method.exchange_threshold, checks)
@@ -215,20 +236,35 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
         lam_g = np.concatenate([np.asarray(sol["lam_g"]).reshape(-1),
                                 np.zeros(tr2.lbg.size - tr.lbg.size)])
         name = f"exchange round {rounds} (+{sum(p.size for p in new)} check points)"
-        warm_opts = {**opts, **WARM_START_OPTIONS} if plugin == "ipopt" else opts
+        warm_opts = _capped({**opts, **WARM_START_OPTIONS}, plugin, WARM_ROUND_ITERATIONS)
         sol2, report = run_stage(name, tr2, tr2.nlp, plugin, warm_opts, lbg, ubg, progress,
                                  sol["x"], sol["lam_x"], lam_g)
         stages.append(report)
         if not report["success"]:
-            # from the last optimum's point alone, a monotone barrier
-            point_opts = {**opts, **WARM_POINT_OPTIONS} if plugin == "ipopt" else opts
+            # from the last optimum's point alone (no multipliers), an adaptive barrier
+            point_opts = _capped({**opts, **WARM_POINT_OPTIONS}, plugin, ATTEMPT_ITERATIONS)
             sol2, report = run_stage(f"{name}, restarted", tr2, tr2.nlp, plugin, point_opts,
                                      lbg, ubg, progress, sol["x"])
             stages.append(report)
             if not report["success"]:
-                break  # keep the last certified plan; its verdict says what it exceeds
+                failed = True
+                break
         tr, sol = tr2, sol2
         plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
+    if failed and method.dense_points < FALLBACK_DENSE_POINTS:
+        if progress is not None:
+            progress(f"  the exchange failed: {method.mesh.describe()} again with "
+                     f"{FALLBACK_DENSE_POINTS} check points per interval from the start")
+        try:
+            again = solve_on_mesh(problem, replace(method, dense_points=FALLBACK_DENSE_POINTS),
+                                  progress, warm, fractions)
+        except SolveError:
+            again = None  # keep the last certified plan; its verdict says what it exceeds
+        if again is not None:
+            solver = dict(again.solver)
+            solver["stages"] = stages + list(solver.get("stages", []))
+            solver["wall_time_s"] = time.perf_counter() - t0
+            return again.replace(solver=solver)
     if plan.tf_s > problem.tf_max_s * (1 + 1e-9):
         raise SolveError(f"the plan of {problem.name} takes {plan.tf_s:.3f} s, more than "
                          f"tf_max_s {problem.tf_max_s:g} s: infeasible within it; no plan "
@@ -240,6 +276,14 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     solver["dense_max_excess"] = max((float(np.max(v, initial=0.0)) for v in each.values()),
                                      default=0.0)
     return plan.replace(solver=solver)
+
+
+def _capped(opts: dict[str, Any], plugin: str, iterations: int) -> dict[str, Any]:
+    """``opts`` with IPOPT's iteration limit lowered to ``iterations`` (never raised)."""
+    if plugin != "ipopt":
+        return opts
+    return {**opts, "ipopt.max_iter": min(int(opts.get("ipopt.max_iter", iterations)),
+                                          iterations)}
 
 
 def _fractions(problem: Problem, method: Method) -> FloatArray | None:
@@ -262,19 +306,23 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
                  progress: Progress | None, warm: Plan | None) -> tuple[Any, bool]:
     """The mesh's first NLP: joints moving (if the method says so), else held; from the
     warm plan or the guess; with c1_states, a C0 pass then the full NLP warm from it."""
-    # A refined mesh holds its joints at the last plan's (split) first, from the guess
-    # with rows at the nodes only. On paper-2's second mesh (16 x 5) that took 67 s to
-    # a valid plan with its exchange rounds; the moving joints 514 iterations (131 s)
-    # for their first solve alone, the last plan's point alone (no multipliers) 523,
-    # and held with the last mesh's check points carried over it diverged (2026-12-22).
+    # Each attempt but the last is capped (ATTEMPT_ITERATIONS): a failed one costs at
+    # most that, not the 1000-iteration limit (96 s on a 15 x 5 HeLion mesh).
     attempts: list[tuple[str, bool, Any, dict[str, Any]]] = []
-    if warm is not None:
-        attempts.append(("joints held at the last plan's", False, tr.w0, opts))
+    point = warm_start(tr, warm) if warm is not None else None
+    warm_opts = {**opts, **WARM_POINT_OPTIONS} if plugin == "ipopt" else opts
     if method.moving_mesh:
-        attempts.append(("joints moving", True, tr.w0, opts))
-    if warm is not None:
-        point = warm_start(tr, warm)
-        warm_opts = {**opts, **WARM_POINT_OPTIONS} if plugin == "ipopt" else opts
+        # the joints free first: the switches of a bang-bang plan move with the mesh, and
+        # held joints left t_f 1-1.5 % above the moving ones' on a HeLion hop (2026-12-22)
+        if point is not None:
+            attempts.append(("joints moving, warm from the last plan", True, point,
+                             _capped(warm_opts, plugin, ATTEMPT_ITERATIONS)))
+        else:
+            attempts.append(("joints moving", True, tr.w0,
+                             _capped(opts, plugin, ATTEMPT_ITERATIONS)))
+    if point is not None:
+        attempts.append(("joints held at the last plan's", False, tr.w0,
+                         _capped(opts, plugin, ATTEMPT_ITERATIONS)))
         attempts.append(("joints held, warm from the last plan", False, point, warm_opts))
     else:
         attempts.append(("joints held", False, tr.w0, opts))

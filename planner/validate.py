@@ -422,5 +422,8 @@ def judge_plan(plan: Plan, validation: Mapping[str, Any]) -> Any:
     tol = (plan.problem.get("method") or {}).get("tolerances") or {}
     tolerances = Tolerances(**{k: float(v) for k, v in tol.items()
                                if k in Tolerances.__dataclass_fields__})
-    change = (plan.solver.get("refinement") or {}).get("tf_change")
+    refinement = plan.solver.get("refinement") or {}
+    change = refinement.get("tf_change")
+    if change is None and refinement and not refinement.get("pinned", True):
+        change = math.nan  # self-refined, but no finer mesh solved to compare with
     return judge(validation, tolerances, None if change is None else float(change))

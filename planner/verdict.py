@@ -8,7 +8,8 @@ A plan is valid when every criterion holds:
   ``rk_m`` (5 cm) of the planned path;
 * ``clearance``: every obstacle cleared by its margin (less ``clearance_slack_m``);
 * ``mesh``: when the planner refined its mesh, t_f moved by at most ``tf_change``
-  (0.05 %) between the last two meshes (a pinned mesh is not judged here).
+  (0.05 %) between the last two meshes; NaN (no finer mesh solved) fails (a pinned mesh
+  is not judged here).
 
 The verdict is stored in the plan file (``validation.verdict``); ``mintraj plan`` exits
 4 on an invalid plan and writes it only with ``--accept-invalid``; ``mintraj upload``
@@ -104,7 +105,10 @@ def judge(validation: Mapping[str, Any], tolerances: Tolerances | None = None,
 
     figures["tf_change"] = tf_change
     if tf_change is not None:
-        if not abs(tf_change) <= tol.tf_change:
+        if math.isnan(tf_change):
+            failed.append("mesh")
+            parts.append("mesh: no finer mesh solved to compare t_f with")
+        elif not abs(tf_change) <= tol.tf_change:
             failed.append("mesh")
             parts.append(f"mesh: t_f moved {100 * abs(tf_change):.3f} % on the last "
                          f"refinement (> {100 * tol.tf_change:g} %)")

@@ -2,7 +2,8 @@
 
 import pytest
 
-from planner.problem import Mesh, Method, Sphere
+from planner.models.point_mass import PointMassModel
+from planner.problem import Mesh, Method, Sphere, hover_to_hover
 from planner.solve import initial_mesh, solve
 from planner.validate import dense_check, validate_plan
 from tests.planner.test_transcription import point_mass_problem
@@ -38,8 +39,9 @@ def test_the_exchange_holds_every_bound_between_nodes_with_rows_only_where_neede
     # limit with rows at the nodes only (measured 2026-12-22)
     problem = point_mass_problem(distance_m=20.0,
                                  obstacles=(Sphere((10.0, 0.3, -10.0), 1.0),))
-    nodes_only = solve(problem, Method(mesh=Mesh(6, 5), moving_mesh=False, exchange_rounds=0))
-    exchanged = solve(problem, Method(mesh=Mesh(6, 5), moving_mesh=False))
+    nodes_only = solve(problem, Method(mesh=Mesh(6, 5), moving_mesh=False, dense_points=0,
+                                       exchange_rounds=0))
+    exchanged = solve(problem, Method(mesh=Mesh(6, 5), moving_mesh=False, dense_points=0))
     before = max(dense_check(nodes_only).values())
     after = max(v for k, v in dense_check(exchanged).items() if not k.startswith("obst"))
     assert before > 0.02 and after <= 0.01, (before, after)
@@ -57,3 +59,19 @@ def test_the_first_mesh_grows_with_the_guess_duration_within_limits():
     long_ = initial_mesh(point_mass_problem(distance_m=200.0))
     assert short.segments == 6 and short.degree == 5
     assert short.segments < long_.segments <= 30
+
+
+def test_a_diagonal_climbing_hop_refines_to_a_valid_plan():
+    # corpus item c2026-26 (32 m diagonal, 10 m climb, no obstacle): with rows at the
+    # nodes only, its exchange rounds diverged (J between nodes 1e4 % over, t_f drifting
+    # to 29 s, 600 s timeout); with the default 3 check points per interval it refines
+    # to a valid plan near the straight-line bound (2026-12-22)
+    problem = hover_to_hover(PointMassModel(), (33.1, -25.9, -16.4), (56.4, -45.9, -6.5),
+                             speed_max_m_s=2.87, accel_max_m_s2=0.78, jerk_max_m_s3=0.95,
+                             state_bounds={}, control_bounds={}, yaw_rad=2.444)
+    plan = solve(problem, Method())
+    plan = plan.replace(validation=validate_plan(plan))
+    verdict = plan.validation["verdict"]
+    assert verdict["valid"], verdict["line"]
+    bound = problem.kinematic_bound_s()
+    assert bound <= plan.tf_s <= bound * 1.005
