@@ -84,7 +84,7 @@ def solve(problem: Problem, method: Method | None = None,
     method = method or Method()
     t0 = time.perf_counter()
     if method.mesh is not None:
-        plan = solve_on_mesh(problem, method, progress)
+        plan = solve_on_mesh(problem, method, progress, cap_attempts=False)
         return _with_refinement(plan, [_mesh_record(plan)], None, True, t0, True)
     mesh = initial_mesh(problem)
     fractions: FloatArray | None = None
@@ -206,10 +206,13 @@ def element_residuals(problem: Problem, plan: Plan, per_interval: int = 4) -> Fl
 
 
 def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = None,
-                  warm: Plan | None = None, fractions: FloatArray | None = None) -> Plan:
+                  warm: Plan | None = None, fractions: FloatArray | None = None,
+                  cap_attempts: bool = True) -> Plan:
     """One mesh, with the bound exchange (module doc); ``warm``: the last mesh's plan
     (its joints then held at ``fractions`` first), ``fractions``: the elements' initial
-    shares of t_f."""
+    shares of t_f; ``cap_attempts``: a first-solve attempt with a fallback behind it
+    stops at ATTEMPT_ITERATIONS (a pinned mesh's moving-joint solve may take more:
+    12 x 5 with 5 check points per interval took 400-1000)."""
     assert method.mesh is not None
     t0 = time.perf_counter()
     plugin, opts = solver_options(method)
@@ -218,7 +221,8 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     stages: list[dict[str, Any]] = []
     checks: list[list[FloatArray]] = []
     tr = Transcription(problem, method, fractions)
-    sol, moving = _first_solve(problem, method, tr, plugin, opts, stages, progress, warm)
+    sol, moving = _first_solve(problem, method, tr, plugin, opts, stages, progress, warm,
+                               ATTEMPT_ITERATIONS if cap_attempts else method.max_iterations)
     plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
     rounds = 0
     failed = False
@@ -257,7 +261,7 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
                      f"{FALLBACK_DENSE_POINTS} check points per interval from the start")
         try:
             again = solve_on_mesh(problem, replace(method, dense_points=FALLBACK_DENSE_POINTS),
-                                  progress, warm, fractions)
+                                  progress, warm, fractions, cap_attempts)
         except SolveError:
             again = None  # keep the last certified plan; its verdict says what it exceeds
         if again is not None:
@@ -303,11 +307,12 @@ def _bounds(tr: Transcription, moving: bool) -> tuple[FloatArray, FloatArray]:
 
 def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: str,
                  opts: dict[str, Any], stages: list[dict[str, Any]],
-                 progress: Progress | None, warm: Plan | None) -> tuple[Any, bool]:
+                 progress: Progress | None, warm: Plan | None,
+                 cap: int) -> tuple[Any, bool]:
     """The mesh's first NLP: joints moving (if the method says so), else held; from the
     warm plan or the guess; with c1_states, a C0 pass then the full NLP warm from it."""
-    # Each attempt but the last is capped (ATTEMPT_ITERATIONS): a failed one costs at
-    # most that, not the 1000-iteration limit (96 s on a 15 x 5 HeLion mesh).
+    # Each attempt but the last stops at ``cap`` iterations: a failed one costs at most
+    # that, not the 1000-iteration limit (96 s on a 15 x 5 HeLion mesh).
     attempts: list[tuple[str, bool, Any, dict[str, Any]]] = []
     point = warm_start(tr, warm) if warm is not None else None
     warm_opts = {**opts, **WARM_POINT_OPTIONS} if plugin == "ipopt" else opts
@@ -316,13 +321,12 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
         # held joints left t_f 1-1.5 % above the moving ones' on a HeLion hop (2026-12-22)
         if point is not None:
             attempts.append(("joints moving, warm from the last plan", True, point,
-                             _capped(warm_opts, plugin, ATTEMPT_ITERATIONS)))
+                             _capped(warm_opts, plugin, cap)))
         else:
-            attempts.append(("joints moving", True, tr.w0,
-                             _capped(opts, plugin, ATTEMPT_ITERATIONS)))
+            attempts.append(("joints moving", True, tr.w0, _capped(opts, plugin, cap)))
     if point is not None:
         attempts.append(("joints held at the last plan's", False, tr.w0,
-                         _capped(opts, plugin, ATTEMPT_ITERATIONS)))
+                         _capped(opts, plugin, cap)))
         attempts.append(("joints held, warm from the last plan", False, point, warm_opts))
     else:
         attempts.append(("joints held", False, tr.w0, opts))

@@ -580,7 +580,7 @@ class Transcription:
             Vn, An = V / vs, dV / a_sc
             qn = ca.sum1(Vn ** 2)
             speed_g = profile.sample(fraction * profile.duration_s)[1]
-            qg = ca.DM(np.maximum(np.abs(speed_g) / vs, 0.1) ** 2).T
+            qg = ca.DM(np.maximum(np.abs(speed_g) / vs, 1e-3) ** 2).T
             pn = ca.sum1(Vn * An)
             if problem.accel_max_m_s2 is not None:
                 amax = problem.accel_max_m_s2 / a_sc
