@@ -30,7 +30,7 @@ lint: $(STAMP)
 # the modules marked offline) on $(TEST_WORKERS) xdist workers under SCHED_IDLE, one file
 # per worker at a time, and the real-time tests (flights, streams, probes: paced against
 # the wall clock) in one process at normal priority, so that a solve only gets the CPU a
-# flight leaves. Then, alone, the real-time tests that fly the solved paper-2 plan (the
+# flight leaves. Then, alone, the real-time tests that fly the stored paper-2 plan (the
 # end-to-end flight tests: several processes each, MAVSDK's among them); beside the
 # solves, even idle ones, they fell behind real time (tests/conftest.py, tests/e2e). The
 # offline run's report is printed when it ends. Any run failing (or collecting nothing:
@@ -49,7 +49,7 @@ test: lint
 	echo "==================== the offline tests (SCHED_IDLE, $(TEST_WORKERS) workers) ===================="; \
 	cat $$shared/offline.log; \
 	offline=$$(cat $$shared/offline.rc); \
-	echo "==================== the flights of the solved plan, alone ===================="; \
+	echo "==================== the flights of the stored plan, alone ===================="; \
 	$(PYTEST) -p no:xdist -m plan_flight tests; \
 	flights=$$?; \
 	rm -rf $$shared; \

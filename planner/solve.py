@@ -6,12 +6,15 @@ On one mesh (:func:`solve_on_mesh`) the between-node bounds are imposed where th
 more than ``method.exchange_threshold`` on the validation's dense grid gets a check point
 at each peak, and the NLP with those rows appended is solved again, warm from the last
 optimum and its multipliers; until nothing is exceeded or ``exchange_rounds`` are spent.
+A mesh whose exchange fails (a round and its restart both unconverged) is solved again
+with FALLBACK_DENSE_POINTS per interval from the start.
 
 Without a pinned mesh (:func:`solve`), the first mesh comes from the problem (one element
 per ~1.6 s of the guess's duration, degree 5) and each next one splits the third of the
 elements whose dynamics residual between the nodes is largest, solved warm from the last
-plan, until t_f moves by at most ``tolerances.tf_change`` between two meshes (the
-refinement history goes in the plan's ``solver.refinement``).
+plan (joints moving first, then held), until t_f moves by at most
+``tolerances.tf_change`` between two meshes (the refinement history goes in the plan's
+``solver.refinement``).
 
 Only a certified optimum becomes a plan; otherwise :class:`SolveError` (exit 3). Whether
 the plan is fit to fly is the validation's verdict (planner.verdict), not this module's.
@@ -209,10 +212,10 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
                   warm: Plan | None = None, fractions: FloatArray | None = None,
                   cap_attempts: bool = True) -> Plan:
     """One mesh, with the bound exchange (module doc); ``warm``: the last mesh's plan
-    (its joints then held at ``fractions`` first), ``fractions``: the elements' initial
-    shares of t_f; ``cap_attempts``: a first-solve attempt with a fallback behind it
-    stops at ATTEMPT_ITERATIONS (a pinned mesh's moving-joint solve may take more:
-    12 x 5 with 5 check points per interval took 400-1000)."""
+    (the start of its first attempts, :func:`_first_solve`), ``fractions``: the
+    elements' initial shares of t_f; ``cap_attempts``: a first-solve attempt with a
+    fallback behind it stops at ATTEMPT_ITERATIONS (off for a pinned mesh, whose
+    moving-joint solves in tests/planner/test_refine.py need more than 400)."""
     assert method.mesh is not None
     t0 = time.perf_counter()
     plugin, opts = solver_options(method)
