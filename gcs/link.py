@@ -329,14 +329,22 @@ class Link:
         """Wait for an autopilot's HEARTBEAT (not a GCS's, not a companion's: one that
         names a real autopilot, from ``config.autopilot_component``); bind the link to
         its system and component."""
-        with self._state_lock:
-            hb = self._first_autopilot  # one that came before anybody waited
-        if hb is None:
-            wanted = self.config.autopilot_component
-            which = "" if wanted is None else f" component {wanted}"
-            hb = self.wait_message(
-                ["HEARTBEAT"], f"HEARTBEAT from an autopilot{which} (is the vehicle running "
-                "and sending to this address?)", timeout_s, self._follows)
+        wanted = self.config.autopilot_component
+        which = "" if wanted is None else f" component {wanted}"
+        deadline = self.clock.now_s() + timeout_s
+        # Subscribe before looking at the one that came before anybody waited: a
+        # HEARTBEAT arriving between the look and the subscription is then not lost.
+        with self.subscribe(["HEARTBEAT"]) as q:
+            with self._state_lock:
+                hb = self._first_autopilot
+            while hb is None:
+                msg = self.next_message(q, deadline)
+                if msg is None:
+                    raise LinkTimeout(
+                        f"no HEARTBEAT from an autopilot{which} (is the vehicle running and "
+                        f"sending to this address?) on {self.spec} within {timeout_s:g} s")
+                if self._follows(msg):
+                    hb = msg
         vehicle = self.vehicle = VehicleAddress(hb.get_srcSystem(), hb.get_srcComponent())
         with self._state_lock:  # forget what others said before we chose
             self._latest = {k: v for k, v in self._latest.items()
