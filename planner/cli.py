@@ -262,8 +262,12 @@ def summary(plan: Plan) -> str:
                 f"(t = {mk['accel_vector_max_at_s']:.2f} s), jerk vector up to "
                 f"{mk['jerk_vector_max_m_s3']:.3f} m/s^3 (t = {mk['jerk_vector_max_at_s']:.2f} s)")
         for c in v.get("clearances") or []:
+            side = c.get("side")
+            side = (f", passed on its {side}" if side in ("left", "right")
+                    else f", passed {side} it" if side else "")
             lines.append(f"  {c['obstacle']}: closest {c['clearance_m']:.3f} m from its "
-                         f"surface (margin {c['margin_m']:g} m) at t = {c['at_s']:.2f} s")
+                         f"surface (margin {c['margin_m']:g} m) at t = {c['at_s']:.2f} s"
+                         f"{side}")
         verdict = v.get("verdict")
         if verdict:
             lines.append(f"  {verdict['line']}")

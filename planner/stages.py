@@ -19,6 +19,7 @@ import numpy as np
 
 from planner.plan import Plan, Segment
 from planner.problem import Method, Problem
+from planner.roadmap import route
 from planner.transcription import Transcription, guess_path
 
 Progress = Callable[[str], None]
@@ -209,8 +210,10 @@ def package(problem: Problem, method: Method, tr: Transcription, values: dict[st
         "exchange_threshold": method.exchange_threshold,
         "kink_weight": method.kink_weight,
         "moving_mesh": method.moving_mesh,
-        # the side of each obstacle the initial guess (and so, mostly, the plan) took
+        # the side of each obstacle the initial guess (and so, mostly, the plan) took,
+        # and how its path was found (planner/roadmap.py)
         "path_sides": guess_path(problem)[1],
+        "guess_route": route(problem).to_dict(),
         "dense_points": method.dense_points,
         "continuous_controls": tr.continuous_controls,
         "smoothing_m_s": method.smoothing_m_s,

@@ -47,9 +47,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from planner import kinematics, lgl
+from planner import kinematics, lgl, roadmap
 from planner.models.base import FloatArray, ImplicitModel
-from planner.problem import Method, PlanningInputError, Problem, Sphere
+from planner.problem import Method, PlanningInputError, Problem
 
 GRAVITY_M_S2 = 9.781
 OBSTACLE_POINTS = 15  # obstacle clearance check points per node interval
@@ -189,67 +189,14 @@ class Guess:
 
 def guess_path(problem: Problem) -> tuple[FloatArray, list[str]]:
     """The polyline the guess follows (corners (m, 3), NED) and, per obstacle, the side it
-    passes on: the straight line, except around the obstacles whose radius plus margin
-    reaches it. Those whose along-line extents overlap go round together, on the side
-    that needs the smaller detour; corners 1.15 x that detour + 0.3 m off the line, at
-    the group's ends and at each obstacle's centre. IPOPT starts on that side: the
-    homotopy is the guess's (recorded in the plan)."""
-    p0, p1 = problem.start_state[0:3], problem.goal_state[0:3]
-    d = p1 - p0
-    length = float(np.linalg.norm(d))
-    along = d / length
-    side = np.array([-along[1], along[0], 0.0])
-    if np.linalg.norm(side) < 1e-6:  # a vertical line: go round to the east
-        side = np.array([0.0, 1.0, 0.0])
-    side /= np.linalg.norm(side)
-    blocking: list[tuple[float, float, float, int]] = []  # (t_c, offset, reach, index)
-    sides = ["clear of the line"] * len(problem.obstacles)
-    for i, ob in enumerate(problem.obstacles):
-        reach = ob.radius_m + problem.margin_m(ob)
-        sphere = isinstance(ob, Sphere)
-        centre = np.array(ob.centre_ned_m if isinstance(ob, Sphere)
-                          else (*ob.centre_ne_m, float(p0[2])))
-        t_c = float(np.clip((centre - p0) @ along, 0.0, length))
-        gap = centre - (p0 + t_c * along)
-        if not sphere:
-            gap[2] = 0.0
-        if float(np.linalg.norm(gap)) < reach:
-            blocking.append((t_c, float(gap @ side), reach, i))
-    groups: list[list[tuple[float, float, float, int]]] = []
-    for ob_ in sorted(blocking):
-        if groups and ob_[0] - ob_[2] <= max(g[0] + g[2] for g in groups[-1]):
-            groups[-1].append(ob_)
-        else:
-            groups.append([ob_])
-    corners: list[tuple[float, FloatArray]] = []
-    for group in groups:
-        need_plus = max(o + r for _, o, r, _ in group)    # lateral >= this on +side
-        need_minus = max(r - o for _, o, r, _ in group)   # |lateral| >= this on -side
-        sign = 1.0 if need_plus < need_minus else -1.0
-        lateral = sign * (1.15 * min(need_plus, need_minus) + 0.3)
-        for *_, i in group:
-            sides[i] = "right" if sign > 0 else "left"
-        ts = [min(t - r for t, _, r, _ in group), *(t for t, *_ in group),
-              max(t + r for t, _, r, _ in group)]
-        for t in ts:
-            t = float(np.clip(t, 0.0, length))
-            corners.append((t, p0 + t * along + lateral * side))
-    inner = [c for t, c in sorted(corners, key=lambda tc: tc[0]) if 0.0 < t < length]
-    return np.vstack([p0, *inner, p1]), sides
+    passes on: the straight line where it clears every obstacle, else the shortest path
+    through a visibility roadmap round them, shortened and smoothed
+    (:func:`planner.roadmap.route`). IPOPT starts on those sides: the homotopy is the
+    guess's (recorded in the plan)."""
+    from planner.roadmap import route
 
-
-def _along_path(path: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Positions (3, m) and unit tangents (3, m) at arc lengths ``s`` along ``path``."""
-    legs = np.diff(path, axis=0)
-    lengths = np.linalg.norm(legs, axis=1)
-    keep = lengths > 1e-9
-    legs, lengths = legs[keep], lengths[keep]
-    starts = np.concatenate([[0.0], np.cumsum(lengths)])
-    k = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, lengths.size - 1)
-    tangent = legs[k] / lengths[k][:, None]
-    base = path[:-1][keep][k]
-    pos = base + (np.clip(s, 0.0, starts[-1]) - starts[k])[:, None] * tangent
-    return pos.T, tangent.T
+    found = route(problem)
+    return found.path_ned_m, list(found.sides)
 
 
 def guess_profile(problem: Problem) -> kinematics.JerkLimitedProfile:
@@ -292,10 +239,11 @@ def phase_fractions(profile: kinematics.JerkLimitedProfile, segments: int) -> Fl
 
 def kinematic_guess(problem: Problem, mm: MeshMatrices,
                     prof: kinematics.JerkLimitedProfile) -> Guess:
-    """The profile at the nodes, attitude from its acceleration (pitch -atan(a/g))."""
+    """The profile at the nodes along the guess's path (its curvature included: the
+    acceleration and jerk of a point moving along it), attitude from its acceleration
+    (pitch -atan(a/g))."""
     m = problem.model
     names = m.state_names
-    path, _ = guess_path(problem)
     tf = prof.duration_s
     t = mm.node_fraction * tf
     s, v, a, _ = prof.sample(t)
@@ -309,21 +257,21 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
     nn = t.size
     w = (mm.node_fraction)[None, :]
     X = (1.0 - w) * problem.start_state[:, None] + w * problem.goal_state[:, None]
-    pos, direction = _along_path(path, s)
+    route = roadmap.route(problem)
+    pos, vel_ned, acc_ned, jerk_ned = roadmap.motion_along(route, s, v, a, j)
     X[0:3] = pos
     psi = float(problem.start_state[names.index("psi")]) if "psi" in names else 0.0
     c, sn = math.cos(psi), math.sin(psi)
     yaw_t = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])  # NED -> heading frame
-    vel_ned = v[None, :] * direction
-    acc_h = yaw_t @ (a[None, :] * direction)
-    jerk_h = yaw_t @ (j[None, :] * direction)
+    acc_h = yaw_t @ acc_ned
+    jerk_h = yaw_t @ jerk_ned
     vn = problem.velocity_names
     vel_b = yaw_t @ vel_ned if vn == ("u", "v", "w") else vel_ned
     for i, name in enumerate(vn):
         X[names.index(name)] = vel_b[i]
     for i, name in enumerate(("ax", "ay", "az")):
         if name in names:
-            X[names.index(name)] = a * direction[i]
+            X[names.index(name)] = acc_ned[i]
     g = GRAVITY_M_S2
     if "theta" in names:
         X[names.index("theta")] += -np.arctan(acc_h[0] / g)
@@ -339,11 +287,12 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
     else:
         U = np.zeros((nu, nn))
     if m.control_names == ("jx", "jy", "jz"):
-        U = j[None, :] * direction
+        U = jerk_ned
     X[:, 0], X[:, -1] = problem.start_state, problem.goal_state
     U_rows = U[:, mm.row_node].copy()
     if m.control_names == ("jx", "jy", "jz"):
-        U_rows = j_rows[None, :] * direction[:, mm.row_node]
+        rn = mm.row_node
+        U_rows = roadmap.motion_along(route, s[rn], v[rn], a[rn], j_rows)[3]
     if problem.start_control is not None:
         U_rows[:, 0] = problem.start_control
     if problem.goal_control is not None:

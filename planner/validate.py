@@ -370,19 +370,25 @@ def dense_check(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL,
 
 def clearances(plan: Plan, points_per_interval: int = 4 * POINTS_PER_INTERVAL
                ) -> list[dict[str, Any]]:
-    """Per obstacle: the smallest distance of the planned path from its surface, where
-    (time and NED position), and the margin it was to keep."""
+    """Per obstacle: the smallest (exact) distance of the planned path from its surface,
+    where (time and NED position), the margin it was to keep, and the side the plan
+    passes it on (planner.roadmap.passing_sides: its homotopy, to hold against the
+    guess's ``problem.method.path_sides``)."""
+    from planner.roadmap import passing_sides
+
     out = []
     raw = plan.problem.get("obstacles") or []
     t, X, _, _, _ = sample_points(plan, points_per_interval)
     pos = X[0][:, [plan.state_names.index(n) for n in ("px", "py", "pz")]]
-    for k, ob in enumerate(_obstacles(plan)):
+    obstacles = _obstacles(plan)
+    margins = [float(raw[k].get("clearance_m") or 0.0) for k in range(len(obstacles))]
+    sides = passing_sides(pos, obstacles, margins) if obstacles else ()
+    for k, ob in enumerate(obstacles):
         d = ob.distance_m(pos)
         i = int(np.argmin(d))
         out.append({"obstacle": f"obstacle {k} ({ob.describe()})", "index": k,
-                    "clearance_m": float(d[i]), "margin_m": float(raw[k].get("clearance_m")
-                                                                   or 0.0),
-                    "at_s": float(t[i]), "at_ned_m": pos[i].tolist()})
+                    "clearance_m": float(d[i]), "margin_m": margins[k],
+                    "at_s": float(t[i]), "at_ned_m": pos[i].tolist(), "side": sides[k]})
     return out
 
 

@@ -68,10 +68,12 @@ def test_the_guess_goes_round_an_obstacle_on_the_line_and_the_plan_says_which_si
     from planner.transcription import guess_path
 
     on_line = VerticalCylinder((12.0, 0.0), 2.0)
-    off_line = Sphere((6.0, 8.0, -10.0), 1.0)  # 8 m away: no detour
+    off_line = Sphere((6.0, 8.0, -10.0), 1.0)  # 8 m east: on the vehicle's right
     problem = point_mass_problem(distance_m=24.0, obstacles=(on_line, off_line))
     path, sides = guess_path(problem)
-    assert sides == ["left", "clear of the line"]  # dead ahead: west of a northward line
+    # dead ahead: round it to the west of a northward line (its left as the vehicle
+    # flies), which passes the sphere on its left too
+    assert sides == ["left", "left"]
     # the polyline keeps the cylinder's radius and margin everywhere along it
     s = np.linspace(0.0, 1.0, 200)[:, None]
     points = np.vstack([a + s * (b - a) for a, b in itertools.pairwise(path)])
