@@ -46,6 +46,16 @@ class Sphere:
         r = self.radius_m + margin_m
         return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 + (p[2] - c[2]) ** 2 - r ** 2
 
+    def clearance_row(self, p: Any, margin_m: float, pad_m: float = 0.0) -> Any:
+        """The NLP's clearance row (>= 0 outside the margin plus ``pad_m``), scaled by
+        (r + margin)^2."""
+        return self.clearance_sq(p, margin_m + pad_m) / (self.radius_m + margin_m) ** 2
+
+    @property
+    def size_m(self) -> float:
+        """The length a clearance shortfall is relative to (the dense check's excess)."""
+        return self.radius_m
+
     def distance_m(self, p: FloatArray) -> FloatArray:
         """Distance from the surface (negative inside) of points ``p`` (m, 3)."""
         return np.asarray(np.linalg.norm(np.asarray(p)[:, 0:3] - np.asarray(self.centre_ned_m),
@@ -76,6 +86,15 @@ class VerticalCylinder:
         r = self.radius_m + margin_m
         return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 - r ** 2
 
+    def clearance_row(self, p: Any, margin_m: float, pad_m: float = 0.0) -> Any:
+        """The NLP's clearance row (>= 0 outside the margin plus ``pad_m``), scaled by
+        (r + margin)^2."""
+        return self.clearance_sq(p, margin_m + pad_m) / (self.radius_m + margin_m) ** 2
+
+    @property
+    def size_m(self) -> float:
+        return self.radius_m
+
     def distance_m(self, p: FloatArray) -> FloatArray:
         """Horizontal distance from the surface (negative inside) of points ``p`` (m, 3)."""
         return np.asarray(np.linalg.norm(np.asarray(p)[:, 0:2] - np.asarray(self.centre_ne_m),
@@ -93,18 +112,107 @@ class VerticalCylinder:
         return out
 
 
-def obstacle_from_dict(data: Mapping[str, Any]) -> Sphere | VerticalCylinder:
+# A box's NLP row is a smooth maximum (log-sum-exp) of its six signed face distances,
+# which IPOPT can differentiate everywhere (the exact distance to a box has kinks at its
+# faces' edges), shifted so that its zero set lies outside the sharp inflated box: 5 cm
+# beyond a face, 3.0 cm beyond an edge, 1.9 cm beyond a corner (log-sum-exp exceeds the
+# max by at most its length x ln 6). The validation measures the exact distance.
+BOX_ROUNDING_M = 0.05
+
+
+@dataclass(frozen=True)
+class Box:
+    """Keep-out axis-aligned box (a building): centre and edge lengths, NED (m). A
+    building on the ground at down 0, 20 m tall: ``centre_ned_m[2] = -10``,
+    ``size_ned_m[2] = 20``."""
+
+    centre_ned_m: tuple[float, float, float]
+    size_ned_m: tuple[float, float, float]
+    clearance_m: float | None = None
+
+    @property
+    def half_m(self) -> tuple[float, float, float]:
+        return (0.5 * self.size_ned_m[0], 0.5 * self.size_ned_m[1], 0.5 * self.size_ned_m[2])
+
+    @property
+    def min_ned_m(self) -> FloatArray:
+        return np.asarray(self.centre_ned_m) - np.asarray(self.half_m)
+
+    @property
+    def max_ned_m(self) -> FloatArray:
+        return np.asarray(self.centre_ned_m) + np.asarray(self.half_m)
+
+    @property
+    def size_m(self) -> float:
+        """The length a clearance shortfall is relative to: the smallest half edge."""
+        return min(self.half_m)
+
+    def clearance_row(self, p: Any, margin_m: float, pad_m: float = 0.0) -> Any:
+        """The NLP's clearance row: (smooth max of the six face distances of the box
+        grown by margin + pad) - BOX_ROUNDING_M, over (smallest half edge + margin);
+        >= 0 only outside the grown box. ``p`` rows of (north, east, down): CasADi or
+        NumPy."""
+        length = BOX_ROUNDING_M / math.log(6.0)
+        q: list[Any] = []
+        for i in range(3):
+            h = self.half_m[i] + margin_m + pad_m
+            q += [(p[i] - self.centre_ned_m[i]) - h, (self.centre_ned_m[i] - p[i]) - h]
+        fmax: Any
+        exp: Any
+        log: Any
+        if isinstance(p[0], int | float | np.floating | np.ndarray):
+            fmax, exp, log = np.maximum, np.exp, np.log
+        else:
+            import casadi as ca
+
+            fmax, exp, log = ca.fmax, ca.exp, ca.log
+        top = q[0]
+        for qj in q[1:]:
+            top = fmax(top, qj)
+        # the largest term taken out, so that exp never overflows (the derivative of the
+        # whole through ``top`` is zero: the expression is the log-sum-exp for any top)
+        total = exp((q[0] - top) / length)
+        for qj in q[1:]:
+            total = total + exp((qj - top) / length)
+        return (top + length * log(total) - BOX_ROUNDING_M) / (self.size_m + margin_m)
+
+    def distance_m(self, p: FloatArray) -> FloatArray:
+        """Exact signed distance from the surface (negative inside) of points ``p`` (m, 3)."""
+        q = np.abs(np.asarray(p)[:, 0:3] - np.asarray(self.centre_ned_m)) - np.asarray(self.half_m)
+        outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+        return np.asarray(outside + np.minimum(np.max(q, axis=1), 0.0))
+
+    def describe(self) -> str:
+        c, s = self.centre_ned_m, self.size_ned_m
+        return f"box {s[0]:g} x {s[1]:g} x {s[2]:g} m at ({c[0]:g}, {c[1]:g}, {c[2]:g})"
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"type": "box", "centre_ned_m": list(self.centre_ned_m),
+                               "size_ned_m": list(self.size_ned_m)}
+        if self.clearance_m is not None:
+            out["clearance_m"] = self.clearance_m
+        return out
+
+
+def obstacle_from_dict(data: Mapping[str, Any]) -> Sphere | VerticalCylinder | Box:
     """The obstacle of a plan file's (or problem's ``to_dict``) entry."""
     margin = data.get("clearance_m")
     margin = None if margin is None else float(margin)
     if data.get("type") == "sphere":
         c = data["centre_ned_m"]
         return Sphere((float(c[0]), float(c[1]), float(c[2])), float(data["radius_m"]), margin)
+    if data.get("type") == "box":
+        c, s = data["centre_ned_m"], data["size_ned_m"]
+        return Box((float(c[0]), float(c[1]), float(c[2])),
+                   (float(s[0]), float(s[1]), float(s[2])), margin)
     c = data["centre_ne_m"]
     return VerticalCylinder((float(c[0]), float(c[1])), float(data["radius_m"]), margin)
 
 
-Obstacle = Sphere | VerticalCylinder
+Obstacle = Sphere | VerticalCylinder | Box
+# the NLP's obstacle rows keep this beyond the margin (the chord between check points);
+# an end state must clear it too, or the end node's row could not hold
+OBSTACLE_PAD_M = 0.01
 
 
 @dataclass(frozen=True)
@@ -412,7 +520,11 @@ def check_problem(p: Problem) -> None:
     if not (p.clearance_m >= 0 and math.isfinite(p.clearance_m)):
         raise PlanningInputError(f"clearance_m must be >= 0 m, got {p.clearance_m}")
     for ob in p.obstacles:
-        if not (ob.radius_m > 0 and math.isfinite(ob.radius_m)):
+        if isinstance(ob, Box):
+            if not all(s > 0 and math.isfinite(s) for s in ob.size_ned_m):
+                raise PlanningInputError(f"box size_ned_m must be three edge lengths > 0, "
+                                         f"got {list(ob.size_ned_m)}")
+        elif not (ob.radius_m > 0 and math.isfinite(ob.radius_m)):
             raise PlanningInputError(f"obstacle radius must be > 0, got {ob.radius_m}")
         if ob.clearance_m is not None and not (ob.clearance_m >= 0
                                                and math.isfinite(ob.clearance_m)):
@@ -420,7 +532,8 @@ def check_problem(p: Problem) -> None:
                                      f"{ob.clearance_m} ({ob.describe()})")
         margin = p.margin_m(ob)
         for label, state in (("start", p.start_state), ("goal", p.goal_state)):
-            if float(ob.clearance_sq(state[0:3], margin)) <= 0:
+            if float(ob.clearance_row(np.asarray(state[0:3], dtype=float), margin,
+                                      OBSTACLE_PAD_M)) <= 0:
                 raise PlanningInputError(
                     f"the {label} position lies inside {ob.describe()} or its "
                     f"{margin:g} m clearance margin; move it or lower clearance_m")

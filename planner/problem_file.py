@@ -14,9 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from planner.problem import (
+    Box,
     Interval,
     Mesh,
     Method,
+    Obstacle,
     PlanningInputError,
     Problem,
     Sphere,
@@ -28,7 +30,12 @@ TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_ra
             "speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3", "state_bounds",
             "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method",
             "clearance_m", "tf_max_s"}
-OBSTACLE_KEYS = {"type", "radius_m", "centre_ned_m", "centre_ne_m", "clearance_m"}
+# the keys of each obstacle type (a box: centre and edge lengths, or its two corners)
+OBSTACLE_TYPE_KEYS = {
+    "sphere": {"type", "centre_ned_m", "radius_m", "clearance_m"},
+    "vertical-cylinder": {"type", "centre_ne_m", "radius_m", "clearance_m"},
+    "box": {"type", "centre_ned_m", "size_ned_m", "min_ned_m", "max_ned_m", "clearance_m"}}
+OBSTACLE_KEYS = set().union(*OBSTACLE_TYPE_KEYS.values())
 # every Method field is a method key (parsed by its type, below), but the mesh, which
 # is segments and degree or degrees, the tolerances, which are their own keys, and
 # verbose, which is the command line's
@@ -103,28 +110,10 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     state_bounds.update(_intervals("state_bounds", data.get("state_bounds", {})))
     control_bounds = dict(defaults.control)
     control_bounds.update(_intervals("control_bounds", data.get("control_bounds", {})))
-    obstacles: list[Sphere | VerticalCylinder] = []
-    for i, ob in enumerate(data.get("obstacles", [])):
-        if not isinstance(ob, dict):
-            raise PlanningInputError(f"obstacles[{i}]: expected a table")
-        kind = ob.get("type")
-        bad = set(ob) - OBSTACLE_KEYS
-        if bad:
-            raise PlanningInputError(f"obstacles[{i}]: unknown key(s) {', '.join(sorted(bad))}; "
-                                     f"expected some of {', '.join(sorted(OBSTACLE_KEYS))}")
-        radius = _number(f"obstacles[{i}].radius_m", ob.get("radius_m"))
-        if radius is None:
-            raise PlanningInputError(f"obstacles[{i}]: missing radius_m")
-        margin = _number(f"obstacles[{i}].clearance_m", ob.get("clearance_m"))
-        if kind == "sphere":
-            c3 = _vector(f"obstacles[{i}].centre_ned_m", ob.get("centre_ned_m"), 3)
-            obstacles.append(Sphere((c3[0], c3[1], c3[2]), radius, margin))
-        elif kind == "vertical-cylinder":
-            c2 = _vector(f"obstacles[{i}].centre_ne_m", ob.get("centre_ne_m"), 2)
-            obstacles.append(VerticalCylinder((c2[0], c2[1]), radius, margin))
-        else:
-            raise PlanningInputError(f"obstacles[{i}].type: expected \"sphere\" or "
-                                     f"\"vertical-cylinder\", got {kind!r}")
+    raw_obstacles = data.get("obstacles", [])
+    if not isinstance(raw_obstacles, list):
+        raise PlanningInputError("obstacles: expected a list of tables ([[obstacles]])")
+    obstacles = [_obstacle(i, ob) for i, ob in enumerate(raw_obstacles)]
     wind = _vector("wind_ned_m_s", data.get("wind_ned_m_s", [0.0, 0.0, 0.0]), 3)
     yaw = _number("yaw_rad", data.get("yaw_rad", 0.0)) or 0.0
     try:
@@ -159,6 +148,53 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
         kwargs["tolerances"] = Tolerances(**tolerances)
     mesh = _mesh(method_data) if ({"segments", "degree", "degrees"} & set(method_data)) else None
     return problem, Method(mesh=mesh, **kwargs)
+
+
+def _obstacle(i: int, ob: Any) -> Obstacle:
+    """``obstacles[i]`` of a problem file: a sphere, a vertical cylinder or a box."""
+    if not isinstance(ob, dict):
+        raise PlanningInputError(f"obstacles[{i}]: expected a table")
+    kind = ob.get("type")
+    keys = OBSTACLE_TYPE_KEYS.get(kind) if isinstance(kind, str) else None
+    bad = set(ob) - (keys or OBSTACLE_KEYS)
+    if bad:
+        raise PlanningInputError(f"obstacles[{i}]: unknown key(s) {', '.join(sorted(bad))}; "
+                                 f"expected some of {', '.join(sorted(keys or OBSTACLE_KEYS))}")
+    if keys is None:
+        raise PlanningInputError(f"obstacles[{i}].type: expected \"sphere\", "
+                                 f"\"vertical-cylinder\" or \"box\", got {kind!r}")
+    margin = _number(f"obstacles[{i}].clearance_m", ob.get("clearance_m"))
+    if kind == "box":
+        return _box(i, ob, margin)
+    radius = _number(f"obstacles[{i}].radius_m", ob.get("radius_m"))
+    if radius is None:
+        raise PlanningInputError(f"obstacles[{i}]: missing radius_m")
+    if kind == "sphere":
+        c3 = _vector(f"obstacles[{i}].centre_ned_m", ob.get("centre_ned_m"), 3)
+        return Sphere((c3[0], c3[1], c3[2]), radius, margin)
+    c2 = _vector(f"obstacles[{i}].centre_ne_m", ob.get("centre_ne_m"), 2)
+    return VerticalCylinder((c2[0], c2[1]), radius, margin)
+
+
+def _box(i: int, ob: dict[str, Any], margin: float | None) -> Box:
+    """A box from centre_ned_m and size_ned_m, or from min_ned_m and max_ned_m."""
+    given = set(ob) - {"type", "clearance_m"}
+    centred = given == {"centre_ned_m", "size_ned_m"}
+    if not (centred or given == {"min_ned_m", "max_ned_m"}):
+        raise PlanningInputError(f"obstacles[{i}] (box): expected centre_ned_m and "
+                                 f"size_ned_m, or min_ned_m and max_ned_m")
+    if centred:
+        c = _vector(f"obstacles[{i}].centre_ned_m", ob["centre_ned_m"], 3)
+        size = _vector(f"obstacles[{i}].size_ned_m", ob["size_ned_m"], 3)
+    else:
+        lo = _vector(f"obstacles[{i}].min_ned_m", ob["min_ned_m"], 3)
+        hi = _vector(f"obstacles[{i}].max_ned_m", ob["max_ned_m"], 3)
+        c = tuple(0.5 * (a + b) for a, b in zip(lo, hi, strict=True))
+        size = tuple(b - a for a, b in zip(lo, hi, strict=True))
+    if min(size) <= 0:
+        raise PlanningInputError(f"obstacles[{i}] (box): every edge must be > 0 m (max_ned_m "
+                                 f"above min_ned_m on each axis), got sizes {list(size)}")
+    return Box((c[0], c[1], c[2]), (size[0], size[1], size[2]), margin)
 
 
 def _method_value(key: str, kind: str, value: Any) -> Any:

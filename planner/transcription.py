@@ -49,11 +49,10 @@ import numpy as np
 
 from planner import kinematics, lgl, roadmap
 from planner.models.base import FloatArray, ImplicitModel
-from planner.problem import Method, PlanningInputError, Problem
+from planner.problem import OBSTACLE_PAD_M, Method, PlanningInputError, Problem
 
 GRAVITY_M_S2 = 9.781
 OBSTACLE_POINTS = 15  # obstacle clearance check points per node interval
-OBSTACLE_PAD_M = 0.01  # obstacle rows keep this beyond the margin (the chord between points)
 
 
 @dataclass(frozen=True, eq=False)
@@ -673,9 +672,8 @@ class Transcription:
 
         def obstacle_rows(P: Any, where: str) -> None:
             for ob in problem.obstacles:
-                r = ob.radius_m + problem.margin_m(ob)
-                add(ob.clearance_sq([P[0, :], P[1, :], P[2, :]], problem.margin_m(ob)
-                                    + OBSTACLE_PAD_M) / r ** 2, 0.0, inf,
+                add(ob.clearance_row([P[0, :], P[1, :], P[2, :]], problem.margin_m(ob),
+                                     OBSTACLE_PAD_M), 0.0, inf,
                     block=f"obstacle clearance {where}")
 
         if method.node_speed_rows and kin:

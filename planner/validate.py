@@ -351,7 +351,7 @@ def excess_at_samples(plan: Plan, points_per_interval: int = POINTS_PER_INTERVAL
     pos = X[0][:, [plan.state_names.index(n) for n in ("px", "py", "pz")]]
     for k, ob in enumerate(_obstacles(plan)):
         margin = float((prob.get("obstacles") or [])[k].get("clearance_m") or 0.0)
-        out[f"obstacle_{k}"] = np.maximum(0.0, (margin - ob.distance_m(pos)) / ob.radius_m)
+        out[f"obstacle_{k}"] = np.maximum(0.0, (margin - ob.distance_m(pos)) / ob.size_m)
     return seg_of, tau, out
 
 
