@@ -53,6 +53,7 @@ from planner.problem import OBSTACLE_PAD_M, Method, PlanningInputError, Problem
 
 GRAVITY_M_S2 = 9.781
 OBSTACLE_POINTS = 15  # obstacle clearance check points per node interval
+OBSTACLE_NEAR_M = 2.0  # ... where the guess passes this near (+ 5 % of the hop)
 
 
 @dataclass(frozen=True, eq=False)
@@ -670,9 +671,13 @@ class Transcription:
                            (Ai.T @ E.T, Ji.T @ ca.DM(pm.dense_elem_rows).T))
             obstacle_rows(X[0:3, :] @ E.T, where)
 
-        def obstacle_rows(P: Any, where: str) -> None:
-            for ob in problem.obstacles:
-                add(ob.clearance_row([P[0, :], P[1, :], P[2, :]], problem.margin_m(ob),
+        def obstacle_rows(P: Any, where: str, near: Sequence[np.ndarray] | None = None
+                          ) -> None:
+            """Every obstacle's row at the columns of ``P`` (``near``: obstacle i's at
+            the columns ``near[i]`` only)."""
+            for i, ob in enumerate(problem.obstacles):
+                Pi = P if near is None else P[:, near[i].tolist()]
+                add(ob.clearance_row([Pi[0, :], Pi[1, :], Pi[2, :]], problem.margin_m(ob),
                                      OBSTACLE_PAD_M), 0.0, inf,
                     block=f"obstacle clearance {where}")
 
@@ -690,9 +695,23 @@ class Transcription:
                        mm.node_fraction[mm.row_node[rows]], "at element nodes")
         if problem.obstacles:
             # at the nodes, and (a curved path cuts the chord between check points) at
-            # OBSTACLE_POINTS per node interval
+            # OBSTACLE_POINTS per node interval where the guess passes within
+            # OBSTACLE_NEAR_M (+ 5 % of the hop) of the obstacle's margin. In a field of
+            # 20 (tests/planner/test_obstacle_field.py, 10 x 5) the rows everywhere were
+            # 16,700, 0.3 s per IPOPT iteration (the point mass without obstacles: 0.05)
+            # and CasADi's nlpsol took 13.3 s CPU to build; near, 3,100 and 2.3 s, and
+            # the plan strayed at most 0.46 m from the guess at the same share of t_f. A
+            # far row the plan needs after all is the dense check's to find and the
+            # exchange's to add (at its check points every obstacle has its row).
             grid = interior_interpolation(mm, OBSTACLE_POINTS)
-            obstacle_rows(ca.horzcat(X[0:3, :], X[0:3, :] @ ca.DM(grid).T), "on the grid")
+            near_m = OBSTACLE_NEAR_M + 0.05 * problem.distance_m
+            at = (grid @ guess.states[0:3, :].T)
+            nodes = np.arange(nn)
+            near = [np.concatenate([nodes, nn + np.flatnonzero(
+                ob.distance_m(at) - problem.margin_m(ob) <= near_m)])
+                for ob in problem.obstacles]
+            obstacle_rows(ca.horzcat(X[0:3, :], X[0:3, :] @ ca.DM(grid).T), "on the grid",
+                          near)
         between(mm, "between nodes")
 
         # c1_states and control-slope rows after these, so that the NLP without them is
