@@ -39,12 +39,11 @@ The path (:func:`route`):
 
 The jerk-limited profile along it is then the guess (planner.transcription).
 
-:func:`passing_sides` names the side of each obstacle a path passes: ``left`` or
-``right`` (the path goes by the obstacle's left or right side, as the vehicle flies;
-the obstacle is then on its right or left), or ``over`` or ``under`` where the path's
-ground track crosses the obstacle's footprint (grown by its margin). The guess's sides
-are the plan's ``problem.method.path_sides``, the plan's own its validation's
-``clearances[k].side``.
+:func:`passing_sides` names the side of each obstacle a path passes where it comes
+closest: ``left`` or ``right`` (the path goes by the obstacle's left or right side, as
+the vehicle flies; the obstacle is then on its right or left), ``over`` or ``under``.
+The guess's sides are the plan's ``problem.method.path_sides``, the plan's own its
+validation's ``clearances[k].side``.
 """
 
 from __future__ import annotations
@@ -71,6 +70,7 @@ CUT_RATIOS = (0.25, 0.1, 0.04)  # corner cuts tried in turn, as a share of each 
 PAD_SCALES = (1.0, 0.25, 0.05)  # pads tried in turn while no path is found
 DENSE_STEP_M = 0.1  # the smoothed path's points are this far apart
 SIGMAS_M = (2.0, 1.0, 0.5, 0.25, 0.1)  # Gaussian smoothing widths tried, widest first
+SIDE_STEP_M = 0.05  # passing_sides looks at the path every this far
 
 
 @dataclass(frozen=True)
@@ -377,7 +377,7 @@ def _route(problem: Problem) -> Route:
     shapes = [_shape(ob, m) for ob, m in zip(obstacles, margins, strict=True)]
     line = np.vstack([p0, p1])
     if bool(_all_clear(shapes, p0[None, :], p1[None, :], [LINE_PAD_M] * len(shapes))[0]):
-        return Route(line, passing_sides(line, obstacles, margins), "straight line",
+        return Route(line, passing_sides(line, obstacles), "straight line",
                      straight, straight)
     # an end closer to an obstacle than its pad: that pad shrunk, so the end is a node
     ends = np.vstack([p0, p1])
@@ -408,9 +408,9 @@ def _route(problem: Problem) -> Route:
         curve = _smooth_curve(path, clear)
         smooth = curve is not None
         path = curve if curve is not None else path
-        return Route(path, passing_sides(path, obstacles, margins), "visibility roadmap",
+        return Route(path, passing_sides(path, obstacles), "visibility roadmap",
                      _length(path), straight, nodes, edges, scale, smooth)
-    return Route(line, passing_sides(line, obstacles, margins),
+    return Route(line, passing_sides(line, obstacles),
                  "straight line (the roadmap found no path clear of the obstacles)",
                  straight, straight, nodes, edges, PAD_SCALES[-1])
 
@@ -425,59 +425,39 @@ def _clearance_of(sh: _Shape, p: FloatArray) -> FloatArray:
     return np.asarray(np.linalg.norm(p[:, :axes] - sh.centre[:axes], axis=1) - sh.radius)
 
 
-def passing_sides(path_ned_m: FloatArray, obstacles: Sequence[Obstacle],
-                  margins: Sequence[float]) -> tuple[str, ...]:
-    """The side of each obstacle the polyline ``path_ned_m`` (m, 3) passes (module doc):
-    ``over``/``under`` where its ground track crosses the footprint grown by the margin,
-    else ``left``/``right`` at the ground track's closest approach to the obstacle's
-    centre; ``beside`` for a track without a horizontal direction there (a vertical
-    climb)."""
-    path = np.asarray(path_ned_m, dtype=float)
-    a, b = path[:-1], path[1:]
+def passing_sides(path_ned_m: FloatArray, obstacles: Sequence[Obstacle]
+                  ) -> tuple[str, ...]:
+    """The side of each obstacle the polyline ``path_ned_m`` (m, 3) passes, where it
+    comes closest to the obstacle: ``over`` or ``under`` when the obstacle's nearest
+    point is more below or above it than beside it (never for a vertical cylinder),
+    else ``left`` or ``right`` (the obstacle on the vehicle's right or left, as it flies
+    there); ``beside`` where the path has no horizontal direction (a vertical climb).
+    Round a vertical cylinder or a building the path cannot pass over, left and right
+    are the homotopy; round a ball all paths are homotopic, and the label is where the
+    path passes it (a path at 45 degrees above its side may read either way)."""
+    pts = _resample(np.asarray(path_ned_m, dtype=float), SIDE_STEP_M)
+    tangent = np.gradient(pts, axis=0)[:, :2]
     out = []
-    for ob, margin in zip(obstacles, margins, strict=True):
-        sh = _shape(ob, margin)
-        if sh.kind != "cylinder":
-            flat = _Shape(sh.kind, sh.centre, sh.radius,
-                          np.array([sh.half[0], sh.half[1], math.inf]), 0.0)
-            if sh.kind == "sphere":
-                flat = _Shape("cylinder", sh.centre, sh.radius, flat.half, 0.0)
-            crossing = ~_segment_clear(flat, a, b, 0.0)
-            if crossing.any():
-                # the altitude where the crossing segments come closest to the centre
-                cross_k = np.flatnonzero(crossing)
-                _, t = _closest_in_plane(a[cross_k], b[cross_k], sh.centre)
-                z = a[cross_k, 2] + t * (b[cross_k, 2] - a[cross_k, 2])
-                out.append("over" if float(np.mean(z)) < sh.centre[2] else "under")
-                continue
-        gap, t = _closest_in_plane(a, b, sh.centre)
-        k = int(np.argmin(gap))
-        d = (b[k] - a[k])[:2]
-        if t[k] <= 1e-9 and k > 0:  # at a corner: the bisector of its two legs
-            d = _unit(d) + _unit((b[k - 1] - a[k - 1])[:2])
-        elif t[k] >= 1 - 1e-9 and k + 1 < a.shape[0]:
-            d = _unit(d) + _unit((b[k + 1] - a[k + 1])[:2])
-        p = a[k, :2] + t[k] * (b[k, :2] - a[k, :2])
-        to_c = sh.centre[:2] - p
-        cross = d[0] * to_c[1] - d[1] * to_c[0]  # > 0: the obstacle is on the right
-        if np.linalg.norm(d) < 1e-9 or abs(cross) < 1e-12:
+    for ob in obstacles:
+        if isinstance(ob, Sphere):
+            off = pts - np.asarray(ob.centre_ned_m)
+            dist = np.linalg.norm(off, axis=1)
+        elif isinstance(ob, VerticalCylinder):
+            off = np.column_stack([pts[:, :2] - np.asarray(ob.centre_ne_m),
+                                   np.zeros(pts.shape[0])])
+            dist = np.linalg.norm(off, axis=1)
+        else:
+            off = pts - np.clip(pts, ob.min_ned_m, ob.max_ned_m)
+            dist = ob.distance_m(pts)
+        k = int(np.argmin(dist))
+        o = off[k]
+        if not isinstance(ob, VerticalCylinder) and abs(o[2]) > math.hypot(o[0], o[1]):
+            out.append("over" if o[2] < 0 else "under")
+            continue
+        t = tangent[k]
+        cross = -(t[0] * o[1] - t[1] * o[0])  # tangent x (obstacle - path): > 0 on the right
+        if math.hypot(t[0], t[1]) < 1e-9 or abs(cross) < 1e-12:
             out.append("beside")
         else:
             out.append("left" if cross > 0 else "right")
     return tuple(out)
-
-
-def _unit(v: FloatArray) -> FloatArray:
-    n = float(np.linalg.norm(v))
-    return v / n if n > 1e-12 else v
-
-
-def _closest_in_plane(a: FloatArray, b: FloatArray, c: FloatArray
-                      ) -> tuple[FloatArray, FloatArray]:
-    """Horizontal distance from ``c`` to each segment's ground track and the fraction
-    along it where it is closest."""
-    d, ac = (b - a)[:, :2], c[:2] - a[:, :2]
-    length_sq = np.sum(d * d, axis=1)
-    t = np.clip(np.sum(ac * d, axis=1) / np.where(length_sq > 1e-18, length_sq, 1.0), 0, 1)
-    gap = np.linalg.norm(ac - t[:, None] * d, axis=1)
-    return gap, t

@@ -382,7 +382,7 @@ def clearances(plan: Plan, points_per_interval: int = 4 * POINTS_PER_INTERVAL
     pos = X[0][:, [plan.state_names.index(n) for n in ("px", "py", "pz")]]
     obstacles = _obstacles(plan)
     margins = [float(raw[k].get("clearance_m") or 0.0) for k in range(len(obstacles))]
-    sides = passing_sides(pos, obstacles, margins) if obstacles else ()
+    sides = passing_sides(pos, obstacles)
     for k, ob in enumerate(obstacles):
         d = ob.distance_m(pos)
         i = int(np.argmin(d))
