@@ -26,18 +26,25 @@ The path (:func:`route`):
    position bounds (HeLion: down <= 0) are dropped. Dijkstra on edge lengths from start
    to goal. In the plane, among polygons, the shortest path runs along the visibility
    graph of their vertices (Lozano-Perez and Wesley, "An algorithm for planning
-   collision-free paths among polyhedral obstacles", CACM 22(10), 1979); in 3-D that
-   exact problem is NP-hard (Canny and Reif, 1987), hence the layered nodes, which are
-   exact for vertical cylinders and tall boxes (the path then climbs linearly in its
-   horizontal length, tried first) and a sampled approximation round spheres and over
-   boxes. Without a path at the full pad, at a quarter and a twentieth of it.
+   collision-free paths among polyhedral obstacles", CACM 22(10), 1979); in 3-D the
+   shortest path among polyhedra is NP-hard (Canny and Reif, "New lower bound
+   techniques for robot motion planning problems", FOCS 1987), hence the layered
+   nodes: near the shortest round vertical cylinders (as circumscribed octagons) and
+   tall boxes, where the path then climbs linearly in its ground length, and a sampled
+   approximation round spheres and over boxes. Without a path at the full pad, at a
+   quarter and a twentieth of it.
 3. The path is shortened (greedy: from each corner straight to the farthest corner it
-   sees) and smoothed by corner cutting (Chaikin's, "An algorithm for high speed curve
-   generation", Computer Graphics and Image Processing 3, 1974: each corner replaced by
-   the points a quarter along its two legs), ``SMOOTHING_PASSES`` times, each cut kept
-   only where its chord clears every obstacle.
+   sees), made to climb linearly in its ground length where that clears, cut at its
+   corners (Chaikin's scheme, "An algorithm for high speed curve generation",
+   Computer Graphics and Image Processing 3, 1974: each corner replaced by the points
+   a quarter along its two legs, or a tenth, or a 25th), ``SMOOTHING_PASSES`` times,
+   and convolved with a Gaussian along its length (the widest of ``SIGMAS_M`` that
+   clears; the ends held by reflecting the path through them), sampled every
+   ``DENSE_STEP_M``. Each step is kept only where it clears every obstacle by half its
+   pad.
 
-The jerk-limited profile along it is then the guess (planner.transcription).
+The jerk-limited profile along it is then the guess (planner.transcription), with the
+curve's own velocity, acceleration and jerk (:func:`motion_along`).
 
 :func:`passing_sides` names the side of each obstacle a path passes where it comes
 closest: ``left`` or ``right`` (the path goes by the obstacle's left or right side, as

@@ -35,6 +35,8 @@ from planner.solve import solve
 from planner.validate import validate_plan
 from tests.conftest import ROOT, SUBPROCESS_ENV
 
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=11)]
+
 V, A, J = 3.0, 1.0, 1.0
 START, GOAL = (0.0, 0.0, -10.0), (40.0, 0.0, -10.0)
 MARGIN = 0.5
