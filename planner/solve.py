@@ -97,16 +97,30 @@ def solve(problem: Problem, method: Method | None = None,
     for i in range(method.max_meshes):
         if progress is not None:
             progress(f"mesh {i + 1}: {mesh.describe()} ({mesh.node_count} nodes)")
+        fresh_after: str | None = None
         try:
             plan = solve_on_mesh(problem, replace(method, mesh=mesh), progress, best,
                                  fractions)
         except SolveError as err:
             if best is None:
                 raise
-            history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
-                            "failed": str(err)})
-            break
+            # the finer mesh afresh, as a pinned one starts: from the guess, its joints at
+            # the guess's switches. The last plan's element split held a 14 x 5 point-mass
+            # hop's every attempt off (t_f 41.7 s, violation 26) where this split took 80
+            # iterations (2026-12-22)
+            if progress is not None:
+                progress("  from the last plan it did not converge: the same mesh from the "
+                         "guess, its joints at the guess's switches")
+            try:
+                plan = solve_on_mesh(problem, replace(method, mesh=mesh), progress)
+            except SolveError as err2:
+                history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
+                                "failed": f"{err}; from the guess too: {err2}"})
+                break
+            fresh_after = str(err)
         history.append(_mesh_record(plan))
+        if fresh_after is not None:
+            history[-1]["from_guess_after"] = fresh_after
         if method.moving_mesh and plan.solver.get("joints") == "held":
             # the joints could not move on this mesh: hold them on the finer ones too
             # rather than spend ATTEMPT_ITERATIONS on each
@@ -330,7 +344,9 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
     if point is not None:
         attempts.append(("joints held at the last plan's", False, tr.w0,
                          _capped(opts, plugin, cap)))
-        attempts.append(("joints held, warm from the last plan", False, point, warm_opts))
+        # capped too: the refinement starts the mesh afresh from the guess after it
+        attempts.append(("joints held, warm from the last plan", False, point,
+                         _capped(warm_opts, plugin, cap)))
     else:
         attempts.append(("joints held", False, tr.w0, opts))
     for name, moving, x0, o in attempts:
@@ -412,7 +428,15 @@ def exchange_points(plan: Plan, excess: Any, threshold: float,
                 left = v[j - 1] if j > 0 else -np.inf
                 right = v[j + 1] if j + 1 < v.size else -np.inf
                 if v[j] >= left and v[j] >= right:
-                    t = float(np.clip(tau[idx][j], -0.999, 0.999))
+                    t = float(tau[idx][j])
+                    if abs(t) > 0.999:
+                        # a peak at the element's end: a check point at the end node
+                        # itself, this element's side of the joint (at 0.999 a degree-5
+                        # velocity's J stayed 2.4 % over at three joints, 2026-12-22);
+                        # none at the hover ends, whose rows hold them already
+                        t = math.copysign(1.0, t)
+                        if (e == 0 and t < 0) or (e == k - 1 and t > 0):
+                            continue
                     new[e].append(t)
     out = []
     for e in range(k):

@@ -102,7 +102,8 @@ def mesh_matrices(segments: int, degree: int | Sequence[int], dense_points: int,
     """The matrices of ``segments`` elements of ``degree`` (one for all, or one each).
 
     The between-node ("dense") matrices are at ``dense_points`` equally spaced points in
-    every node interval, or, with ``points``, at those tau in (-1, 1) of each element."""
+    every node interval, or, with ``points``, at those tau in [-1, 1] of each element (at
+    +-1 the element's own end node, its own derivatives)."""
     K = segments
     degs = (degree,) * K if isinstance(degree, int) else tuple(int(n) for n in degree)
     if len(degs) != K:
@@ -729,8 +730,21 @@ class Transcription:
         # round's NLP extends the last one's and starts from its multipliers
         n_before = sum(int(e.shape[0]) for e in g)
         for r, pts in enumerate(checks):
-            pm = mesh_matrices(mesh.segments, mesh.element_degrees, 0, fractions, pts)
-            between(pm, f"at check points (round {r + 1})")
+            inner = [np.asarray(p)[np.abs(np.asarray(p)) < 1.0] for p in pts]
+            ends = [np.asarray(p)[np.abs(np.asarray(p)) >= 1.0] for p in pts]
+            between(mesh_matrices(mesh.segments, mesh.element_degrees, 0, fractions, inner),
+                    f"at check points (round {r + 1})")
+            if kin and any(e.size for e in ends):
+                # an element's own end node (tau = +-1): its nodes hold every box and
+                # obstacle already, but not the speed's a and J from this element's
+                # derivatives (each side of a joint has its own)
+                pm = mesh_matrices(mesh.segments, mesh.element_degrees, 0, fractions, ends)
+                Vt = X[vel_idx, :]
+                dh = halves(pm.dense_elem)
+                speed_rows(Vt @ ca.DM(pm.dense).T,
+                           (Vt @ ca.DM(pm.dense_deriv).T) / ca.repmat(dh, 3, 1),
+                           (Vt @ ca.DM(pm.dense_deriv2).T) / ca.repmat(dh ** 2, 3, 1),
+                           pm.dense_fraction, f"at element ends (round {r + 1})")
         n_all = sum(int(e.shape[0]) for e in g)
         self.c0_mask = np.ones(n_all, dtype=bool)
         self.c0_mask[self.c0_rows:n_before] = False  # the C1 rows

@@ -78,3 +78,38 @@ def test_a_diagonal_climbing_hop_refines_to_a_valid_plan():
     assert verdict["valid"], verdict["line"]
     bound = problem.kinematic_bound_s()
     assert bound <= plan.tf_s <= bound * 1.005
+
+
+def test_a_peak_at_an_element_end_gets_its_row_at_the_end_node_itself():
+    # the field of 20 (tests/planner/test_obstacle_field.py) refined with J 2.4 % over at
+    # three joints while the exchange put its check points at tau = +-0.999 (2026-12-22)
+    import numpy as np
+
+    from planner.solve import exchange_points
+    from planner.transcription import Transcription
+
+    problem = point_mass_problem(distance_m=10.0)
+    plan = solve(problem, Method(mesh=Mesh(4, 5), moving_mesh=False, exchange_rounds=0))
+    # an excess profile (one bound) on a grid of 5 samples per element: peaks at the
+    # end of element 1 (a joint), the start of element 0 (the hover start: its rows
+    # hold it) and inside element 2
+    seg_of = np.repeat(np.arange(4), 5)
+    tau = np.tile(np.linspace(-1.0, 1.0, 5), 4)
+    values = np.zeros(20)
+    values[0] = 0.05   # element 0, tau -1
+    values[9] = 0.05   # element 1, tau +1
+    values[12] = 0.05  # element 2, tau 0
+    have = [[np.array([0.3]), np.array([0.3]), np.array([0.3]), np.array([0.3])]]
+    new = exchange_points(plan, (seg_of, tau, {"J": values}), 0.01, have)
+    assert new[0].size == 0
+    assert new[1].tolist() == [1.0]
+    assert new[2].tolist() == [0.0]
+    assert new[3].size == 0
+    # the transcription bounds a and J from that element's own derivatives there, and
+    # only those: every box and obstacle row is at the node already
+    tr = Transcription(problem, Method(mesh=Mesh(4, 5), moving_mesh=False), None, [new])
+    blocks = {label: n for label, _, n in tr.row_blocks}
+    assert blocks["J <= jmax at element ends (round 1)"] == 1
+    assert blocks["a <= amax at element ends (round 1)"] == 1
+    assert not any("element ends" in label and ("box" in label or "obstacle" in label)
+                   for label in blocks)
