@@ -731,14 +731,14 @@ class Transcription:
         n_before = sum(int(e.shape[0]) for e in g)
         for r, pts in enumerate(checks):
             inner = [np.asarray(p)[np.abs(np.asarray(p)) < 1.0] for p in pts]
-            ends = [np.asarray(p)[np.abs(np.asarray(p)) >= 1.0] for p in pts]
+            at_ends = [np.asarray(p)[np.abs(np.asarray(p)) >= 1.0] for p in pts]
             between(mesh_matrices(mesh.segments, mesh.element_degrees, 0, fractions, inner),
                     f"at check points (round {r + 1})")
-            if kin and any(e.size for e in ends):
+            if kin and any(e.size for e in at_ends):
                 # an element's own end node (tau = +-1): its nodes hold every box and
                 # obstacle already, but not the speed's a and J from this element's
                 # derivatives (each side of a joint has its own)
-                pm = mesh_matrices(mesh.segments, mesh.element_degrees, 0, fractions, ends)
+                pm = mesh_matrices(mesh.segments, mesh.element_degrees, 0, fractions, at_ends)
                 Vt = X[vel_idx, :]
                 dh = halves(pm.dense_elem)
                 speed_rows(Vt @ ca.DM(pm.dense).T,
