@@ -27,7 +27,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -41,13 +40,9 @@ from bench.stream_bench import _RECEIVER, RATE_HZ, _link_to, _stats
 from mavio.protocol import (
     MavComponent,
 )
+from mintraj.ports import free_tcp_port
 
 ROOT = Path(__file__).resolve().parent.parent  # the clients: tests/foxglove_client.py
-
-def _free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _telemetry(rec: object, stop: threading.Event) -> None:
@@ -84,7 +79,7 @@ def _case(live: bool, reading: int, stalled: int, duration_s: float) -> dict[str
                           stdout=subprocess.PIPE, text=True)
     assert rx.stdout is not None
     port = int(rx.stdout.readline())
-    view = LiveView(LiveAddress("127.0.0.1", _free_tcp_port())) if live else None
+    view = LiveView(LiveAddress("127.0.0.1", free_tcp_port())) if live else None
     clients = None
     if view is not None and reading + stalled:
         clients = subprocess.Popen([sys.executable, "-m", "tests.foxglove_client",

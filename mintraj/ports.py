@@ -1,4 +1,5 @@
-"""Loopback UDP ports for a vehicle or a ground station to bind, without the race.
+"""Loopback ports to bind without the race: UDP for a vehicle or a ground station, TCP
+for a server (a Dask scheduler, the live Foxglove view).
 
 Binding port 0, reading the port and closing the socket hands the port back to the
 kernel's ephemeral pool: any socket bound to port 0 before ours is (another test's SITL,
@@ -10,7 +11,8 @@ per user, shared by every process) that this process holds while it may still be
 two of our processes (xdist workers, ``make test``'s runs, campaign workers, another
 checkout's tests) never get the same port. A port that someone outside this scheme holds
 is skipped (a probe bind). The kernel drops a lock when its process dies, so no lock
-outlives its owner.
+outlives its owner. UDP and TCP ports are claimed apart (each its own lock directory and
+cursor): they are separate name spaces of the kernel, so the same number may be both.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import tempfile
 import threading
 from collections import OrderedDict
 from pathlib import Path
-from typing import IO
+from typing import IO, Literal
 
 # Searched in this order, the kernel's ephemeral range left out.
 BAND = (20000, 65535)
@@ -33,9 +35,13 @@ _IANA_EPHEMERAL = (49152, 65535)
 # given up: a still-bound port fails the probe and is skipped anyway).
 MAX_HELD = 64
 
+Transport = Literal["udp", "tcp"]
+# The socket type of each transport a port is claimed for.
+_SOCKET_TYPES: dict[Transport, int] = {"udp": socket.SOCK_DGRAM, "tcp": socket.SOCK_STREAM}
+
 _lock = threading.Lock()
-_held: OrderedDict[int, IO[bytes]] = OrderedDict()
-_next: list[int] = []  # this process's cursor into the candidates
+_held: OrderedDict[tuple[Transport, int], IO[bytes]] = OrderedDict()  # (protocol, port): claim
+_next: dict[Transport, int] = {}  # this process's cursor into the candidates
 
 
 class NoFreePort(OSError):
@@ -57,8 +63,8 @@ def candidates() -> list[int]:
     return [p for p in range(BAND[0], BAND[1] + 1) if not lo <= p <= hi]
 
 
-def _lock_dir() -> Path:
-    path = Path(tempfile.gettempdir()) / f"mintraj-udp-ports-{os.getuid()}"
+def _lock_dir(protocol: Transport) -> Path:
+    path = Path(tempfile.gettempdir()) / f"mintraj-{protocol}-ports-{os.getuid()}"
     path.mkdir(mode=0o700, exist_ok=True)
     return path
 
@@ -73,8 +79,9 @@ def _claim(port: int, lock_dir: Path) -> IO[bytes] | None:
     return handle
 
 
-def _bindable(host: str, port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+def _bindable(protocol: Transport, host: str, port: int) -> bool:
+    # No SO_REUSEADDR: a TCP port with a connection in TIME_WAIT is skipped too.
+    with socket.socket(socket.AF_INET, _SOCKET_TYPES[protocol]) as probe:
         try:
             probe.bind((host, port))
         except OSError:
@@ -86,27 +93,36 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
     """A UDP port on ``host`` that is free now and that no bind to port 0 and no other
     caller of this function (in any process of this user) will be handed while this
     process holds it: for its next ``MAX_HELD`` claims, or until it exits."""
+    return _free_port("udp", host)
+
+
+def free_tcp_port(host: str = "127.0.0.1") -> int:
+    """A TCP port on ``host`` to listen on (a server this process starts, or a child
+    process of it), with ``free_udp_port``'s promise."""
+    return _free_port("tcp", host)
+
+
+def _free_port(protocol: Transport, host: str) -> int:
     ports = candidates()
-    lock_dir = _lock_dir()
+    lock_dir = _lock_dir(protocol)
     with _lock:
-        if not _next:
-            _next.append(random.SystemRandom().randrange(len(ports)))
+        if protocol not in _next:
+            _next[protocol] = random.SystemRandom().randrange(len(ports))
         for step in range(len(ports)):
-            index = (_next[0] + step) % len(ports)
+            index = (_next[protocol] + step) % len(ports)
             port = ports[index]
-            if port in _held:
+            if (protocol, port) in _held:
                 continue
             handle = _claim(port, lock_dir)
             if handle is None:
                 continue
-            if not _bindable(host, port):
+            if not _bindable(protocol, host, port):
                 handle.close()
                 continue
-            _next[0] = index + 1
-            _held[port] = handle
+            _next[protocol] = index + 1
+            _held[(protocol, port)] = handle
             while len(_held) > MAX_HELD:
                 _held.popitem(last=False)[1].close()
             return port
-    raise NoFreePort(f"no free UDP port on {host} in {BAND[0]}-{BAND[1]} outside the "
-                     f"ephemeral range {ephemeral_range()}")
-
+    raise NoFreePort(f"no free {protocol.upper()} port on {host} in {BAND[0]}-{BAND[1]} "
+                     f"outside the ephemeral range {ephemeral_range()}")

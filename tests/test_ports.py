@@ -1,4 +1,5 @@
-"""mintraj.ports: the one free_udp_port, and why it does not race (its docstring)."""
+"""mintraj.ports: the one free_udp_port and free_tcp_port, and why they do not race (its
+docstring)."""
 
 from __future__ import annotations
 
@@ -20,19 +21,38 @@ pytestmark = pytest.mark.offline
 def fresh(monkeypatch: pytest.MonkeyPatch):
     """This process's claims and cursor as if nothing had been claimed yet."""
     monkeypatch.setattr(ports, "_held", ports.OrderedDict())
-    monkeypatch.setattr(ports, "_next", [])
+    monkeypatch.setattr(ports, "_next", {})
     yield
     for handle in ports._held.values():
         handle.close()
 
 
-def test_ports_are_outside_the_ephemeral_range_and_distinct(fresh):
+ROOT = Path(__file__).resolve().parent.parent
+FREE = {"udp": ports.free_udp_port, "tcp": ports.free_tcp_port}
+KIND = {"udp": socket.SOCK_DGRAM, "tcp": socket.SOCK_STREAM}
+
+
+@pytest.mark.parametrize("transport", ["udp", "tcp"])
+def test_ports_are_outside_the_ephemeral_range_and_distinct(fresh, transport):
     lo, hi = ports.ephemeral_range()
-    got = [ports.free_udp_port() for _ in range(20)]
+    got = [FREE[transport]() for _ in range(20)]
     assert len(set(got)) == 20
     assert all(not lo <= p <= hi and ports.BAND[0] <= p <= ports.BAND[1] for p in got)
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # free to bind
+    with socket.socket(socket.AF_INET, KIND[transport]) as s:  # free to bind
         s.bind(("127.0.0.1", got[-1]))
+        if transport == "tcp":
+            s.listen()
+
+
+def test_udp_and_tcp_claims_are_apart(fresh):
+    # each transport its own lock files: a TCP claim leaves the same UDP number free
+    tcp = ports.free_tcp_port()
+    assert ("tcp", tcp) in ports._held and ("udp", tcp) not in ports._held
+    with open(ports._lock_dir("udp") / f"{tcp}.lock", "ab") as f:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    with pytest.raises(BlockingIOError), open(ports._lock_dir("tcp") / f"{tcp}.lock",
+                                               "ab") as f:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)  # flock: per open file, even ours
 
 
 def test_a_bind_to_port_0_is_never_handed_a_port_of_the_band():
@@ -48,14 +68,21 @@ def test_a_bind_to_port_0_is_never_handed_a_port_of_the_band():
             s.close()
 
 
+def _bindable(port: int) -> bool:
+    for kind in KIND.values():
+        with socket.socket(socket.AF_INET, kind) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                return False
+    return True
+
+
 def _two_candidates(monkeypatch: pytest.MonkeyPatch) -> tuple[int, int]:
     free = []
     for p in ports.candidates()[1000:]:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            try:
-                s.bind(("127.0.0.1", p))
-            except OSError:
-                continue
+        if not _bindable(p):
+            continue
         free.append(p)
         if len(free) == 2:
             break
@@ -63,9 +90,11 @@ def _two_candidates(monkeypatch: pytest.MonkeyPatch) -> tuple[int, int]:
     return free[0], free[1]
 
 
-def test_a_port_another_process_claimed_is_not_handed_out(fresh, monkeypatch):
+@pytest.mark.parametrize("transport", ["udp", "tcp"])
+def test_a_port_another_process_claimed_is_not_handed_out(fresh, monkeypatch, transport):
     first, second = _two_candidates(monkeypatch)
-    lock = ports._lock_dir() / f"{first}.lock"
+    free = FREE[transport]
+    lock = ports._lock_dir(transport) / f"{first}.lock"
     holder = subprocess.Popen(
         [sys.executable, "-c", "import fcntl, sys\n"
          f"f = open({str(lock)!r}, 'ab'); fcntl.flock(f, fcntl.LOCK_EX)\n"
@@ -73,37 +102,61 @@ def test_a_port_another_process_claimed_is_not_handed_out(fresh, monkeypatch):
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout is not None and holder.stdout.readline() == "held\n"
-        assert ports.free_udp_port() == second
+        assert free() == second
         with pytest.raises(ports.NoFreePort):
-            ports.free_udp_port()  # first: the other's, second: ours
+            free()  # first: the other's, second: ours
     finally:
         holder.communicate("")
     # once the other process has gone, the kernel has dropped its lock
-    ports._next[:] = [0]
-    assert ports.free_udp_port() == first
+    ports._next[transport] = 0
+    assert free() == first
 
 
-def test_a_port_bound_outside_the_scheme_is_skipped(fresh, monkeypatch):
+@pytest.mark.parametrize("transport", ["udp", "tcp"])
+def test_a_port_bound_outside_the_scheme_is_skipped(fresh, monkeypatch, transport):
     first, second = _two_candidates(monkeypatch)
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as squatter:
+    with socket.socket(socket.AF_INET, KIND[transport]) as squatter:
         squatter.bind(("127.0.0.1", first))
-        assert ports.free_udp_port() == second
+        if transport == "tcp":
+            squatter.listen()
+        assert FREE[transport]() == second
     # and its lock was let go: not held by us for nothing
-    with open(ports._lock_dir() / f"{first}.lock", "ab") as f:
+    with open(ports._lock_dir(transport) / f"{first}.lock", "ab") as f:
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def test_a_tcp_port_in_time_wait_is_skipped(fresh, monkeypatch):
+    # a server closed a connection first: its port is in TIME_WAIT, which a plain bind
+    # refuses (a server's own bind without SO_REUSEADDR would fail there)
+    first, second = _two_candidates(monkeypatch)
+    with socket.socket() as server:
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        server.bind(("127.0.0.1", first))
+        server.listen()
+        with socket.create_connection(("127.0.0.1", first)) as client:
+            accepted, _ = server.accept()
+            accepted.close()
+            client.recv(1)  # the server's FIN arrived: the server side is closed first
+    assert ports.free_tcp_port() == second
 
 
 def test_a_process_holds_at_most_max_held_claims(fresh, monkeypatch):
     monkeypatch.setattr(ports, "MAX_HELD", 3)
-    got = [ports.free_udp_port() for _ in range(5)]
-    assert list(ports._held) == got[-3:]
+    got = [ports.free_udp_port(), ports.free_tcp_port(), ports.free_udp_port(),
+           ports.free_tcp_port(), ports.free_udp_port()]
+    assert list(ports._held) == [("udp", got[2]), ("tcp", got[3]), ("udp", got[4])]
 
 
-def test_free_udp_port_is_written_once():
-    root = Path(__file__).resolve().parent.parent
-    where = [p.relative_to(root).as_posix()
-             for top in ("planner", "gcs", "sitl", "logs", "mavio", "mintraj", "campaign",
-                         "tests", "bench", "scripts")
-             for p in sorted((root / top).rglob("*.py"))
-             if re.search(r"^\s*def free_udp_port\b", p.read_text(), re.M)]
+TOPS = ("planner", "gcs", "sitl", "logs", "mavio", "mintraj", "campaign", "tests", "bench",
+        "scripts")
+
+
+def _sources() -> list[Path]:
+    return [p for top in TOPS for p in sorted((ROOT / top).rglob("*.py"))]
+
+
+@pytest.mark.parametrize("name", ["free_udp_port", "free_tcp_port"])
+def test_each_port_function_is_written_once(name):
+    where = [p.relative_to(ROOT).as_posix() for p in _sources()
+             if re.search(rf"^\s*def {name}\b", p.read_text(), re.M)]
     assert where == ["mintraj/ports.py"]

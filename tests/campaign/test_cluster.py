@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from mintraj.ports import free_tcp_port
 from tests.campaign.conftest import campaign_file, hop, rows, run_mintraj
 from tests.conftest import SUBPROCESS_ENV
 
@@ -18,17 +19,9 @@ pytestmark = pytest.mark.offline
 SAME_M = 1e-3
 
 
-def _free_tcp_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture
 def cluster(tmp_path: Path) -> Iterator[str]:
-    port = _free_tcp_port()
+    port = free_tcp_port()
     address = f"tcp://127.0.0.1:{port}"
     dask = [sys.executable, "-m", "dask"]
     procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),

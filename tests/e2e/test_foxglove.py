@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import socket
 import subprocess
 import sys
 import threading
@@ -20,6 +19,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from mintraj.ports import free_tcp_port
 from planner.kinematics import straight_line_plan
 from planner.plan import Plan
 from planner.validate import validate_plan
@@ -45,12 +45,6 @@ def line_plan() -> Plan:
     # plan fit to fly); the obstacles are the scene's, the box one the planner lacks.
     plan = plan.replace(validation=validate_plan(plan))
     return plan.replace(problem={**plan.problem, "obstacles": OBSTACLES})
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _watch(url: str, deadline_s: float, reading: bool) -> tuple[threading.Thread, Watched]:
