@@ -24,6 +24,7 @@ from mavio.protocol import (
     Px4Mode,
     set_mode_params,
 )
+from mintraj.ports import free_udp_port
 
 os.environ.setdefault("MAVLINK20", "1")
 ROOT = Path(__file__).resolve().parent.parent
@@ -76,9 +77,7 @@ def through_udp(vehicle: str, speed: float, wall_s: float = 6.0) -> dict[str, fl
     vehicle time and reads all telemetry. Achieved factor from time_boot_ms."""
     from mavio.connection import open_connection
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_udp_port()
     env = dict(os.environ, MAVLINK20="1", OMP_NUM_THREADS="1")
     proc = subprocess.Popen([sys.executable, "-m", "sitl", "--vehicle", vehicle, "--mavlink",
                              f"udpout://127.0.0.1:{port}", "--speed", str(speed)],
@@ -135,9 +134,7 @@ def lockstep_udp(vehicle_name: str) -> dict[str, float]:
     from sitl import Sitl, SitlConfig
     from sitl.tracking import plan_reference
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_udp_port()
     gcs = open_connection(f"udpin://127.0.0.1:{port}", 255, 190)
     sim = Sitl(SitlConfig(vehicle=vehicle_name, mavlink=f"udpout://127.0.0.1:{port}",
                           clock_factor=0.0))
@@ -221,9 +218,7 @@ def rejection_cost(repeats: int = 5000) -> list[dict[str, float | str]]:
     from sitl import Sitl, SitlConfig
 
     key = key_from_passphrase("bench key")
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_udp_port()
     sim = Sitl(SitlConfig(mavlink=f"udpin://127.0.0.1:{port}", signing_key=key))
     ap = sim.autopilot
     rows: list[dict[str, float | str]] = []
@@ -265,9 +260,7 @@ def flooded(rate_burst: int, wall_s: float = 4.0) -> dict[str, float]:
 
     from mavio.signing import key_from_passphrase
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_udp_port()
     key_file = ROOT / "bench" / "results" / "flood-key.tmp"  # ignored by git
     key_file.parent.mkdir(parents=True, exist_ok=True)
     key_file.write_text("bench key\n")

@@ -1,8 +1,9 @@
 """mintraj.ports: the one free_udp_port and free_tcp_port, and why they do not race (its
-docstring)."""
+docstring); and no port picked elsewhere by binding port 0 and closing the socket."""
 
 from __future__ import annotations
 
+import ast
 import fcntl
 import re
 import socket
@@ -160,3 +161,38 @@ def test_each_port_function_is_written_once(name):
     where = [p.relative_to(ROOT).as_posix() for p in _sources()
              if re.search(rf"^\s*def {name}\b", p.read_text(), re.M)]
     assert where == ["mintraj/ports.py"]
+
+
+def port_pickers(source: str) -> list[int]:
+    """Lines of ``with socket.socket(...) as s:`` blocks that bind ``s`` to port 0 and
+    read its port: the port outlives the socket, and any bind to 0 may be handed it."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.With):
+            continue
+        names = {item.optional_vars.id for item in node.items
+                 if isinstance(item.optional_vars, ast.Name)
+                 and "socket" in ast.unparse(item.context_expr)}
+        calls = [c for stmt in node.body for c in ast.walk(stmt) if isinstance(c, ast.Call)
+                 and isinstance(c.func, ast.Attribute) and isinstance(c.func.value, ast.Name)
+                 and c.func.value.id in names]
+        binds_0 = any(c.func.attr == "bind" and c.args and isinstance(c.args[0], ast.Tuple)
+                      and ast.unparse(c.args[0].elts[-1]) == "0" for c in calls)
+        if binds_0 and any(c.func.attr == "getsockname" for c in calls):
+            out.append(node.lineno)
+    return out
+
+
+def test_the_picker_scan_sees_a_picker():
+    picker = ("import socket\nwith socket.socket() as s:\n    s.bind(('127.0.0.1', 0))\n"
+              "    port = s.getsockname()[1]\n")
+    kept = ("import socket\ns = socket.socket()\ns.bind(('127.0.0.1', 0))\n"
+            "port = s.getsockname()[1]\n")  # bound and kept open: no race
+    assert port_pickers(picker) == [2]
+    assert port_pickers(kept) == []
+
+
+def test_no_port_is_picked_by_binding_0_and_closing():
+    found = [f"{p.relative_to(ROOT).as_posix()}:{line}" for p in _sources()
+             for line in port_pickers(p.read_text())]
+    assert not found, "use mintraj.ports.free_udp_port or free_tcp_port:\n" + "\n".join(found)
