@@ -28,7 +28,7 @@ def fresh(monkeypatch: pytest.MonkeyPatch):
         handle.close()
 
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 FREE = {"udp": ports.free_udp_port, "tcp": ports.free_tcp_port}
 KIND = {"udp": socket.SOCK_DGRAM, "tcp": socket.SOCK_STREAM}
 

@@ -1,3 +1,8 @@
+"""mavio.connection: the connection-string grammar (MAVSDK's, serial); mavio.signing: the
+signing state file."""
+
+from __future__ import annotations
+
 import pytest
 
 from mavio.connection import ConnectionStringError, parse_connection
