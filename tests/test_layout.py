@@ -124,20 +124,31 @@ def test_no_module_imports_itself_back():
 # ---- files small enough to read in one sitting --------------------------------------------
 
 SIZED = ("gcs", "sitl", "mavio", "logs", "mintraj")
-FILE_LINES = 460      # "about 450"
+FILE_LINES = 450      # issue 21's "about 450"
 FUNCTION_LINES = 80
+# The files over FILE_LINES when it was set, each held to its size then: one class of
+# one job each (a backend's steps, the recorder's channels), a few lines over, not split
+# for them. Growing fails; an entry whose file has come under FILE_LINES is to be dropped.
+LONG_FILES = {
+    "gcs/mavsdk_backend.py": 453,
+    "gcs/pymavlink_backend.py": 451,
+    "logs/recorder.py": 459,
+}
 
 
 def oversized(roots: tuple[str, ...] = SIZED) -> list[str]:
-    """Files over FILE_LINES lines and functions over FUNCTION_LINES, "path: what"."""
+    """Files over FILE_LINES lines (or over their LONG_FILES size) and functions over
+    FUNCTION_LINES, "path: what"."""
     out = []
     for root in roots:
         for path in sorted((ROOT / root).rglob("*.py")):
             source = path.read_text()
             rel = path.relative_to(ROOT).as_posix()
             lines = len(source.splitlines())
-            if lines > FILE_LINES:
-                out.append(f"{rel}: {lines} lines")
+            allowed = LONG_FILES.get(rel, FILE_LINES)
+            if lines > allowed:
+                out.append(f"{rel}: {lines} lines" + (f" (held to {allowed})"
+                                                      if rel in LONG_FILES else ""))
             for node in ast.walk(ast.parse(source)):
                 if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                     length = (node.end_lineno or node.lineno) - node.lineno + 1
@@ -149,6 +160,27 @@ def oversized(roots: tuple[str, ...] = SIZED) -> list[str]:
 def test_files_and_functions_stay_readable():
     found = oversized()
     assert not found, "too long to read in one sitting:\n" + "\n".join(found)
+
+
+def test_every_long_file_allowed_is_still_over_the_limit():
+    sizes = {rel: len((ROOT / rel).read_text().splitlines()) for rel in LONG_FILES}
+    stale = {rel: n for rel, n in sizes.items() if n <= FILE_LINES}
+    assert not stale, f"under {FILE_LINES} lines now, drop from LONG_FILES: {stale}"
+
+
+def test_the_size_check_holds_a_long_file_to_its_size(tmp_path, monkeypatch):
+    (tmp_path / "gcs").mkdir()
+    where = "/".join(("gcs", "big.py"))  # files of the sample, not of the repository
+    other = "/".join(("gcs", "other.py"))
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    monkeypatch.setattr(sys.modules[__name__], "LONG_FILES", {where: FILE_LINES + 3})
+    for rel, lines in ((where, FILE_LINES + 3), (other, FILE_LINES)):
+        (tmp_path / rel).write_text("x = 1\n" * lines)
+    assert oversized(("gcs",)) == []
+    (tmp_path / where).write_text("x = 1\n" * (FILE_LINES + 4))
+    (tmp_path / other).write_text("x = 1\n" * (FILE_LINES + 1))
+    assert oversized(("gcs",)) == [f"{where}: {FILE_LINES + 4} lines (held to {FILE_LINES + 3})",
+                                   f"{other}: {FILE_LINES + 1} lines"]
 
 
 def test_the_size_check_sees_a_long_function(tmp_path, monkeypatch):
