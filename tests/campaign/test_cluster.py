@@ -14,7 +14,7 @@ from mintraj.ports import free_tcp_port
 from tests.campaign.conftest import campaign_file, hop, rows, run_mintraj
 from tests.conftest import SUBPROCESS_ENV
 
-pytestmark = pytest.mark.offline
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=13)]
 
 SAME_M = 1e-3
 

@@ -7,7 +7,7 @@ from planner.problem import Mesh, Method
 from planner.transcription import Transcription
 from tests.planner.test_transcription import point_mass_problem
 
-pytestmark = pytest.mark.offline
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=14)]
 
 
 def _transcription(end_degree):

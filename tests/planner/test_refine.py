@@ -12,7 +12,7 @@ from planner.solve import solve
 from planner.transcription import Transcription, phase_fractions
 from tests.planner.test_transcription import J_MAX, point_mass_problem
 
-pytestmark = pytest.mark.offline
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=12)]
 
 LIFTED = Method(mesh=Mesh(12, 5), end_jerk_lifted=True, dense_points=5)  # refine: no exchange
 END_SPLIT = (0, 11)
