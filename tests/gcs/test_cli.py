@@ -10,7 +10,7 @@ import pytest
 
 from logs.reader import read_flight
 from logs.replay import replay
-from mavio.protocol import MASK_TRAJECTORY, MavAutopilot
+from mavio.protocol import MASK_TRAJECTORY, MavAutopilot, MavCmd
 from mintraj.cli import main
 from mintraj.ports import free_udp_port
 from planner.kinematics import straight_line_plan
@@ -201,7 +201,7 @@ def test_ctrl_c_mid_flight_leaves_the_vehicle_holding(plan_file):
     assert returncode == 130, err
     assert "interrupted" in err
     assert VehicleStatus.from_heartbeat(hb).mode == "AUTO.LOITER"
-    hold = [t for t, d in tap.to_vehicle_commands(176)]
+    hold = [t for t, d in tap.to_vehicle_commands(MavCmd.DO_SET_MODE)]
     last_sp = tap.arrivals("SET_POSITION_TARGET_LOCAL_NED")
     assert hold and last_sp[-1][0] >= hold[-1] - 0.05  # streamed until the hold was sent
     assert interrupted_at - hold[-1] < 30

@@ -17,6 +17,8 @@ from mavio.protocol import (
     MASK_TRAJECTORY,
     MavAutopilot,
     MavCmd,
+    Px4AutoMode,
+    Px4MainMode,
     Px4Mode,
     set_mode_params,
 )
@@ -73,7 +75,7 @@ def test_pymavlink_flies_paper2_on_px4_and_the_rate_at_the_vehicle_is_within_1_p
     assert abs(ticks_rate_hz - 50.0) <= 0.5, (ticks_rate_hz, whole_flight_rate_hz)
     assert result.setpoints_skipped <= 0.02 * len(t), result.setpoints_skipped
     # the plan's start went out for >= 1 s before OFFBOARD was asked for
-    set_mode = [tt for tt, d in tap.to_vehicle_commands(176)]
+    set_mode = [tt for tt, d in tap.to_vehicle_commands(MavCmd.DO_SET_MODE)]
     assert set_mode and (set_mode[0] - t[0]) * speed >= 1.0
 
 
@@ -103,7 +105,7 @@ def test_pymavlink_flies_paper2_on_the_ardupilot_face(paper2):
     result, tap, _ = _fly(paper2, 2.0, autopilot="ardupilot")
     _check_flown(result, paper2)
     assert result.autopilot == "ardupilot" and result.final_mode in ("LOITER", "BRAKE")
-    takeoffs = tap.to_vehicle_commands(22)
+    takeoffs = tap.to_vehicle_commands(MavCmd.NAV_TAKEOFF)
     assert takeoffs, "ArduCopter needs MAV_CMD_NAV_TAKEOFF in GUIDED before position targets"
 
 
@@ -137,8 +139,9 @@ def test_pushed_off_the_path_the_ground_station_commands_hold_within_half_a_seco
         pusher.close()
     assert pushed_at, "the push never happened"
     assert result.aborted and "tracking error" in result.reason
-    holds = [tt for tt, d in tap.to_vehicle_commands(176)
-             if (_decode(d).param2, _decode(d).param3) == (4, 3)]
+    holds = [tt for tt, d in tap.to_vehicle_commands(MavCmd.DO_SET_MODE)
+             if (_decode(d).param2, _decode(d).param3)
+             == (Px4MainMode.AUTO, Px4AutoMode.LOITER)]
     assert holds, "no hold (AUTO.LOITER) command reached the vehicle"
     latency_s = (holds[0] - pushed_at[0]) * speed
     print(f"push -> hold command at the vehicle: {latency_s * 1e3:.0f} ms")
@@ -165,7 +168,8 @@ def test_a_failure_while_in_offboard_leaves_the_vehicle_holding(paper2_line):
     assert status.mode == "AUTO.LOITER", status
     # the hold was commanded while setpoints were still going out
     last_sp = tap.arrivals("SET_POSITION_TARGET_LOCAL_NED")[-1][0]
-    hold = [tt for tt, d in tap.to_vehicle_commands(176) if _decode(d).param2 == 4]
+    hold = [tt for tt, d in tap.to_vehicle_commands(MavCmd.DO_SET_MODE)
+            if _decode(d).param2 == Px4MainMode.AUTO]
     assert hold and hold[-1] <= last_sp + 0.05
 
 
