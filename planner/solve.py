@@ -252,7 +252,7 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
             break
         checks.append(new)
         rounds += 1
-        tr2 = Transcription(problem, method, fractions, checks)
+        tr2 = tr.extended(new)  # the last round's NLP and its derivatives, + these rows
         lbg, ubg = _bounds(tr2, moving)
         lam_g = np.concatenate([np.asarray(sol["lam_g"]).reshape(-1),
                                 np.zeros(tr2.lbg.size - tr.lbg.size)])

@@ -311,6 +311,57 @@ class _Iterations(ca.Callback):
         return [0]
 
 
+def ipopt_functions(tr: Transcription, nlp: dict[str, Any]) -> tuple[dict[str, Any],
+                                                                       dict[str, Any]]:
+    """``nlp`` (``tr.nlp`` or ``tr.nlp_c0``) and IPOPT's derivative functions for it:
+    the objective's gradient, the rows' Jacobian and the Lagrangian's upper-triangle
+    Hessian, assembled from each row group's own (SX, made once per group and shared
+    with the transcriptions ``Transcription.extended`` makes). An exchange round then
+    differentiates only its new rows: rebuilding the whole NLP took 4-15 s of nlpsol
+    per round on paper-2's 12 x 5 and 16 x 5 (2026-12-22)."""
+    if id(nlp) in tr.solver_functions:
+        return tr.solver_functions[id(nlp)]
+    nw = int(nlp["x"].shape[0])
+    xs = ca.SX.sym("x", nw)
+    groups = tr.nlp_groups[id(nlp)]
+    pieces = []
+    for i in groups:
+        expr = tr.row_groups[i]
+        hit = tr.group_functions.get(i)
+        if hit is None or hit[0] is not expr:
+            objective = tr.nlp["f"] if i == 0 else ca.MX(0.0)
+            F = ca.Function(f"rows{i}", [tr.w], [objective, expr]).expand()
+            sf, sg = F(xs)
+            slf, slg = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", sg.shape[0])
+            sh = ca.triu(ca.hessian(slf * sf + ca.dot(slg, sg), xs)[0])
+            hit = (expr, ca.Function(f"rows{i}_jac", [xs], [sf, ca.gradient(sf, xs), sg,
+                                                            ca.jacobian(sg, xs)]),
+                   ca.Function(f"rows{i}_hess", [xs, slf, slg], [sh]))
+            tr.group_functions[i] = hit
+        pieces.append(hit)
+    x, p = ca.MX.sym("x", nw), ca.MX.sym("p", 0)
+    lam_f = ca.MX.sym("lam_f")
+    sizes = [int(tr.row_groups[i].shape[0]) for i in groups]
+    lam_g = ca.MX.sym("lam_g", sum(sizes))
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+    outs = [jac(x) for _, jac, _ in pieces]
+    f, grad = outs[0][0], outs[0][1]
+    g = ca.vertcat(*[o[2] for o in outs])
+    jac_g = ca.vertcat(*[o[3] for o in outs])
+    hess = pieces[0][2](x, lam_f, lam_g[int(offsets[0]):int(offsets[1])])
+    for k in range(1, len(pieces)):
+        hess = hess + pieces[k][2](x, 0.0, lam_g[int(offsets[k]):int(offsets[k + 1])])
+    funcs = {
+        "grad_f": ca.Function("nlp_gradf", [x, p], [f, grad], ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("nlp_jacg", [x, p], [g, jac_g], ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("nlp_hessl", [x, p, lam_f, lam_g], [hess],
+                                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
+    }
+    out = ({"x": x, "f": f, "g": g}, funcs)
+    tr.solver_functions[id(nlp)] = out
+    return out
+
+
 def run_stage(name: str, tr: Transcription, nlp: dict[str, Any], plugin: str,
               opts: dict[str, Any], lbg: Any, ubg: Any, progress: Progress | None,
               x0: Any, lam_x0: Any = None, lam_g0: Any = None) -> tuple[Any, dict[str, Any]]:
@@ -325,7 +376,11 @@ def run_stage(name: str, tr: Transcription, nlp: dict[str, Any], plugin: str,
         cb = _Iterations(f"{ident}_progress", name, tr, int(np.asarray(lbg).size), lbg, ubg,
                          progress)
         opts["iteration_callback"] = cb
-    solver = ca.nlpsol(ident, plugin, nlp, opts)
+    if plugin == "ipopt":
+        sx_nlp, funcs = ipopt_functions(tr, nlp)
+        solver = ca.nlpsol(ident, plugin, sx_nlp, {**opts, **funcs, "expand": False})
+    else:
+        solver = ca.nlpsol(ident, plugin, nlp, opts)
     build_s = time.perf_counter() - t0
     args: dict[str, Any] = {"x0": x0, "lbx": tr.lbw, "ubx": tr.ubw, "lbg": lbg, "ubg": ubg}
     if lam_x0 is not None:

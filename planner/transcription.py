@@ -39,6 +39,7 @@ where |V| = 0, J is |V''|, bounded there.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -471,9 +472,12 @@ class Transcription:
             w0.append((float(problem.jerk_max_m_s3 or 0.0) / j_sc * y0).ravel(order="F"))
         w = ca.vertcat(*parts)
 
-        g: list[Any] = []
-        lbg: list[FloatArray] = []
-        ubg: list[FloatArray] = []
+        # the rows go to ``sink[0]``: this transcription, or (``extended``) a copy
+        self._g: list[Any] = []
+        self._lbg: list[FloatArray] = []
+        self._ubg: list[FloatArray] = []
+        sink: list[Transcription] = [self]
+        self._sink = sink
 
         # rows that hold a limit, for limit_sensitivity_s: (limit, first row, rows,
         # d(row)/d(ln limit) with the bounds held (an expression of w), bound power)
@@ -485,11 +489,13 @@ class Transcription:
 
         def add(expr: Any, lo: Any, hi: Any, limit: str | list[str] | None = None,
                 d_expr: Any = None, power: int = 1, *, block: str) -> None:
+            t = sink[0]
+            g, lbg, ubg = t._g, t._lbg, t._ubg
             e = ca.vec(expr)
             start = sum(int(x.shape[0]) for x in g)
-            self.row_blocks.append((block, start, int(e.shape[0])))
+            t.row_blocks.append((block, start, int(e.shape[0])))
             if limit is not None:
-                self.limit_rows.append((limit, start, int(e.shape[0]),
+                t.limit_rows.append((limit, start, int(e.shape[0]),
                                         None if d_expr is None else ca.vec(d_expr), power))
             n_e = e.shape[0]
             g.append(e)
@@ -576,7 +582,7 @@ class Transcription:
         if guess.tf_s > 0.25 * problem.tf_max_s:
             add(tf / st, -inf, problem.tf_max_s / st, block="t_f <= tf_max_s")
         # fixed-joint mode: h_k = frac_k t_f (rows made equalities by the solve's bounds)
-        g_start = sum(int(e.shape[0]) for e in g)
+        g_start = sum(int(e.shape[0]) for e in self._g)
         add(Hi - ca.DM(K * mm.fractions) * ca.sum1(Hi) / K, -inf, inf, block="fixed-joint split")
         self.fix_slice = slice(g_start, g_start + K)
         continuous = (method.continuous_controls if method.continuous_controls is not None
@@ -717,8 +723,12 @@ class Transcription:
 
         # c1_states and control-slope rows after these, so that the NLP without them is
         # a prefix of this one: solve.solve starts from its optimum, multipliers and all
-        self.c0_rows = sum(int(e.shape[0]) for e in g)
-        self.nlp_c0 = {"x": w, "f": tf / st + kink, "g": ca.vertcat(*g)}
+        # row groups, each with its own derivatives (planner.stages.ipopt_functions):
+        # the rows the C0 pass has, the C1 rows, then one group per exchange round
+        self.c0_rows = self._row_count()
+        self.row_groups: list[Any] = []  # MX rows per group (_close_group)
+        self._closed_entries = 0
+        self._close_group()
         if method.transcription == "galerkin" and mesh.segments > 1 and c1_extra:
             add(joint_jumps(Xi[c1_extra, :]), 0.0, 0.0, block="c1_states at joints")
         if method.c1_controls and continuous and left:
@@ -726,10 +736,14 @@ class Transcription:
             add(dU[:, left] / ca.repmat(half[left], nu, 1)
                 - dU[:, right] / ca.repmat(half[right], nu, 1), 0.0, 0.0,
                 block="control slopes continuous at joints")
+        self._n_before = self._row_count()
+        self._close_group()
+        self._objective = tf / st + kink
+        self.w = w
+
         # the exchange rounds' check points last, one set after the other, so that a
         # round's NLP extends the last one's and starts from its multipliers
-        n_before = sum(int(e.shape[0]) for e in g)
-        for r, pts in enumerate(checks):
+        def round_rows(r: int, pts: Sequence[FloatArray]) -> None:
             inner = [np.asarray(p)[np.abs(np.asarray(p)) < 1.0] for p in pts]
             at_ends = [np.asarray(p)[np.abs(np.asarray(p)) >= 1.0] for p in pts]
             between(mesh_matrices(mesh.segments, mesh.element_degrees, 0, fractions, inner),
@@ -745,22 +759,67 @@ class Transcription:
                            (Vt @ ca.DM(pm.dense_deriv).T) / ca.repmat(dh, 3, 1),
                            (Vt @ ca.DM(pm.dense_deriv2).T) / ca.repmat(dh ** 2, 3, 1),
                            pm.dense_fraction, f"at element ends (round {r + 1})")
-        n_all = sum(int(e.shape[0]) for e in g)
-        self.c0_mask = np.ones(n_all, dtype=bool)
-        self.c0_mask[self.c0_rows:n_before] = False  # the C1 rows
-        self.check_rows = n_all - n_before
-        if n_all > n_before:
-            self.nlp_c0 = {"x": w, "f": tf / st + kink,
-                           "g": ca.vertcat(*g)[np.flatnonzero(self.c0_mask).tolist()]}
-        self.w = w
-        exprs = [d for (_, _, _, d, _) in self.limit_rows if d is not None]
-        self._limit_row_derivatives = ca.Function(
-            "limit_row_derivatives", [w], [ca.vertcat(*exprs) if exprs else ca.MX(0, 1)])
-        self.nlp = {"x": w, "f": tf / st + kink, "g": ca.vertcat(*g)}
+
+        self._round_rows = round_rows
+        self.checks: list[Sequence[FloatArray]] = []
+        for pts in checks:
+            self.checks.append(pts)
+            round_rows(len(self.checks) - 1, pts)
+            self._close_group()
         self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
         self.w0 = np.clip(np.concatenate(w0), self.lbw, self.ubw)
-        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        # planner.stages.ipopt_functions: each row group's SX form and derivatives, made
+        # once and shared with the extended transcriptions of later exchange rounds
+        self.group_functions: dict[int, Any] = {}
+        self._finish()
         self.sizes = (nx, nu, nz, nn, nr)
+
+    def _row_count(self) -> int:
+        return sum(int(e.shape[0]) for e in self._g)
+
+    def _close_group(self) -> None:
+        """The rows added since the last group closed, as one group (MX)."""
+        parts = self._g[self._closed_entries:]
+        self.row_groups.append(ca.vertcat(*parts) if parts else ca.MX(0, 1))
+        self._closed_entries = len(self._g)
+
+    def _finish(self) -> None:
+        """The NLPs, their row bounds and masks from the rows and groups."""
+        n_all = self._row_count()
+        self.c0_mask = np.ones(n_all, dtype=bool)
+        self.c0_mask[self.c0_rows:self._n_before] = False  # the C1 rows
+        self.check_rows = n_all - self._n_before
+        groups = list(range(len(self.row_groups)))
+        # which groups each NLP is (planner.stages.ipopt_functions)
+        self.nlp_c0 = {"x": self.w, "f": self._objective,
+                       "g": ca.vertcat(*[self.row_groups[i] for i in groups if i != 1])}
+        self.nlp = {"x": self.w, "f": self._objective,
+                    "g": ca.vertcat(*self.row_groups)}
+        self.nlp_groups = {id(self.nlp_c0): [i for i in groups if i != 1],
+                           id(self.nlp): groups}
+        exprs = [d for (_, _, _, d, _) in self.limit_rows if d is not None]
+        self._limit_row_derivatives = ca.Function(
+            "limit_row_derivatives", [self.w],
+            [ca.vertcat(*exprs) if exprs else ca.MX(0, 1)])
+        self.solver_functions: dict[int, Any] = {}
+        self.lbg, self.ubg = np.concatenate(self._lbg), np.concatenate(self._ubg)
+
+    def extended(self, points: Sequence[FloatArray]) -> Transcription:
+        """This NLP with one more exchange round's check points (tau per element): its
+        rows and their derivatives are shared, only the new round's are made."""
+        new = copy.copy(self)
+        new._g, new._lbg, new._ubg = list(self._g), list(self._lbg), list(self._ubg)
+        new.row_blocks, new.limit_rows = list(self.row_blocks), list(self.limit_rows)
+        new.row_groups = list(self.row_groups)
+        new.checks = [*self.checks, points]
+        self._sink[0] = new
+        try:
+            self._round_rows(len(new.checks) - 1, points)
+        finally:
+            self._sink[0] = self
+        new._close_group()
+        new._finish()
+        return new
 
     @staticmethod
     def _box(lohi: list[tuple[float, float]], scale: FloatArray, nn: int,
