@@ -394,3 +394,38 @@ def test_contradicting_inputs_are_one_line_errors(change, message):
     with pytest.raises(PlanningInputError, match=message) as err:
         point_mass_problem(**change)
     assert err.value.exit_code == 2 and "\n" not in str(err.value)
+
+
+def test_an_extended_transcription_is_the_one_built_with_its_checks_at_once():
+    # the exchange extends the last round's NLP (planner.stages.ipopt_functions reuses
+    # its rows' derivatives): it must be the same NLP as one built from scratch
+    from planner.examples import example
+    from planner.stages import ipopt_functions
+
+    ex = example("paper-2")
+    problem, method = ex.build(), Method(mesh=Mesh(4, 5), **ex.method)
+    rng = np.random.default_rng(7)
+    first = [np.sort(rng.uniform(-1.0, 1.0, 2)) for _ in range(4)]
+    first[1] = np.append(first[1], 1.0)  # an element's end node too
+    second = [np.sort(rng.uniform(-1.0, 1.0, 1)) for _ in range(4)]
+    at_once = Transcription(problem, method, None, [first, second])
+    grown = Transcription(problem, method).extended(first).extended(second)
+    assert grown.row_blocks == at_once.row_blocks
+    assert np.array_equal(grown.lbg, at_once.lbg) and np.array_equal(grown.ubg, at_once.ubg)
+    assert np.array_equal(grown.c0_mask, at_once.c0_mask)
+    x = at_once.w0 * (1.0 + 0.01 * rng.normal(size=at_once.w0.size))
+    for name in ("nlp", "nlp_c0"):
+        nlp_a, nlp_b = getattr(at_once, name), getattr(grown, name)
+        lam = rng.normal(size=int(nlp_a["g"].shape[0]))
+        _, fa = ipopt_functions(at_once, nlp_a)
+        _, fb = ipopt_functions(grown, nlp_b)
+        for key in ("grad_f", "jac_g"):
+            for u, v in zip(fa[key](x, []), fb[key](x, []), strict=True):
+                assert float(ca.norm_inf(u - v)) == 0.0, key
+        # against CasADi's own Hessian of the Lagrangian (the one nlpsol makes itself)
+        F = ca.Function("nlp", [nlp_a["x"]], [nlp_a["f"], nlp_a["g"]], ["x"],
+                        ["f", "g"]).expand()
+        H = F.factory("h", ["x", "lam:f", "lam:g"], ["triu:hess:gamma:x:x"],
+                      {"gamma": ["f", "g"]})(x, 1.0, lam)
+        mine = fb["hess_lag"](x, [], 1.0, lam)
+        assert float(ca.norm_inf(mine - H)) <= 1e-9 * max(1.0, float(ca.norm_inf(H)))
