@@ -262,10 +262,13 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
                                  sol["x"], sol["lam_x"], lam_g)
         stages.append(report)
         if not report["success"]:
-            # from the last optimum's point alone (no multipliers), an adaptive barrier
-            point_opts = _capped({**opts, **WARM_POINT_OPTIONS}, plugin, ATTEMPT_ITERATIONS)
-            sol2, report = run_stage(f"{name}, restarted", tr2, tr2.nlp, plugin, point_opts,
-                                     lbg, ubg, progress, sol["x"])
+            # afresh from the guess, IPOPT's own start: on a diagonal point-mass hop's
+            # 10 x 5 (+65 check points) every warm start (multipliers at mu 1e-6, 1e-4,
+            # 1e-3, monotone; the point alone from mu 1e-2) ran 600 iterations without
+            # converging, this took 316 to a t_f 0.4 % below the warm one (2026-12-22)
+            sol2, report = run_stage(f"{name}, from the guess", tr2, tr2.nlp, plugin,
+                                     _capped(opts, plugin, ATTEMPT_ITERATIONS), lbg, ubg,
+                                     progress, tr2.w0)
             stages.append(report)
             if not report["success"]:
                 failed = True
