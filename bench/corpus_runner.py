@@ -241,7 +241,9 @@ def run_one(item: CorpusItem, workdir: Path, timeout_s: float) -> CorpusResult:
     problem_path, plan_path = d / "problem.json", d / "plan.json"
     problem_path.write_text(json.dumps(item.problem, indent=2) + "\n")
     plan_path.unlink(missing_ok=True)
-    cmd = [*mintraj_command(), "plan", "--problem", str(problem_path), "--quiet",
+    # not --quiet: plan.stderr keeps the stage trace, and a timeout's last line says
+    # which stage it was in
+    cmd = [*mintraj_command(), "plan", "--problem", str(problem_path),
            "--out", str(plan_path)]
     if accepts_invalid():
         cmd.append("--accept-invalid")
