@@ -63,6 +63,33 @@ class Segment:
         return np.asarray(2.0 * (t_s - self.t0_s) / (self.t1_s - self.t0_s) - 1.0)
 
 
+@dataclass(frozen=True)
+class WaypointPassage:
+    """Where and when a plan passes one of its problem's waypoints: ``time_s`` the time
+    of the element joint it sits at (arrival, for a stop; it leaves ``dwell_s`` later),
+    ``position_ned_m`` the waypoint's (a gate's centre), ``planned_ned_m`` the plan's
+    position then, ``joint`` the number of segments before it."""
+
+    index: int
+    kind: str
+    time_s: float
+    position_ned_m: tuple[float, ...]
+    planned_ned_m: tuple[float, ...]
+    joint: int
+    dwell_s: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self) | {"position_ned_m": list(self.position_ned_m),
+                                           "planned_ned_m": list(self.planned_ned_m)}
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any]) -> WaypointPassage:
+        return WaypointPassage(int(data["index"]), str(data["kind"]), float(data["time_s"]),
+                               tuple(float(x) for x in data["position_ned_m"]),
+                               tuple(float(x) for x in data["planned_ned_m"]),
+                               int(data["joint"]), float(data.get("dwell_s", 0.0)))
+
+
 @dataclass(frozen=True, eq=False)
 class Plan:
     """A solved (or constructed) trajectory. Immutable; arrays are not to be written to."""
@@ -74,6 +101,7 @@ class Plan:
     problem: Mapping[str, Any] = field(default_factory=dict)
     solver: Mapping[str, Any] = field(default_factory=dict)
     validation: Mapping[str, Any] = field(default_factory=dict)
+    waypoints: tuple[WaypointPassage, ...] = ()
 
     def __post_init__(self) -> None:
         _check_structure(self)
@@ -180,6 +208,8 @@ class Plan:
                 }
                 for s in self.segments
             ],
+            **({"waypoints": [w.to_dict() for w in self.waypoints]} if self.waypoints
+               else {}),
             "problem": json_safe(self.problem),
             "solver": json_safe(self.solver),
             "validation": json_safe(self.validation),
@@ -199,6 +229,46 @@ class Plan:
     def replace(self, **changes: Any) -> Plan:
         """A copy with some fields changed (``dataclasses.replace``, re-checked)."""
         return dataclasses.replace(self, **changes)
+
+
+def with_dwells(plan: Plan) -> Plan:
+    """``plan`` with a hold inserted at each stop that has a dwell: a degree-2 segment of
+    ``dwell_s`` at the stop's state under the hover controls (the problem's
+    ``goal_control``, else zero: the point mass's jerk), everything after it later by
+    that much. The solve leaves dwells out (the legs either side of a stop are separate
+    problems: the state is pinned there) and adds them to the plan it returns."""
+    dwells = [w for w in plan.waypoints if w.kind == "stop" and w.dwell_s > 0]
+    if not dwells:
+        return plan
+    goal_control = plan.problem.get("goal_control")
+    hold_u = (np.zeros(len(plan.control_names)) if goal_control is None
+              else np.asarray(goal_control, dtype=float))
+    tau = lgl.nodes(2)
+    segments: list[Segment] = []
+    passages: list[WaypointPassage] = []
+    shift, done = 0.0, 0
+    by_joint = {w.joint: w for w in dwells}
+    for k, seg in enumerate(plan.segments):
+        segments.append(dataclasses.replace(seg, t_s=seg.t_s + shift))
+        w = by_joint.get(k + 1)
+        if w is not None and k + 1 < len(plan.segments):
+            t0 = segments[-1].t1_s
+            segments.append(Segment(tau=tau.copy(), t_s=t0 + (tau + 1.0) * w.dwell_s / 2.0,
+                                    states=np.repeat(seg.states[-1:], tau.size, axis=0),
+                                    controls=np.repeat(hold_u[None, :], tau.size, axis=0)))
+            shift += w.dwell_s
+    for w in plan.waypoints:
+        before = sum(d.dwell_s for d in dwells if d.joint < w.joint)
+        done = sum(1 for d in dwells if d.joint < w.joint)
+        passages.append(dataclasses.replace(w, time_s=w.time_s + before, joint=w.joint + done))
+    solver = dict(plan.solver)
+    if "tf_s" in solver:
+        solver["tf_s"] = segments[-1].t1_s
+        bound = solver.get("kinematic_bound_s")
+        if bound:
+            solver["gap_to_bound"] = segments[-1].t1_s / float(bound) - 1.0
+    solver["dwell_s"] = shift
+    return plan.replace(segments=tuple(segments), waypoints=tuple(passages), solver=solver)
 
 
 def json_safe(value: Any) -> Any:
@@ -274,6 +344,7 @@ def plan_from_dict(data: Mapping[str, Any]) -> Plan:
             problem=dict(data.get("problem") or {}),
             solver=dict(data.get("solver") or {}),
             validation=dict(data.get("validation") or {}),
+            waypoints=tuple(WaypointPassage.from_dict(w) for w in data.get("waypoints") or []),
         )
     except KeyError as err:
         raise PlanFileError(f"plan file lacks the field {err}") from None

@@ -215,6 +215,65 @@ Obstacle = Sphere | VerticalCylinder | Box
 OBSTACLE_PAD_M = 0.01
 
 
+WaypointKind = Literal["pass", "stop", "gate"]
+WAYPOINT_KINDS: tuple[str, ...] = ("pass", "stop", "gate")
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A point the path visits, in order, at an element joint of the mesh; the time it
+    is reached is an unknown of the solve.
+
+    ``pass``: through ``position_ned_m`` (speed and direction free); ``stop``: hover
+    there (the model's hover trim), then for ``dwell_s``; ``gate``: within ``radius_m``
+    of the point, and with ``normal_ned`` through the gate's disc (that radius about the
+    point, in the plane normal to it), moving along the normal.
+    """
+
+    position_ned_m: tuple[float, float, float]
+    kind: WaypointKind = "pass"
+    dwell_s: float = 0.0
+    radius_m: float | None = None
+    normal_ned: tuple[float, float, float] | None = None
+
+    @property
+    def unit_normal(self) -> FloatArray | None:
+        if self.normal_ned is None:
+            return None
+        n = np.asarray(self.normal_ned, dtype=float)
+        return np.asarray(n / np.linalg.norm(n))
+
+    def describe(self) -> str:
+        p = self.position_ned_m
+        at = f"({p[0]:g}, {p[1]:g}, {p[2]:g})"
+        if self.kind == "gate":
+            return f"gate r {self.radius_m:g} m at {at}" + (
+                "" if self.normal_ned is None else " with a normal")
+        if self.kind == "stop":
+            return f"stop at {at}" + (f", {self.dwell_s:g} s dwell" if self.dwell_s else "")
+        return f"pass-through at {at}"
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"kind": self.kind, "position_ned_m": list(self.position_ned_m)}
+        if self.kind == "stop":
+            out["dwell_s"] = self.dwell_s
+        if self.radius_m is not None:
+            out["radius_m"] = self.radius_m
+        if self.normal_ned is not None:
+            out["normal_ned"] = list(self.normal_ned)
+        return out
+
+
+def waypoint_from_dict(data: Mapping[str, Any]) -> Waypoint:
+    """The waypoint of a plan file's (or problem's ``to_dict``) entry."""
+    p = data["position_ned_m"]
+    n = data.get("normal_ned")
+    r = data.get("radius_m")
+    return Waypoint((float(p[0]), float(p[1]), float(p[2])), data.get("kind", "pass"),
+                    float(data.get("dwell_s", 0.0)), None if r is None else float(r),
+                    None if n is None else (float(n[0]), float(n[1]), float(n[2])))
+
+
 @dataclass(frozen=True)
 class Mesh:
     """``segments`` LGL elements of ``degree`` each (degree + 1 nodes, ends shared).
@@ -222,12 +281,15 @@ class Mesh:
     ``segments == 1`` is the seed's one global polynomial. ``degrees``, when given, is one
     degree per element (an hp mesh: higher degree where the solution is hardest to
     resolve) and ``degree`` is then only their largest. Node count: sum of the element
-    degrees + 1.
+    degrees + 1. ``legs``: with waypoints, the elements of each leg between them (a
+    waypoint sits at the joint after its leg's elements); empty: the planner shares the
+    elements out by the guess's time in each leg.
     """
 
     segments: int
     degree: int
     degrees: tuple[int, ...] = ()
+    legs: tuple[int, ...] = ()
 
     @property
     def element_degrees(self) -> tuple[int, ...]:
@@ -261,6 +323,10 @@ class Mesh:
             raise PlanningInputError(
                 f"mesh degrees {list(self.degrees)}: expected {self.segments} degrees, each "
                 f">= 2, the largest equal to degree {self.degree} (use Mesh.of_degrees)")
+        if self.legs and (sum(self.legs) != self.segments or min(self.legs) < 1):
+            raise PlanningInputError(
+                f"mesh legs {list(self.legs)}: expected elements per leg, each >= 1, "
+                f"{self.segments} in all")
 
 
 def _opt(default: Any, help_text: str) -> Any:
@@ -364,6 +430,7 @@ class Problem:
     accel_max_m_s2: float | None = None
     jerk_max_m_s3: float | None = None
     obstacles: tuple[Obstacle, ...] = ()
+    waypoints: tuple[Waypoint, ...] = ()  # visited in order between start and goal
     wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     tf_max_s: float = 3600.0
     clearance_m: float = 1.0           # obstacle margin where an obstacle gives none
@@ -393,15 +460,39 @@ class Problem:
             return None
         return float(v), float(a), float(j)
 
+    def stop_sections_m(self) -> list[float]:
+        """The length of the polyline through the pass-through and stop waypoints (gates
+        relax it) between consecutive rests (start, stops, goal): every path is at least
+        that long between them."""
+        out, length = [], 0.0
+        last = np.asarray(self.start_state[0:3], dtype=float)
+        for wp in self.waypoints:
+            if wp.kind == "gate":
+                continue
+            p = np.asarray(wp.position_ned_m, dtype=float)
+            length += float(np.linalg.norm(p - last))
+            last = p
+            if wp.kind == "stop":
+                out.append(length)
+                length = 0.0
+        out.append(length + float(np.linalg.norm(self.goal_state[0:3] - last)))
+        return out
+
     def kinematic_bound_s(self) -> float | None:
-        """The jerk-limited rest-to-rest time over the straight distance (a lower bound on
-        t_f when all three limits are set and the ends are hovers), else None."""
+        """The jerk-limited rest-to-rest time over the straight distance, or with
+        waypoints over each rest-to-rest section's polyline (:meth:`stop_sections_m`): a
+        lower bound on t_f when all three limits are set and the ends are hovers; else
+        None."""
         from planner.kinematics import rest_to_rest_time_s
 
         limits = self.kinematic_limits()
-        if limits is None or self.distance_m <= 0:
+        if limits is None:
             return None
-        return rest_to_rest_time_s(self.distance_m, *limits)
+        sections = self.stop_sections_m() if self.waypoints else [self.distance_m]
+        if min(sections) <= 0:
+            return None
+        return (sum(rest_to_rest_time_s(d, *limits) for d in sections)
+                + sum(wp.dwell_s for wp in self.waypoints))
 
     def to_dict(self) -> dict[str, Any]:
         """Bounds and limits as solved (the plan file's ``"problem"``)."""
@@ -427,6 +518,8 @@ class Problem:
             "jerk_max_m_s3": opt(self.jerk_max_m_s3),
             "obstacles": [{**o.to_dict(), "clearance_m": self.margin_m(o)}
                           for o in self.obstacles],
+            **({"waypoints": [wp.to_dict() for wp in self.waypoints]}
+               if self.waypoints else {}),
             "clearance_m": self.clearance_m,
             "tf_max_s": self.tf_max_s,
             "wind_ned_m_s": list(self.wind_ned_m_s),
@@ -515,7 +608,7 @@ def check_problem(p: Problem) -> None:
     vel = p.velocity_names
     if any(n not in m.state_names for n in vel):
         raise PlanningInputError(f"model {m.name} lacks the velocity states {vel}")
-    if p.distance_m <= 0:
+    if p.distance_m <= 0 and not p.waypoints:
         raise PlanningInputError("start and goal positions coincide; nothing to plan")
     if not (p.clearance_m >= 0 and math.isfinite(p.clearance_m)):
         raise PlanningInputError(f"clearance_m must be >= 0 m, got {p.clearance_m}")
@@ -539,3 +632,52 @@ def check_problem(p: Problem) -> None:
                     f"{margin:g} m clearance margin; move it or lower clearance_m")
     if not (p.tf_max_s > 0 and math.isfinite(p.tf_max_s)):
         raise PlanningInputError(f"tf_max_s must be > 0, got {p.tf_max_s}")
+    check_waypoints(p)
+
+
+def check_waypoints(p: Problem) -> None:
+    """Raise PlanningInputError naming the first waypoint that cannot be flown."""
+    last = np.asarray(p.start_state[0:3], dtype=float)
+    names = p.model.state_names
+    for i, wp in enumerate(p.waypoints):
+        what = f"waypoints[{i}] ({wp.kind})"
+        if wp.kind not in WAYPOINT_KINDS:
+            raise PlanningInputError(f"waypoints[{i}].kind: expected pass, stop or gate, "
+                                     f"got {wp.kind!r}")
+        pos = np.asarray(wp.position_ned_m, dtype=float)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise PlanningInputError(f"{what}: position_ned_m must be 3 finite numbers")
+        if wp.kind == "gate":
+            if wp.radius_m is None or not (wp.radius_m > 0 and math.isfinite(wp.radius_m)):
+                raise PlanningInputError(f"{what}: radius_m must be > 0 m, got {wp.radius_m}")
+            if wp.normal_ned is not None and not (
+                    np.all(np.isfinite(wp.normal_ned)) and np.linalg.norm(wp.normal_ned) > 0):
+                raise PlanningInputError(f"{what}: normal_ned must be a nonzero direction, "
+                                         f"got {list(wp.normal_ned)}")
+        elif wp.radius_m is not None or wp.normal_ned is not None:
+            raise PlanningInputError(f"{what}: radius_m and normal_ned are a gate's; make it "
+                                     f"kind = \"gate\" or drop them")
+        if wp.kind != "stop" and wp.dwell_s != 0.0:
+            raise PlanningInputError(f"{what}: dwell_s is a stop's; make it kind = \"stop\"")
+        if not (wp.dwell_s >= 0 and math.isfinite(wp.dwell_s)):
+            raise PlanningInputError(f"{what}: dwell_s must be >= 0 s, got {wp.dwell_s}")
+        for k, name in enumerate(("px", "py", "pz")):
+            if name in names and name in p.state_bounds:
+                lo, hi = p.state_bounds[name]
+                if not lo <= pos[k] <= hi:
+                    raise PlanningInputError(f"{what} at {pos.tolist()}: {name} = {pos[k]:g} "
+                                             f"lies outside its bound [{lo}, {hi}]: "
+                                             f"unreachable")
+        for ob in p.obstacles:
+            margin = p.margin_m(ob)
+            if float(ob.clearance_row(pos, margin, OBSTACLE_PAD_M)) <= 0:
+                raise PlanningInputError(
+                    f"{what} at {pos.tolist()} lies inside {ob.describe()} or its "
+                    f"{margin:g} m clearance margin; move it or lower clearance_m")
+        if float(np.linalg.norm(pos - last)) < 1e-3:
+            raise PlanningInputError(f"{what} at {pos.tolist()} coincides with the point "
+                                     f"before it; expected distinct consecutive points")
+        last = pos
+    if p.waypoints and float(np.linalg.norm(p.goal_state[0:3] - last)) < 1e-3:
+        raise PlanningInputError("the goal coincides with the last waypoint; expected "
+                                 "distinct consecutive points")

@@ -55,6 +55,7 @@ validation's ``clearances[k].side``.
 
 from __future__ import annotations
 
+import itertools
 import math
 import weakref
 from collections.abc import Sequence
@@ -78,6 +79,8 @@ PAD_SCALES = (1.0, 0.25, 0.05)  # pads tried in turn while no path is found
 DENSE_STEP_M = 0.1  # the smoothed path's points are this far apart
 SIGMAS_M = (2.0, 1.0, 0.5, 0.25, 0.1)  # Gaussian smoothing widths tried, widest first
 SIDE_STEP_M = 0.05  # passing_sides looks at the path every this far
+ROUND_M = 3.0  # a pass-through or gate corner is rounded within this of its waypoint
+ROUND_SHARE = 0.4  # ... and within this share of either leg
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,7 @@ class Route:
     edges: int = 0
     pad_scale: float = 1.0
     smooth: bool = False  # a dense smooth curve (its derivatives by finite differences)
+    waypoint_s_m: tuple[float, ...] = ()  # arc length at each waypoint (a vertex of it)
 
     def to_dict(self) -> dict[str, Any]:
         """What the plan file's ``problem.method.guess_route`` holds."""
@@ -376,8 +380,96 @@ def route(problem: Problem) -> Route:
 
 
 def _route(problem: Problem) -> Route:
-    p0 = np.asarray(problem.start_state[0:3], dtype=float)
-    p1 = np.asarray(problem.goal_state[0:3], dtype=float)
+    if problem.waypoints:
+        return _route_through(problem)
+    return _route_leg(problem, np.asarray(problem.start_state[0:3], dtype=float),
+                      np.asarray(problem.goal_state[0:3], dtype=float))
+
+
+def _route_through(problem: Problem) -> Route:
+    """The route through the waypoints in order: each leg as a problem without waypoints
+    routes it (:func:`_route_leg`), joined at the waypoints, each pass-through or gate
+    corner rounded by two cubic Hermite arcs that meet at the waypoint (tangent there:
+    the gate's normal, else the bisector of the legs), within ROUND_M of it; a stop's
+    corner is kept (the guess rests there). Each waypoint is a vertex of the path."""
+    points = ([np.asarray(problem.start_state[0:3], dtype=float)]
+              + [np.asarray(wp.position_ned_m, dtype=float) for wp in problem.waypoints]
+              + [np.asarray(problem.goal_state[0:3], dtype=float)])
+    legs = [_route_leg(problem, a, b) for a, b in itertools.pairwise(points)]
+    shapes = [_shape(ob, problem.margin_m(ob)) for ob in problem.obstacles]
+    grows = [0.5 * sh.pad for sh in shapes]
+
+    def clear(a: FloatArray, b: FloatArray) -> np.ndarray:
+        return _all_clear(shapes, a, b, grows)
+
+    pieces = [_resample(leg.path_ned_m, DENSE_STEP_M) for leg in legs]
+    for i, wp in enumerate(problem.waypoints):
+        if wp.kind != "stop":
+            pieces[i], pieces[i + 1] = _round_corner(pieces[i], pieces[i + 1],
+                                                     wp.unit_normal, clear)
+    path = np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
+    lengths = np.array([_length(p) for p in pieces])
+    obstacles = problem.obstacles
+    method = "through {} waypoints: {}".format(len(problem.waypoints),
+                                               ", ".join(leg.method for leg in legs))
+    straight = float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(points)))
+    return Route(path, passing_sides(path, obstacles), method, float(lengths.sum()),
+                 straight, sum(leg.nodes for leg in legs), sum(leg.edges for leg in legs),
+                 min(leg.pad_scale for leg in legs), True,
+                 tuple(float(x) for x in np.cumsum(lengths)[:-1]))
+
+
+def _at_arc(path: FloatArray, s: float) -> FloatArray:
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    return np.array([np.interp(s, arc, path[:, i]) for i in range(3)])
+
+
+def _unit(v: FloatArray) -> FloatArray | None:
+    n = float(np.linalg.norm(v))
+    return None if n < 1e-9 else v / n
+
+
+def _round_corner(into: FloatArray, out: FloatArray, normal: FloatArray | None,
+                  clear: Any) -> tuple[FloatArray, FloatArray]:
+    """``into`` (ending at the waypoint) and ``out`` (starting there) with the corner
+    between them rounded through the waypoint (module doc of :func:`_route_through`),
+    where the arcs clear; else as they were."""
+    w = into[-1]
+    len_in, len_out = _length(into), _length(out)
+    for scale in (1.0, 0.25):
+        r = scale * min(ROUND_M, ROUND_SHARE * len_in, ROUND_SHARE * len_out)
+        if r < 2 * DENSE_STEP_M:
+            break
+        a, b = _at_arc(into, len_in - r), _at_arc(out, r)
+        t_a = _unit(a - _at_arc(into, max(0.0, len_in - r - DENSE_STEP_M)))
+        t_b = _unit(_at_arc(out, min(len_out, r + DENSE_STEP_M)) - b)
+        d_in, d_out = _unit(w - a), _unit(b - w)
+        if t_a is None or t_b is None or d_in is None or d_out is None:
+            break
+        t_w = normal if normal is not None else _unit(d_in + d_out)
+        if t_w is None:
+            break
+        u = np.linspace(0.0, 1.0, max(3, math.ceil(r / DENSE_STEP_M) + 1))[:, None]
+        h00, h10, h01, h11 = (2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u,
+                              -2 * u**3 + 3 * u**2, u**3 - u**2)
+        arc1 = h00 * a + h10 * r * t_a + h01 * w + h11 * r * t_w
+        arc2 = h00 * w + h10 * r * t_w + h01 * b + h11 * r * t_b
+        if not (np.all(clear(arc1[:-1], arc1[1:])) and np.all(clear(arc2[:-1], arc2[1:]))):
+            continue
+        arc_in = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(into, axis=0),
+                                                                 axis=1))])
+        arc_out = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(out, axis=0),
+                                                                  axis=1))])
+        new_in = np.vstack([into[arc_in < len_in - r - 1e-9], arc1])
+        new_out = np.vstack([arc2, out[arc_out > r + 1e-9]])
+        new_in, new_out = _resample(new_in, DENSE_STEP_M), _resample(new_out, DENSE_STEP_M)
+        new_in[-1] = new_out[0] = w
+        return new_in, new_out
+    return into, out
+
+
+def _route_leg(problem: Problem, p0: FloatArray, p1: FloatArray) -> Route:
+    """From ``p0`` to ``p1`` round ``problem``'s obstacles (module doc)."""
     straight = float(np.linalg.norm(p1 - p0))
     obstacles = problem.obstacles
     margins = [problem.margin_m(ob) for ob in obstacles]

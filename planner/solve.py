@@ -22,6 +22,7 @@ the plan is fit to fly is the validation's verdict (planner.verdict), not this m
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Sequence
@@ -31,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from planner.models.base import FloatArray
-from planner.plan import Plan
+from planner.plan import Plan, with_dwells
 from planner.problem import Mesh, Method, Problem
 from planner.refine import warm_start
 from planner.stages import (
@@ -76,9 +77,11 @@ FALLBACK_DENSE_POINTS = 3
 
 
 def initial_mesh(problem: Problem) -> Mesh:
-    """One degree-5 element per ~1.6 s of the guess's duration, 6 to 30 elements."""
+    """One degree-5 element per ~1.6 s of the guess's duration, 6 to 30 elements (with
+    waypoints at least two per leg between them)."""
     duration = guess_profile(problem).duration_s
-    return Mesh(int(min(30, max(6, round(duration / SECONDS_PER_ELEMENT)))), 5)
+    least = max(6, 2 * (len(problem.waypoints) + 1))
+    return Mesh(int(min(max(30, least), max(least, round(duration / SECONDS_PER_ELEMENT)))), 5)
 
 
 def solve(problem: Problem, method: Method | None = None,
@@ -174,7 +177,9 @@ def _mesh_record(plan: Plan) -> dict[str, Any]:
 
 def _with_refinement(plan: Plan, history: list[dict[str, Any]], change: float | None,
                      pinned: bool, t0: float, converged: bool) -> Plan:
-    """``converged``: pinned, or t_f settled within its tolerance on the last mesh."""
+    """``converged``: pinned, or t_f settled within its tolerance on the last mesh. The
+    stops' dwells are inserted here (planner.plan.with_dwells), after the meshes."""
+    plan = with_dwells(plan)
     solver = dict(plan.solver)
     solver["refinement"] = {"pinned": pinned, "meshes": history,
                             "tf_change": None if change is None or math.isnan(change)
@@ -186,7 +191,8 @@ def _with_refinement(plan: Plan, history: list[dict[str, Any]], change: float | 
 def refined_mesh(problem: Problem, plan: Plan) -> tuple[Mesh, FloatArray]:
     """The next mesh and its elements' shares of t_f: the third of the plan's elements
     with the largest dynamics residual between their nodes each split in two (degrees
-    kept)."""
+    kept). Splitting inside elements keeps every joint, so each waypoint's too: the
+    legs between them count the halves."""
     residual = element_residuals(problem, plan)
     k = len(plan.segments)
     worst = set(np.argsort(residual)[::-1][:max(1, math.ceil(k / 3))].tolist())
@@ -198,6 +204,11 @@ def refined_mesh(problem: Problem, plan: Plan) -> tuple[Mesh, FloatArray]:
         shares += [(seg.t1_s - seg.t0_s) / n] * n
     mesh = (Mesh.of_degrees(degrees) if len(set(degrees)) > 1
             else Mesh(len(degrees), degrees[0]))
+    if plan.waypoints:
+        cuts = [0] + [w.joint for w in plan.waypoints] + [k]
+        legs = tuple(sum(2 if i in worst else 1 for i in range(a, b))
+                     for a, b in itertools.pairwise(cuts))
+        mesh = replace(mesh, legs=legs)
     d = np.asarray(shares)
     return mesh, np.asarray(d / d.sum())
 
@@ -314,7 +325,7 @@ def _fractions(problem: Problem, method: Method) -> FloatArray | None:
     """Initial element split: the guess's jerk switches (align_joints), else equal."""
     assert method.mesh is not None
     if method.align_joints:
-        return phase_fractions(guess_profile(problem), method.mesh.segments)
+        return phase_fractions(guess_profile(problem), method.mesh.segments, method.mesh.legs)
     return None
 
 

@@ -17,6 +17,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from planner.kinematic_guess import passages
 from planner.plan import Plan, Segment
 from planner.problem import Method, Problem
 from planner.roadmap import route
@@ -225,7 +226,8 @@ def package(problem: Problem, method: Method, tr: Transcription, values: dict[st
     }
     return Plan(model=problem.model.name, state_names=tuple(problem.model.state_names),
                 control_names=tuple(problem.model.control_names),
-                segments=tuple(segments), problem=problem_info, solver=info)
+                segments=tuple(segments), problem=problem_info, solver=info,
+                waypoints=passages(problem, tr.waypoint_joints, segments))
 
 
 

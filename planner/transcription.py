@@ -49,12 +49,20 @@ import casadi as ca
 import numpy as np
 
 from planner import kinematics, lgl, roadmap
+from planner.kinematic_guess import (
+    WaypointProfile,
+    leg_counts,
+    leg_fractions,
+    waypoint_joints,
+    waypoint_profile,
+)
 from planner.models.base import FloatArray, ImplicitModel
-from planner.problem import OBSTACLE_PAD_M, Method, PlanningInputError, Problem
+from planner.problem import OBSTACLE_PAD_M, Mesh, Method, PlanningInputError, Problem
 
 GRAVITY_M_S2 = 9.781
 OBSTACLE_POINTS = 15  # obstacle clearance check points per node interval
 OBSTACLE_NEAR_M = 2.0  # ... where the guess passes this near (+ 5 % of the hop)
+GATE_NORMAL_SPEED_M_S = 0.1  # a gate with a normal is crossed at least this fast along it
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,7 +209,7 @@ def guess_path(problem: Problem) -> tuple[FloatArray, list[str]]:
     return found.path_ned_m, list(found.sides)
 
 
-def guess_profile(problem: Problem) -> kinematics.JerkLimitedProfile:
+def guess_profile(problem: Problem) -> kinematics.JerkLimitedProfile | WaypointProfile:
     """The jerk-limited rest-to-rest profile the guess follows along its path
     (:func:`guess_path`).
 
@@ -219,15 +227,23 @@ def guess_profile(problem: Problem) -> kinematics.JerkLimitedProfile:
                 if n in problem.state_bounds], default=0.3)
     a_lim = problem.accel_max_m_s2 or 0.6 * GRAVITY_M_S2 * math.tan(tilt)
     j_lim = problem.jerk_max_m_s3 or a_lim
+    if problem.waypoints:
+        found = roadmap.route(problem)
+        return waypoint_profile(problem, found.waypoint_s_m, found.length_m, 0.98 * v_lim,
+                                0.98 * a_lim, 0.98 * j_lim)
     return kinematics.jerk_limited_profile(dist, 0.98 * v_lim, 0.98 * a_lim, 0.98 * j_lim)
 
 
-def phase_fractions(profile: kinematics.JerkLimitedProfile, segments: int) -> FloatArray:
+def phase_fractions(profile: kinematics.JerkLimitedProfile | WaypointProfile, segments: int,
+                    legs: Sequence[int] = ()) -> FloatArray:
     """Initial element durations (fractions of t_f) with joints at the guess's jerk switches.
 
     Each phase gets one element, the rest go one by one to the phase whose elements are
-    longest; with fewer elements than phases, equal elements.
+    longest; with fewer elements than phases, equal elements. With waypoints, a joint at
+    each (``legs`` elements per leg, else shared out: planner.kinematic_guess).
     """
+    if isinstance(profile, WaypointProfile):
+        return leg_fractions(profile, legs or leg_counts(profile, segments))
     edges = profile.phase_boundaries_s()
     lengths = np.diff(edges)
     if segments < lengths.size:
@@ -240,7 +256,7 @@ def phase_fractions(profile: kinematics.JerkLimitedProfile, segments: int) -> Fl
 
 
 def kinematic_guess(problem: Problem, mm: MeshMatrices,
-                    prof: kinematics.JerkLimitedProfile) -> Guess:
+                    prof: kinematics.JerkLimitedProfile | WaypointProfile) -> Guess:
     """The profile at the nodes along the guess's path (its curvature included: the
     acceleration and jerk of a point moving along it), attitude from its acceleration
     (pitch -atan(a/g))."""
@@ -302,6 +318,56 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
     return Guess(tf, X, U_rows, v, a, j_rows)
 
 
+def waypoint_legs(problem: Problem, profile: kinematics.JerkLimitedProfile | WaypointProfile,
+                  mesh: Mesh) -> tuple[int, ...]:
+    """Elements per leg between the waypoints: the mesh's ``legs``, else shared out by
+    the guess's time in each leg (planner.kinematic_guess.leg_counts); () without
+    waypoints."""
+    if not problem.waypoints:
+        return ()
+    assert isinstance(profile, WaypointProfile)
+    if mesh.legs:
+        if len(mesh.legs) != len(problem.waypoints) + 1:
+            raise PlanningInputError(f"mesh legs {list(mesh.legs)}: expected "
+                                     f"{len(problem.waypoints) + 1} legs for "
+                                     f"{len(problem.waypoints)} waypoints")
+        return mesh.legs
+    return leg_counts(profile, mesh.segments)
+
+
+def pin_waypoints(problem: Problem, mm: MeshMatrices, joints: Sequence[int],
+                  states: tuple[FloatArray, FloatArray, FloatArray],
+                  controls: tuple[FloatArray, FloatArray, FloatArray]) -> None:
+    """Pin, in the (scaled) variable boxes ``states`` (lower, upper, scale: nx x Nn) and
+    ``controls`` (nu x R), a pass-through's position at its joint node and a stop's
+    whole hover (the model's trim there, the start's heading; its controls on both
+    sides of the joint where the model pins trim controls, as at the ends)."""
+    lbx, ubx, sx = states
+    lbu, ubu, su = controls
+    names = problem.model.state_names
+    pos = [names.index(n) for n in ("px", "py", "pz")]
+    yaw = float(problem.start_state[names.index("psi")]) if "psi" in names else 0.0
+    for wp, e in zip(problem.waypoints, joints, strict=True):
+        node = int(mm.element_nodes[e][0])
+        if wp.kind == "pass":
+            lbx[pos, node] = ubx[pos, node] = np.asarray(wp.position_ned_m) / sx[pos]
+        elif wp.kind == "stop":
+            trim = problem.model.hover_trim(wp.position_ned_m, yaw)
+            lbx[:, node] = ubx[:, node] = trim.state / sx
+            if problem.start_control is not None:
+                for r in (int(mm.row_start[e]) - 1, int(mm.row_start[e])):
+                    lbu[:, r] = ubu[:, r] = trim.control / su
+
+
+def rest_sides(problem: Problem, joints: Sequence[int], element: int) -> list[float]:
+    """The ends (tau -1, +1) of ``element`` that are a stop's joint."""
+    out = []
+    for wp, e in zip(problem.waypoints, joints, strict=True):
+        if wp.kind == "stop":
+            out += [1.0] if element == e - 1 else [-1.0] if element == e else []
+    return out
+
+
 def c1_state_indices(problem: Problem, method: Method) -> list[int]:
     """States whose derivative is continuous at joints: the velocities and c1_states."""
     names = problem.model.state_names
@@ -355,10 +421,16 @@ class Transcription:
             raise PlanningInputError("a transcription needs a mesh (Method.mesh)")
         mesh = method.mesh
         profile = guess_profile(problem)
-        if fractions is None and method.align_joints:
-            fractions = phase_fractions(profile, mesh.segments)
+        legs = waypoint_legs(problem, profile, mesh)
+        if fractions is None and (method.align_joints or legs):
+            fractions = phase_fractions(profile, mesh.segments, legs)
         self.mm = mm = mesh_matrices(mesh.segments, mesh.element_degrees,
                                      method.dense_points, fractions)
+        # the waypoints' joints (elements before each) and nodes; a stop's node is a hover
+        self.waypoint_joints = joints = waypoint_joints(legs) if legs else ()
+        wp_nodes = [int(mm.element_nodes[e][0]) for e in joints]
+        stop_nodes = [n for n, wp in zip(wp_nodes, problem.waypoints, strict=True)
+                      if wp.kind == "stop"]
         nx, nu = len(model.state_names), len(model.control_names)
         nn = mm.node_fraction.size
         nr = mm.row_node.size
@@ -421,6 +493,7 @@ class Transcription:
             return (ca.DM(sel) @ hk).T
         lbx, ubx = self._box(x_lohi, sx, nn, problem.start_state, problem.goal_state)
         lbu, ubu = self._box(u_lohi, su, nr, problem.start_control, problem.goal_control)
+        pin_waypoints(problem, mm, joints, (lbx, ubx, sx), (lbu, ubu, su))
         h_guess = guess.tf_s * mm.fractions
         h_start = nx * nn + nu * nr + nz * nr
         self.h_slice = slice(h_start, h_start + K)
@@ -446,7 +519,7 @@ class Transcription:
             parts += [Si, Ai, Ji]
             S, A, J = vs * Si, a_sc * Ai, j_sc * Ji
             s_lo, s_hi = np.zeros(nn), np.full(nn, (problem.speed_max_m_s or inf) / vs)
-            s_hi[[0, -1]] = 0.0  # hover ends: |V| = 0
+            s_hi[[0, -1, *stop_nodes]] = 0.0  # hover ends and stops: |V| = 0
             amax = problem.accel_max_m_s2 or inf
             jmax = problem.jerk_max_m_s3 or inf
             lbw += [s_lo, np.full(nn, -amax / a_sc), np.full(nr, -jmax / j_sc)]
@@ -596,7 +669,7 @@ class Transcription:
 
         if kin:
             V = X[vel_idx, :]
-            interior = list(range(1, nn - 1))
+            interior = [i for i in range(1, nn - 1) if i not in stop_nodes]
             add((S[interior].T ** 2 - ca.sum1(V[:, interior] ** 2)) / vs ** 2, 0.0, 0.0,
                 block="s = |V| at nodes")
             add((S.T @ colloc.T - half * A[list(mm.row_node)].T) / vs, 0.0, 0.0,
@@ -692,7 +765,10 @@ class Transcription:
             # the speed rows at the element rows themselves (each element's own
             # derivatives, so both sides of a joint), but the two hover ends
             Vt = X[vel_idx, :]
-            rows = list(range(1, nr - 1))
+            rest_rows = {r for e in (e_ for e_, wp in zip(joints, problem.waypoints, strict=True)
+                                     if wp.kind == "stop")
+                         for r in (int(mm.row_start[e]) - 1, int(mm.row_start[e]))}
+            rows = [r for r in range(1, nr - 1) if r not in rest_rows]
             hr = half[rows]
             d1 = mm.colloc[rows]
             d2 = (mm.block_d @ mm.colloc)[rows]
@@ -721,6 +797,30 @@ class Transcription:
                           near)
         between(mm, "between nodes")
 
+        # ---- waypoints (pins in pin_waypoints): a gate's disc or ball and crossing
+        # direction at its joint node; at a stop, |V''| <= J_max either side (J at a
+        # hover, as at the ends, where the dense rows cannot see it)
+        for wp, e, node in zip(problem.waypoints, joints, wp_nodes, strict=True):
+            if wp.kind == "gate":
+                assert wp.radius_m is not None
+                off = X[0:3, node] - ca.DM(list(wp.position_ned_m))
+                add(ca.sumsqr(off) / wp.radius_m ** 2, -inf, 1.0, block="gate radius")
+                n_hat = wp.unit_normal
+                if n_hat is not None:
+                    # the position's rate arriving at the node (any model's NED velocity)
+                    r_in = int(mm.row_start[e]) - 1
+                    vel_ned = (X[0:3, :] @ ca.DM(mm.colloc[r_in])) / half[r_in]
+                    add(ca.dot(ca.DM(n_hat), off) / wp.radius_m, 0.0, 0.0,
+                        block="gate plane")
+                    add(ca.dot(ca.DM(n_hat), vel_ned) / vs, GATE_NORMAL_SPEED_M_S / vs, inf,
+                        block="gate crossing direction")
+            elif wp.kind == "stop" and kin and problem.jerk_max_m_s3 is not None:
+                sides = [int(mm.row_start[e]) - 1, int(mm.row_start[e])]
+                dV = (X[vel_idx, :] @ colloc.T) / ca.repmat(half, 3, 1)
+                ddV = (dV @ ca.DM(mm.block_d).T) / ca.repmat(half, 3, 1)
+                add(ca.sum1(ddV[:, sides] ** 2) / j_sc ** 2, 0.0,
+                    (problem.jerk_max_m_s3 / j_sc) ** 2, "J", power=2, block="J at stops")
+
         # c1_states and control-slope rows after these, so that the NLP without them is
         # a prefix of this one: solve.solve starts from its optimum, multipliers and all
         # row groups, each with its own derivatives (planner.stages.ipopt_functions):
@@ -746,6 +846,8 @@ class Transcription:
         def round_rows(r: int, pts: Sequence[FloatArray]) -> None:
             inner = [np.asarray(p)[np.abs(np.asarray(p)) < 1.0] for p in pts]
             at_ends = [np.asarray(p)[np.abs(np.asarray(p)) >= 1.0] for p in pts]
+            at_ends = [t[~np.isin(np.sign(t), rest_sides(problem, joints, e))]
+                       for e, t in enumerate(at_ends)]  # |V| = 0 at a stop: no a, J rows
             between(mesh_matrices(mesh.segments, mesh.element_degrees, 0, fractions, inner),
                     f"at check points (round {r + 1})")
             if kin and any(e.size for e in at_ends):

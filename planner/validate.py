@@ -102,8 +102,14 @@ def _integrate(plan: Plan, model: Any, spline: Any, rtol: float,
     t_eval = dense_times(plan)
     x = np.asarray(plan.start_state, dtype=float)
     ys: list[FloatArray] = []
+    # afresh from the planned hover at each stop: the vehicle holds it there, as at the
+    # start (open loop across a stop's dwell, the point mass's 3 cm/s^2 of acceleration
+    # left at the stop by the Galerkin rows grew to 55 cm by the goal, 2026-12-23)
+    rests = {w.joint for w in plan.waypoints if w.kind == "stop"}
     for k, seg in enumerate(plan.segments):
         seg_k[0] = k
+        if k in rests:
+            x = np.asarray(seg.states[0], dtype=float)
         inside = (t_eval >= seg.t0_s) & (t_eval < seg.t1_s)
         times = np.concatenate([t_eval[inside], [seg.t1_s]])
         sol = solve_ivp(rhs, (seg.t0_s, seg.t1_s), x, method="DOP853", t_eval=times,
@@ -392,6 +398,39 @@ def clearances(plan: Plan, points_per_interval: int = 4 * POINTS_PER_INTERVAL
     return out
 
 
+def waypoint_misses(plan: Plan) -> list[dict[str, Any]]:
+    """Per waypoint of the plan's problem, the planned miss: at its passage time (the
+    plan's ``waypoints``; where a plan has none, its closest approach), the distance
+    from the point (``miss_m``) and what it may be (``allowed_m``: a gate's radius,
+    else 0, judged with the verdict's ``waypoint_m``); for a gate with a normal, the
+    distance off its plane and the speed along the normal (> 0: crossed forwards)."""
+    from planner.problem import waypoint_from_dict
+
+    times = {w.index: w.time_s for w in plan.waypoints}
+    t_all, X, _, _, _ = sample_points(plan, POINTS_PER_INTERVAL)
+    pos_all = X[0][:, [plan.state_names.index(n) for n in ("px", "py", "pz")]]
+    out = []
+    for i, raw in enumerate(plan.problem.get("waypoints") or []):
+        wp = waypoint_from_dict(raw)
+        c = np.asarray(wp.position_ned_m)
+        t = times.get(i)
+        if t is None:
+            t = float(t_all[int(np.argmin(np.linalg.norm(pos_all - c, axis=1)))])
+        p = plan.position_ned_m(t)[0]
+        item: dict[str, Any] = {"index": i, "kind": wp.kind, "time_s": float(t),
+                                "position_ned_m": c.tolist(), "planned_ned_m": p.tolist(),
+                                "miss_m": float(np.linalg.norm(p - c)),
+                                "allowed_m": float(wp.radius_m or 0.0)}
+        n_hat = wp.unit_normal
+        if n_hat is not None:
+            item["plane_offset_m"] = float(abs(np.dot(p - c, n_hat)))
+            # arriving at the gate: just before its time (the joint's left element)
+            v = plan.position_ned_m(max(0.0, t - 1e-9), derivative=1)[0]
+            item["normal_speed_m_s"] = float(np.dot(v, n_hat))
+        out.append(item)
+    return out
+
+
 def validate_plan(plan: Plan, model: Any = None,
                   points_per_interval: int = POINTS_PER_INTERVAL) -> dict[str, Any]:
     """The checks; the dict a plan file's ``"validation"`` holds."""
@@ -409,6 +448,8 @@ def validate_plan(plan: Plan, model: Any = None,
     result["dense_excess"] = dense
     result["dense_max_excess"] = max(dense.values(), default=0.0)
     result["clearances"] = clearances(plan)
+    if plan.problem.get("waypoints"):
+        result["waypoints"] = waypoint_misses(plan)
     result["dense_points_per_interval"] = points_per_interval
     if model is not None:
         result["model_kinematics"] = model_kinematics(plan, model, points_per_interval)

@@ -7,6 +7,9 @@ A plan is valid when every criterion holds:
 * ``rk``: the exact model, integrated open loop under the plan's controls, stays within
   ``rk_m`` (5 cm) of the planned path;
 * ``clearance``: every obstacle cleared by its margin (less ``clearance_slack_m``);
+* ``waypoints``: every pass-through and stop reached within ``waypoint_m`` (1 cm),
+  every gate within its radius (and, with a normal, within ``waypoint_m`` of its plane,
+  crossed along the normal);
 * ``mesh``: when the planner refined its mesh, t_f moved by at most ``tf_change``
   (0.05 %) between the last two meshes; NaN (no finer mesh solved) fails (a pinned mesh
   is not judged here).
@@ -34,10 +37,12 @@ class Tolerances:
     rk_m: float = 0.05               # open-loop exact-model deviation from the path
     clearance_slack_m: float = 0.005  # an obstacle margin may be missed by this much
     tf_change: float = 5e-4          # relative change of t_f between the last two meshes
+    waypoint_m: float = 0.01         # a pass-through or stop may be missed by this much
 
     def to_dict(self) -> dict[str, float]:
         return {"dense_excess": self.dense_excess, "rk_m": self.rk_m,
-                "clearance_slack_m": self.clearance_slack_m, "tf_change": self.tf_change}
+                "clearance_slack_m": self.clearance_slack_m, "tf_change": self.tf_change,
+                "waypoint_m": self.waypoint_m}
 
 
 @dataclass(frozen=True)
@@ -102,6 +107,26 @@ def judge(validation: Mapping[str, Any], tolerances: Tolerances | None = None,
             parts.append(f"clearance: {name} {100 * short:.1f} cm inside its margin")
         else:
             parts.append("clearance ok")
+
+    missed = []
+    for item in validation.get("waypoints") or []:
+        allowed = float(item["allowed_m"]) + (tol.waypoint_m if item["kind"] != "gate"
+                                              else 1e-6)
+        if not (float(item["miss_m"]) <= allowed
+                and float(item.get("plane_offset_m", 0.0)) <= tol.waypoint_m
+                and float(item.get("normal_speed_m_s", 1.0)) > 0.0):
+            missed.append(item)
+    if validation.get("waypoints"):
+        worst_wp = max(float(item["miss_m"]) - float(item["allowed_m"])
+                       for item in validation["waypoints"])
+        figures["waypoint_worst_miss_m"] = worst_wp
+        if missed:
+            failed.append("waypoints")
+            first = missed[0]
+            parts.append(f"waypoints: {len(missed)} missed (waypoint {first['index']}, "
+                         f"{first['kind']}, {100 * float(first['miss_m']):.1f} cm off)")
+        else:
+            parts.append(f"waypoints ok ({len(validation['waypoints'])})")
 
     figures["tf_change"] = tf_change
     if tf_change is not None:
