@@ -814,7 +814,15 @@ class Transcription:
                         block="gate plane")
                     add(ca.dot(ca.DM(n_hat), vel_ned) / vs, GATE_NORMAL_SPEED_M_S / vs, inf,
                         block="gate crossing direction")
-            elif wp.kind == "stop" and kin and problem.jerk_max_m_s3 is not None:
+            elif wp.kind == "stop" and method.transcription == "galerkin":
+                # the two legs' rows at the hover apart (assembled, they are summed and
+                # one leg's defect offsets the other's: open loop across a dwell the
+                # point mass drifted 55 cm), as at the two ends: the right element's
+                # own row (its collocation row; the left's is the sum less it)
+                r = int(mm.row_start[e])
+                add(Xi @ ca.DM(mm.colloc[r]) - F[:, r] * half[r] * inv_sx, 0.0, 0.0,
+                    block="dynamics at stops, each leg's own")
+            if wp.kind == "stop" and kin and problem.jerk_max_m_s3 is not None:
                 sides = [int(mm.row_start[e]) - 1, int(mm.row_start[e])]
                 dV = (X[vel_idx, :] @ colloc.T) / ca.repmat(half, 3, 1)
                 ddV = (dV @ ca.DM(mm.block_d).T) / ca.repmat(half, 3, 1)
