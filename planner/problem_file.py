@@ -23,13 +23,20 @@ from planner.problem import (
     Problem,
     Sphere,
     VerticalCylinder,
+    Waypoint,
     hover_to_hover,
 )
 
 TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_rad",
             "speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3", "state_bounds",
             "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method",
-            "clearance_m", "tf_max_s"}
+            "clearance_m", "tf_max_s", "waypoints"}
+# the keys of each waypoint kind
+WAYPOINT_KIND_KEYS = {
+    "pass": {"kind", "position_ned_m"},
+    "stop": {"kind", "position_ned_m", "dwell_s"},
+    "gate": {"kind", "position_ned_m", "radius_m", "normal_ned"}}
+WAYPOINT_KEYS = set().union(*WAYPOINT_KIND_KEYS.values())
 # the keys of each obstacle type (a box: centre and edge lengths, or its two corners)
 OBSTACLE_TYPE_KEYS = {
     "sphere": {"type", "centre_ned_m", "radius_m", "clearance_m"},
@@ -114,6 +121,10 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     if not isinstance(raw_obstacles, list):
         raise PlanningInputError("obstacles: expected a list of tables ([[obstacles]])")
     obstacles = [_obstacle(i, ob) for i, ob in enumerate(raw_obstacles)]
+    raw_waypoints = data.get("waypoints", [])
+    if not isinstance(raw_waypoints, list):
+        raise PlanningInputError("waypoints: expected a list of tables ([[waypoints]])")
+    waypoints = tuple(_waypoint(i, wp) for i, wp in enumerate(raw_waypoints))
     wind = _vector("wind_ned_m_s", data.get("wind_ned_m_s", [0.0, 0.0, 0.0]), 3)
     yaw = _number("yaw_rad", data.get("yaw_rad", 0.0)) or 0.0
     try:
@@ -125,7 +136,8 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
             speed_max_m_s=_number("speed_max_m_s", data.get("speed_max_m_s")),
             accel_max_m_s2=_number("accel_max_m_s2", data.get("accel_max_m_s2")),
             jerk_max_m_s3=_number("jerk_max_m_s3", data.get("jerk_max_m_s3")),
-            obstacles=tuple(obstacles), wind_ned_m_s=(wind[0], wind[1], wind[2]),
+            obstacles=tuple(obstacles), waypoints=waypoints,
+            wind_ned_m_s=(wind[0], wind[1], wind[2]),
             **_optional_numbers(data, ("clearance_m", "tf_max_s")),
             name=str(data.get("name", "problem")),
             description=str(data.get("description", "")))
@@ -147,6 +159,10 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
 
         kwargs["tolerances"] = Tolerances(**tolerances)
     mesh = _mesh(method_data) if ({"segments", "degree", "degrees"} & set(method_data)) else None
+    if mesh is not None and mesh.segments < len(waypoints) + 1:
+        raise PlanningInputError(
+            f"method: {mesh.segments} segments cannot put {len(waypoints)} waypoints at "
+            f"element joints; give at least {len(waypoints) + 1} (one per leg) or no mesh")
     return problem, Method(mesh=mesh, **kwargs)
 
 
@@ -174,6 +190,30 @@ def _obstacle(i: int, ob: Any) -> Obstacle:
         return Sphere((c3[0], c3[1], c3[2]), radius, margin)
     c2 = _vector(f"obstacles[{i}].centre_ne_m", ob.get("centre_ne_m"), 2)
     return VerticalCylinder((c2[0], c2[1]), radius, margin)
+
+
+def _waypoint(i: int, wp: Any) -> Waypoint:
+    """``waypoints[i]`` of a problem file: a pass-through, a stop or a gate."""
+    if not isinstance(wp, dict):
+        raise PlanningInputError(f"waypoints[{i}]: expected a table")
+    kind = wp.get("kind", "pass")
+    keys = WAYPOINT_KIND_KEYS.get(kind) if isinstance(kind, str) else None
+    bad = set(wp) - (keys or WAYPOINT_KEYS)
+    if bad:
+        raise PlanningInputError(f"waypoints[{i}]: unknown key(s) {', '.join(sorted(bad))}; "
+                                 f"expected some of {', '.join(sorted(keys or WAYPOINT_KEYS))}")
+    if keys is None:
+        raise PlanningInputError(f"waypoints[{i}].kind: expected \"pass\", \"stop\" or "
+                                 f"\"gate\", got {kind!r}")
+    pos = _vector(f"waypoints[{i}].position_ned_m", wp.get("position_ned_m"), 3)
+    normal = wp.get("normal_ned")
+    n3 = None if normal is None else _vector(f"waypoints[{i}].normal_ned", normal, 3)
+    if kind == "gate" and "radius_m" not in wp:
+        raise PlanningInputError(f"waypoints[{i}] (gate): missing radius_m")
+    return Waypoint((pos[0], pos[1], pos[2]), kind,
+                    _number(f"waypoints[{i}].dwell_s", wp.get("dwell_s", 0.0)) or 0.0,
+                    _number(f"waypoints[{i}].radius_m", wp.get("radius_m")),
+                    None if n3 is None else (n3[0], n3[1], n3[2]))
 
 
 def _box(i: int, ob: dict[str, Any], margin: float | None) -> Box:
