@@ -268,6 +268,10 @@ def summary(plan: Plan) -> str:
             lines.append(f"  {c['obstacle']}: closest {c['clearance_m']:.3f} m from its "
                          f"surface (margin {c['margin_m']:g} m) at t = {c['at_s']:.2f} s"
                          f"{side}")
+        for w in v.get("waypoints") or []:
+            allowed = (f" (radius {w['allowed_m']:g} m)" if w["kind"] == "gate" else "")
+            lines.append(f"  waypoint {w['index']} ({w['kind']}) at t = {w['time_s']:.2f} s, "
+                         f"{100 * w['miss_m']:.2f} cm from its point{allowed}")
         verdict = v.get("verdict")
         if verdict:
             lines.append(f"  {verdict['line']}")

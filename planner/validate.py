@@ -103,8 +103,8 @@ def _integrate(plan: Plan, model: Any, spline: Any, rtol: float,
     x = np.asarray(plan.start_state, dtype=float)
     ys: list[FloatArray] = []
     # afresh from the planned hover at each stop: the vehicle holds it there, as at the
-    # start (open loop across a stop's dwell, the point mass's 3 cm/s^2 of acceleration
-    # left at the stop by the Galerkin rows grew to 55 cm by the goal, 2026-12-23)
+    # start, and each leg's rows are its own (planner.transcription); open loop across a
+    # 2 s dwell, a leg's few cm/s^2 of acceleration at the stop grow without bound
     rests = {w.joint for w in plan.waypoints if w.kind == "stop"}
     for k, seg in enumerate(plan.segments):
         seg_k[0] = k

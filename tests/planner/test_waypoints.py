@@ -129,7 +129,7 @@ def test_a_refined_mesh_splits_inside_legs_and_keeps_a_joint_at_each_waypoint():
 @pytest.mark.parametrize("seed, count", [(0, 2), (1, 3), (2, 2)])
 def test_random_pass_through_courses_are_within_half_a_percent_of_ruckig(seed, count):
     problem = random_course(seed, count)
-    plan = solve(problem, Method(mesh=Mesh(4 * (count + 1), 5)))
+    plan = solve(problem, Method(mesh=Mesh(5 * (count + 1), 5)))
     plan = plan.replace(validation=validate_plan(plan))
     verdict = plan.validation["verdict"]
     assert verdict["valid"], verdict["line"]  # dense <= 1 %, RK <= 5 cm, waypoints
