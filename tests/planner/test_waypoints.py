@@ -28,7 +28,7 @@ from planner.solve import refined_mesh, solve
 from planner.transcription import Transcription, guess_profile
 from planner.validate import validate_plan
 
-pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=12)]
+pytestmark = [pytest.mark.offline, pytest.mark.slow(rank=15)]
 
 V, A, J = 3.0, 1.0, 1.0
 AXIS_STATES = {n: (-V, V) for n in ("vx", "vy", "vz")} | {n: (-A, A) for n in ("ax", "ay", "az")}
