@@ -26,7 +26,7 @@ def register(subparsers: Any) -> None:
         "upload", help="fly a plan on a vehicle: setpoint stream (default) or mission",
         description="Check a plan, connect to a PX4 or ArduPilot vehicle, and fly the plan "
                     "as a SET_POSITION_TARGET_LOCAL_NED stream in OFFBOARD/GUIDED (or as a "
-                    "mission with --mission). Exit 0 when flown, 1 when the flight was "
+                    "mission with --as-mission). Exit 0 when flown, 1 when the flight was "
                     "aborted to hold, 2 for bad input or a vehicle that refused, 4 for a "
                     "plan whose validation verdict is invalid (--accept-invalid).")
     p.add_argument("plan", help="plan file (mintraj-plan/1, from 'mintraj plan')")
@@ -34,8 +34,11 @@ def register(subparsers: Any) -> None:
                    help="MAVSDK-style connection string (default udpin://0.0.0.0:14540)")
     p.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink")
     p.add_argument("--rate-hz", type=float, default=50.0, help="setpoint rate (default 50)")
-    p.add_argument("--mission", action="store_true",
-                   help="upload the plan as a waypoint mission, read it back, and fly it")
+    # --as-mission is the name, --mission the older one: the same mission either
+    # way (docs/cli.md says why there is no second kind)
+    p.add_argument("--as-mission", "--mission", dest="mission", action="store_true",
+                   help="upload the plan as a waypoint mission (its stops, gates and "
+                        "pass-throughs as items of their own), read it back, and fly it")
     p.add_argument("--abort-error-m", type=float, default=2.0,
                    help="abort to hold above this tracking error (default 2 m)")
     p.add_argument("--land", action="store_true", help="land at the end")
@@ -163,7 +166,7 @@ def _run(args: argparse.Namespace) -> int:
         autopilot_component=parse_component(args.autopilot_component),
         progress=printer, phase_progress=printer)
     if args.mission and args.backend != "pymavlink":
-        raise UsageError("--mission flies with the pymavlink backend only")
+        raise UsageError("--as-mission (--mission) flies with the pymavlink backend only")
     # Last of the checks (it may validate the plan, a second or more): is it fit to fly?
     check_verdict(plan, args.plan, args.accept_invalid,
                   lambda line: print(f"mintraj upload: {line}", file=sys.stderr, flush=True))

@@ -2,7 +2,9 @@
 
 For vehicles that fly missions rather than offboard streams. A plan becomes waypoints
 (MAV_CMD_NAV_WAYPOINT) where the path bends more than a tolerance, each preceded by a
-speed change (MAV_CMD_DO_CHANGE_SPEED) to the plan's mean speed over the next leg.
+speed change (MAV_CMD_DO_CHANGE_SPEED) to the plan's mean speed over the next leg. A
+plan's own waypoints (stops, gates, pass-throughs) are items of their own, exactly where
+the plan put them, with the hold and acceptance radius each kind asks for.
 
 Protocol (MAVLink "Mission Protocol", mavlink.io/en/services/mission.html): upload is
 MISSION_COUNT -> vehicle MISSION_REQUEST_INT(seq) -> MISSION_ITEM_INT(seq) ... -> vehicle
@@ -20,6 +22,7 @@ flat-earth approximation (error well under a centimetre over a few hundred metre
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,6 +32,7 @@ import numpy as np
 
 from gcs.link import Link, LinkError, LinkTimeout
 from gcs.telemetry import Autopilot
+from logs.waypoints import PlannedWaypoint, planned_waypoints
 from mavio.protocol import MavCmd, MavFrame, MavMissionResult, MavMissionType, enum_name
 from planner.plan import Plan
 
@@ -163,6 +167,54 @@ def _simplify(points: np.ndarray, tolerance_m: float) -> list[int]:
     return sorted(keep)
 
 
+# MAV_CMD_NAV_WAYPOINT's params, as PX4 reads them (PX4-Autopilot msg/vehicle_command.msg,
+# VEHICLE_CMD_NAV_WAYPOINT: param1 hold time in decimal seconds, rotary wing; param2
+# acceptance radius m, "if the sphere with this radius is hit, the MISSION counts as
+# reached"; param3 0 to pass through the waypoint, > 0 a radius to pass by it; param4 yaw)
+# and ArduPilot ("Mission Commands", ardupilot.org/planner/docs/common-mavlink-mission-
+# command-messages-mav_cmd.html: Copter takes param1 as the delay at the waypoint in s; its
+# acceptance radius is WPNAV_RADIUS, param2 only Plane's). A gate's radius goes in param2:
+# PX4 (and our SITL) count it reached inside that sphere; pass-through (param3 0) for all.
+WAYPOINT_ACCEPTANCE_M = 0.25  # a stop's and a pass-through waypoint's acceptance radius
+
+
+@dataclass(frozen=True)
+class _Kept:
+    """A point of the mission's polyline: grid index of arrival and of departure (they
+    differ at a stop with a dwell), and the plan's waypoint it is, if one."""
+
+    arrive: int
+    leave: int
+    waypoint: PlannedWaypoint | None = None
+
+
+def _kept_points(t: np.ndarray, points: np.ndarray, waypoints: Sequence[PlannedWaypoint],
+                 tolerance_m: float) -> list[_Kept]:
+    """The plan's start, each waypoint, its end, and between each two of them the points
+    Douglas-Peucker keeps (from the first's departure to the second's arrival)."""
+    def at(time_s: float) -> int:
+        return int(np.argmin(np.abs(t - time_s)))
+    fixed = [_Kept(0, 0), *(_Kept(at(w.time_s), at(w.leave_s), w) for w in waypoints),
+             _Kept(len(t) - 1, len(t) - 1)]
+    kept = [fixed[0]]
+    for a, b in itertools.pairwise(fixed):
+        span = _simplify(points[a.leave:b.arrive + 1], tolerance_m) if b.arrive > a.leave \
+            else [0]
+        kept += [_Kept(a.leave + k, a.leave + k) for k in span[1:-1]]
+        kept.append(b)
+    return kept
+
+
+def _nav_params(w: PlannedWaypoint | None, acceptance_radius_m: float, yaw_deg: float
+                ) -> tuple[float, float, float, float]:
+    """(hold s, acceptance radius m, pass radius 0 = fly through, yaw deg) of one item."""
+    if w is None:
+        return (0.0, acceptance_radius_m, 0.0, yaw_deg)
+    if w.kind == "gate" and w.radius_m is not None:
+        return (0.0, w.radius_m, 0.0, yaw_deg)
+    return (w.dwell_s if w.kind == "stop" else 0.0, WAYPOINT_ACCEPTANCE_M, 0.0, yaw_deg)
+
+
 def plan_to_mission(plan: Plan, origin: GeoOrigin,
                     offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
                     tolerance_m: float = 0.5, acceptance_radius_m: float = 0.5,
@@ -170,17 +222,26 @@ def plan_to_mission(plan: Plan, origin: GeoOrigin,
                     ) -> list[MissionItem]:
     """Waypoints along ``plan`` (shifted by ``offset_ned_m`` into the vehicle's frame).
 
-    The first waypoint is the plan's start, the last its end; between them, the fewest
-    points (Douglas-Peucker on a 20 Hz sampling) that keep the polyline within
-    ``tolerance_m`` of the plan. Before each leg a DO_CHANGE_SPEED (ground speed,
-    param1 = 1) sets the plan's mean speed over that leg, so a mission flies roughly the
-    plan's timing. ArduPilot reserves item 0 for home, so there a home item leads.
+    The first waypoint is the plan's start, the last its end; the plan's own waypoints
+    (its file's ``"waypoints"``) are items of their own, at their positions (a gate's
+    centre) shifted by the offset: a stop holds its dwell (param1), a gate's acceptance
+    radius is its radius (param2), a pass-through is accepted within
+    WAYPOINT_ACCEPTANCE_M. Between them, the fewest points (Douglas-Peucker on a 20 Hz
+    sampling) that keep the polyline within ``tolerance_m`` of the plan. Before each leg
+    a DO_CHANGE_SPEED (ground speed, param1 = 1) sets the plan's mean speed over that
+    leg (a stop's dwell not counted), so a mission flies roughly the plan's timing.
+    ArduPilot reserves item 0 for home, so there a home item leads. A gate's normal has
+    no place in a mission item: the points either side of it set the approach.
     """
-    t = np.linspace(0.0, plan.tf_s, max(int(plan.tf_s * 20) + 1, 2))
-    points = plan.position_ned_m(t) + np.asarray(offset_ned_m)[None, :]
-    idx = _simplify(points, tolerance_m)
-    if len(idx) > max_waypoints:
-        raise ValueError(f"plan needs {len(idx)} waypoints at {tolerance_m} m tolerance; "
+    waypoints = planned_waypoints(plan)
+    marks = [w.time_s for w in waypoints] + [w.leave_s for w in waypoints if w.dwell_s > 0]
+    t = np.unique(np.concatenate([np.linspace(0.0, plan.tf_s,
+                                              max(int(plan.tf_s * 20) + 1, 2)), marks]))
+    shift = np.asarray(offset_ned_m, dtype=float)
+    points = plan.position_ned_m(t) + shift[None, :]
+    kept = _kept_points(t, points, waypoints, tolerance_m)
+    if len(kept) > max_waypoints:
+        raise ValueError(f"plan needs {len(kept)} waypoints at {tolerance_m} m tolerance; "
                          f"at most {max_waypoints}: raise the tolerance")
     items: list[MissionItem] = []
 
@@ -193,18 +254,20 @@ def plan_to_mission(plan: Plan, origin: GeoOrigin,
         add(MavCmd.NAV_WAYPOINT, MavFrame.GLOBAL, (0.0, 0.0, 0.0, 0.0),
             origin.to_global(*origin.home_ned_m))
     yaw = plan.yaw_rad(t)
-    for n, k in enumerate(idx):
+    for n, k in enumerate(kept):
         if n > 0:
-            leg_s = t[k] - t[idx[n - 1]]
-            length = float(np.sum(np.linalg.norm(np.diff(points[idx[n - 1]:k + 1], axis=0),
+            before = kept[n - 1].leave
+            leg_s = t[k.arrive] - t[before]
+            length = float(np.sum(np.linalg.norm(np.diff(points[before:k.arrive + 1], axis=0),
                                                  axis=1)))
             speed = max(length / leg_s, 0.1) if leg_s > 0 else 0.1
             add(MavCmd.DO_CHANGE_SPEED, MavFrame.MISSION, (1.0, round(speed, 3), -1.0, 0.0),
                 (0, 0, 0.0))
-        p = points[k]
-        # param1 hold 0 s, param2 acceptance radius, param3 pass-through 0, param4 yaw deg
+        p = points[k.arrive] if k.waypoint is None else \
+            np.asarray(k.waypoint.position_ned_m) + shift
+        yaw_deg = round(math.degrees(float(yaw[k.arrive])), 3)
         add(MavCmd.NAV_WAYPOINT, MavFrame.GLOBAL_RELATIVE_ALT_INT,
-            (0.0, acceptance_radius_m, 0.0, round(math.degrees(float(yaw[k])), 3)),
+            _nav_params(k.waypoint, acceptance_radius_m, yaw_deg),
             origin.to_global(float(p[0]), float(p[1]), float(p[2])))
     return items
 
