@@ -10,7 +10,10 @@ the plan came from, and warnings when the plan does not fit the flight (it start
 the vehicle, or lasts longer or shorter than what was streamed) or differs from the plan
 attached to the log. The plan's obstacles (logs/obstacles.py) are drawn on the map and
 listed with the flown clearance: the least distance from the flown path, over the plan's
-span, to each obstacle's surface, against the margin the plan asked for.
+span, to each obstacle's surface, against the margin the plan asked for. The plan's
+waypoints and gates are listed with the flown miss at each (logs/waypoints.py: the
+closest approach within a window around the planned time, or in order for a mission),
+and each gate passed or not; ``gates_missed`` says which were not, one line each.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import numpy as np
 from logs.metrics import Alignment, Metrics, align, compare, plan_fit_warnings, require_positions
 from logs.obstacles import Clearance, clearances, plan_obstacles
 from logs.reader import FlightLog, LogReadError, read_flight
+from logs.waypoints import FlownMiss, flown_misses, missed_gates, planned_waypoints
 from planner.plan import Plan, PlanFileError, load_plan
 
 METRICS_FORMAT = "mintraj-replay/1"
@@ -45,6 +49,8 @@ class ReplayResult:
     report_path: Path
     plots: tuple[Path, ...]
     warnings: tuple[str, ...]
+    waypoints: tuple[FlownMiss, ...] = ()
+    gates_missed: tuple[str, ...] = ()  # one line per gate not passed in flight
 
 
 def resolve_plan(flight: FlightLog, plan: Plan | str | Path | None,
@@ -84,6 +90,8 @@ def replay(flight_path: str | Path, out_dir: str | Path, plan: Plan | str | Path
         warn(text)
     warnings += fit
     flown = _flown_clearances(flight, the_plan, alignment)
+    misses = _flown_misses(flight, the_plan, alignment)
+    gates_missed = missed_gates(misses)
     skipped = plan_obstacles(the_plan.problem)[1]
     conditions = dict(flight.metadata.get(METADATA_CONDITIONS, {}))
     out = Path(out_dir)
@@ -107,14 +115,16 @@ def replay(flight_path: str | Path, out_dir: str | Path, plan: Plan | str | Path
         **metrics.to_dict(),
         "obstacles": [c.to_dict() for c in flown],
         "obstacles_skipped": list(skipped),
+        "waypoints": [m.to_dict() for m in misses],
+        "gates_missed": gates_missed,
     }
     metrics_path = out / "metrics.json"
     metrics_path.write_text(json.dumps(body, indent=1, allow_nan=False) + "\n")
     report_path = out / "report.md"
     report_path.write_text(_report(flight, the_plan, source, metrics, figures, warnings,
-                                   conditions, flown, skipped))
+                                   conditions, flown, skipped, misses, gates_missed))
     return ReplayResult(out, metrics, alignment, metrics_path, report_path, tuple(figures),
-                        tuple(warnings))
+                        tuple(warnings), misses, tuple(gates_missed))
 
 
 def _metadata_value(text: str) -> object:
@@ -144,6 +154,38 @@ def _flown_clearances(flight: FlightLog, plan: Plan, alignment: Alignment
     inside = (t >= 0.0) & (t <= plan.tf_s)
     flown = track.position_ned_m[inside] - np.asarray(alignment.origin_offset_ned_m)
     return clearances(obstacles, t[inside], flown)
+
+
+def _flown_misses(flight: FlightLog, plan: Plan, alignment: Alignment
+                  ) -> tuple[FlownMiss, ...]:
+    """Each planned waypoint's flown miss, in the plan's frame; a mission (which keeps
+    the path, not the timing) in order, a stream by planned time."""
+    waypoints = planned_waypoints(plan)
+    if not waypoints:
+        return ()
+    track = flight.track
+    flown = track.position_ned_m - np.asarray(alignment.origin_offset_ned_m)
+    return flown_misses(waypoints, track.t_s - alignment.plan_start_vehicle_s, flown,
+                        in_order=alignment.source == "mission start")
+
+
+def _waypoint_lines(misses: tuple[FlownMiss, ...], gates_missed: list[str]) -> list[str]:
+    if not misses:
+        return []
+    lines = ["## Waypoints and gates (plan frame, NED m; miss = closest flown approach to "
+             "the waypoint, a gate's centre)", "",
+             "| waypoint | what | planned at (s) | window (s) | flown miss (m) | at (s) | "
+             "plane crossing from centre (m) | gate passed |", "|---|---|---|---|---|---|---|---|"]
+    for m in misses:
+        w = m.waypoint
+        passed = "" if m.passed is None else ("yes" if m.passed else "**no**")
+        plane = "" if w.normal_ned is None else _fmt(m.plane_miss_m)
+        lines.append(f"| {w.index} | {w.describe()} | {w.time_s:.2f} | "
+                     f"{m.window_s[0]:.2f}..{m.window_s[1]:.2f} | {_fmt(m.miss_m)} | "
+                     f"{_fmt(m.at_t_s, 2)} | {plane} | {passed} |")
+    lines += [f"- **Missed**: {line}" for line in gates_missed]
+    lines.append("")
+    return lines
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
@@ -189,7 +231,8 @@ def _obstacle_lines(flown: tuple[Clearance, ...], skipped: tuple[str, ...]) -> l
 
 def _report(flight: FlightLog, plan: Plan, plan_source: str, m: Metrics,
             figures: list[Path], warnings: list[str], conditions: dict[str, str],
-            flown: tuple[Clearance, ...], skipped: tuple[str, ...]) -> str:
+            flown: tuple[Clearance, ...], skipped: tuple[str, ...],
+            misses: tuple[FlownMiss, ...] = (), gates_missed: list[str] | None = None) -> str:
     lines = [
         f"# Replay of `{flight.source.name}`",
         "",
@@ -232,6 +275,7 @@ def _report(flight: FlightLog, plan: Plan, plan_source: str, m: Metrics,
         "",
     ]
     lines += _obstacle_lines(flown, skipped)
+    lines += _waypoint_lines(misses, gates_missed or [])
     titles = {"path_horizontal.png": "Horizontal path", "position.png": "Position",
               "velocity.png": "Velocity", "error.png": "Error, flight modes shaded"}
     for fig in figures:
