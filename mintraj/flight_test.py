@@ -118,6 +118,7 @@ class FlightTestResult:
     lead_s: float = 0.0  # how early the ground station sent each setpoint
     plan_source: str = ""  # where the plan came from, in words
     sitl_pid: int | None = None  # the SITL's process (stopped by the time this exists)
+    gates_missed: tuple[str, ...] = ()  # one line per gate of the plan not passed in flight
 
     @property
     def passed(self) -> bool:
@@ -213,7 +214,8 @@ def run_flight_test(cfg: FlightTestConfig,
         rms_position_error_m=flown.rms_position_error_m,
         max_position_error_m=flown.max_position_error_m,
         wall_time_s=time.monotonic() - started, notes=flown.notes, lead_s=flown.lead_s,
-        plan_source=plan_source(cfg), sitl_pid=flown.sitl_pid)
+        plan_source=plan_source(cfg), sitl_pid=flown.sitl_pid,
+        gates_missed=flown.gates_missed)
     config = asdict(cfg)
     if cfg.plan_path is not None:
         config["example"] = None  # not flown: --plan was
@@ -254,6 +256,7 @@ def summary(res: FlightTestResult) -> str:
     if res.report_path:
         lines.append(f"  report      {res.report_path}  (metrics: {res.metrics_path})")
     lines += [f"  note        {n}" for n in res.notes]
+    lines += [f"  GATE MISSED {g}" for g in res.gates_missed]
     lines.append(f"  wall time   {res.wall_time_s:.1f} s")
     return "\n".join(lines)
 
@@ -345,4 +348,12 @@ def _handle(args: argparse.Namespace) -> int:
         print(f"mintraj flight-test: RMS position error {res.rms_position_error_m} m exceeds "
               f"--max-rms-m {cfg.max_rms_m}", file=sys.stderr)
         return 1
-    return 0
+    return gate_check(res)
+
+
+def gate_check(res: FlightTestResult) -> int:
+    """Exit 1, one line each, for every gate of the plan the flight did not pass (the
+    replay's account: logs/waypoints.py); 0 when every gate was passed (or there is none)."""
+    for line in res.gates_missed:
+        print(f"mintraj flight-test: {line}", file=sys.stderr)
+    return 1 if res.gates_missed else 0

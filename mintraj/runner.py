@@ -87,6 +87,9 @@ class FlightSpec:
     # Vehicle time advanced by the flight itself, not the wall clock (``clock_factor`` unused):
     # the same figures however loaded the machine (gcs/lockstep.py)
     lockstep: bool = False
+    # Fly the plan as a mission (gcs.mission_flight: its waypoints as items of their own),
+    # not as a setpoint stream; pymavlink backend only
+    mission: bool = False
 
     def __post_init__(self) -> None:
         for name, allowed in (("vehicle", VEHICLES), ("autopilot", AUTOPILOTS),
@@ -106,6 +109,8 @@ class FlightSpec:
         if self.lockstep and self.backend != "pymavlink":
             raise RunError("lockstep flights need the pymavlink backend: MAVSDK paces its "
                            "offboard stream on the wall clock")
+        if self.mission and self.backend != "pymavlink":
+            raise RunError("mission flights need the pymavlink backend")
         if self.lockstep and self.lead_s not in (None, 0.0):
             raise RunError("lockstep flights have no link delay to lead (lead_s 0)")
         lf = self.link_faults
@@ -158,6 +163,11 @@ class FlightOutcome:
     lead_s: float
     flight: Any  # gcs.flight.FlightResult: the ground station's own account
     sitl_pid: int  # the SITL's process (stopped by the time this exists)
+    # the replay's account of each planned waypoint (logs.waypoints.FlownMiss), and one
+    # line per gate not passed in flight: a failed check of the flight, as a tracking
+    # error over --max-rms-m is (`passed` says only that it was flown to its end)
+    waypoints: tuple[Any, ...] = ()
+    gates_missed: tuple[str, ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -206,6 +216,7 @@ def fly(plan: Any, plan_path: Path, spec: FlightSpec, out: Path, *,
     ``plots``: the replay's PNG figures (seconds of matplotlib per flight).
     """
     from gcs.flight import FlightConfig, fly_plan
+    from gcs.mission_flight import fly_mission
 
     tell = say or (lambda text: None)
     out.mkdir(parents=True, exist_ok=True)
@@ -257,7 +268,7 @@ def fly(plan: Any, plan_path: Path, spec: FlightSpec, out: Path, *,
                 lead_s=0.0 if spec.lockstep else spec.lead_s, lockstep=spec.lockstep,
                 log_metadata={"conditions": conditions(spec, plan_source)},
                 log_sinks=() if live is None else (live,))
-            result = fly_plan(plan, flight_cfg)
+            result = (fly_mission if spec.mission else fly_plan)(plan, flight_cfg)
             if not sitl.alive:
                 notes.append(f"the SITL died during the flight: {sitl.last_lines(3)}")
     finally:
@@ -276,10 +287,13 @@ def _replayed(plan: Any, plan_source: str, out: Path, flight_log: Path, result: 
 
     metrics_path = report_path = None
     rms = max_err = None
+    waypoints: tuple[Any, ...] = ()
+    gates_missed: tuple[str, ...] = ()
     try:
         rep = replay(flight_log, out, plan, plan_source=plan_source or None, plots=plots)
         metrics_path, report_path = rep.metrics_path, rep.report_path
         rms, max_err = rep.metrics.rms_position_error_m, rep.metrics.max_position_error_m
+        waypoints, gates_missed = rep.waypoints, rep.gates_missed
     except Exception as err:  # a flight too short to compare still leaves its log
         if getattr(err, "exit_code", None) is None:
             raise
@@ -290,7 +304,7 @@ def _replayed(plan: Any, plan_source: str, out: Path, flight_log: Path, result: 
         metrics_path=metrics_path, report_path=report_path, completed=result.completed,
         aborted=result.aborted, reason=result.reason, rms_position_error_m=rms,
         max_position_error_m=max_err, notes=tuple(notes), lead_s=result.lead_s,
-        flight=result, sitl_pid=sitl_pid)
+        flight=result, sitl_pid=sitl_pid, waypoints=waypoints, gates_missed=gates_missed)
 
 
 def _with_cut(spec: FlightSpec, relay: FaultRelay | None,
