@@ -12,6 +12,7 @@ frames in the log) has each waypoint's item at the planned position with its par
 from __future__ import annotations
 
 import base64
+import itertools
 import json
 from pathlib import Path
 from typing import Any
@@ -86,7 +87,7 @@ def test_the_mission_has_an_item_at_each_waypoint_with_its_hold_and_radius(plan_
     # a speed change before every waypoint but the first, none after the last
     kinds = [i.command for i in items]
     assert kinds[0] == MavCmd.NAV_WAYPOINT and kinds[-1] == MavCmd.NAV_WAYPOINT
-    assert all(a != b for a, b in zip(kinds, kinds[1:], strict=False))
+    assert all(a != b for a, b in itertools.pairwise(kinds))
     # the leg leaving the stop is timed from its departure, not its arrival (the dwell)
     after = items[found["stop"].seq + 1]
     assert after.command == MavCmd.DO_CHANGE_SPEED and after.param2 > 0.5
