@@ -66,12 +66,6 @@ ELEMENT_POINTS = 3  # check points per node interval of an element when it first
 # (a warm round that converges took 10-250 iterations, a first solve 100-400; the
 # failures ran to the 1000-iteration limit with constraint violation 1e4, 2026-12-22)
 WARM_ROUND_ITERATIONS = 300
-# A round warm from the last optimum only when its worst excess is at most this (1 =
-# 100 %); beyond, that optimum is far from the new rows and the round starts from the
-# guess: a 12 m hop past a pole (6 x 5) had J 6e5 % over between its nodes, and its warm
-# round ran 300 iterations to violation 170; paper-2's first rounds start at 49-66 %
-# and converge warm (2026-12-22)
-WARM_EXCESS_LIMIT = 1.0
 ATTEMPT_ITERATIONS = 400
 # Check points per interval from the start when a mesh's exchange fails. Nodes-only rows
 # first: 3 everywhere made a bang-bang optimum degenerate (the point mass's exact 16 x 5
@@ -286,14 +280,10 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
         lam_g = np.concatenate([np.asarray(sol["lam_g"]).reshape(-1),
                                 np.zeros(tr2.lbg.size - tr.lbg.size)])
         name = f"exchange round {rounds} (+{sum(p.size for p in new)} check points)"
-        worst = max((float(np.max(v, initial=0.0)) for v in excess[2].values()), default=0.0)
-        report = {"success": False}
-        if worst <= WARM_EXCESS_LIMIT:
-            warm_opts = _capped({**opts, **WARM_START_OPTIONS}, plugin,
-                                WARM_ROUND_ITERATIONS)
-            sol2, report = run_stage(name, tr2, tr2.nlp, plugin, warm_opts, lbg, ubg,
-                                     progress, sol["x"], sol["lam_x"], lam_g)
-            stages.append(report)
+        warm_opts = _capped({**opts, **WARM_START_OPTIONS}, plugin, WARM_ROUND_ITERATIONS)
+        sol2, report = run_stage(name, tr2, tr2.nlp, plugin, warm_opts, lbg, ubg, progress,
+                                 sol["x"], sol["lam_x"], lam_g)
+        stages.append(report)
         if not report["success"]:
             # afresh from the guess, IPOPT's own start: on a diagonal point-mass hop's
             # 10 x 5 (+65 check points) every warm start (multipliers at mu 1e-6, 1e-4,

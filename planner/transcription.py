@@ -63,6 +63,10 @@ GRAVITY_M_S2 = 9.781
 OBSTACLE_POINTS = 15  # obstacle clearance check points per node interval
 OBSTACLE_NEAR_M = 2.0  # ... where the guess passes this near (+ 5 % of the hop)
 GATE_NORMAL_SPEED_M_S = 0.1  # a gate with a normal is crossed at least this fast along it
+# A gate is planned through the inner share of its radius, the rest left to the tracking
+# error as an obstacle's margin is (a plan on the rim of a 0.5 m gate passes or misses
+# in flight by the tracker's few centimetres, tests/gcs/test_mission_waypoints.py)
+GATE_PLAN_SHARE = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -804,7 +808,8 @@ class Transcription:
             if wp.kind == "gate":
                 assert wp.radius_m is not None
                 off = X[0:3, node] - ca.DM(list(wp.position_ned_m))
-                add(ca.sumsqr(off) / wp.radius_m ** 2, -inf, 1.0, block="gate radius")
+                add(ca.sumsqr(off) / wp.radius_m ** 2, -inf, GATE_PLAN_SHARE ** 2,
+                    block="gate radius")
                 n_hat = wp.unit_normal
                 if n_hat is not None:
                     # the position's rate arriving at the node (any model's NED velocity)

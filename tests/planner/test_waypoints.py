@@ -168,7 +168,8 @@ def test_a_gate_with_a_normal_is_crossed_within_its_radius_along_the_normal():
     plan = plan.replace(validation=validate_plan(plan))
     assert plan.validation["verdict"]["valid"], plan.validation["verdict"]["line"]
     (item,) = plan.validation["waypoints"]
-    assert item["miss_m"] <= 0.75 + 1e-6 and item["plane_offset_m"] <= 1e-6
+    # planned through the inner half (GATE_PLAN_SHARE), the rest for the tracking error
+    assert item["miss_m"] <= 0.5 * 0.75 + 1e-6 and item["plane_offset_m"] <= 1e-6
     assert item["normal_speed_m_s"] > 0.1 - 1e-6
     # the gate cuts the corner: shorter than through its centre
     through_centre = solve(norm_limited([Waypoint(gate.position_ned_m)]),
