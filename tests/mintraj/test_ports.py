@@ -45,8 +45,11 @@ def test_ports_are_outside_the_ephemeral_range_and_distinct(fresh, transport):
             s.listen()
 
 
-def test_udp_and_tcp_claims_are_apart(fresh):
-    # each transport its own lock files: a TCP claim leaves the same UDP number free
+def test_udp_and_tcp_claims_are_apart(fresh, tmp_path, monkeypatch):
+    # each transport its own lock files: a TCP claim leaves the same UDP number free.
+    # Lock directories of this test's own: in make test the real-time tests hold UDP
+    # claims meanwhile, one of them on this number (the clean-clone CI, 2026-12-22)
+    monkeypatch.setattr(ports.tempfile, "gettempdir", lambda: str(tmp_path))
     tcp = ports.free_tcp_port()
     assert ("tcp", tcp) in ports._held and ("udp", tcp) not in ports._held
     with open(ports._lock_dir("udp") / f"{tcp}.lock", "ab") as f:
