@@ -31,8 +31,28 @@ class PlanningInputError(ValueError):
     exit_code = 2
 
 
+class _Round:
+    """What a sphere and a vertical cylinder share: a radius, and a clearance row from
+    their squared clearance."""
+
+    radius_m: float
+
+    def clearance_sq(self, p: Any, margin_m: float = 0.0) -> Any:
+        raise NotImplementedError
+
+    def clearance_row(self, p: Any, margin_m: float, pad_m: float = 0.0) -> Any:
+        """The NLP's clearance row (>= 0 outside the margin plus ``pad_m``), scaled by
+        (r + margin)^2."""
+        return self.clearance_sq(p, margin_m + pad_m) / (self.radius_m + margin_m) ** 2
+
+    @property
+    def size_m(self) -> float:
+        """The length a clearance shortfall is relative to (the dense check's excess)."""
+        return self.radius_m
+
+
 @dataclass(frozen=True)
-class Sphere:
+class Sphere(_Round):
     """Keep-out ball: |p - centre| >= radius + margin (NED, m). ``clearance_m`` is this
     obstacle's margin; None takes the problem's ``clearance_m``."""
 
@@ -46,15 +66,6 @@ class Sphere:
         r = self.radius_m + margin_m
         return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 + (p[2] - c[2]) ** 2 - r ** 2
 
-    def clearance_row(self, p: Any, margin_m: float, pad_m: float = 0.0) -> Any:
-        """The NLP's clearance row (>= 0 outside the margin plus ``pad_m``), scaled by
-        (r + margin)^2."""
-        return self.clearance_sq(p, margin_m + pad_m) / (self.radius_m + margin_m) ** 2
-
-    @property
-    def size_m(self) -> float:
-        """The length a clearance shortfall is relative to (the dense check's excess)."""
-        return self.radius_m
 
     def distance_m(self, p: FloatArray) -> FloatArray:
         """Distance from the surface (negative inside) of points ``p`` (m, 3)."""
@@ -74,7 +85,7 @@ class Sphere:
 
 
 @dataclass(frozen=True)
-class VerticalCylinder:
+class VerticalCylinder(_Round):
     """Keep-out vertical cylinder of infinite height around (north, east): a tower, a pole."""
 
     centre_ne_m: tuple[float, float]
@@ -86,14 +97,6 @@ class VerticalCylinder:
         r = self.radius_m + margin_m
         return (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 - r ** 2
 
-    def clearance_row(self, p: Any, margin_m: float, pad_m: float = 0.0) -> Any:
-        """The NLP's clearance row (>= 0 outside the margin plus ``pad_m``), scaled by
-        (r + margin)^2."""
-        return self.clearance_sq(p, margin_m + pad_m) / (self.radius_m + margin_m) ** 2
-
-    @property
-    def size_m(self) -> float:
-        return self.radius_m
 
     def distance_m(self, p: FloatArray) -> FloatArray:
         """Horizontal distance from the surface (negative inside) of points ``p`` (m, 3)."""

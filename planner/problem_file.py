@@ -11,7 +11,7 @@ import math
 import tomllib
 from dataclasses import fields
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from planner.problem import (
     Box,
@@ -24,6 +24,7 @@ from planner.problem import (
     Sphere,
     VerticalCylinder,
     Waypoint,
+    WaypointKind,
     hover_to_hover,
 )
 
@@ -166,19 +167,28 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     return problem, Method(mesh=mesh, **kwargs)
 
 
+def _kind_of(what: str, table: Any, field: str, default: str | None,
+             keys_of: dict[str, Any], all_keys: Any, expected: str) -> str:
+    """The kind a problem file's ``table`` names in ``field``, its keys checked against
+    that kind's (or, for an unknown kind, against every kind's)."""
+    if not isinstance(table, dict):
+        raise PlanningInputError(f"{what}: expected a table")
+    kind = table.get(field, default)
+    keys = keys_of.get(kind) if isinstance(kind, str) else None
+    bad = set(table) - (keys or all_keys)
+    if bad:
+        raise PlanningInputError(f"{what}: unknown key(s) {', '.join(sorted(bad))}; "
+                                 f"expected some of {', '.join(sorted(keys or all_keys))}")
+    if keys is None:
+        raise PlanningInputError(f"{what}.{field}: expected {expected}, got {kind!r}")
+    assert isinstance(kind, str)
+    return kind
+
+
 def _obstacle(i: int, ob: Any) -> Obstacle:
     """``obstacles[i]`` of a problem file: a sphere, a vertical cylinder or a box."""
-    if not isinstance(ob, dict):
-        raise PlanningInputError(f"obstacles[{i}]: expected a table")
-    kind = ob.get("type")
-    keys = OBSTACLE_TYPE_KEYS.get(kind) if isinstance(kind, str) else None
-    bad = set(ob) - (keys or OBSTACLE_KEYS)
-    if bad:
-        raise PlanningInputError(f"obstacles[{i}]: unknown key(s) {', '.join(sorted(bad))}; "
-                                 f"expected some of {', '.join(sorted(keys or OBSTACLE_KEYS))}")
-    if keys is None:
-        raise PlanningInputError(f"obstacles[{i}].type: expected \"sphere\", "
-                                 f"\"vertical-cylinder\" or \"box\", got {kind!r}")
+    kind = _kind_of(f"obstacles[{i}]", ob, "type", None, OBSTACLE_TYPE_KEYS, OBSTACLE_KEYS,
+                    '"sphere", "vertical-cylinder" or "box"')
     margin = _number(f"obstacles[{i}].clearance_m", ob.get("clearance_m"))
     if kind == "box":
         return _box(i, ob, margin)
@@ -194,23 +204,14 @@ def _obstacle(i: int, ob: Any) -> Obstacle:
 
 def _waypoint(i: int, wp: Any) -> Waypoint:
     """``waypoints[i]`` of a problem file: a pass-through, a stop or a gate."""
-    if not isinstance(wp, dict):
-        raise PlanningInputError(f"waypoints[{i}]: expected a table")
-    kind = wp.get("kind", "pass")
-    keys = WAYPOINT_KIND_KEYS.get(kind) if isinstance(kind, str) else None
-    bad = set(wp) - (keys or WAYPOINT_KEYS)
-    if bad:
-        raise PlanningInputError(f"waypoints[{i}]: unknown key(s) {', '.join(sorted(bad))}; "
-                                 f"expected some of {', '.join(sorted(keys or WAYPOINT_KEYS))}")
-    if keys is None:
-        raise PlanningInputError(f"waypoints[{i}].kind: expected \"pass\", \"stop\" or "
-                                 f"\"gate\", got {kind!r}")
+    kind = _kind_of(f"waypoints[{i}]", wp, "kind", "pass", WAYPOINT_KIND_KEYS, WAYPOINT_KEYS,
+                    '"pass", "stop" or "gate"')
     pos = _vector(f"waypoints[{i}].position_ned_m", wp.get("position_ned_m"), 3)
     normal = wp.get("normal_ned")
     n3 = None if normal is None else _vector(f"waypoints[{i}].normal_ned", normal, 3)
     if kind == "gate" and "radius_m" not in wp:
         raise PlanningInputError(f"waypoints[{i}] (gate): missing radius_m")
-    return Waypoint((pos[0], pos[1], pos[2]), kind,
+    return Waypoint((pos[0], pos[1], pos[2]), cast(WaypointKind, kind),
                     _number(f"waypoints[{i}].dwell_s", wp.get("dwell_s", 0.0)) or 0.0,
                     _number(f"waypoints[{i}].radius_m", wp.get("radius_m")),
                     None if n3 is None else (n3[0], n3[1], n3[2]))
