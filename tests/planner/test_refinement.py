@@ -61,14 +61,12 @@ def test_the_first_mesh_grows_with_the_guess_duration_within_limits():
     assert short.segments < long_.segments <= 30
 
 
-@pytest.mark.xfail(strict=False, reason="passes here, failed in the clean-clone CI of "
-                   "2026-12-22 (J 2.4e4 % over between nodes, judged INVALID): the "
-                   "cascade is not robust on this hop yet (issue 19)")
 def test_a_diagonal_climbing_hop_refines_to_a_valid_plan():
     # corpus item c2026-26 (32 m diagonal, 10 m climb, no obstacle): with rows at the
     # nodes only, its exchange rounds diverged (J between nodes 1e4 % over, t_f drifting
-    # to 29 s, 600 s timeout); the solve's fallback to 3 check points per interval from
-    # the start refined it to a valid plan near the straight-line bound (2026-12-22)
+    # to 29 s, 600 s timeout); now a round whose warm start fails is solved from the
+    # guess, and a finer mesh whose warm attempts fail afresh: a valid plan near the
+    # straight-line bound (2026-12-22, docs/planner-experiments.md "evening")
     problem = hover_to_hover(PointMassModel(), (33.1, -25.9, -16.4), (56.4, -45.9, -6.5),
                              speed_max_m_s=2.87, accel_max_m_s2=0.78, jerk_max_m_s3=0.95,
                              state_bounds={}, control_bounds={}, yaw_rad=2.444)
