@@ -6,13 +6,14 @@ On one mesh (:func:`solve_on_mesh`) the between-node bounds are imposed where th
 more than ``method.exchange_threshold`` on the validation's dense grid gets a check point
 at each peak, and the NLP with those rows appended is solved again, warm from the last
 optimum and its multipliers; until nothing is exceeded or ``exchange_rounds`` are spent.
-A mesh whose exchange fails (a round and its restart both unconverged) is solved again
-with FALLBACK_DENSE_POINTS per interval from the start.
+A round whose warm start fails is solved from the guess; a mesh whose exchange still
+fails is solved again with FALLBACK_DENSE_POINTS per interval from the start.
 
 Without a pinned mesh (:func:`solve`), the first mesh comes from the problem (one element
 per ~1.6 s of the guess's duration, degree 5) and each next one splits the third of the
 elements whose dynamics residual between the nodes is largest, solved warm from the last
-plan (joints moving first, then held), until t_f moves by at most
+plan (joints moving first, then held; afresh from the guess when those fail; a first
+mesh that fails is tried once with 1.5x its elements), until t_f moves by at most
 ``tolerances.tf_change`` between two meshes (the refinement history goes in the plan's
 ``solver.refinement``).
 

@@ -111,3 +111,20 @@ def test_a_peak_at_an_element_end_gets_its_row_at_the_end_node_itself():
     assert blocks["a <= amax at element ends (round 1)"] == 1
     assert not any("element ends" in label and ("box" in label or "obstacle" in label)
                    for label in blocks)
+
+
+def test_a_first_mesh_that_does_not_converge_is_tried_once_with_more_elements():
+    # the self-refinement's retry (planner.solve.solve): IPOPT held to 5 iterations, so
+    # that every mesh fails; the first is followed by one with 1.5x its elements, from
+    # the guess, and then the failure is reported (exit 3), not a third mesh
+    from planner.solve import SolveError
+
+    lines: list[str] = []
+    with pytest.raises(SolveError):
+        solve(point_mass_problem(), Method(max_iterations=5), progress=lines.append)
+    meshes = [line for line in lines if line.startswith("mesh ")]
+    first = initial_mesh(point_mass_problem())
+    assert meshes[0].startswith(f"mesh 1: {first.describe()}")
+    retry = f"{-(-3 * first.segments // 2)} x {first.degree}"
+    assert any(f"the first mesh did not converge: {retry}" in line for line in lines)
+    assert len(meshes) == 2 and meshes[1].startswith(f"mesh 2: {retry}")
