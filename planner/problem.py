@@ -535,14 +535,15 @@ def hover_to_hover(model: VehicleModel, start_ned_m: tuple[float, float, float],
                    **kwargs: Any) -> Problem:
     """Rest to rest between two hover trims (states and controls pinned), heading ``yaw_rad``.
 
-    Table 3 (the model's ``default_bounds``) applies unless ``state_bounds`` or
-    ``control_bounds`` are given.
+    Table 3 (the model's ``default_bounds``) applies unless ``state_bounds``,
+    ``control_bounds`` or ``control_rate_bounds`` are given.
     """
     t0 = model.hover_trim(start_ned_m, yaw_rad)
     t1 = model.hover_trim(goal_ned_m, yaw_rad)
     defaults = model.default_bounds()
     kwargs.setdefault("state_bounds", dict(defaults.state))
     kwargs.setdefault("control_bounds", dict(defaults.control))
+    kwargs.setdefault("control_rate_bounds", dict(defaults.control_rate))
     # A model whose controls are not held at trim in a hover (the point mass: its control
     # is the jerk, which a rest-to-rest optimum switches at t = 0) says so.
     pin = getattr(model, "pin_trim_controls", True)

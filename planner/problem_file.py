@@ -13,6 +13,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any, cast
 
+from planner.models import MODEL_NAMES, model_named
 from planner.problem import (
     Box,
     Interval,
@@ -54,15 +55,10 @@ TOLERANCE_KEYS = {"dense_tolerance": "dense_excess", "rk_tolerance_m": "rk_m",
 
 
 def _model(name: Any) -> Any:
-    if name == "helion":
-        from planner.models.helion import HelionModel
-
-        return HelionModel()
-    if name == "point-mass":
-        from planner.models.point_mass import PointMassModel
-
-        return PointMassModel()
-    raise PlanningInputError(f"model: expected \"helion\" or \"point-mass\", got {name!r}")
+    if name not in MODEL_NAMES:
+        raise PlanningInputError(f"model: expected one of {', '.join(MODEL_NAMES)}, "
+                                 f"got {name!r}")
+    return model_named(str(name))
 
 
 def _vector(key: str, value: Any, n: int) -> tuple[float, ...]:
@@ -118,6 +114,9 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     state_bounds.update(_intervals("state_bounds", data.get("state_bounds", {})))
     control_bounds = dict(defaults.control)
     control_bounds.update(_intervals("control_bounds", data.get("control_bounds", {})))
+    control_rate_bounds = dict(defaults.control_rate)
+    control_rate_bounds.update(_intervals("control_rate_bounds",
+                                          data.get("control_rate_bounds", {})))
     raw_obstacles = data.get("obstacles", [])
     if not isinstance(raw_obstacles, list):
         raise PlanningInputError("obstacles: expected a list of tables ([[obstacles]])")
@@ -132,8 +131,7 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
         problem = hover_to_hover(
             model, (start[0], start[1], start[2]), (goal[0], goal[1], goal[2]), yaw,
             state_bounds=state_bounds, control_bounds=control_bounds,
-            control_rate_bounds=_intervals("control_rate_bounds",
-                                           data.get("control_rate_bounds", {})),
+            control_rate_bounds=control_rate_bounds,
             speed_max_m_s=_number("speed_max_m_s", data.get("speed_max_m_s")),
             accel_max_m_s2=_number("accel_max_m_s2", data.get("accel_max_m_s2")),
             jerk_max_m_s3=_number("jerk_max_m_s3", data.get("jerk_max_m_s3")),

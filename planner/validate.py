@@ -46,15 +46,9 @@ POINTS_PER_INTERVAL = 20
 
 def model_for(name: str) -> Any:
     """The vehicle model a plan names, or None when mintraj has no such model."""
-    if name == "helion":
-        from planner.models.helion import HelionModel
+    from planner.models import MODEL_NAMES, model_named
 
-        return HelionModel()
-    if name == "point-mass":
-        from planner.models.point_mass import PointMassModel
-
-        return PointMassModel()
-    return None
+    return model_named(name) if name in MODEL_NAMES else None
 
 
 def rk_deviation(plan: Plan, model: Any, rtol: float = 1e-10,

@@ -12,7 +12,7 @@ Frames: positions NED (m), body frame x forward, y right, z down; wind is NED (m
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -36,6 +36,7 @@ class Bounds:
 
     state: dict[str, tuple[float, float]]
     control: dict[str, tuple[float, float]]
+    control_rate: dict[str, tuple[float, float]] = field(default_factory=dict)  # per second
 
 
 @runtime_checkable

@@ -106,8 +106,17 @@ class QuadrotorModel:
         return Trim(state=state, control=control, residual=residual)
 
     def default_bounds(self) -> Bounds:
-        tilt = self.params.tilt_max_rad
-        f_max = self.params.rotor_thrust_max_n
+        """What a plan may ask: tilt, rotor thrust commands and body rates inside the
+        planning limits of quadrotor_params (the tracker flies the margin); the rotor
+        commands' rates bounded."""
+        p = self.params
+        tilt = p.plan_tilt_max_rad
+        f_max = p.rotor_thrust_max_n
+        lo, hi = p.plan_command_range
+        rates = dict(zip(("p", "q", "r"), p.plan_body_rate_max_rad_s, strict=True))
         state = {"phi": (-tilt, tilt), "theta": (-tilt, tilt),
-                 **{f"f{i}": (0.0, f_max) for i in range(1, 5)}}
-        return Bounds(state=state, control={n: (0.0, 1.0) for n in CONTROL_NAMES})
+                 **{f"f{i}": (0.0, f_max) for i in range(1, 5)},
+                 **{name: (-limit, limit) for name, limit in rates.items()}}
+        rate = p.plan_command_rate_max_1_s
+        return Bounds(state=state, control={n: (lo, hi) for n in CONTROL_NAMES},
+                      control_rate={n: (-rate, rate) for n in CONTROL_NAMES})

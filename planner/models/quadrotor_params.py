@@ -32,6 +32,18 @@ class QuadrotorParams:
     attitude_zeta: float = 0.8           # ESTIMATE
     yaw_rate_gain_1_s: float = 6.0       # ESTIMATE: yaw-rate loop bandwidth
     tilt_max_rad: float = math.radians(35.0)  # ESTIMATE: Naza-like tilt limit
+    # --- what a plan may ask of it (the tracker keeps the rest for gusts and errors) ----
+    plan_tilt_max_rad: float = math.radians(25.0)  # ESTIMATE: 10 deg under the loop's limit
+    plan_command_range: tuple[float, float] = (0.05, 0.85)  # ESTIMATE: ESC idle floor, and
+    #                                       15 % of each rotor's thrust left to the tracker
+    # ESTIMATE: body-rate limits (roll, pitch, yaw); PX4's MC_ROLLRATE_MAX default is
+    # 220 deg/s (3.8 rad/s), a 2.7 kg camera platform flies well inside it
+    plan_body_rate_max_rad_s: tuple[float, float, float] = (2.5, 2.5, 1.5)
+    # A rotor command may sweep its range in no less than 0.4 s: the motors lag it by
+    # motor_time_constant_s, and a plan whose commands step leaves the thrusts' transients between
+    # the nodes, where the exact model then flies off the path (gates-4 on 10 x 5: RK
+    # 4.6 m without it, 1.1 m with it; 2026-12-25)
+    plan_command_rate_max_1_s: float = 2.0
 
     @property
     def rotor_thrust_max_n(self) -> float:
