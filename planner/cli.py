@@ -22,7 +22,9 @@ class PlannerCliError(Exception):
 def register(sub: Any) -> None:
     plan = sub.add_parser("plan", help="solve a minimum-time problem and write a plan file")
     src = plan.add_mutually_exclusive_group(required=True)
-    src.add_argument("--example", help="a named example: paper-1, paper-2")
+    from planner.examples import EXAMPLES
+
+    src.add_argument("--example", help=f"a named example: {', '.join(EXAMPLES)}")
     src.add_argument("--problem", help="a problem file (TOML or JSON, see README)")
     plan.add_argument("--nodes", type=int,
                       help="pin the mesh to a node budget N (the seed's polynomial order): "

@@ -11,8 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from planner.models.helion import HelionModel
-from planner.problem import Mesh, PlanningInputError, Problem, hover_to_hover
+from planner.models import model_named
+from planner.problem import Mesh, PlanningInputError, Problem, Waypoint, hover_to_hover
 
 ALTITUDE_M = 10.0
 # HeLion's rigid-body states other than the velocities (whose derivative is always
@@ -27,14 +27,14 @@ class Example:
     build: Callable[[], Problem]
     mesh: Mesh               # the mesh tests and campaigns pin; `mintraj plan --example`
     #                          picks its own and refines it (planner/solve.py)
-    paper_nodes: int         # the seed's polynomial order N
+    paper_nodes: int | None  # the seed's polynomial order N (None: not a seed example)
     method: dict[str, Any] = field(default_factory=dict)  # Method overrides
 
 
 def paper_1() -> Problem:
     """Seed example 1: 70 m hover to hover, Table 3 bounds only (seed: N = 80)."""
-    return hover_to_hover(HelionModel(), (0.0, 0.0, -ALTITUDE_M), (70.0, 0.0, -ALTITUDE_M),
-                          name="paper-1",
+    return hover_to_hover(model_named("helion"), (0.0, 0.0, -ALTITUDE_M),
+                          (70.0, 0.0, -ALTITUDE_M), name="paper-1",
                           description="seed example 1: 70 m north, hover to hover, Table 3 "
                                       "bounds only")
 
@@ -42,7 +42,7 @@ def paper_1() -> Problem:
 def paper_2() -> Problem:
     """Seed example 2: 50 m, plus control-rate, |V|, |a| and |J| limits (seed: N = 60)."""
     return hover_to_hover(
-        HelionModel(), (0.0, 0.0, -ALTITUDE_M), (50.0, 0.0, -ALTITUDE_M),
+        model_named("helion"), (0.0, 0.0, -ALTITUDE_M), (50.0, 0.0, -ALTITUDE_M),
         # seed, example 2; "0.12 <= d(lat)/dt <= 0.12" read as +-0.12 (DESIGN.md errata)
         control_rate_bounds={"delta_col": (-0.1, 0.1), "delta_lat": (-0.12, 0.12),
                              "delta_lon": (-0.12, 0.12), "delta_ped": (-0.12, 0.12)},
@@ -50,6 +50,27 @@ def paper_2() -> Problem:
         name="paper-2",
         description="seed example 2: 50 m north, hover to hover, Table 3 bounds, control "
                     "rates, |V| <= 3.8 m/s, |a| <= 0.8 m/s^2, |J| <= 0.85 m/s^3")
+
+
+GATES_4_SIDE_M = 12.0
+GATES_4_ALTITUDE_M = 5.0
+
+
+def gates_4() -> Problem:
+    """Four gates (radius 1 m, each crossed along its normal) at the middles of a 12 m
+    square's sides, flown anticlockwise seen from above by the flight-test quadrotor
+    from a hover at the square's south-west corner back to a hover there."""
+    h, d = GATES_4_SIDE_M / 2.0, -GATES_4_ALTITUDE_M
+    corner = (0.0, -h, d)
+    gates = (((h, -h, d), (1.0, 0.0, 0.0)),        # west side, flying north
+             ((2 * h, 0.0, d), (0.0, 1.0, 0.0)),   # north side, flying east
+             ((h, h, d), (-1.0, 0.0, 0.0)),        # east side, flying south
+             ((0.0, 0.0, d), (0.0, -1.0, 0.0)))    # south side, flying west
+    return hover_to_hover(
+        model_named("quadrotor"), corner, corner,
+        waypoints=tuple(Waypoint(p, "gate", radius_m=1.0, normal_ned=n) for p, n in gates),
+        name="gates-4",
+        description="quadrotor: four gates of radius 1 m on a 12 m square, hover to hover")
 
 
 EXAMPLES: dict[str, Example] = {
@@ -71,6 +92,10 @@ EXAMPLES: dict[str, Example] = {
     # converge with it
     "paper-2": Example("paper-2", "50 m north, rate/speed/accel/jerk limits", paper_2,
                        Mesh(12, 5), 60, {"kink_weight": 1e-3}),
+    # 10 x 5 flew 1.1 m off its path open loop (RK) and was 4 % optimistic; 20 x 5 held
+    # 0.7 cm (2026-12-25)
+    "gates-4": Example("gates-4", "quadrotor, four gates on a 12 m square", gates_4,
+                       Mesh(20, 5, legs=(4, 4, 4, 4, 4)), None),
 }
 
 
