@@ -75,6 +75,21 @@ ATTEMPT_ITERATIONS = 400
 # point until IPOPT diverged (J 1e4 % over on a 32 m climb), which 3 from the start
 # solved in 10 s (2026-12-22).
 FALLBACK_DENSE_POINTS = 3
+# A finer mesh's first solve whose t_f is this much above the last mesh's found another,
+# worse local optimum, not a refinement: the next attempt is tried. Splitting elements
+# keeps (nearly) every coarse polynomial, so t_f rises only where the coarse mesh flew
+# between its nodes what the dynamics do not allow (the quadrotor's gates-4: +4 % from
+# 10 x 5 to 20 x 5). paper-2's 22 x 5 from the guess stopped at 44.5 s after 18.88 s
+# on 16 x 5, and the refinement spent two more meshes climbing back (2026-12-25).
+WORSE_THAN_LAST = 0.10
+# A failed warm round's restart from the guess may take this many times the warm round's
+# seconds per iteration, over ATTEMPT_ITERATIONS, at least FROM_GUESS_MIN_S (IPOPT's
+# max_wall_time, checked once per iteration). From the guess, the check-point rows make
+# the Jacobian nearly rank-deficient: a quadrotor hop's 8 x 5 (+135 check points) ran
+# with Hessian regularisation 1e7-1e8 and MUMPS re-allocating, 1-10 s per iteration
+# against 0.03 s warm; paper-2's 22 x 5 (+36) took 231 s for one iteration (2026-12-25).
+FROM_GUESS_PACE = 2.0
+FROM_GUESS_MIN_S = 10.0
 
 
 def initial_mesh(problem: Problem) -> Mesh:
@@ -132,6 +147,12 @@ def solve(problem: Problem, method: Method | None = None,
             except SolveError as err2:
                 history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                                 "failed": f"{err}; from the guess too: {err2}"})
+                break
+            if worse_than(plan.tf_s, best):
+                history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
+                                "failed": f"{err}; from the guess: t_f {plan.tf_s:.4f} s, "
+                                          f"another local optimum than the last mesh's "
+                                          f"{best.tf_s:.4f} s"})
                 break
             fresh_after = str(err)
         history.append(_mesh_record(plan))
@@ -290,9 +311,12 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
             # 10 x 5 (+65 check points) every warm start (multipliers at mu 1e-6, 1e-4,
             # 1e-3, monotone; the point alone from mu 1e-2) ran 600 iterations without
             # converging, this took 316 to a t_f 0.4 % below the warm one (2026-12-22)
+            pace_s = report.get("solve_s", 0.0) / max(1, report.get("iterations", 1))
+            budget_s = max(FROM_GUESS_MIN_S, FROM_GUESS_PACE * pace_s * ATTEMPT_ITERATIONS)
             sol2, report = run_stage(f"{name}, from the guess", tr2, tr2.nlp, plugin,
-                                     _capped(opts, plugin, ATTEMPT_ITERATIONS), lbg, ubg,
-                                     progress, tr2.w0)
+                                     _budgeted(_capped(opts, plugin, ATTEMPT_ITERATIONS),
+                                               plugin, budget_s),
+                                     lbg, ubg, progress, tr2.w0)
             stages.append(report)
             if not report["success"]:
                 failed = True
@@ -303,8 +327,17 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
         if progress is not None:
             progress(f"  the exchange failed: {method.mesh.describe()} again with "
                      f"{FALLBACK_DENSE_POINTS} check points per interval from the start")
+        # each of its stages held to the pace of this mesh's first solve, as the restart
+        # from the guess is: on the quadrotor hop's 8 x 5 its first attempt ran 10-20 s
+        # per iteration against 0.015 s (2026-12-25)
+        first = stages[0]
+        pace_s = first.get("solve_s", 0.0) / max(1, first.get("iterations", 1))
+        budget_s = max(FROM_GUESS_MIN_S, FROM_GUESS_PACE * pace_s * ATTEMPT_ITERATIONS)
+        if method.max_wall_time_s:
+            budget_s = min(budget_s, method.max_wall_time_s)
         try:
-            again = solve_on_mesh(problem, replace(method, dense_points=FALLBACK_DENSE_POINTS),
+            again = solve_on_mesh(problem, replace(method, dense_points=FALLBACK_DENSE_POINTS,
+                                                   max_wall_time_s=budget_s),
                                   progress, warm, fractions, cap_attempts)
         except SolveError:
             again = None  # keep the last certified plan; its verdict says what it exceeds
@@ -326,12 +359,25 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     return plan.replace(solver=solver)
 
 
+def worse_than(tf_s: float, last: Plan) -> bool:
+    """Whether a finer mesh's ``tf_s`` is another, worse local optimum than ``last``'s."""
+    return tf_s > last.tf_s * (1.0 + WORSE_THAN_LAST)
+
+
 def _capped(opts: dict[str, Any], plugin: str, iterations: int) -> dict[str, Any]:
     """``opts`` with IPOPT's iteration limit lowered to ``iterations`` (never raised)."""
     if plugin != "ipopt":
         return opts
     return {**opts, "ipopt.max_iter": min(int(opts.get("ipopt.max_iter", iterations)),
                                           iterations)}
+
+
+def _budgeted(opts: dict[str, Any], plugin: str, seconds: float) -> dict[str, Any]:
+    """``opts`` with IPOPT's wall-time limit lowered to ``seconds`` (never raised)."""
+    if plugin != "ipopt":
+        return opts
+    limit = opts.get("ipopt.max_wall_time")
+    return {**opts, "ipopt.max_wall_time": min(float(limit), seconds) if limit else seconds}
 
 
 def _fractions(problem: Problem, method: Method) -> FloatArray | None:
@@ -378,7 +424,15 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
         attempts.append(("joints held", False, tr.w0, opts))
     for name, moving, x0, o in attempts:
         sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, moving, x0)
-        if stages[-1]["success"]:
+        report = stages[-1]
+        if report["success"] and warm is not None and worse_than(report["tf_s"], warm):
+            report["success"] = False
+            report["rejected"] = (f"t_f {report['tf_s']:.4f} s more than "
+                                  f"{100 * WORSE_THAN_LAST:g} % above the last mesh's "
+                                  f"{warm.tf_s:.4f} s: another local optimum")
+            if progress is not None:
+                progress(f"  rejected: {report['rejected']}")
+        if report["success"]:
             return sol, moving
     raise not_converged(method, f"on {problem.name}, mesh {tr.method.mesh.describe()}"
                         if tr.method.mesh else f"on {problem.name}", stages)
