@@ -128,3 +128,21 @@ def test_a_first_mesh_that_does_not_converge_is_tried_once_with_more_elements():
     retry = f"{-(-3 * first.segments // 2)} x {first.degree}"
     assert any(f"the first mesh did not converge: {retry}" in line for line in lines)
     assert len(meshes) == 2 and meshes[1].startswith(f"mesh 2: {retry}")
+
+
+def test_a_finer_mesh_far_above_the_last_t_f_is_rejected_and_the_best_plan_kept(monkeypatch):
+    # WORSE_THAN_LAST set below zero makes every finer mesh's solve "another local
+    # optimum": each first-solve attempt is rejected, so is the fresh solve from the
+    # guess, and the refinement ends with the first mesh's plan, saying why
+    import planner.solve as solve_module
+
+    monkeypatch.setattr(solve_module, "WORSE_THAN_LAST", -0.5)
+    lines: list[str] = []
+    plan = solve(point_mass_problem(), Method(), progress=lines.append)
+    ref = plan.solver["refinement"]
+    assert [m["nodes"] for m in ref["meshes"]][0] == plan.node_count
+    assert "another local optimum" in ref["meshes"][-1]["failed"]
+    assert len(ref["meshes"]) == 2 and ref["converged"] is False
+    assert any(line.startswith("  rejected: t_f") for line in lines)
+    verdict = validate_plan(plan)["verdict"]
+    assert not verdict["valid"] and "mesh" in verdict["line"]
