@@ -88,8 +88,11 @@ WORSE_THAN_LAST = 0.10
 # the Jacobian nearly rank-deficient: a quadrotor hop's 8 x 5 (+135 check points) ran
 # with Hessian regularisation 1e7-1e8 and MUMPS re-allocating, 1-10 s per iteration
 # against 0.03 s warm; paper-2's 22 x 5 (+36) took 231 s for one iteration (2026-12-25).
+# At most FROM_GUESS_MAX_S: the one success from the guess on record took 316 iterations
+# of a point mass (16-41 s); paper-2's 22 x 5 ran 14 iterations in 422 s.
 FROM_GUESS_PACE = 2.0
 FROM_GUESS_MIN_S = 10.0
+FROM_GUESS_MAX_S = 120.0
 
 
 def initial_mesh(problem: Problem) -> Mesh:
@@ -148,7 +151,7 @@ def solve(problem: Problem, method: Method | None = None,
                 history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                                 "failed": f"{err}; from the guess too: {err2}"})
                 break
-            if worse_than(plan.tf_s, best):
+            if worse_than(plan.tf_s, best) and certified(best, method):
                 history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                                 "failed": f"{err}; from the guess: t_f {plan.tf_s:.4f} s, "
                                           f"another local optimum than the last mesh's "
@@ -165,18 +168,28 @@ def solve(problem: Problem, method: Method | None = None,
         if best is not None:
             change = plan.tf_s / best.tf_s - 1.0
             history[-1]["tf_change"] = change
-        best = plan
+        last, best = best, plan
+        if (not math.isnan(change) and abs(change) <= method.tolerances.tf_change
+                and last is not None and _dense_over(plan, method)
+                and not _dense_over(last, method)):
+            # the finer mesh confirms the last mesh's t_f but its exchange failed, so
+            # its plan exceeds a bound between nodes: the last, certified plan stands
+            # (paper-2's 22 x 5: a failed second round left 2.17 %, where 16 x 5 held
+            # 0.49 % at a t_f 0.001 % away; 2026-12-25)
+            history[-1]["kept_previous"] = (f"dense {100 * _dense(plan):.2f} % here; the "
+                                            f"last mesh's plan kept")
+            best = last
         if not math.isnan(change) and abs(change) <= method.tolerances.tf_change:
             # t_f has settled; refine on while the exact model flies off the path (the
             # dense rows hold by the exchange; the RK check is the other tolerance)
-            rk = _rk_deviation_m(plan)
+            rk = _rk_deviation_m(best)
             history[-1]["rk_m"] = rk
-            if rk is None or rk <= method.tolerances.rk_m:
-                break
+            if rk is None or rk <= method.tolerances.rk_m or best is last:
+                break  # (a kept plan's finer mesh was solved already)
             if progress is not None:
                 progress(f"  t_f settled, but the exact model is {100 * rk:.1f} cm off the "
                          f"path (> {100 * method.tolerances.rk_m:g} cm): refining on")
-        mesh, fractions = refined_mesh(problem, plan)
+        mesh, fractions = refined_mesh(problem, best)
         if mesh.node_count > method.max_nodes:
             history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                             "failed": f"over max_nodes {method.max_nodes}"})
@@ -184,6 +197,16 @@ def solve(problem: Problem, method: Method | None = None,
     assert best is not None
     return _with_refinement(best, history, change, False, t0,
                             abs(change) <= method.tolerances.tf_change)
+
+
+def _dense(plan: Plan) -> float:
+    value = plan.solver.get("dense_max_excess")
+    return math.inf if value is None else float(value)
+
+
+def _dense_over(plan: Plan, method: Method) -> bool:
+    """Whether ``plan`` exceeds a bound between its nodes by more than the tolerance."""
+    return not _dense(plan) <= method.tolerances.dense_excess
 
 
 def _rk_deviation_m(plan: Plan) -> float | None:
@@ -312,7 +335,8 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
             # 1e-3, monotone; the point alone from mu 1e-2) ran 600 iterations without
             # converging, this took 316 to a t_f 0.4 % below the warm one (2026-12-22)
             pace_s = report.get("solve_s", 0.0) / max(1, report.get("iterations", 1))
-            budget_s = max(FROM_GUESS_MIN_S, FROM_GUESS_PACE * pace_s * ATTEMPT_ITERATIONS)
+            budget_s = min(FROM_GUESS_MAX_S, max(FROM_GUESS_MIN_S,
+                           FROM_GUESS_PACE * pace_s * ATTEMPT_ITERATIONS))
             sol2, report = run_stage(f"{name}, from the guess", tr2, tr2.nlp, plugin,
                                      _budgeted(_capped(opts, plugin, ATTEMPT_ITERATIONS),
                                                plugin, budget_s),
@@ -332,7 +356,8 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
         # per iteration against 0.015 s (2026-12-25)
         first = stages[0]
         pace_s = first.get("solve_s", 0.0) / max(1, first.get("iterations", 1))
-        budget_s = max(FROM_GUESS_MIN_S, FROM_GUESS_PACE * pace_s * ATTEMPT_ITERATIONS)
+        budget_s = min(FROM_GUESS_MAX_S, max(FROM_GUESS_MIN_S,
+                           FROM_GUESS_PACE * pace_s * ATTEMPT_ITERATIONS))
         if method.max_wall_time_s:
             budget_s = min(budget_s, method.max_wall_time_s)
         try:
@@ -362,6 +387,17 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
 def worse_than(tf_s: float, last: Plan) -> bool:
     """Whether a finer mesh's ``tf_s`` is another, worse local optimum than ``last``'s."""
     return tf_s > last.tf_s * (1.0 + WORSE_THAN_LAST)
+
+
+def certified(plan: Plan, method: Method) -> bool:
+    """Whether ``plan`` holds its bounds between nodes and the exact model follows it
+    (RK): only then is a finer mesh far above its t_f another optimum, not the coarse
+    mesh's optimism (a pointed quadrotor hop: 6 x 5 at 5.006 s flew 14.6 cm off its path
+    open loop, and 8 x 5's 5.531 s was rejected against it; 2026-12-25)."""
+    if _dense_over(plan, method):
+        return False
+    rk = _rk_deviation_m(plan)
+    return rk is None or rk <= method.tolerances.rk_m
 
 
 def _capped(opts: dict[str, Any], plugin: str, iterations: int) -> dict[str, Any]:
@@ -425,7 +461,8 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
     for name, moving, x0, o in attempts:
         sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, moving, x0)
         report = stages[-1]
-        if report["success"] and warm is not None and worse_than(report["tf_s"], warm):
+        if (report["success"] and warm is not None and worse_than(report["tf_s"], warm)
+                and certified(warm, method)):
             report["success"] = False
             report["rejected"] = (f"t_f {report['tf_s']:.4f} s more than "
                                   f"{100 * WORSE_THAN_LAST:g} % above the last mesh's "

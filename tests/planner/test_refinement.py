@@ -140,7 +140,7 @@ def test_a_finer_mesh_far_above_the_last_t_f_is_rejected_and_the_best_plan_kept(
     lines: list[str] = []
     plan = solve(point_mass_problem(), Method(), progress=lines.append)
     ref = plan.solver["refinement"]
-    assert [m["nodes"] for m in ref["meshes"]][0] == plan.node_count
+    assert ref["meshes"][0]["nodes"] == plan.node_count
     assert "another local optimum" in ref["meshes"][-1]["failed"]
     assert len(ref["meshes"]) == 2 and ref["converged"] is False
     assert any(line.startswith("  rejected: t_f") for line in lines)
