@@ -58,7 +58,7 @@ GATES_4_ALTITUDE_M = 5.0
 
 def gates_4() -> Problem:
     """Four gates (radius 1 m, each crossed along its normal) at the middles of a 12 m
-    square's sides, flown anticlockwise seen from above by the flight-test quadrotor
+    square's sides, flown clockwise seen from above by the flight-test quadrotor
     from a hover at the square's south-west corner back to a hover there."""
     h, d = GATES_4_SIDE_M / 2.0, -GATES_4_ALTITUDE_M
     corner = (0.0, -h, d)

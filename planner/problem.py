@@ -20,6 +20,7 @@ from typing import Any, Literal
 import numpy as np
 
 from planner.models.base import FloatArray, VehicleModel, velocity_names
+from planner.pointing import POINTING_MIN_RANGE_M, end_yaws_rad
 from planner.verdict import Tolerances
 
 Interval = tuple[float, float]
@@ -419,6 +420,7 @@ class Problem:
     Bounds are (lower, upper) per name, +-inf for one-sided; a missing name is free.
     ``control_rate_bounds`` in units per second. The kinematic limits (None = none):
     ``speed_max_m_s`` on |V|, ``accel_max_m_s2`` on |a|, ``jerk_max_m_s3`` on |J|.
+    ``point_at_ned_m``: the nose held on that point all the way (planner.pointing).
     """
 
     model: VehicleModel
@@ -437,6 +439,7 @@ class Problem:
     wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     tf_max_s: float = 3600.0
     clearance_m: float = 1.0           # obstacle margin where an obstacle gives none
+    point_at_ned_m: tuple[float, float, float] | None = None
     name: str = "problem"
     description: str = ""
 
@@ -524,6 +527,8 @@ class Problem:
             **({"waypoints": [wp.to_dict() for wp in self.waypoints]}
                if self.waypoints else {}),
             "clearance_m": self.clearance_m,
+            **({"point_at_ned_m": [float(v) for v in self.point_at_ned_m]}
+               if self.point_at_ned_m is not None else {}),
             "tf_max_s": self.tf_max_s,
             "wind_ned_m_s": list(self.wind_ned_m_s),
             "kinematic_bound_s": self.kinematic_bound_s(),
@@ -533,13 +538,26 @@ class Problem:
 def hover_to_hover(model: VehicleModel, start_ned_m: tuple[float, float, float],
                    goal_ned_m: tuple[float, float, float], yaw_rad: float = 0.0,
                    **kwargs: Any) -> Problem:
-    """Rest to rest between two hover trims (states and controls pinned), heading ``yaw_rad``.
+    """Rest to rest between two hover trims (states and controls pinned), heading
+    ``yaw_rad`` at the start and ``goal_yaw_rad`` (default: the same) at the goal; with
+    ``point_at_ned_m``, both the headings that point at it (planner.pointing).
 
     Table 3 (the model's ``default_bounds``) applies unless ``state_bounds``,
     ``control_bounds`` or ``control_rate_bounds`` are given.
     """
+    goal_yaw = kwargs.pop("goal_yaw_rad", None)
+    goal_yaw = yaw_rad if goal_yaw is None else float(goal_yaw)
+    if goal_yaw != yaw_rad and not steers_heading(model):
+        raise PlanningInputError(f"goal_yaw_rad: model {model.name} cannot turn; expected "
+                                 f"the start's heading {yaw_rad:g} rad or a model that can")
+    target = kwargs.get("point_at_ned_m")
+    if target is not None:
+        corners = [start_ned_m, *(w.position_ned_m for w in kwargs.get("waypoints", ())),
+                   goal_ned_m]
+        check_pointing(model, corners, target)
+        yaw_rad, goal_yaw = end_yaws_rad(corners, target)
     t0 = model.hover_trim(start_ned_m, yaw_rad)
-    t1 = model.hover_trim(goal_ned_m, yaw_rad)
+    t1 = model.hover_trim(goal_ned_m, goal_yaw)
     defaults = model.default_bounds()
     kwargs.setdefault("state_bounds", dict(defaults.state))
     kwargs.setdefault("control_bounds", dict(defaults.control))
@@ -550,6 +568,28 @@ def hover_to_hover(model: VehicleModel, start_ned_m: tuple[float, float, float],
     return Problem(model=model, start_state=t0.state, goal_state=t1.state,
                    start_control=t0.control if pin else None,
                    goal_control=t1.control if pin else None, **kwargs)
+
+
+def steers_heading(model: VehicleModel) -> bool:
+    """Whether the model's heading psi can change (the point mass carries it, constant)."""
+    return "psi" in model.state_names and bool(getattr(model, "steers_heading", True))
+
+
+def check_pointing(model: VehicleModel, corners: list[Any], target: Any) -> None:
+    """Raise PlanningInputError where ``point_at_ned_m`` cannot be planned."""
+    if not steers_heading(model):
+        raise PlanningInputError(f"point_at_ned_m: model {model.name} has no heading (psi) "
+                                 f"to point; expected helion or quadrotor")
+    t = np.asarray(target, dtype=float)
+    if t.shape != (3,) or not np.all(np.isfinite(t)):
+        raise PlanningInputError("point_at_ned_m: expected [north, east, down] (m)")
+    for i, c in enumerate(corners):
+        if math.hypot(c[0] - t[0], c[1] - t[1]) < POINTING_MIN_RANGE_M:
+            what = ("start" if i == 0 else "goal" if i == len(corners) - 1
+                    else f"waypoints[{i - 1}]")
+            raise PlanningInputError(
+                f"point_at_ned_m {t.tolist()}: the {what} is within {POINTING_MIN_RANGE_M:g} m "
+                f"of it horizontally, where its bearing is undefined; move one of them")
 
 
 def _check_interval(what: str, name: str, iv: Any) -> Interval:

@@ -32,7 +32,7 @@ from planner.problem import (
 TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_rad",
             "speed_max_m_s", "accel_max_m_s2", "jerk_max_m_s3", "state_bounds",
             "control_bounds", "control_rate_bounds", "obstacles", "wind_ned_m_s", "method",
-            "clearance_m", "tf_max_s", "waypoints"}
+            "clearance_m", "tf_max_s", "waypoints", "goal_yaw_rad", "point_at_ned_m"}
 # the keys of each waypoint kind
 WAYPOINT_KIND_KEYS = {
     "pass": {"kind", "position_ned_m"},
@@ -127,6 +127,15 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
     waypoints = tuple(_waypoint(i, wp) for i, wp in enumerate(raw_waypoints))
     wind = _vector("wind_ned_m_s", data.get("wind_ned_m_s", [0.0, 0.0, 0.0]), 3)
     yaw = _number("yaw_rad", data.get("yaw_rad", 0.0)) or 0.0
+    heading: dict[str, Any] = {}
+    if "goal_yaw_rad" in data:
+        heading["goal_yaw_rad"] = _number("goal_yaw_rad", data["goal_yaw_rad"])
+    if "point_at_ned_m" in data:
+        if "yaw_rad" in data or "goal_yaw_rad" in data:
+            raise PlanningInputError("point_at_ned_m sets both headings; drop yaw_rad and "
+                                     "goal_yaw_rad")
+        target = _vector("point_at_ned_m", data["point_at_ned_m"], 3)
+        heading["point_at_ned_m"] = (target[0], target[1], target[2])
     try:
         problem = hover_to_hover(
             model, (start[0], start[1], start[2]), (goal[0], goal[1], goal[2]), yaw,
@@ -137,7 +146,7 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
             jerk_max_m_s3=_number("jerk_max_m_s3", data.get("jerk_max_m_s3")),
             obstacles=tuple(obstacles), waypoints=waypoints,
             wind_ned_m_s=(wind[0], wind[1], wind[2]),
-            **_optional_numbers(data, ("clearance_m", "tf_max_s")),
+            **_optional_numbers(data, ("clearance_m", "tf_max_s")), **heading,
             name=str(data.get("name", "problem")),
             description=str(data.get("description", "")))
     except RuntimeError as err:  # a trim that does not converge

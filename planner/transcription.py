@@ -48,7 +48,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from planner import kinematics, lgl, roadmap
+from planner import kinematics, lgl, pointing, roadmap
 from planner.kinematic_guess import (
     WaypointProfile,
     leg_counts,
@@ -282,13 +282,23 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
     route = roadmap.route(problem)
     pos, vel_ned, acc_ned, jerk_ned = roadmap.motion_along(route, s, v, a, j)
     X[0:3] = pos
-    psi = float(problem.start_state[names.index("psi")]) if "psi" in names else 0.0
-    c, sn = math.cos(psi), math.sin(psi)
-    yaw_t = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])  # NED -> heading frame
-    acc_h = yaw_t @ acc_ned
-    jerk_h = yaw_t @ jerk_ned
+    if "psi" in names and problem.point_at_ned_m is not None:
+        # the heading of the guess: the bearing to the target from each node, unwrapped
+        target = problem.point_at_ned_m
+        bearings = np.unwrap(np.arctan2(target[1] - pos[1], target[0] - pos[0]))
+        start_psi = float(problem.start_state[names.index("psi")])
+        X[names.index("psi")] = bearings + 2 * np.pi * round((start_psi - bearings[0])
+                                                              / (2 * np.pi))
+    psi = X[names.index("psi")] if "psi" in names else np.zeros(nn)
+
+    def yaw_t(v: FloatArray) -> FloatArray:  # NED -> each node's heading frame
+        c, sn = np.cos(psi), np.sin(psi)
+        return np.vstack([c * v[0] + sn * v[1], -sn * v[0] + c * v[1], v[2]])
+
+    acc_h = yaw_t(acc_ned)
+    jerk_h = yaw_t(jerk_ned)
     vn = problem.velocity_names
-    vel_b = yaw_t @ vel_ned if vn == ("u", "v", "w") else vel_ned
+    vel_b = yaw_t(vel_ned) if vn == ("u", "v", "w") else vel_ned
     for i, name in enumerate(vn):
         X[names.index(name)] = vel_b[i]
     for i, name in enumerate(("ax", "ay", "az")):
@@ -351,11 +361,15 @@ def pin_waypoints(problem: Problem, mm: MeshMatrices, joints: Sequence[int],
     names = problem.model.state_names
     pos = [names.index(n) for n in ("px", "py", "pz")]
     yaw = float(problem.start_state[names.index("psi")]) if "psi" in names else 0.0
+    corners = [tuple(problem.start_state[0:3])]
     for wp, e in zip(problem.waypoints, joints, strict=True):
         node = int(mm.element_nodes[e][0])
+        corners.append(wp.position_ned_m)
         if wp.kind == "pass":
             lbx[pos, node] = ubx[pos, node] = np.asarray(wp.position_ned_m) / sx[pos]
         elif wp.kind == "stop":
+            if problem.point_at_ned_m is not None:  # the stop's hover faces the target
+                yaw = pointing.end_yaws_rad(corners, problem.point_at_ned_m)[1]
             trim = problem.model.hover_trim(wp.position_ned_m, yaw)
             lbx[:, node] = ubx[:, node] = trim.state / sx
             if problem.start_control is not None:
@@ -754,6 +768,14 @@ class Transcription:
                            pm.dense_fraction, where,
                            (Ai.T @ E.T, Ji.T @ ca.DM(pm.dense_elem_rows).T))
             obstacle_rows(X[0:3, :] @ E.T, where)
+            if problem.point_at_ned_m is not None:
+                # the heading within the band of the line of sight (planner.pointing)
+                cross, dot, range2 = pointing.line_of_sight_rows(
+                    X[0, :] @ E.T, X[1, :] @ E.T, X[ipsi, :] @ E.T, problem.point_at_ned_m)
+                band = math.sin(pointing.POINTING_BAND_RAD) ** 2
+                add((cross ** 2 - band * range2) / los_sc ** 2, -inf, 0.0,
+                    block=f"pointing band {where}")
+                add(dot / los_sc, 0.0, inf, block=f"pointing ahead {where}")
 
         def obstacle_rows(P: Any, where: str, near: Sequence[np.ndarray] | None = None
                           ) -> None:
@@ -799,6 +821,18 @@ class Transcription:
                 for ob in problem.obstacles]
             obstacle_rows(ca.horzcat(X[0:3, :], X[0:3, :] @ ca.DM(grid).T), "on the grid",
                           near)
+        if problem.point_at_ned_m is not None:
+            # the nose on the target at every node but the pinned hovers (trims that
+            # face it already: problem.hover_to_hover, pin_waypoints)
+            ipsi = model.state_names.index("psi")
+            los_sc = max(1.0, problem.distance_m)
+            pinned = {0, nn - 1} | {n for n, wp in zip(wp_nodes, problem.waypoints,
+                                                       strict=True) if wp.kind == "stop"}
+            free = [n for n in range(nn) if n not in pinned]
+            cross, dot, _ = pointing.line_of_sight_rows(X[0, free], X[1, free], X[ipsi, free],
+                                                        problem.point_at_ned_m)
+            add(cross / los_sc, 0.0, 0.0, block="pointing at nodes")
+            add(dot / los_sc, 0.0, inf, block="pointing ahead at nodes")
         between(mm, "between nodes")
 
         # ---- waypoints (pins in pin_waypoints): a gate's disc or ball and crossing

@@ -425,6 +425,20 @@ def waypoint_misses(plan: Plan) -> list[dict[str, Any]]:
     return out
 
 
+def pointing_check(plan: Plan) -> dict[str, Any]:
+    """The worst angle between the heading and the line of sight to the problem's
+    ``point_at_ned_m`` on the dense grid, and when."""
+    from planner.pointing import pointing_errors_rad
+
+    target = [float(v) for v in plan.problem["point_at_ned_m"]]
+    t = dense_times(plan)
+    err = pointing_errors_rad(plan.states_at(t, ("px", "py")),
+                              plan.states_at(t, ("psi",))[:, 0], target)
+    k = int(np.argmax(err))
+    return {"point_at_ned_m": target, "max_error_rad": float(err[k]),
+            "max_error_t_s": float(t[k])}
+
+
 def validate_plan(plan: Plan, model: Any = None,
                   points_per_interval: int = POINTS_PER_INTERVAL) -> dict[str, Any]:
     """The checks; the dict a plan file's ``"validation"`` holds."""
@@ -444,6 +458,8 @@ def validate_plan(plan: Plan, model: Any = None,
     result["clearances"] = clearances(plan)
     if plan.problem.get("waypoints"):
         result["waypoints"] = waypoint_misses(plan)
+    if plan.problem.get("point_at_ned_m") is not None:
+        result["pointing"] = pointing_check(plan)
     result["dense_points_per_interval"] = points_per_interval
     if model is not None:
         result["model_kinematics"] = model_kinematics(plan, model, points_per_interval)

@@ -10,6 +10,8 @@ A plan is valid when every criterion holds:
 * ``waypoints``: every pass-through and stop reached within ``waypoint_m`` (1 cm),
   every gate within its radius (and, with a normal, within ``waypoint_m`` of its plane,
   crossed along the normal);
+* ``pointing``: with a point of interest, the heading within ``pointing_rad`` (2 deg) of
+  the line of sight to it everywhere on the dense grid;
 * ``mesh``: when the planner refined its mesh, t_f moved by at most ``tf_change``
   (0.05 %) between the last two meshes; NaN (no finer mesh solved) fails (a pinned mesh
   is not judged here).
@@ -38,11 +40,12 @@ class Tolerances:
     clearance_slack_m: float = 0.005  # an obstacle margin may be missed by this much
     tf_change: float = 5e-4          # relative change of t_f between the last two meshes
     waypoint_m: float = 0.01         # a pass-through or stop may be missed by this much
+    pointing_rad: float = math.radians(2.0)  # heading off the line of sight to the target
 
     def to_dict(self) -> dict[str, float]:
         return {"dense_excess": self.dense_excess, "rk_m": self.rk_m,
                 "clearance_slack_m": self.clearance_slack_m, "tf_change": self.tf_change,
-                "waypoint_m": self.waypoint_m}
+                "waypoint_m": self.waypoint_m, "pointing_rad": self.pointing_rad}
 
 
 @dataclass(frozen=True)
@@ -127,6 +130,18 @@ def judge(validation: Mapping[str, Any], tolerances: Tolerances | None = None,
                          f"{first['kind']}, {100 * float(first['miss_m']):.1f} cm off)")
         else:
             parts.append(f"waypoints ok ({len(validation['waypoints'])})")
+
+    pointing = validation.get("pointing")
+    if pointing is not None:
+        err = float(pointing["max_error_rad"])
+        figures["pointing_max_error_rad"] = err
+        if not err <= tol.pointing_rad:
+            failed.append("pointing")
+            parts.append(f"pointing: {math.degrees(err):.1f} deg off the target at "
+                         f"t = {float(pointing['max_error_t_s']):.2f} s "
+                         f"(> {math.degrees(tol.pointing_rad):g} deg)")
+        else:
+            parts.append(f"pointing {math.degrees(err):.2f} deg")
 
     figures["tf_change"] = tf_change
     if tf_change is not None:

@@ -25,6 +25,7 @@ class PointMassModel:
     control_names: tuple[str, ...] = POINT_MASS_CONTROLS
     velocity_names: tuple[str, str, str] = ("vx", "vy", "vz")
     pin_trim_controls = False  # the jerk is free at the ends of a rest-to-rest motion
+    steers_heading = False     # psi is carried along, constant (planner.pointing)
 
     def f(self, x: Any, u: Any, wind_ned_m_s: Any = None, smoothing: float = 0.0) -> Any:
         """dx/dt; wind does not act on a kinematic point."""
