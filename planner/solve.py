@@ -26,7 +26,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -122,7 +122,7 @@ def solve(problem: Problem, method: Method | None = None,
         fresh_after: str | None = None
         try:
             plan = solve_on_mesh(problem, replace(method, mesh=mesh), progress, best,
-                                 fractions)
+                                 fractions, confirms=_confirms(best, method))
         except SolveError as err:
             if best is None:
                 bigger = Mesh(math.ceil(1.5 * mesh.segments), mesh.degree)
@@ -292,9 +292,12 @@ def element_residuals(problem: Problem, plan: Plan, per_interval: int = 4) -> Fl
 
 def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = None,
                   warm: Plan | None = None, fractions: FloatArray | None = None,
-                  cap_attempts: bool = True) -> Plan:
+                  cap_attempts: bool = True,
+                  confirms: Callable[[float], bool] | None = None) -> Plan:
     """One mesh, with the bound exchange (module doc); ``warm``: the last mesh's plan
-    (the start of its first attempts, :func:`_first_solve`), ``fractions``: the
+    (the start of its first attempts, :func:`_first_solve`); ``confirms(t_f)``: whether
+    a t_f settles the refinement on a certified last plan, which then stands, so a
+    failed exchange round ends the mesh without its restarts; ``fractions``: the
     elements' initial shares of t_f; ``cap_attempts``: a first-solve attempt with a
     fallback behind it stops at ATTEMPT_ITERATIONS (off for a pinned mesh, whose
     moving-joint solves in tests/planner/test_refine.py need more than 400)."""
@@ -329,14 +332,20 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
         sol2, report = run_stage(name, tr2, tr2.nlp, plugin, warm_opts, lbg, ubg, progress,
                                  sol["x"], sol["lam_x"], lam_g)
         stages.append(report)
+        if not report["success"] and confirms is not None and confirms(plan.tf_s):
+            # this mesh's t_f settles the refinement on the last, certified plan, which
+            # stands (solve): its restarts would buy nothing (paper-2's 22 x 5 spent
+            # 9 of 12.5 minutes on them, 2026-12-25)
+            if progress is not None:
+                progress(f"  t_f {plan.tf_s:.4f} s confirms the last mesh's; the "
+                         f"restarts skipped")
+            break
         if not report["success"]:
             # afresh from the guess, IPOPT's own start: on a diagonal point-mass hop's
             # 10 x 5 (+65 check points) every warm start (multipliers at mu 1e-6, 1e-4,
             # 1e-3, monotone; the point alone from mu 1e-2) ran 600 iterations without
             # converging, this took 316 to a t_f 0.4 % below the warm one (2026-12-22)
-            pace_s = report.get("solve_s", 0.0) / max(1, report.get("iterations", 1))
-            budget_s = min(FROM_GUESS_MAX_S, max(FROM_GUESS_MIN_S,
-                           FROM_GUESS_PACE * pace_s * ATTEMPT_ITERATIONS))
+            budget_s = _restart_budget_s(report)
             sol2, report = run_stage(f"{name}, from the guess", tr2, tr2.nlp, plugin,
                                      _budgeted(_capped(opts, plugin, ATTEMPT_ITERATIONS),
                                                plugin, budget_s),
@@ -354,10 +363,7 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
         # each of its stages held to the pace of this mesh's first solve, as the restart
         # from the guess is: on the quadrotor hop's 8 x 5 its first attempt ran 10-20 s
         # per iteration against 0.015 s (2026-12-25)
-        first = stages[0]
-        pace_s = first.get("solve_s", 0.0) / max(1, first.get("iterations", 1))
-        budget_s = min(FROM_GUESS_MAX_S, max(FROM_GUESS_MIN_S,
-                           FROM_GUESS_PACE * pace_s * ATTEMPT_ITERATIONS))
+        budget_s = _restart_budget_s(stages[0])
         if method.max_wall_time_s:
             budget_s = min(budget_s, method.max_wall_time_s)
         try:
@@ -382,6 +388,22 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     solver["dense_max_excess"] = max((float(np.max(v, initial=0.0)) for v in each.values()),
                                      default=0.0)
     return plan.replace(solver=solver)
+
+
+def _confirms(last: Plan | None, method: Method) -> Callable[[float], bool] | None:
+    """Whether a finer mesh's t_f settles the refinement on ``last``, certified."""
+    if last is None:
+        return None
+    return lambda tf_s: (abs(tf_s / last.tf_s - 1.0) <= method.tolerances.tf_change
+                         and certified(last, method))
+
+
+def _restart_budget_s(paced_by: dict[str, Any]) -> float:
+    """Seconds a restart may take: FROM_GUESS_PACE times the pace (seconds per
+    iteration) of the stage ``paced_by`` over ATTEMPT_ITERATIONS, within the limits."""
+    pace_s = paced_by.get("solve_s", 0.0) / max(1, paced_by.get("iterations", 1))
+    return min(FROM_GUESS_MAX_S, max(FROM_GUESS_MIN_S,
+                                     FROM_GUESS_PACE * pace_s * ATTEMPT_ITERATIONS))
 
 
 def worse_than(tf_s: float, last: Plan) -> bool:

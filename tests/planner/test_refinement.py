@@ -146,3 +146,22 @@ def test_a_finer_mesh_far_above_the_last_t_f_is_rejected_and_the_best_plan_kept(
     assert any(line.startswith("  rejected: t_f") for line in lines)
     verdict = validate_plan(plan)["verdict"]
     assert not verdict["valid"] and "mesh" in verdict["line"]
+
+
+def test_a_mesh_whose_t_f_confirms_the_last_skips_the_restarts_of_a_failed_exchange(
+        monkeypatch):
+    # warm exchange rounds held to 1 iteration fail; told that its t_f settles the
+    # refinement (solve's confirms: a certified last plan stands), the mesh ends there,
+    # neither from the guess nor on 3 check points, and its plan says how far over it is
+    import planner.solve as solve_module
+    from planner.solve import solve_on_mesh
+
+    monkeypatch.setattr(solve_module, "WARM_ROUND_ITERATIONS", 1)
+    problem = point_mass_problem(distance_m=20.0, obstacles=(Sphere((10.0, 0.3, -10.0), 1.0),))
+    lines: list[str] = []
+    plan = solve_on_mesh(problem, Method(mesh=Mesh(10, 5), moving_mesh=False), lines.append,
+                         confirms=lambda tf_s: True)
+    stages = [st["stage"] for st in plan.solver["stages"]]
+    assert any("the restarts skipped" in line for line in lines)
+    assert not any("from the guess" in st or "3 check points" in st for st in stages)
+    assert plan.solver["dense_max_excess"] > 0.01  # over: solve keeps the last plan
