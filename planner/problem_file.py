@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any, cast
 
@@ -49,7 +49,8 @@ OBSTACLE_KEYS = set().union(*OBSTACLE_TYPE_KEYS.values())
 # is segments and degree or degrees, the tolerances, which are their own keys, and
 # verbose, which is the command line's
 METHOD_KEYS = ({f.name for f in fields(Method)} - {"mesh", "tolerances", "verbose"}) | {
-    "segments", "degree", "degrees", "dense_tolerance", "rk_tolerance_m", "tf_tolerance"}
+    "segments", "degree", "degrees", "legs", "dense_tolerance", "rk_tolerance_m",
+    "tf_tolerance"}
 TOLERANCE_KEYS = {"dense_tolerance": "dense_excess", "rk_tolerance_m": "rk_m",
                   "tf_tolerance": "tf_change"}
 
@@ -166,7 +167,13 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
         from planner.verdict import Tolerances
 
         kwargs["tolerances"] = Tolerances(**tolerances)
-    mesh = _mesh(method_data) if ({"segments", "degree", "degrees"} & set(method_data)) else None
+    mesh = (_mesh(method_data) if ({"segments", "degree", "degrees", "legs"}
+                                   & set(method_data)) else None)
+    if mesh is not None and mesh.legs and len(mesh.legs) != len(waypoints) + 1:
+        raise PlanningInputError(
+            f"method.legs: {len(mesh.legs)} legs for {len(waypoints)} waypoints; expected "
+            f"{len(waypoints) + 1} (elements from the start to the first waypoint, ..., "
+            f"from the last to the goal)")
     if mesh is not None and mesh.segments < len(waypoints) + 1:
         raise PlanningInputError(
             f"method: {mesh.segments} segments cannot put {len(waypoints)} waypoints at "
@@ -269,10 +276,21 @@ def _method_value(key: str, kind: str, value: Any) -> Any:
 
 
 def _mesh(method_data: dict[str, Any]) -> Mesh:
-    """``segments`` x ``degree``, or ``degrees``: one per element (an hp mesh)."""
+    """``segments`` x ``degree``, or ``degrees``: one per element (an hp mesh); ``legs``:
+    the elements of each leg between waypoints (segments default to their sum)."""
+    legs: tuple[int, ...] = ()
+    if "legs" in method_data:
+        raw = method_data["legs"]
+        if not (isinstance(raw, list) and raw
+                and all(isinstance(n, int) and not isinstance(n, bool) for n in raw)):
+            raise PlanningInputError(f"method.legs: expected a list of integers, the "
+                                     f"elements of each leg, got {raw!r}")
+        legs = tuple(raw)
     if "degrees" not in method_data:
-        return Mesh(int(_number("method.segments", method_data.get("segments", 12)) or 0),
-                    int(_number("method.degree", method_data.get("degree", 5)) or 0))
+        segments = method_data.get("segments", sum(legs) if legs else 12)
+        return Mesh(int(_number("method.segments", segments) or 0),
+                    int(_number("method.degree", method_data.get("degree", 5)) or 0),
+                    legs=legs)
     degs = method_data["degrees"]
     if not (isinstance(degs, list) and degs
             and all(isinstance(n, int) and not isinstance(n, bool) for n in degs)):
@@ -281,7 +299,8 @@ def _mesh(method_data: dict[str, Any]) -> Mesh:
     if "segments" in method_data or "degree" in method_data:
         raise PlanningInputError("method: give either degrees (one per element) or "
                                  "segments and degree, not both")
-    return Mesh.of_degrees(degs)
+    mesh = Mesh.of_degrees(degs)
+    return replace(mesh, legs=legs) if legs else mesh
 
 
 def load_problem(path: str | Path) -> tuple[Problem, Method]:

@@ -11,6 +11,7 @@ only proposes one of the outer optimisation's two starts.
 """
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -296,3 +297,19 @@ def test_a_waypoint_inside_an_obstacle_margin_is_refused():
     with pytest.raises(PlanningInputError, match="clearance margin"):
         norm_limited([Waypoint((10.0, 0.0, -10.0))],
                      obstacles=(Sphere((10.0, 1.2, -10.0), 0.5),), clearance_m=1.0)
+
+
+def test_a_problem_file_gives_each_leg_its_elements():
+    base = {"model": "point-mass", "start_ned_m": [0, 0, -10], "goal_ned_m": [20, 0, -10],
+            "speed_max_m_s": 3.0, "accel_max_m_s2": 1.0, "jerk_max_m_s3": 1.0,
+            "waypoints": [{"position_ned_m": [6.0, 3.0, -10.0]}]}
+    problem, method = problem_from_dict(base | {"method": {"legs": [2, 4]}})
+    assert method.mesh == Mesh(6, 5, legs=(2, 4))
+    plan = solve(problem, replace(method, moving_mesh=False))
+    (w,) = plan.waypoints
+    assert w.joint == 2 and len(plan.segments) == 6
+    for bad, message in (({"legs": [2, 2, 2]}, "3 legs for 1 waypoints; expected 2"),
+                         ({"legs": [2, 2], "segments": 5}, r"mesh legs \[2, 2\]"),
+                         ({"legs": "2,4"}, "method.legs: expected a list of integers")):
+        with pytest.raises(PlanningInputError, match=message):
+            problem_from_dict(base | {"method": bad})
