@@ -49,7 +49,8 @@ def end_yaws_rad(corners_ned_m: Sequence[Sequence[float]],
 def line_of_sight_rows(north: Any, east: Any, psi: Any,
                        target_ned_m: Sequence[float]) -> tuple[Any, Any, Any]:
     """(cross, dot, range^2) of the line of sight and the heading, elementwise on CasADi
-    or numpy rows of positions and headings."""
+    rows of positions and headings (the transcription's; pointing_errors_rad measures a
+    plan in numpy)."""
     import casadi as ca
 
     dn = target_ned_m[0] - north

@@ -275,27 +275,25 @@ def _method_value(key: str, kind: str, value: Any) -> Any:
     return value
 
 
+def _integers(key: str, value: Any, what: str) -> tuple[int, ...]:
+    """A non-empty list of integers, else a one-line error naming ``key`` and ``what``."""
+    if not (isinstance(value, list) and value
+            and all(isinstance(n, int) and not isinstance(n, bool) for n in value)):
+        raise PlanningInputError(f"{key}: expected a list of integers, {what}, got {value!r}")
+    return tuple(value)
+
+
 def _mesh(method_data: dict[str, Any]) -> Mesh:
     """``segments`` x ``degree``, or ``degrees``: one per element (an hp mesh); ``legs``:
     the elements of each leg between waypoints (segments default to their sum)."""
-    legs: tuple[int, ...] = ()
-    if "legs" in method_data:
-        raw = method_data["legs"]
-        if not (isinstance(raw, list) and raw
-                and all(isinstance(n, int) and not isinstance(n, bool) for n in raw)):
-            raise PlanningInputError(f"method.legs: expected a list of integers, the "
-                                     f"elements of each leg, got {raw!r}")
-        legs = tuple(raw)
+    legs = (_integers("method.legs", method_data["legs"], "the elements of each leg")
+            if "legs" in method_data else ())
     if "degrees" not in method_data:
         segments = method_data.get("segments", sum(legs) if legs else 12)
         return Mesh(int(_number("method.segments", segments) or 0),
                     int(_number("method.degree", method_data.get("degree", 5)) or 0),
                     legs=legs)
-    degs = method_data["degrees"]
-    if not (isinstance(degs, list) and degs
-            and all(isinstance(n, int) and not isinstance(n, bool) for n in degs)):
-        raise PlanningInputError(f"method.degrees: expected a list of integers, one degree "
-                                 f"per element, got {degs!r}")
+    degs = _integers("method.degrees", method_data["degrees"], "one degree per element")
     if "segments" in method_data or "degree" in method_data:
         raise PlanningInputError("method: give either degrees (one per element) or "
                                  "segments and degree, not both")

@@ -40,9 +40,9 @@ class QuadrotorParams:
     # 220 deg/s (3.8 rad/s), a 2.7 kg camera platform flies well inside it
     plan_body_rate_max_rad_s: tuple[float, float, float] = (2.5, 2.5, 1.5)
     # A rotor command may sweep its range in no less than 0.4 s: the motors lag it by
-    # motor_time_constant_s, and a plan whose commands step leaves the thrusts' transients between
-    # the nodes, where the exact model then flies off the path (gates-4 on 10 x 5: RK
-    # 4.6 m without it, 1.1 m with it; 2026-12-25)
+    # motor_time_constant_s, and a plan whose commands step leaves the thrusts'
+    # transients between the nodes, where the exact model then flies off the path
+    # (gates-4 on 10 x 5: RK 4.6 m without it, 1.1 m with it; 2026-12-25)
     plan_command_rate_max_1_s: float = 2.0
 
     @property

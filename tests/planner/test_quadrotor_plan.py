@@ -70,3 +70,13 @@ def test_a_quadrotor_hop_is_planned_inside_its_limits_and_flies_as_planned(tmp_p
     assert u.min() >= lo - 1e-6 and u.max() <= hi + 1e-6
     data = json.loads(out.read_text())
     assert data["model"] == "quadrotor" and math.isclose(data["tf_s"], plan.tf_s)
+
+
+def test_the_quadrotor_s_command_rates_are_default_bounds_a_file_may_replace():
+    base = {"model": "quadrotor", "start_ned_m": [0, 0, -5], "goal_ned_m": [5, 0, -5]}
+    problem, _ = problem_from_dict(base)
+    rate = QUADROTOR.plan_command_rate_max_1_s
+    assert dict(problem.control_rate_bounds) == {f"c{i}": (-rate, rate) for i in range(1, 5)}
+    problem, _ = problem_from_dict(base | {"control_rate_bounds": {"c1": [-1.0, 1.0]}})
+    assert problem.control_rate_bounds["c1"] == (-1.0, 1.0)
+    assert problem.control_rate_bounds["c2"] == (-rate, rate)
