@@ -4,10 +4,13 @@ Frames: every position here is local NED (north, east, down) in metres; velocity
 m/s, acceleration in m/s^2, yaw in rad (0 = north, positive clockwise seen from above,
 as MAVLink's LOCAL_NED) and yaw rate in rad/s. Times are seconds from the plan's start.
 
-Sampling goes through ``Plan.position_ned_m(t, derivative)``, the barycentric
-interpolation of the plan's own LGL polynomials, never a linear interpolation between
-nodes: position, velocity and acceleration feed-forward of one setpoint are the
-polynomial and its derivatives at the same instant.
+Sampling goes through planner.reference, never a linear interpolation between nodes:
+the position is the barycentric interpolation of the plan's own LGL polynomials; the
+velocity and acceleration feed-forward of the same instant come from the plan's states
+and controls through its model's dynamics (HeLion, the quadrotor), or are the
+polynomial's derivatives (the point mass). A Galerkin plan's position polynomials meet
+the dynamics only weakly: their derivatives jump at joints (gates-4 on 10 x 5: 2200
+m/s^2 against 6 m/s^2 flown), which a tracker must not be fed.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from numpy.typing import NDArray
 
 from mavio.protocol import MASK_POSITION_YAW, MASK_TRAJECTORY, MavFrame
 from planner.plan import Plan
+from planner.reference import plan_reference
 
 FloatArray = NDArray[np.float64]
 
@@ -197,11 +201,10 @@ def sample_plan(plan: Plan, rate_hz: float = 50.0,
         raise ValueError(f"origin offset must be finite, got {offset_ned_m}")
     t = sample_times_s(plan.tf_s - lead_s, rate_hz) + lead_s
     t[-1] = plan.tf_s
-    position = plan.position_ned_m(t, 0) + offset[None, :]
-    velocity = plan.position_ned_m(t, 1)
-    acceleration = plan.position_ned_m(t, 2)
-    yaw = plan.yaw_rad(t, 0)
-    yaw_rate = plan.yaw_rad(t, 1)
+    ref = plan_reference(plan, t)
+    position = ref.position_ned_m + offset[None, :]
+    velocity, acceleration = ref.velocity_ned_m_s, ref.acceleration_ned_m_s2
+    yaw, yaw_rate = ref.yaw_rad, ref.yaw_rate_rad_s
     # The plan ends at rest: its last setpoint is its end point, with the end's own
     # derivatives (zero for a hover-to-hover plan), evaluated from the plan as well.
     off = (float(offset[0]), float(offset[1]), float(offset[2]))

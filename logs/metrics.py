@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree
 
 from logs.reader import FlightLog, LogReadError
 from planner.plan import Plan
+from planner.reference import plan_reference
 
 FloatArray = NDArray[np.float64]
 AXES = ("x", "y", "z")  # NED: north, east, down
@@ -184,7 +185,7 @@ def compare(flight: FlightLog, plan: Plan, alignment: Alignment) -> tuple[Metric
     p = track.position_ned_m[inside]
     v = track.velocity_ned_m_s[inside]
     e_p = p - alignment.planned_ned_m(plan, t)
-    e_v = v - plan.position_ned_m(t, 1)
+    e_v = v - plan_reference(plan, t).velocity_ned_m_s
     norm_p = np.linalg.norm(e_p, axis=1)
     v_ok = np.all(np.isfinite(e_v), axis=1)
     norm_v = np.linalg.norm(e_v[v_ok], axis=1)
@@ -244,7 +245,7 @@ def lag_s(t_plan_s: FloatArray, velocity_ned_m_s: FloatArray, plan: Plan,
     if grid.size < 8:
         return None
     flown = np.column_stack([np.interp(grid, t_plan_s, velocity_ned_m_s[:, k]) for k in range(3)])
-    planned = plan.position_ned_m(grid, 1)
+    planned = plan_reference(plan, grid).velocity_ned_m_s
     # No mean removal: plan velocity is zero outside [0, tf] (Plan holds its ends), and a
     # mean-removed signal's edges, zero-padded, would pull the peak towards zero lag.
     n = grid.size

@@ -21,6 +21,7 @@ from logs.metrics import Alignment, Comparison
 from logs.obstacles import BOX, plan_obstacles
 from logs.reader import FlightLog, ModeChange
 from planner.plan import Plan
+from planner.reference import plan_reference
 
 FloatArray = NDArray[np.float64]
 AXIS_LABELS = ("north x", "east y", "down z")
@@ -60,7 +61,7 @@ def plot_all(flight: FlightLog, plan: Plan, alignment: Alignment, comparison: Co
                 alignment.planned_ned_m(plan, grid), t_track, t_sp, grid, "position (m)",
                 "Position against time (NED)", out_dir / "position.png"),
         _series(flight.track.velocity_ned_m_s, flight.setpoints.velocity_ned_m_s,
-                plan.position_ned_m(grid, 1), t_track, t_sp, grid, "velocity (m/s)",
+                plan_reference(plan, grid).velocity_ned_m_s, t_track, t_sp, grid, "velocity (m/s)",
                 "Velocity against time (NED)", out_dir / "velocity.png"),
         _errors(comparison, flight.modes, alignment, (t_lo, t_hi), out_dir / "error.png"),
     ]

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from planner.plan import Plan
+from planner.reference import plan_reference as kinematic_reference
 from sitl.environment import Environment, EnvironmentConfig
 from sitl.vehicles import SimVehicle
 
@@ -48,43 +49,12 @@ def start_in_hover(vehicle: SimVehicle, position_ned_m: np.ndarray, yaw_rad: flo
 
 
 def plan_reference(plan: Plan, model: Any, t_s: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(position, velocity, acceleration (m, 3) NED, yaw, yaw rate (m,)) at ``t_s``.
-
-    For a plan of this very model the velocity and acceleration come from the plan's own
-    states and controls: v = R_nb [u v w], a = R_nb (d[u v w]/dt + omega x [u v w]) with
-    the derivative from the model's f. The time derivatives of the position polynomials
-    are not used for them: a Galerkin plan satisfies the dynamics in the weak sense only,
-    and its position polynomials can wiggle between nodes (an early paper-2 plan: +-0.45
-    m/s east and 5 m/s^2 at a segment boundary). For other
-    plans (a point mass) the polynomial derivatives are the plan.
-    """
-    t = np.atleast_1d(np.asarray(t_s, dtype=float))
-    if plan.model != getattr(model, "name", None) or \
-            tuple(plan.state_names) != tuple(model.state_names):
-        return (plan.position_ned_m(t), plan.position_ned_m(t, 1), plan.position_ned_m(t, 2),
-                plan.yaw_rad(t), plan.yaw_rad(t, 1))
-    import casadi as ca
-
-    from planner.models.quadrotor import rotation_body_to_ned
-
-    x = ca.SX.sym("x", len(model.state_names))
-    u = ca.SX.sym("u", len(model.control_names))
-    r_nb = rotation_body_to_ned(x[6], x[7], x[8])
-    dx = model.f(x, u)
-    vel_b, rates = x[3:6], x[9:12]
-    fun = ca.Function("plan_kinematics", [x, u], [
-        r_nb @ vel_b, r_nb @ (dx[3:6] + ca.cross(rates, vel_b)), dx[8]])
-    tc = np.clip(t, 0.0, plan.tf_s)
-    xs, us = plan.states_at(tc), plan.controls_at(tc)
-    vel, acc, yaw_rate = (np.zeros((t.size, 3)), np.zeros((t.size, 3)), np.zeros(t.size))
-    for i in range(t.size):
-        v_i, a_i, r_i = fun(xs[i], us[i])
-        vel[i] = np.asarray(v_i).ravel()
-        acc[i] = np.asarray(a_i).ravel()
-        yaw_rate[i] = float(r_i)
-    hold = (t < 0.0) | (t > plan.tf_s)
-    vel[hold], acc[hold], yaw_rate[hold] = 0.0, 0.0, 0.0
-    return xs[:, 0:3], vel, acc, xs[:, 8], yaw_rate
+    """(position, velocity, acceleration (m, 3) NED, yaw, yaw rate (m,)) at ``t_s``: the
+    plan's kinematic reference (planner.reference), from ``model``'s dynamics when the
+    plan is this model's."""
+    ref = kinematic_reference(plan, t_s, model)
+    return (ref.position_ned_m, ref.velocity_ned_m_s, ref.acceleration_ned_m_s2,
+            ref.yaw_rad, ref.yaw_rate_rad_s)
 
 
 def track_plan(vehicle: SimVehicle, plan: Plan,
