@@ -240,11 +240,24 @@ QUADROTOR_SPEC = VehicleSpec(name="quadrotor", mav_type=MavType.QUADROTOR, dt_s=
 
 
 def quadrotor_controller(params: QuadrotorParams, tuning: RptTuning) -> ControllerExpr:
-    """RPT outer loop, Naza-like attitude loop, X mixer (all CasADi)."""
+    """RPT outer loop, Naza-like attitude loop, X mixer (all CasADi).
+
+    With the plan's feed-forward on (a plan of this model), the outer loop adds its
+    feedback to the plan's own acceleration (from the plan's state and control, never a
+    setpoint's), and the attitude command leads by the known attitude loop: plus
+    2 zeta / wn times the plan's Euler rates and 1 / wn^2 its body-rate derivatives, so
+    that the loop's output is the plan's attitude (RPT's perfect-tracking feed-forward;
+    without the lead a 2.7 kg quadrotor on gates-4 lagged 0.2 s and 0.14 m, 2026-12-25).
+    The rotors get the plan's commands (which already lead their 0.04 s lag) plus the
+    loop's correction to the plan's thrusts.
+    """
     mix_inv = ca.DM(np.linalg.inv(mixer_matrix(params)))
     ixx, iyy, izz = params.inertia_kg_m2
     inertia = ca.DM(np.diag([ixx, iyy, izz]))
     wn, zeta = params.attitude_wn_rad_s, params.attitude_zeta
+    model = QuadrotorModel(params)
+    lead_rate_s, lead_accel_s2 = 2.0 * zeta / wn, 1.0 / wn**2
+    tilt = params.tilt_max_rad
 
     def controller(x: Any, mem: Any, ref: Any, uff: Any, xff: Any, ff_on: Any, noise: Any,
                    dt: Any) -> tuple[Any, Any]:
@@ -252,9 +265,26 @@ def quadrotor_controller(params: QuadrotorParams, tuning: RptTuning) -> Controll
         rates = x[9:12]
         pos = x[0:3] + noise[0:3]
         vel = rotation_body_to_ned(phi, theta, psi) @ x[3:6] + noise[3:6]
-        a_cmd, integral, _ = rpt_outer_loop(pos, vel, mem[0:3], ref, dt, tuning)
+        a_cmd, integral, a_fb = rpt_outer_loop(pos, vel, mem[0:3], ref, dt, tuning)
+        on = ff_on[0]
+        dx_ff = model.f(xff, uff)
+        # the plan's specific force (its rotors' thrust along its body z, per kg) as the
+        # acceleration it makes against gravity alone: the plan's drag is in it, which
+        # a reconstruction from the plan's acceleration would leave to the feedback
+        # (0.15 1/s x 7 m/s = 1 m/s^2 on gates-4)
+        thrust_ff = xff[12] + xff[13] + xff[14] + xff[15]
+        a_plan = rotation_body_to_ned(xff[6], xff[7], xff[8]) @ ca.vertcat(
+            0.0, 0.0, -thrust_ff / params.mass_kg) + ca.vertcat(0.0, 0.0, params.gravity_m_s2)
+        a_use = on * (a_plan + a_fb) + (1 - on) * a_cmd
         roll_d, pitch_d, f_norm = attitude_from_acceleration(
-            a_cmd, psi, params.gravity_m_s2, params.tilt_max_rad)
+            a_use, psi, params.gravity_m_s2, tilt)
+        phi_f, theta_f, p_f, q_f, r_f = xff[6], xff[7], xff[9], xff[10], xff[11]
+        phi_rate = p_f + (q_f * ca.sin(phi_f) + r_f * ca.cos(phi_f)) * ca.tan(theta_f)
+        theta_rate = q_f * ca.cos(phi_f) - r_f * ca.sin(phi_f)
+        roll_d = roll_d + on * (lead_rate_s * phi_rate + lead_accel_s2 * dx_ff[9])
+        pitch_d = pitch_d + on * (lead_rate_s * theta_rate + lead_accel_s2 * dx_ff[10])
+        roll_d = ca.fmin(ca.fmax(roll_d, -tilt), tilt)
+        pitch_d = ca.fmin(ca.fmax(pitch_d, -tilt), tilt)
         r_d = yaw_rate_command(psi, ref, 2.0)
         alpha = ca.vertcat(wn**2 * (roll_d - phi) - 2 * zeta * wn * rates[0],
                            wn**2 * (pitch_d - theta) - 2 * zeta * wn * rates[1],
@@ -262,8 +292,10 @@ def quadrotor_controller(params: QuadrotorParams, tuning: RptTuning) -> Controll
         torque = inertia @ alpha + ca.cross(rates, inertia @ rates)
         wrench = ca.vertcat(params.mass_kg * f_norm, torque)
         thrusts = mix_inv @ wrench
-        u = ca.fmin(ca.fmax(thrusts / params.rotor_thrust_max_n, 0.0), 1.0)
-        return u, integral
+        u_loop = thrusts / params.rotor_thrust_max_n
+        u_ff = uff + (thrusts - xff[12:16]) / params.rotor_thrust_max_n
+        u = on * u_ff + (1 - on) * u_loop
+        return ca.fmin(ca.fmax(u, 0.0), 1.0), integral
 
     return controller
 
