@@ -245,8 +245,8 @@ def quadrotor_controller(params: QuadrotorParams, tuning: RptTuning) -> Controll
     With the plan's feed-forward on (a plan of this model), the outer loop adds its
     feedback to the plan's own acceleration (from the plan's state and control, never a
     setpoint's), and the attitude command leads by the known attitude loop: plus
-    2 zeta / wn times the plan's Euler rates and 1 / wn^2 its body-rate derivatives, so
-    that the loop's output is the plan's attitude (RPT's perfect-tracking feed-forward;
+    2 zeta / wn times the plan's body rates and 1 / wn^2 their derivatives, so that
+    the loop's output is the plan's attitude (RPT's perfect-tracking feed-forward;
     without the lead a 2.7 kg quadrotor on gates-4 lagged 0.2 s and 0.14 m, 2026-12-25).
     The rotors get the plan's commands (which already lead their 0.04 s lag) plus the
     loop's correction to the plan's thrusts.
@@ -278,17 +278,19 @@ def quadrotor_controller(params: QuadrotorParams, tuning: RptTuning) -> Controll
         a_use = on * (a_plan + a_fb) + (1 - on) * a_cmd
         roll_d, pitch_d, f_norm = attitude_from_acceleration(
             a_use, psi, params.gravity_m_s2, tilt)
-        phi_f, theta_f, p_f, q_f, r_f = xff[6], xff[7], xff[9], xff[10], xff[11]
-        phi_rate = p_f + (q_f * ca.sin(phi_f) + r_f * ca.cos(phi_f)) * ca.tan(theta_f)
-        theta_rate = q_f * ca.cos(phi_f) - r_f * ca.sin(phi_f)
-        roll_d = roll_d + on * (lead_rate_s * phi_rate + lead_accel_s2 * dx_ff[9])
-        pitch_d = pitch_d + on * (lead_rate_s * theta_rate + lead_accel_s2 * dx_ff[10])
+        # the lead in body rates, as the loop damps body rates: at the plan, the loop's
+        # angular acceleration is then the plan's own
+        roll_d = roll_d + on * (lead_rate_s * xff[9] + lead_accel_s2 * dx_ff[9])
+        pitch_d = pitch_d + on * (lead_rate_s * xff[10] + lead_accel_s2 * dx_ff[10])
         roll_d = ca.fmin(ca.fmax(roll_d, -tilt), tilt)
         pitch_d = ca.fmin(ca.fmax(pitch_d, -tilt), tilt)
-        r_d = yaw_rate_command(psi, ref, 2.0)
+        # the yaw-rate loop follows body r: the plan's, not the setpoint's heading rate
+        # (they differ by the bank: 12 % and a q term at 20 deg of roll and pitch)
+        r_d = yaw_rate_command(psi, ref, 2.0) + on * (
+            xff[11] - ref[Ref.YAW_RATE] * ref[Ref.YAW_RATE_VALID])
         alpha = ca.vertcat(wn**2 * (roll_d - phi) - 2 * zeta * wn * rates[0],
                            wn**2 * (pitch_d - theta) - 2 * zeta * wn * rates[1],
-                           params.yaw_rate_gain_1_s * (r_d - rates[2]))
+                           params.yaw_rate_gain_1_s * (r_d - rates[2]) + on * dx_ff[11])
         torque = inertia @ alpha + ca.cross(rates, inertia @ rates)
         wrench = ca.vertcat(params.mass_kg * f_norm, torque)
         thrusts = mix_inv @ wrench
