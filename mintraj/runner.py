@@ -182,8 +182,9 @@ def sitl_argv(spec: FlightSpec, port: int, out: Path, plan_path: Path) -> list[s
         "--mavlink", f"udpout://127.0.0.1:{port}", *pacing,
         "--wind-m-s", f"{spec.wind_m_s:g}", "--gust-m-s", f"{spec.gust_m_s:g}",
         "--seed", str(spec.seed), "--log", str(out / "truth.mcap"))
-    if spec.vehicle == "helion":
-        argv += ["--plan", str(plan_path)]  # the plan's controls as feed-forward
+    # the plan's controls as feed-forward: the SITL takes them from a plan of its own
+    # model (HeLion's, the quadrotor's) and says in its log that it will not otherwise
+    argv += ["--plan", str(plan_path)]
     if spec.signing_key_path is not None:
         argv += ["--signing-key", str(spec.signing_key_path)]
     # the SITL dies with us even if we are SIGKILLed (a campaign worker, a timeout)
