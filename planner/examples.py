@@ -12,7 +12,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from planner.models import model_named
-from planner.problem import Mesh, PlanningInputError, Problem, Waypoint, hover_to_hover
+from planner.problem import (
+    Mesh,
+    PlanningInputError,
+    Problem,
+    VerticalCylinder,
+    Waypoint,
+    hover_to_hover,
+)
 
 ALTITUDE_M = 10.0
 # HeLion's rigid-body states other than the velocities (whose derivative is always
@@ -73,6 +80,42 @@ def gates_4() -> Problem:
         description="quadrotor: four gates of radius 1 m on a 12 m square, hover to hover")
 
 
+FOREST_LENGTH_M = 30.0
+FOREST_CLEARANCE_M = 0.5
+# (north, east, radius) of each trunk, m: hand-placed, staggered 4-26 m north and up to
+# 4.5 m either side of the line; five stand on it or within their radius and the
+# margin of it (5, 11, 18, 21.5 and 26 m north), so the path weaves. Vertical
+# cylinders are of unbounded height: every trunk reaches above the 10 m flight level.
+FOREST_TREES: tuple[tuple[float, float, float], ...] = (
+    (5.0, 0.3, 0.6), (7.5, -3.0, 0.8), (8.0, 3.5, 0.7), (11.0, -0.6, 0.9),
+    (13.0, 4.0, 0.6), (14.0, -4.5, 1.0), (15.5, 1.8, 0.5), (18.0, -1.0, 0.8),
+    (19.5, 3.8, 0.9), (21.5, 0.8, 0.6), (23.0, -3.8, 0.7), (24.5, 3.0, 1.2),
+    (26.0, -0.5, 0.5))
+
+
+def forest() -> Problem:
+    """HeLion 30 m north through a field of 13 trunks (vertical cylinders, radius 0.5 to
+    1.2 m, :data:`FOREST_TREES`), each kept at 0.5 m; Table 3 bounds only, as paper-1."""
+    return hover_to_hover(
+        model_named("helion"), (0.0, 0.0, -ALTITUDE_M), (FOREST_LENGTH_M, 0.0, -ALTITUDE_M),
+        obstacles=tuple(VerticalCylinder((n, e), r) for n, e, r in FOREST_TREES),
+        clearance_m=FOREST_CLEARANCE_M,
+        name="forest",
+        description=f"HeLion: {FOREST_LENGTH_M:g} m north through {len(FOREST_TREES)} "
+                    f"trunks (0.5-1.2 m radius, {FOREST_CLEARANCE_M:g} m clearance), "
+                    f"hover to hover, Table 3 bounds only")
+
+
+# paper-1's method (EXAMPLES below says why), which forest shares
+PAPER_1_METHOD: dict[str, Any] = {
+    "moving_mesh": False, "continuous_controls": True, "align_joints": False,
+    "c1_states": RIGID_BODY_C1,
+    # its bang-bang controls need rows between the nodes from the start: with the
+    # nodes' alone the C0 and C1 passes on 16 x 5 ran 2796 iterations without
+    # converging (2026-12-22)
+    "dense_points": 5}
+
+
 EXAMPLES: dict[str, Example] = {
     # paper-1's controls are bang-bang: its moving-joint solve does not converge; fixed
     # equal elements with continuous controls do (README, Planner)
@@ -81,12 +124,7 @@ EXAMPLES: dict[str, Example] = {
     # (r' jumping 8 rad/s^2, pz' 1.5 m/s) that the exact model does not fly: 3.5 cm of
     # RK deviation on 20 x 5, 20 cm on 16 x 5 (README, Planner)
     "paper-1": Example("paper-1", "70 m north, Table 3 bounds only", paper_1, Mesh(16, 5), 80,
-                       {"moving_mesh": False, "continuous_controls": True,
-                        "align_joints": False, "c1_states": RIGID_BODY_C1,
-                        # its bang-bang controls need rows between the nodes from the
-                        # start: with the nodes' alone the C0 and C1 passes on 16 x 5 ran
-                        # 2796 iterations without converging (2026-12-22)
-                        "dense_points": 5}),
+                       PAPER_1_METHOD),
     # paper-2 prices the joints' position-derivative jumps (README, Planner): 0.007 % of
     # t_f for a path that does not zig-zag; on paper-1's bang-bang controls IPOPT did not
     # converge with it
@@ -96,6 +134,14 @@ EXAMPLES: dict[str, Example] = {
     # 0.7 cm (2026-12-25)
     "gates-4": Example("gates-4", "quadrotor, four gates on a 12 m square", gates_4,
                        Mesh(20, 5, legs=(4, 4, 4, 4, 4)), None),
+    # forest: Table 3 only, so paper-1's method: valid on 8 x 5 (11.669 s), 12 x 5
+    # (10.935 s) and 16 x 5 (10.622 s, RK 0.3 cm, dense 0.42 %, 67-125 s at nice 19,
+    # load 2-5; 2026-12-25), t_f still falling with the mesh; 20 x 5 did not converge.
+    # Moving joints (the default method, or paper-2's kink weight) converge on 12 x 5 to
+    # 9.996 s and 9.937 s, which the exact model flies 10.5 and 8.2 cm off the path
+    # (INVALID, rk). docs/planner.md, "The forest"
+    "forest": Example("forest", "HeLion, 30 m through 13 trunks", forest, Mesh(16, 5), None,
+                      PAPER_1_METHOD),
 }
 
 
