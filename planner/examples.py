@@ -138,8 +138,8 @@ EXAMPLES: dict[str, Example] = {
     # (10.935 s) and 16 x 5 (10.622 s, RK 0.3 cm, dense 0.42 %, 67-125 s at nice 19,
     # load 2-5; 2026-12-25), t_f still falling with the mesh; 20 x 5 did not converge.
     # Moving joints (the default method, or paper-2's kink weight) converge on 12 x 5 to
-    # 9.996 s and 9.937 s, which the exact model flies 10.5 and 8.2 cm off the path
-    # (INVALID, rk). docs/planner.md, "The forest"
+    # 9.996 s and 9.937 s (16 x 5 with the kink weight: 9.882 s), which the exact model
+    # flies 8-13 cm off the path (INVALID, rk). docs/planner.md, "The forest"
     "forest": Example("forest", "HeLion, 30 m through 13 trunks", forest, Mesh(16, 5), None,
                       PAPER_1_METHOD),
 }
