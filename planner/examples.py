@@ -130,10 +130,12 @@ EXAMPLES: dict[str, Example] = {
     # converge with it
     "paper-2": Example("paper-2", "50 m north, rate/speed/accel/jerk limits", paper_2,
                        Mesh(12, 5), 60, {"kink_weight": 1e-3}),
-    # 10 x 5 flew 1.1 m off its path open loop (RK) and was 4 % optimistic; 20 x 5 held
-    # 0.7 cm (2026-12-25)
+    # the quadrotor's motors lag its commands by 0.04 s: degree 5 does not resolve the
+    # thrusts between nodes, and the exact model flies off the path open loop (RK: 10 x 5
+    # 49 cm, 15 x 5 62 cm, 20 x 5 97 cm); degree 8 does (12 x 8: 8.308 s, RK 4.3 cm;
+    # 10 x 8 5.3 cm, INVALID; 2026-12-25, docs/planner-experiments.md)
     "gates-4": Example("gates-4", "quadrotor, four gates on a 12 m square", gates_4,
-                       Mesh(20, 5, legs=(4, 4, 4, 4, 4)), None),
+                       Mesh(12, 8, legs=(3, 2, 2, 2, 3)), None),
     # forest: Table 3 only, so paper-1's method: valid on 8 x 5 (11.669 s), 12 x 5
     # (10.935 s) and 16 x 5 (10.622 s, RK 0.3 cm, dense 0.42 %, 67-125 s at nice 19,
     # load 2-5; 2026-12-25), t_f still falling with the mesh; 20 x 5 did not converge.

@@ -33,16 +33,24 @@ class QuadrotorParams:
     yaw_rate_gain_1_s: float = 6.0       # ESTIMATE: yaw-rate loop bandwidth
     tilt_max_rad: float = math.radians(35.0)  # ESTIMATE: Naza-like tilt limit
     # --- what a plan may ask of it (the tracker keeps the rest for gusts and errors) ----
-    plan_tilt_max_rad: float = math.radians(25.0)  # ESTIMATE: 10 deg under the loop's limit
-    plan_command_range: tuple[float, float] = (0.05, 0.85)  # ESTIMATE: ESC idle floor, and
-    #                                       15 % of each rotor's thrust left to the tracker
+    # Inside the tracker's own limits (sitl/control.py RptTuning: 6 m/s^2 horizontal,
+    # 4 m/s^2 vertical; tilt_max_rad above), so that a position loop without the plan's
+    # feed-forward can follow it too: 20 deg on roll and pitch each (28 deg together, 5.2
+    # m/s^2 level), rotor commands 0.25-0.57 (hover 0.41: 0.62-1.41 g of thrust, so
+    # vertical accelerations within 4 m/s^2). ESTIMATES; gates-4 with 25 deg and 0.05-0.85
+    # rode the 35 deg tilt limit and flew 0.08-0.14 m RMS in 2 m/s gusts, with these
+    # 0.06-0.08 m (2026-12-25, docs/planner-experiments.md).
+    plan_tilt_max_rad: float = math.radians(20.0)
+    plan_command_range: tuple[float, float] = (0.25, 0.57)
     # ESTIMATE: body-rate limits (roll, pitch, yaw); PX4's MC_ROLLRATE_MAX default is
     # 220 deg/s (3.8 rad/s), a 2.7 kg camera platform flies well inside it
     plan_body_rate_max_rad_s: tuple[float, float, float] = (2.5, 2.5, 1.5)
-    # A rotor command may sweep its range in no less than 0.4 s: the motors lag it by
-    # motor_time_constant_s, and a plan whose commands step leaves the thrusts'
-    # transients between the nodes, where the exact model then flies off the path
-    # (gates-4 on 10 x 5: RK 4.6 m without it, 1.1 m with it; 2026-12-25)
+    # A rotor command changes by at most 2 per second (its range above in 0.16 s): the
+    # motors lag it by motor_time_constant_s, and a plan whose commands step leaves the
+    # thrusts' transients between the nodes, where the exact model then flies off the
+    # path (gates-4 on 10 x 5, the older 25 deg limits: RK 4.6 m without a rate limit, 1.1
+    # m with 2 /s; today's limits on 10 x 8: 1 /s 2.5 cm, 1.5 /s 4.8 cm, 2 /s 5.3 cm; on
+    # 12 x 8 at 2 /s 4.3 cm; 2026-12-25)
     plan_command_rate_max_1_s: float = 2.0
 
     @property
