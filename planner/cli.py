@@ -39,6 +39,9 @@ def register(sub: Any) -> None:
                                         "K elements of degree D (an hp mesh, e.g. "
                                         "8,3x5,8); instead of --segments, --degree and "
                                         "--nodes")
+    plan.add_argument("--example-mesh", action="store_true",
+                      help="with --example: pin the example's own mesh (the one its tests "
+                           "and `make bench` solve on) instead of refining")
     plan.add_argument("--refine", metavar="PLAN",
                       help="solve warm from this plan file on --degrees (one per element "
                            "after --split), joints as --joints says: mesh refinement, README")
@@ -292,7 +295,15 @@ def _plan(args: argparse.Namespace) -> int:
 
             ex = example(args.example)
             problem, method = ex.build(), Method(**ex.method)
+            if args.example_mesh:
+                if any(getattr(args, f) is not None for f in ("segments", "degree",
+                                                              "degrees", "nodes")):
+                    raise PlannerCliError("--example-mesh pins the example's mesh; drop "
+                                          "--segments, --degree, --degrees and --nodes")
+                method = replace(method, mesh=ex.mesh)
         else:
+            if args.example_mesh:
+                raise PlannerCliError("--example-mesh needs --example")
             from planner.problem_file import load_problem
 
             problem, method = load_problem(args.problem)

@@ -91,6 +91,9 @@ def test_plan_from_a_problem_file_and_validate_json_equals_the_stored_validation
     (["--problem", "{dir}/obstacle_key.toml"], "obstacles[0]: unknown key(s) centre"),
     (["--problem", "{dir}/negative_margin.toml"], "clearance_m must be >= 0"),
     (["--problem", "{dir}/start_in_margin.toml"], "clearance margin"),
+    (["--problem", "{dir}/hop.toml", "--example-mesh"], "--example-mesh needs --example"),
+    (["--example", "gates-4", "--example-mesh", "--segments", "4"],
+     "--example-mesh pins the example's mesh"),
 ])
 def test_bad_input_is_one_line_exit_2_and_no_plan(tmp_path, capsys, argv_tail, message):
     (tmp_path / "bad.toml").write_text("model = [")
