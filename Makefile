@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 export OMP_NUM_THREADS ?= 1
 export MAVLINK20 := 1
 
-.PHONY: demo test test-fast lint bench clean venv paper2-plan
+.PHONY: demo test test-fast lint bench clean venv stored-plans
 
 venv: $(STAMP)
 
@@ -35,7 +35,7 @@ lint: $(STAMP)
 # solves, even idle ones, they fell behind real time (tests/conftest.py, tests/e2e). The
 # offline run's report is printed when it ends. Any run failing (or collecting nothing:
 # exit 5) fails the target; all three always run. The flights fly the stored paper-2
-# plan (tests/data/paper2-12x5.json; `make paper2-plan` remakes it). A real-time test
+# plan (tests/data/paper2-12x5.json; `make stored-plans` remakes it). A real-time test
 # that fails while the host itself stalled runs again, at most twice (tests/hostwatch.py).
 TEST_WORKERS ?= 2
 PYTEST := $(BIN)/python -m pytest --durations=10
@@ -61,10 +61,11 @@ test: lint
 test-fast: lint
 	$(PYTEST) -n $(TEST_WORKERS) -m 'not realtime and not slow' tests
 
-# The paper-2 plan the flight tests fly, remade by the real `mintraj plan` of this
-# checkout (1-3 min); the script records the command and the commit beside it.
-paper2-plan: $(STAMP)
-	$(BIN)/python scripts/regen_paper2_plan.py
+# The plans the flight tests fly (paper-2, gates-4; PLANS="gates-4" for one), remade by
+# the real `mintraj plan` of this checkout (minutes each); the script records the
+# command and the commit beside each.
+stored-plans: $(STAMP)
+	$(BIN)/python scripts/regen_stored_plans.py $(PLANS)
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

@@ -1,15 +1,14 @@
-"""Regenerate tests/data/paper2-12x5.json, the paper-2 plan the flight tests fly.
+"""Regenerate the stored plans the flight tests fly (tests/data/README.md).
 
-    nice -n 19 .venv/bin/python scripts/regen_paper2_plan.py      (or: make paper2-plan)
+    nice -n 19 .venv/bin/python scripts/regen_stored_plans.py [NAME ...]   (make stored-plans)
 
-Runs the real ``mintraj plan --example paper-2 --segments 12 --degree 5`` of this
-checkout (pinned to the first mesh the planner picks: a third of the time of the plain
-command's refinement) and writes, beside the plan, ``paper2-12x5.source.json``: the
+NAME is a key of STORED (default: all). Each runs the real ``mintraj plan`` of this
+checkout on a pinned mesh and writes, beside the plan, ``<plan>.source.json``: the
 command, the commit it was run at, the last commit that changed planner/ and planner/'s
 git tree (which a rebase keeps), the files of planner/ and mintraj/ changed but not
-committed (if any), the date, t_f and the verdict. The planner's solve is tested on its own by
-tests/planner/test_examples.py; the flights only need a valid plan, so they load this file
-instead of solving one per test run. tests/test_stored_plan.py checks that it still
+committed (if any), the date, t_f and the verdict. The planner's solves are tested on
+their own (tests/planner); the flights only need a valid plan, so they load these files
+instead of solving one per test run. tests/test_stored_plan.py checks that each still
 loads and that `mintraj validate` still passes it.
 """
 
@@ -23,9 +22,15 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PLAN = ROOT / "tests" / "data" / "paper2-12x5.json"
-SOURCE = PLAN.with_name("paper2-12x5.source.json")
-ARGS = ("plan", "--example", "paper-2", "--segments", "12", "--degree", "5")
+DATA = ROOT / "tests" / "data"
+# name -> (plan file, mintraj arguments): each pinned to a mesh that is valid
+STORED: dict[str, tuple[Path, tuple[str, ...]]] = {
+    # paper-2 on the first mesh the plain command picks: a third of its refinement's time
+    "paper-2": (DATA / "paper2-12x5.json",
+                ("plan", "--example", "paper-2", "--segments", "12", "--degree", "5")),
+    # gates-4 on its example mesh (12 x 8, 3/2/2/2/3 elements per leg): about 2 minutes
+    "gates-4": (DATA / "gates4-12x8.json", ("plan", "--example", "gates-4", "--example-mesh")),
+}
 
 
 def _git(*args: str) -> str:
@@ -33,7 +38,9 @@ def _git(*args: str) -> str:
                           check=True).stdout.rstrip()
 
 
-def main() -> int:
+def regen(name: str) -> int:
+    plan_path, args = STORED[name]
+    source_path = plan_path.with_name(plan_path.stem + ".source.json")
     env = {**os.environ, "MAVLINK20": "1", "OMP_NUM_THREADS": "1"}
     commit = _git("rev-parse", "HEAD")
     # the planner's code by content (a rebase keeps it) and the last commit that changed it
@@ -43,15 +50,15 @@ def main() -> int:
     changed = _git("status", "--porcelain", "--", "planner", "mintraj").splitlines()
     started = datetime.datetime.now(datetime.UTC)
     # mintraj plan writes only a valid plan, and atomically: a failed run leaves the old one
-    done = subprocess.run([sys.executable, "-m", "mintraj", *ARGS, "--out",
-                           str(PLAN.relative_to(ROOT))], cwd=ROOT, env=env)
+    done = subprocess.run([sys.executable, "-m", "mintraj", *args, "--out",
+                           str(plan_path.relative_to(ROOT))], cwd=ROOT, env=env)
     if done.returncode != 0:
-        print(f"regen_paper2_plan: mintraj plan exited {done.returncode}; "
-              f"{PLAN.name} left as it was", file=sys.stderr)
+        print(f"regen_stored_plans: mintraj plan exited {done.returncode}; "
+              f"{plan_path.name} left as it was", file=sys.stderr)
         return done.returncode
-    plan = json.loads(PLAN.read_text())
+    plan = json.loads(plan_path.read_text())
     source = {
-        "command": "mintraj " + " ".join(ARGS) + f" --out {PLAN.relative_to(ROOT)}",
+        "command": "mintraj " + " ".join(args) + f" --out {plan_path.relative_to(ROOT)}",
         "commit": commit,
         "planner_last_changed_in": planner_commit,
         "planner_tree": planner_tree,
@@ -61,11 +68,25 @@ def main() -> int:
         "verdict": plan["validation"]["verdict"],
         "solver_wall_time_s": plan["solver"].get("total_wall_time_s"),
     }
-    SOURCE.write_text(json.dumps(source, indent=2) + "\n")
-    print(f"regen_paper2_plan: {PLAN.relative_to(ROOT)} t_f {plan['tf_s']:.4f} s at "
+    source_path.write_text(json.dumps(source, indent=2) + "\n")
+    print(f"regen_stored_plans: {plan_path.relative_to(ROOT)} t_f {plan['tf_s']:.4f} s at "
           f"{commit[:7]}" + (f", uncommitted: {', '.join(changed)}" if changed else ""))
     return 0
 
 
+def main(argv: list[str]) -> int:
+    names = argv or list(STORED)
+    unknown = [n for n in names if n not in STORED]
+    if unknown:
+        print(f"regen_stored_plans: unknown {', '.join(unknown)}; expected names of "
+              f"{', '.join(STORED)}", file=sys.stderr)
+        return 2
+    for name in names:
+        code = regen(name)
+        if code != 0:
+            return code
+    return 0
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))

@@ -153,12 +153,12 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
             terminalreporter.line(f"{nodeid}: {host}")
 
 
-# The paper-2 plan the flights fly: one stored output of `mintraj plan --example paper-2
-# --segments 12 --degree 5`, made by scripts/regen_paper2_plan.py, which records how
-# beside it (paper2-12x5.source.json). The solve itself is tests/planner/test_examples.py's
-# (tests/planner/conftest.py); tests/test_stored_plan.py checks that this file still loads
-# and validates.
+# The plans the flights fly: stored outputs of `mintraj plan` (paper-2 on 12 x 5, gates-4
+# on its 12 x 8), made by scripts/regen_stored_plans.py, which records how beside each
+# (*.source.json). The solves themselves are tests/planner's; tests/test_stored_plan.py
+# checks that these files still load and validate.
 PAPER2_PLAN = ROOT / "tests" / "data" / "paper2-12x5.json"
+GATES4_PLAN = ROOT / "tests" / "data" / "gates4-12x8.json"
 
 
 @pytest.fixture(scope="session")
