@@ -223,3 +223,37 @@ def test_a_setpoint_is_built_from_named_parts_only():
     hold = hold_at(here, t_s=4.0)
     assert hold.position is here and hold.t_s == 4.0 and hold.is_finite()
     assert hold.type_mask == int(MASK_POSITION_YAW)
+
+
+def _r_nb(phi, theta, psi):
+    """Body to NED, ZYX Euler angles (written out here, not taken from the model)."""
+    cf, sf, ct, st, cp, sp = (np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta),
+                              np.cos(psi), np.sin(psi))
+    return np.array([[ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
+                     [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
+                     [-st, sf * ct, cf * ct]])
+
+
+def test_a_rigid_body_plan_streams_its_own_velocity_and_acceleration_not_the_polynomials():
+    """The stored gates-4 plan (the quadrotor, 12 x 8): the stream's velocity is the plan's
+    body velocity turned to NED, its acceleration integrates to that velocity and stays
+    within what the rotors can do, where the position polynomials' second derivative
+    jumps at the joints by far more than that."""
+    from planner.plan import load_plan
+    from planner.models.quadrotor_params import QUADROTOR
+    from tests.conftest import GATES4_PLAN
+
+    plan = load_plan(GATES4_PLAN)
+    stream = sample_plan(plan, 200.0)
+    x = plan.states_at(stream.t_s)
+    want = np.array([_r_nb(*xi[6:9]) @ xi[3:6] for xi in x])
+    assert np.max(np.abs(stream.velocity_ned_m_s - want)) < 1e-9
+    # trapezoidal integral of the acceleration against the velocity's change
+    dv = np.cumsum(0.5 * (stream.acceleration_ned_m_s2[1:] + stream.acceleration_ned_m_s2[:-1])
+                   * np.diff(stream.t_s)[:, None], axis=0)
+    drift = dv - (stream.velocity_ned_m_s[1:] - stream.velocity_ned_m_s[0])
+    # m/s over the whole 8.3 s plan (measured 0.037: the plan meets f weakly, as RK says)
+    assert np.max(np.abs(drift)) < 0.1
+    most = 4 * QUADROTOR.rotor_thrust_max_n / QUADROTOR.mass_kg + QUADROTOR.gravity_m_s2
+    assert np.max(np.linalg.norm(stream.acceleration_ned_m_s2, axis=1)) < most
+    assert np.max(np.linalg.norm(plan.position_ned_m(stream.t_s, 2), axis=1)) > most
