@@ -18,12 +18,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "bench" / "results"
-MODULES = ("planner_bench", "planner_gap_bench", "linear_bound_bench", "sitl_bench",
+MODULES = ("planner_bench", "planner_gap_bench", "linear_bound_bench", "examples_bench",
+           "sitl_bench",
            "stream_bench", "live_bench", "logs_bench", "e2e_bench", "campaign_bench")
 # run only by name (`python -m bench.run refine`: about 40 min); their last results are
 # kept in BENCHMARKS.md after the planner's
 BY_NAME = ("refine_bench", "planner_budget_bench")
-ORDER = MODULES[:3] + BY_NAME + MODULES[3:]
+ORDER = MODULES[:3] + BY_NAME + MODULES[3:]  # the examples after the planner's
 
 
 def machine() -> str:

@@ -239,8 +239,8 @@ def test_a_rigid_body_plan_streams_its_own_velocity_and_acceleration_not_the_pol
     body velocity turned to NED, its acceleration integrates to that velocity and stays
     within what the rotors can do, where the position polynomials' second derivative
     jumps at the joints by far more than that."""
-    from planner.plan import load_plan
     from planner.models.quadrotor_params import QUADROTOR
+    from planner.plan import load_plan
     from tests.conftest import GATES4_PLAN
 
     plan = load_plan(GATES4_PLAN)
