@@ -165,3 +165,53 @@ def test_a_mesh_whose_t_f_confirms_the_last_skips_the_restarts_of_a_failed_excha
     assert any("the restarts skipped" in line for line in lines)
     assert not any("from the guess" in st or "3 check points" in st for st in stages)
     assert plan.solver["dense_max_excess"] > 0.01  # over: solve keeps the last plan
+
+
+def test_the_restarts_of_a_failed_exchange_are_held_to_their_wall_time_budget(monkeypatch):
+    # warm exchange rounds held to 1 iteration fail, so the mesh restarts from the guess
+    # and then re-solves on 3 check points; each restart's budget (FROM_GUESS_*: twice the
+    # first solve's pace, within limits) set to 0.2 s here, which IPOPT's max_wall_time
+    # enforces: both stop on it rather than run their iterations out
+    import planner.solve as solve_module
+    from planner.solve import SolveError, solve_on_mesh
+
+    monkeypatch.setattr(solve_module, "WARM_ROUND_ITERATIONS", 1)
+    monkeypatch.setattr(solve_module, "FROM_GUESS_MIN_S", 0.2)
+    monkeypatch.setattr(solve_module, "FROM_GUESS_MAX_S", 0.2)
+    assert solve_module._restart_budget_s({"solve_s": 100.0, "iterations": 10}) == 0.2
+    problem = point_mass_problem(distance_m=20.0, obstacles=(Sphere((10.0, 0.3, -10.0), 1.0),))
+    lines: list[str] = []
+    try:
+        plan = solve_on_mesh(problem, Method(mesh=Mesh(10, 5), moving_mesh=False),
+                             lines.append)
+        stages = plan.solver["stages"]
+    except SolveError as err:
+        stages = err.stats.get("stages", [])
+        assert stages, f"no stage reports in {err!r}"
+    restarts = [st for st in stages if "from the guess" in st["stage"]]
+    assert restarts, [st["stage"] for st in stages]
+    for st in restarts:
+        assert st["status"] == "Maximum_WallTime_Exceeded", st
+        assert st["solve_s"] < 5.0, st
+
+
+def test_restart_budgets_follow_the_failed_stage_s_pace_within_their_limits():
+    from planner.solve import (
+        ATTEMPT_ITERATIONS,
+        FROM_GUESS_MAX_S,
+        FROM_GUESS_MIN_S,
+        FROM_GUESS_PACE,
+        _budgeted,
+        _restart_budget_s,
+    )
+
+    pace = {"solve_s": 3.0, "iterations": 100}  # 0.03 s per iteration
+    want = FROM_GUESS_PACE * 0.03 * ATTEMPT_ITERATIONS
+    assert FROM_GUESS_MIN_S < want < FROM_GUESS_MAX_S
+    assert _restart_budget_s(pace) == pytest.approx(want)
+    assert _restart_budget_s({"solve_s": 0.0, "iterations": 0}) == FROM_GUESS_MIN_S
+    assert _restart_budget_s({"solve_s": 1e4, "iterations": 1}) == FROM_GUESS_MAX_S
+    # the limit is lowered, never raised, and only for IPOPT
+    assert _budgeted({"ipopt.max_wall_time": 5.0}, "ipopt", 30.0)["ipopt.max_wall_time"] == 5.0
+    assert _budgeted({}, "ipopt", 30.0)["ipopt.max_wall_time"] == 30.0
+    assert "ipopt.max_wall_time" not in _budgeted({}, "sqpmethod", 30.0)
