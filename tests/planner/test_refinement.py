@@ -215,3 +215,33 @@ def test_restart_budgets_follow_the_failed_stage_s_pace_within_their_limits():
     assert _budgeted({"ipopt.max_wall_time": 5.0}, "ipopt", 30.0)["ipopt.max_wall_time"] == 5.0
     assert _budgeted({}, "ipopt", 30.0)["ipopt.max_wall_time"] == 30.0
     assert "ipopt.max_wall_time" not in _budgeted({}, "sqpmethod", 30.0)
+
+
+def test_a_finer_mesh_that_confirms_t_f_but_fails_its_exchange_leaves_the_last_plan(
+        monkeypatch):
+    # the whole self-refinement: the first mesh solves and holds its bounds; from the
+    # second on, warm exchange rounds are held to 1 iteration, so the finer mesh's
+    # exchange fails; its t_f within the (widened) t_f tolerance confirms the first's,
+    # so the first mesh's certified plan is the answer, and the history says so
+    import planner.solve as solve_module
+    from planner.verdict import Tolerances
+
+    real = solve_module.solve_on_mesh
+    meshes: list[str] = []
+
+    def second_mesh_fails_its_exchange(problem, method, *args, **kwargs):
+        meshes.append(method.mesh.describe())
+        if len(meshes) >= 2:
+            monkeypatch.setattr(solve_module, "WARM_ROUND_ITERATIONS", 1)
+        return real(problem, method, *args, **kwargs)
+
+    monkeypatch.setattr(solve_module, "solve_on_mesh", second_mesh_fails_its_exchange)
+    problem = point_mass_problem(distance_m=20.0, obstacles=(Sphere((10.0, 0.3, -10.0), 1.0),))
+    plan = solve(problem, Method(tolerances=Tolerances(tf_change=0.05)))
+    ref = plan.solver["refinement"]
+    assert len(ref["meshes"]) >= 2, ref
+    kept = [m for m in ref["meshes"] if m.get("kept_previous")]
+    assert len(kept) == 1, ref["meshes"]
+    assert plan.node_count == ref["meshes"][0]["nodes"]  # the first mesh's plan
+    assert plan.solver["dense_max_excess"] <= 0.01
+    assert validate_plan(plan)["verdict"]["valid"]
