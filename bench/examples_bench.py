@@ -53,7 +53,7 @@ def _clearance(validation: dict[str, Any]) -> str:
     return f"{worst.get('clearance_m', float('nan')):.3f}"
 
 
-def _without_obstacles(name: str) -> str:
+def _without_obstacles(name: str, tf_s: float) -> str:
     ex = example(name)
     problem = ex.build()
     bare = replace(problem, obstacles=())
@@ -63,7 +63,8 @@ def _without_obstacles(name: str) -> str:
     except SolveError as err:
         return f"no obstacles: did not solve ({err})"
     wall = time.perf_counter() - t0
-    return f"no obstacles, same mesh and method: t_f {plan.tf_s:.4f} s ({wall:.0f} s)"
+    return (f"no obstacles, same mesh and method: t_f {plan.tf_s:.4f} s ({wall:.0f} s); "
+            f"with them {tf_s:.4f} s, {tf_s / plan.tf_s:.3f}x")
 
 
 def _fly(plan_path: Path, root: Path) -> list[str]:
@@ -110,8 +111,7 @@ def run() -> str:
                      f"| {100 * v['rk_max_position_deviation_m']:.1f} | {_clearance(v)} "
                      f"| {verdict} |")
         if example(name).build().obstacles:
-            notes.append(f"- {name}, {_without_obstacles(name)}; with them "
-                         f"{data['tf_s']:.4f} s")
+            notes.append(f"- {name}, {_without_obstacles(name, data['tf_s'])}")
         if data["model"] == "quadrotor" and v["verdict"]["valid"]:
             flights.append(f"{name} ({data['tf_s']:.4f} s), lockstep, 2 m/s gusts:")
             flights += ["", "| seed | flight | RMS (m) | gate crossings from centre (m) "
