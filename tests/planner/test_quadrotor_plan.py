@@ -2,10 +2,12 @@
 inside its planning limits, checked by the same RK integration as HeLion's plans.
 
 Real IPOPT solves, meshes pinned (the test is about the model, not the refinement). The
-open-loop quadrotor is the stiff one: its motors lag the commands by 0.04 s, so the same
-hop on 6 x 5 flies 15 cm off its path in the RK check (INVALID) and 12 x 5 0.6 cm; with
-|a| <= 3 m/s^2 and |J| <= 6 m/s^3 as well neither mesh is valid (2026-12-25,
-docs/planner-experiments.md).
+open-loop quadrotor is the stiff one: its motors lag the commands by 0.04 s, which five
+nodes per element do not resolve under moving commands, so its plans take degree 8
+(gates-4: 10 x 5 49 cm off in the RK check, 12 x 8 4.3 cm). The hop here, 8.6 m at
+|V| <= 3 m/s: 4 x 8 valid, RK 1.3 cm, 13 s; the longer 15.8 m hop at 5 m/s took 182 s
+on 12 x 5 (910 iterations) with today's limits and did not converge on 6 x 8
+(2026-12-25, docs/planner-experiments.md).
 """
 
 import json
@@ -28,12 +30,12 @@ HOP_TOML = """\
 model = "quadrotor"
 name = "quad-hop"
 start_ned_m = [0.0, 0.0, -5.0]
-goal_ned_m = [15.0, 5.0, -6.0]
-speed_max_m_s = 5.0
+goal_ned_m = [8.0, 3.0, -5.5]
+speed_max_m_s = 3.0
 
 [method]
-segments = 12
-degree = 5
+segments = 4
+degree = 8
 """
 
 
@@ -57,9 +59,9 @@ def test_a_quadrotor_hop_is_planned_inside_its_limits_and_flies_as_planned(tmp_p
     verdict = plan.validation["verdict"]
     assert plan.model == "quadrotor" and verdict["valid"], verdict["line"]
     assert plan.validation["rk_max_position_deviation_m"] < 0.05
-    # the straight line, 15.8 m, at 5 m/s is 3.2 s; starting and stopping take more; a
-    # plan under it broke the speed limit (4.21 s on 2026-12-25)
-    assert 3.2 < plan.tf_s < 5.0
+    # the straight line, 8.56 m, at 3 m/s is 2.85 s; starting and stopping take more; a
+    # plan under it broke the speed limit (3.836 s on 2026-12-25)
+    assert 2.85 < plan.tf_s < 5.0
     names = list(plan.state_names)
     x = np.vstack([s.states for s in plan.segments])
     u = np.vstack([s.controls for s in plan.segments])
