@@ -536,21 +536,26 @@ class Problem:
 
 
 def hover_to_hover(model: VehicleModel, start_ned_m: tuple[float, float, float],
-                   goal_ned_m: tuple[float, float, float], yaw_rad: float = 0.0,
+                   goal_ned_m: tuple[float, float, float], yaw_rad: float | None = None,
                    **kwargs: Any) -> Problem:
     """Rest to rest between two hover trims (states and controls pinned), heading
-    ``yaw_rad`` at the start and ``goal_yaw_rad`` (default: the same) at the goal; with
-    ``point_at_ned_m``, both the headings that point at it (planner.pointing).
+    ``yaw_rad`` (default 0, north) at the start and ``goal_yaw_rad`` (default: the same)
+    at the goal; with ``point_at_ned_m``, both the headings that point at it
+    (planner.pointing), so neither heading may be given then.
 
     Table 3 (the model's ``default_bounds``) applies unless ``state_bounds``,
     ``control_bounds`` or ``control_rate_bounds`` are given.
     """
     goal_yaw = kwargs.pop("goal_yaw_rad", None)
+    target = kwargs.get("point_at_ned_m")
+    if target is not None and (yaw_rad is not None or goal_yaw is not None):
+        raise PlanningInputError("point_at_ned_m sets both headings; drop yaw_rad and "
+                                 "goal_yaw_rad")
+    yaw_rad = 0.0 if yaw_rad is None else float(yaw_rad)
     goal_yaw = yaw_rad if goal_yaw is None else float(goal_yaw)
     if goal_yaw != yaw_rad and not steers_heading(model):
         raise PlanningInputError(f"goal_yaw_rad: model {model.name} cannot turn; expected "
                                  f"the start's heading {yaw_rad:g} rad or a model that can")
-    target = kwargs.get("point_at_ned_m")
     if target is not None:
         corners = [start_ned_m, *(w.position_ned_m for w in kwargs.get("waypoints", ())),
                    goal_ned_m]

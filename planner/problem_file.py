@@ -127,7 +127,7 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[Problem, Method]:
         raise PlanningInputError("waypoints: expected a list of tables ([[waypoints]])")
     waypoints = tuple(_waypoint(i, wp) for i, wp in enumerate(raw_waypoints))
     wind = _vector("wind_ned_m_s", data.get("wind_ned_m_s", [0.0, 0.0, 0.0]), 3)
-    yaw = _number("yaw_rad", data.get("yaw_rad", 0.0)) or 0.0
+    yaw = _number("yaw_rad", data["yaw_rad"]) if "yaw_rad" in data else None
     heading: dict[str, Any] = {}
     if "goal_yaw_rad" in data:
         heading["goal_yaw_rad"] = _number("goal_yaw_rad", data["goal_yaw_rad"])

@@ -67,3 +67,11 @@ def test_the_pointing_error_is_the_angle_to_the_line_of_sight_either_way_round()
     psi = np.array([math.pi / 2, math.pi / 2 + 0.1, 2 * math.pi + math.pi / 2 - 0.2])
     err = pointing_errors_rad(pos, psi, (0.0, 10.0, 0.0))
     assert err == pytest.approx([0.0, 0.1, 0.2])
+
+
+@pytest.mark.parametrize("heading", [{"yaw_rad": 0.0}, {"goal_yaw_rad": 1.0}])
+def test_the_api_refuses_a_heading_beside_a_target_as_the_problem_file_does(heading):
+    # pointing sets both headings: a given one would be overridden, silently
+    with pytest.raises(PlanningInputError, match="sets both headings"):
+        hover_to_hover(model_named("quadrotor"), (0.0, 0.0, -5.0), (10.0, 0.0, -5.0),
+                       point_at_ned_m=(5.0, 5.0, 0.0), **heading)
