@@ -275,8 +275,10 @@ def summary(plan: Plan) -> str:
                          f"{side}")
         for w in v.get("waypoints") or []:
             allowed = (f" (radius {w['allowed_m']:g} m)" if w["kind"] == "gate" else "")
+            yaw = (f", heading {math.degrees(w['yaw_error_rad']):.2f} deg off its "
+                   f"{w['yaw_rad']:g} rad" if "yaw_error_rad" in w else "")
             lines.append(f"  waypoint {w['index']} ({w['kind']}) at t = {w['time_s']:.2f} s, "
-                         f"{100 * w['miss_m']:.2f} cm from its point{allowed}")
+                         f"{100 * w['miss_m']:.2f} cm from its point{allowed}{yaw}")
         verdict = v.get("verdict")
         if verdict:
             lines.append(f"  {verdict['line']}")

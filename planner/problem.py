@@ -231,7 +231,8 @@ class Waypoint:
     ``pass``: through ``position_ned_m`` (speed and direction free); ``stop``: hover
     there (the model's hover trim), then for ``dwell_s``; ``gate``: within ``radius_m``
     of the point, and with ``normal_ned`` through the gate's disc (that radius about the
-    point, in the plane normal to it), moving along the normal.
+    point, in the plane normal to it), moving along the normal. ``yaw_rad``: the heading
+    there (NED, 0 north, clockwise positive; a stop hovers at it), free when None.
     """
 
     position_ned_m: tuple[float, float, float]
@@ -239,6 +240,7 @@ class Waypoint:
     dwell_s: float = 0.0
     radius_m: float | None = None
     normal_ned: tuple[float, float, float] | None = None
+    yaw_rad: float | None = None
 
     @property
     def unit_normal(self) -> FloatArray | None:
@@ -250,12 +252,14 @@ class Waypoint:
     def describe(self) -> str:
         p = self.position_ned_m
         at = f"({p[0]:g}, {p[1]:g}, {p[2]:g})"
+        yaw = "" if self.yaw_rad is None else f", yaw {self.yaw_rad:g} rad"
         if self.kind == "gate":
             return f"gate r {self.radius_m:g} m at {at}" + (
-                "" if self.normal_ned is None else " with a normal")
+                "" if self.normal_ned is None else " with a normal") + yaw
         if self.kind == "stop":
-            return f"stop at {at}" + (f", {self.dwell_s:g} s dwell" if self.dwell_s else "")
-        return f"pass-through at {at}"
+            return f"stop at {at}" + (f", {self.dwell_s:g} s dwell" if self.dwell_s else "") \
+                + yaw
+        return f"pass-through at {at}" + yaw
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"kind": self.kind, "position_ned_m": list(self.position_ned_m)}
@@ -265,6 +269,8 @@ class Waypoint:
             out["radius_m"] = self.radius_m
         if self.normal_ned is not None:
             out["normal_ned"] = list(self.normal_ned)
+        if self.yaw_rad is not None:
+            out["yaw_rad"] = self.yaw_rad
         return out
 
 
@@ -273,9 +279,11 @@ def waypoint_from_dict(data: Mapping[str, Any]) -> Waypoint:
     p = data["position_ned_m"]
     n = data.get("normal_ned")
     r = data.get("radius_m")
+    yaw = data.get("yaw_rad")
     return Waypoint((float(p[0]), float(p[1]), float(p[2])), data.get("kind", "pass"),
                     float(data.get("dwell_s", 0.0)), None if r is None else float(r),
-                    None if n is None else (float(n[0]), float(n[1]), float(n[2])))
+                    None if n is None else (float(n[0]), float(n[1]), float(n[2])),
+                    None if yaw is None else float(yaw))
 
 
 @dataclass(frozen=True)
@@ -556,6 +564,13 @@ def hover_to_hover(model: VehicleModel, start_ned_m: tuple[float, float, float],
     if goal_yaw != yaw_rad and not steers_heading(model):
         raise PlanningInputError(f"goal_yaw_rad: model {model.name} cannot turn; expected "
                                  f"the start's heading {yaw_rad:g} rad or a model that can")
+    headed = [i for i, w in enumerate(kwargs.get("waypoints", ())) if w.yaw_rad is not None]
+    if headed and target is not None:
+        raise PlanningInputError(f"waypoints[{headed[0]}].yaw_rad: point_at_ned_m sets every "
+                                 "heading; drop the waypoints' yaw_rad")
+    if headed and not steers_heading(model):
+        raise PlanningInputError(f"waypoints[{headed[0]}].yaw_rad: model {model.name} cannot "
+                                 "turn; expected no yaw_rad or a model that can")
     if target is not None:
         corners = [start_ned_m, *(w.position_ned_m for w in kwargs.get("waypoints", ())),
                    goal_ned_m]

@@ -35,9 +35,9 @@ TOP_KEYS = {"model", "name", "description", "start_ned_m", "goal_ned_m", "yaw_ra
             "clearance_m", "tf_max_s", "waypoints", "goal_yaw_rad", "point_at_ned_m"}
 # the keys of each waypoint kind
 WAYPOINT_KIND_KEYS = {
-    "pass": {"kind", "position_ned_m"},
-    "stop": {"kind", "position_ned_m", "dwell_s"},
-    "gate": {"kind", "position_ned_m", "radius_m", "normal_ned"}}
+    "pass": {"kind", "position_ned_m", "yaw_rad"},
+    "stop": {"kind", "position_ned_m", "dwell_s", "yaw_rad"},
+    "gate": {"kind", "position_ned_m", "radius_m", "normal_ned", "yaw_rad"}}
 WAYPOINT_KEYS = set().union(*WAYPOINT_KIND_KEYS.values())
 # the keys of each obstacle type (a box: centre and edge lengths, or its two corners)
 OBSTACLE_TYPE_KEYS = {
@@ -228,7 +228,8 @@ def _waypoint(i: int, wp: Any) -> Waypoint:
     return Waypoint((pos[0], pos[1], pos[2]), cast(WaypointKind, kind),
                     _number(f"waypoints[{i}].dwell_s", wp.get("dwell_s", 0.0)) or 0.0,
                     _number(f"waypoints[{i}].radius_m", wp.get("radius_m")),
-                    None if n3 is None else (n3[0], n3[1], n3[2]))
+                    None if n3 is None else (n3[0], n3[1], n3[2]),
+                    _number(f"waypoints[{i}].yaw_rad", wp.get("yaw_rad")))
 
 
 def _box(i: int, ob: dict[str, Any], margin: float | None) -> Box:

@@ -289,6 +289,15 @@ def kinematic_guess(problem: Problem, mm: MeshMatrices,
         start_psi = float(problem.start_state[names.index("psi")])
         X[names.index("psi")] = bearings + 2 * np.pi * round((start_psi - bearings[0])
                                                               / (2 * np.pi))
+    headed = [(t_w, w.yaw_rad) for t_w, w in
+              zip(getattr(prof, "waypoint_times_s", ()), problem.waypoints, strict=False)
+              if w.yaw_rad is not None]
+    if "psi" in names and headed:
+        # the heading of the guess: through each waypoint's, linear in time between
+        k = names.index("psi")
+        X[k] = np.interp(t, [0.0, *(h[0] for h in headed), tf],
+                         [problem.start_state[k], *(h[1] for h in headed),
+                          problem.goal_state[k]])
     psi = X[names.index("psi")] if "psi" in names else np.zeros(nn)
 
     def yaw_t(v: FloatArray) -> FloatArray:  # NED -> each node's heading frame
@@ -354,8 +363,9 @@ def pin_waypoints(problem: Problem, mm: MeshMatrices, joints: Sequence[int],
                   controls: tuple[FloatArray, FloatArray, FloatArray]) -> None:
     """Pin, in the (scaled) variable boxes ``states`` (lower, upper, scale: nx x Nn) and
     ``controls`` (nu x R), a pass-through's position at its joint node and a stop's
-    whole hover (the model's trim there, the start's heading; its controls on both
-    sides of the joint where the model pins trim controls, as at the ends)."""
+    whole hover (the model's trim there at its own heading, else the start's; its
+    controls on both sides of the joint where the model pins trim controls, as at the
+    ends); a pass-through's or a gate's heading where it has one."""
     lbx, ubx, sx = states
     lbu, ubu, su = controls
     names = problem.model.state_names
@@ -367,10 +377,14 @@ def pin_waypoints(problem: Problem, mm: MeshMatrices, joints: Sequence[int],
         corners.append(wp.position_ned_m)
         if wp.kind == "pass":
             lbx[pos, node] = ubx[pos, node] = np.asarray(wp.position_ned_m) / sx[pos]
+        if wp.kind != "stop" and wp.yaw_rad is not None:
+            k = names.index("psi")
+            lbx[k, node] = ubx[k, node] = wp.yaw_rad / sx[k]
         elif wp.kind == "stop":
             if problem.point_at_ned_m is not None:  # the stop's hover faces the target
                 yaw = pointing.end_yaws_rad(corners, problem.point_at_ned_m)[1]
-            trim = problem.model.hover_trim(wp.position_ned_m, yaw)
+            trim = problem.model.hover_trim(wp.position_ned_m,
+                                            yaw if wp.yaw_rad is None else wp.yaw_rad)
             lbx[:, node] = ubx[:, node] = trim.state / sx
             if problem.start_control is not None:
                 for r in (int(mm.row_start[e]) - 1, int(mm.row_start[e])):

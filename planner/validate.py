@@ -397,7 +397,8 @@ def waypoint_misses(plan: Plan) -> list[dict[str, Any]]:
     plan's ``waypoints``; where a plan has none, its closest approach), the distance
     from the point (``miss_m``) and what it may be (``allowed_m``: a gate's radius,
     else 0, judged with the verdict's ``waypoint_m``); for a gate with a normal, the
-    distance off its plane and the speed along the normal (> 0: crossed forwards)."""
+    distance off its plane and the speed along the normal (> 0: crossed forwards); for a
+    waypoint with a heading, the planned heading's error there (``yaw_error_rad``)."""
     from planner.problem import waypoint_from_dict
 
     times = {w.index: w.time_s for w in plan.waypoints}
@@ -421,6 +422,11 @@ def waypoint_misses(plan: Plan) -> list[dict[str, Any]]:
             # arriving at the gate: just before its time (the joint's left element)
             v = plan.position_ned_m(max(0.0, t - 1e-9), derivative=1)[0]
             item["normal_speed_m_s"] = float(np.dot(v, n_hat))
+        if wp.yaw_rad is not None and "psi" in plan.state_names:
+            psi = float(plan.states_at(t, ("psi",))[0, 0])
+            item["yaw_rad"] = wp.yaw_rad
+            # the heading's error, either way round (a plan's psi may be a turn away)
+            item["yaw_error_rad"] = float(abs(math.remainder(psi - wp.yaw_rad, 2 * math.pi)))
         out.append(item)
     return out
 

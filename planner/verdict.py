@@ -9,7 +9,8 @@ A plan is valid when every criterion holds:
 * ``clearance``: every obstacle cleared by its margin (less ``clearance_slack_m``);
 * ``waypoints``: every pass-through and stop reached within ``waypoint_m`` (1 cm),
   every gate within its radius (and, with a normal, within ``waypoint_m`` of its plane,
-  crossed along the normal);
+  crossed along the normal); a waypoint's heading, where it has one, within
+  ``pointing_rad``;
 * ``pointing``: with a point of interest, the heading within ``pointing_rad`` (2 deg) of
   the line of sight to it everywhere on the dense grid;
 * ``mesh``: when the planner refined its mesh, t_f moved by at most ``tf_change``
@@ -117,7 +118,8 @@ def judge(validation: Mapping[str, Any], tolerances: Tolerances | None = None,
                                               else 1e-6)
         if not (float(item["miss_m"]) <= allowed
                 and float(item.get("plane_offset_m", 0.0)) <= tol.waypoint_m
-                and float(item.get("normal_speed_m_s", 1.0)) > 0.0):
+                and float(item.get("normal_speed_m_s", 1.0)) > 0.0
+                and float(item.get("yaw_error_rad", 0.0)) <= tol.pointing_rad):
             missed.append(item)
     if validation.get("waypoints"):
         worst_wp = max(float(item["miss_m"]) - float(item["allowed_m"])

@@ -11,6 +11,7 @@ only proposes one of the outer optimisation's two starts.
 """
 
 import json
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -313,3 +314,75 @@ def test_a_problem_file_gives_each_leg_its_elements():
                          ({"legs": "2,4"}, "method.legs: expected a list of integers")):
         with pytest.raises(PlanningInputError, match=message):
             problem_from_dict(base | {"method": bad})
+
+
+HEADED_TOML = """\
+model = "quadrotor"
+name = "yaw-at-a-waypoint"
+start_ned_m = [0.0, 0.0, -5.0]
+goal_ned_m = [8.0, 0.0, -5.0]
+speed_max_m_s = 3.0
+
+[[waypoints]]
+position_ned_m = [4.0, 2.0, -5.0]
+yaw_rad = 1.5708
+
+[method]
+segments = 4
+degree = 8
+"""
+
+
+def test_a_waypoint_s_heading_is_flown_there_and_checked(tmp_path):
+    # the quadrotor turns its nose east at the waypoint and back north at the goal:
+    # valid (4 x 8, 4.053 s, RK 1.4 cm, 12 s on 2026-12-25), heading at the waypoint's
+    # time the given one, and the verdict names a heading that is not
+    (tmp_path / "headed.toml").write_text(HEADED_TOML)
+    out = tmp_path / "plan.json"
+    assert main(["plan", "--problem", str(tmp_path / "headed.toml"), "--out", str(out),
+                 "--quiet"]) == 0
+    plan = load_plan(out)
+    t_w = plan.waypoints[0].time_s
+    assert 0.0 < t_w < plan.tf_s
+    assert plan.states_at(t_w, ("psi",))[0, 0] == pytest.approx(1.5708, abs=1e-6)
+    assert plan.states_at(plan.tf_s, ("psi",))[0, 0] == pytest.approx(0.0, abs=1e-6)
+    v = plan.validation
+    assert v["verdict"]["valid"], v["verdict"]["line"]
+    assert v["waypoints"][0]["yaw_error_rad"] < 1e-6
+    assert plan.problem["waypoints"][0]["yaw_rad"] == 1.5708
+    # the same plan judged against a heading it does not fly there
+    moved = json.loads(out.read_text())
+    moved["problem"]["waypoints"][0]["yaw_rad"] = 1.0
+    (tmp_path / "moved.json").write_text(json.dumps(moved))
+    verdict = validate_plan(load_plan(tmp_path / "moved.json"))["verdict"]
+    assert "waypoints" in verdict["failed"], verdict["line"]
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"model": "point-mass", "waypoints": [{"position_ned_m": [4, 2, -5], "yaw_rad": 1.0}]},
+     "waypoints[0].yaw_rad: model point-mass cannot turn"),
+    ({"point_at_ned_m": [4, 8, -5],
+      "waypoints": [{"position_ned_m": [4, 2, -5], "yaw_rad": 1.0}]},
+     "point_at_ned_m sets every heading"),
+    ({"waypoints": [{"position_ned_m": [4, 2, -5], "yaw_rad": "east"}]},
+     "waypoints[0].yaw_rad: expected a number"),
+])
+def test_a_waypoint_heading_that_cannot_be_planned_is_a_clear_error(data, message):
+    base = {"model": "quadrotor", "start_ned_m": [0, 0, -5], "goal_ned_m": [8, 0, -5]}
+    with pytest.raises(PlanningInputError, match=re.escape(message)):
+        problem_from_dict(base | data)
+
+
+def test_a_stop_hovers_at_its_own_heading_and_round_trips():
+    problem, _ = problem_from_dict({
+        "model": "quadrotor", "start_ned_m": [0, 0, -5], "goal_ned_m": [8, 0, -5],
+        "waypoints": [{"kind": "stop", "position_ned_m": [4, 2, -5], "yaw_rad": -0.5}]})
+    wp = problem.waypoints[0]
+    assert wp.yaw_rad == -0.5 and "yaw -0.5 rad" in wp.describe()
+    assert problem.to_dict()["waypoints"][0]["yaw_rad"] == -0.5
+    tr = Transcription(problem, Method(mesh=Mesh(4, 5)))
+    psi = problem.model.state_names.index("psi")
+    node = int(tr.mm.element_nodes[tr.waypoint_joints[0]][0])
+    lo, hi = tr.lbw[psi + node * len(problem.model.state_names)], \
+        tr.ubw[psi + node * len(problem.model.state_names)]
+    assert lo * tr.sx[psi] == pytest.approx(-0.5) and hi * tr.sx[psi] == pytest.approx(-0.5)
