@@ -74,6 +74,7 @@ class FlightTestConfig:
     quiet: bool = False
     live: str | None = None  # "[HOST:]PORT": serve the flight to Foxglove (logs/live.py)
     accept_invalid: bool = False  # fly a plan whose validation verdict is invalid
+    mission: bool = False  # fly the plan's waypoints as a mission (--as-mission)
 
     def __post_init__(self) -> None:
         self.flight_spec()  # the runner checks the flight's values
@@ -94,7 +95,7 @@ class FlightTestConfig:
             abort_error_m=self.abort_error_m, rate_hz=self.rate_hz, land=self.land,
             signing_key_path=self.signing_key_path, sitl_extra_args=self.sitl_extra_args,
             link_faults=self.link_faults, start_tolerance_m=self.start_tolerance_m,
-            lead_s=self.lead_s)
+            lead_s=self.lead_s, mission=self.mission)
 
 
 @dataclass(frozen=True)
@@ -119,10 +120,18 @@ class FlightTestResult:
     plan_source: str = ""  # where the plan came from, in words
     sitl_pid: int | None = None  # the SITL's process (stopped by the time this exists)
     gates_missed: tuple[str, ...] = ()  # one line per gate of the plan not passed in flight
+    mission: bool = False  # flown as a mission: its own timing, so judged by the path
+    rms_path_distance_m: float | None = None  # flown path to planned path (the replay's)
 
     @property
     def passed(self) -> bool:
         return self.completed and not self.aborted
+
+    @property
+    def judged_rms_m(self) -> float | None:
+        """What --max-rms-m holds: the time-aligned error of a stream; a mission flies
+        its own timing (PX4's speeds between items), so the distance from the path."""
+        return self.rms_path_distance_m if self.mission else self.rms_position_error_m
 
 
 def _say(cfg: FlightTestConfig, text: str) -> None:
@@ -215,7 +224,8 @@ def run_flight_test(cfg: FlightTestConfig,
         max_position_error_m=flown.max_position_error_m,
         wall_time_s=time.monotonic() - started, notes=flown.notes, lead_s=flown.lead_s,
         plan_source=plan_source(cfg), sitl_pid=flown.sitl_pid,
-        gates_missed=flown.gates_missed)
+        gates_missed=flown.gates_missed, mission=cfg.mission,
+        rms_path_distance_m=_path_rms_m(flown.metrics_path))
     config = asdict(cfg)
     if cfg.plan_path is not None:
         config["example"] = None  # not flown: --plan was
@@ -223,6 +233,13 @@ def run_flight_test(cfg: FlightTestConfig,
         {"config": jsonable(config), "result": jsonable(asdict(res)),
          "flight": jsonable(asdict(flown.flight))}, indent=1, allow_nan=False) + "\n")
     return res
+
+
+def _path_rms_m(metrics_path: Path | None) -> float | None:
+    if metrics_path is None or not metrics_path.exists():
+        return None
+    value = json.loads(metrics_path.read_text()).get("rms_path_distance_m")
+    return None if value is None else float(value)
 
 
 def _open_live(cfg: FlightTestConfig) -> Any:
@@ -247,7 +264,8 @@ def summary(res: FlightTestResult) -> str:
     lines = [
         f"flight test {state}",
         f"  plan        t_f {res.tf_s:.4f} s  ({res.plan_source}; {res.plan_path})",
-        f"  tracking    RMS {f(res.rms_position_error_m)}  max {f(res.max_position_error_m)}",
+        f"  tracking    RMS {f(res.rms_position_error_m)}  max {f(res.max_position_error_m)}"
+        + ("  (time-aligned: a mission keeps its own timing)" if res.mission else ""),
         f"  setpoints   sent {1000 * res.lead_s:.1f} ms ahead (the link delay they made up for)",
         f"  flight log  {res.flight_log}",
     ]
@@ -255,6 +273,9 @@ def summary(res: FlightTestResult) -> str:
         lines.append(f"  truth log   {res.truth_log}")
     if res.report_path:
         lines.append(f"  report      {res.report_path}  (metrics: {res.metrics_path})")
+    if res.mission:
+        lines.append(f"  path        RMS {f(res.rms_path_distance_m)} from the planned path "
+                     "(what --max-rms-m holds for a mission)")
     lines += [f"  note        {n}" for n in res.notes]
     lines += [f"  GATE MISSED {g}" for g in res.gates_missed]
     lines.append(f"  wall time   {res.wall_time_s:.1f} s")
@@ -286,6 +307,10 @@ def register(sub: Any) -> None:
     p.add_argument("--abort-error-m", type=float, default=2.0)
     p.add_argument("--signing-key", type=Path, default=None, help="MAVLink 2 signing key file")
     p.add_argument("--no-land", action="store_true", help="hold at the end instead of landing")
+    p.add_argument("--as-mission", action="store_true",
+                   help="fly the plan as a mission (its waypoints and stops as items, as "
+                        "`mintraj upload --as-mission`), not as a setpoint stream; pymavlink "
+                        "backend")
     p.add_argument("--lead-s", default="auto", metavar="auto|S",
                    help="send setpoints this early; 'auto' (default): the measured link delay")
     faults = p.add_argument_group("link faults (a relay between vehicle and ground station)")
@@ -335,7 +360,7 @@ def _handle(args: argparse.Namespace) -> int:
         max_rms_m=args.max_rms_m, abort_error_m=args.abort_error_m,
         signing_key_path=args.signing_key, land=not args.no_land, quiet=args.quiet,
         link_faults=_link_faults(args), lead_s=_lead(args.lead_s), live=args.live,
-        accept_invalid=args.accept_invalid)
+        accept_invalid=args.accept_invalid, mission=args.as_mission)
     try:
         res = run_flight_test(cfg)
     except ChildError as err:
@@ -343,10 +368,12 @@ def _handle(args: argparse.Namespace) -> int:
     print(summary(res))
     if not res.passed:
         return 1
-    if cfg.max_rms_m is not None and (res.rms_position_error_m is None
-                                      or res.rms_position_error_m > cfg.max_rms_m):
-        print(f"mintraj flight-test: RMS position error {res.rms_position_error_m} m exceeds "
-              f"--max-rms-m {cfg.max_rms_m}", file=sys.stderr)
+    judged = res.judged_rms_m
+    if cfg.max_rms_m is not None and (judged is None or judged > cfg.max_rms_m):
+        what = "RMS distance from the planned path" if res.mission else \
+            "RMS position error"
+        print(f"mintraj flight-test: {what} {judged} m exceeds --max-rms-m {cfg.max_rms_m}",
+              file=sys.stderr)
         return 1
     return gate_check(res)
 

@@ -13,6 +13,7 @@ from logs import synthetic
 from logs.replay import replay
 from logs.waypoints import WINDOW_S, PlannedWaypoint, flown_misses
 from mintraj.flight_test import FlightTestResult, gate_check
+from mintraj.runner import RunError
 from planner.kinematics import straight_line_plan
 from planner.plan import Plan, WaypointPassage
 
@@ -118,3 +119,24 @@ def test_a_plan_without_waypoints_reports_none(tmp_path, plan):
     result = _replayed(tmp_path, plan, CLEAN)
     assert result.waypoints == () and result.gates_missed == ()
     assert "Waypoints and gates" not in result.report_path.read_text()
+
+
+def test_a_mission_flight_test_is_judged_by_its_distance_from_the_path(tmp_path):
+    # flight-test --as-mission: the mission flies PX4's own timing between its items, so
+    # --max-rms-m holds the flown path's distance from the planned path, which the
+    # summary shows beside the (meaningless for it) time-aligned error
+    from mintraj.flight_test import FlightTestConfig, summary
+
+    cfg = FlightTestConfig(mission=True, plan_path=tmp_path / "plan.json")
+    assert cfg.flight_spec().mission is True
+    with pytest.raises(RunError, match="pymavlink backend"):
+        FlightTestConfig(mission=True, backend="mavsdk")
+    res = FlightTestResult(tmp_path, tmp_path, tmp_path, None, None, None, 8.3, True, False,
+                           "", 8.15, 11.5, 19.4, mission=True, rms_path_distance_m=0.278)
+    assert res.judged_rms_m == 0.278
+    text = summary(res)
+    assert "path        RMS 0.278 m from the planned path" in text
+    assert "time-aligned: a mission keeps its own timing" in text
+    stream = FlightTestResult(tmp_path, tmp_path, tmp_path, None, None, None, 8.3, True,
+                              False, "", 0.06, 0.15, 9.0, rms_path_distance_m=0.05)
+    assert stream.judged_rms_m == 0.06 and "path        RMS" not in summary(stream)
