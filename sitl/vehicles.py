@@ -243,8 +243,9 @@ def quadrotor_controller(params: QuadrotorParams, tuning: RptTuning) -> Controll
     """RPT outer loop, Naza-like attitude loop, X mixer (all CasADi).
 
     With the plan's feed-forward on (a plan of this model), the outer loop adds its
-    feedback to the plan's own acceleration (from the plan's state and control, never a
-    setpoint's), and the attitude command leads by the known attitude loop: plus
+    feedback to the plan's own specific force (its rotors' thrust along its body z, the
+    plan's drag in it; never a setpoint's acceleration), and the attitude command leads
+    by the known attitude loop: plus
     2 zeta / wn times the plan's body rates and 1 / wn^2 their derivatives, so that
     the loop's output is the plan's attitude (RPT's perfect-tracking feed-forward;
     without the lead a 2.7 kg quadrotor on gates-4 lagged 0.2 s and 0.14 m, 2026-12-25).
@@ -273,9 +274,9 @@ def quadrotor_controller(params: QuadrotorParams, tuning: RptTuning) -> Controll
         # a reconstruction from the plan's acceleration would leave to the feedback
         # (0.15 1/s x 7 m/s = 1 m/s^2 on gates-4)
         thrust_ff = xff[12] + xff[13] + xff[14] + xff[15]
-        a_plan = rotation_body_to_ned(xff[6], xff[7], xff[8]) @ ca.vertcat(
+        a_thrust = rotation_body_to_ned(xff[6], xff[7], xff[8]) @ ca.vertcat(
             0.0, 0.0, -thrust_ff / params.mass_kg) + ca.vertcat(0.0, 0.0, params.gravity_m_s2)
-        a_use = on * (a_plan + a_fb) + (1 - on) * a_cmd
+        a_use = on * (a_thrust + a_fb) + (1 - on) * a_cmd
         roll_d, pitch_d, f_norm = attitude_from_acceleration(
             a_use, psi, params.gravity_m_s2, tilt)
         # the lead in body rates, as the loop damps body rates: at the plan, the loop's
