@@ -7,6 +7,7 @@ Ends: HeLion hover trim (states and controls, Table 4) at both points.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -80,6 +81,32 @@ def gates_4() -> Problem:
         description="quadrotor: four gates of radius 1 m on a 12 m square, hover to hover")
 
 
+SURVEY_POINT_RADIUS_M = 8.0
+SURVEY_POINT_ALTITUDE_M = 5.0
+# the point of interest: on the ground (down 0) at the origin, the circuit's centre
+SURVEY_POINT_POI_NED_M = (0.0, 0.0, 0.0)
+
+
+def survey_point() -> Problem:
+    """The flight-test quadrotor round a point of interest on the ground, its nose on it
+    all the way (``point_at_ned_m``): from a hover 8 m south of the point, 5 m up,
+    through four pass-through waypoints at the corners of the square inscribed in the
+    8 m circle (south-west, north-west, north-east, south-east: clockwise seen from
+    above) back to a hover there, a full turn of heading on."""
+    r, d = SURVEY_POINT_RADIUS_M, -SURVEY_POINT_ALTITUDE_M
+    c = SURVEY_POINT_POI_NED_M
+    home = (c[0] - r, c[1], d)
+    corners = tuple((c[0] + r * math.cos(math.radians(a)), c[1] + r * math.sin(math.radians(a)),
+                     d) for a in (225.0, 315.0, 45.0, 135.0))
+    return hover_to_hover(
+        model_named("quadrotor"), home, home,
+        waypoints=tuple(Waypoint(p) for p in corners),
+        point_at_ned_m=c,
+        name="survey-point",
+        description="quadrotor: nose on a point of interest on the ground, round four "
+                    "pass-through corners on an 8 m circle at 5 m, hover to hover")
+
+
 FOREST_LENGTH_M = 30.0
 FOREST_CLEARANCE_M = 0.5
 # (north, east, radius) of each trunk, m: hand-placed, staggered 4-26 m north and up to
@@ -136,6 +163,20 @@ EXAMPLES: dict[str, Example] = {
     # 10 x 8 5.3 cm, INVALID; 2026-12-25, docs/planner-experiments.md)
     "gates-4": Example("gates-4", "quadrotor, four gates on a 12 m square", gates_4,
                        Mesh(12, 8, legs=(3, 2, 2, 2, 3)), None),
+    # survey-point: the quadrotor's nose on the point all the way (pointing rows at the
+    # nodes, a 1 deg band at the check points). Moving joints (the default) converge on
+    # 5 x 8 (11.904 s, RK 124 cm) but not finer: 12 x 8 10.980 s (RK 3.9 cm) with its
+    # exchange failed (dense 71 %, d(c3)/dt; 634 s), 15 x 8 and 16 x 8 stopped at 1000
+    # iterations (10.944 s, 11.554 s; 7-10 min), 10 x 8 fell into a slow optimum
+    # (31.006 s, RK 129 cm). Joints held where the guess puts them (its corner times and
+    # jerk switches) converge, and degree 8 is then refused by RK on every mesh tried:
+    # 12 x 8 11.868 s RK 6.5 cm (95 s), 14 x 8 11.866 s 7.6 cm (235 s), 15 x 8 11.864 s
+    # 6.5 cm (363 s); degree 10 resolves it: 10 x 10 11.862 s, RK 2.6 cm, dense 0.47 %,
+    # pointing 0.003 deg, VALID (131 s at nice 19, load 2-4; 2026-12-25). 12 x 10 fell
+    # into a slow optimum (27.919 s, RK 146 cm). docs/planner.md, "survey-point"
+    "survey-point": Example("survey-point", "quadrotor, nose on a point, round an 8 m circle",
+                            survey_point, Mesh(10, 10, legs=(2, 2, 2, 2, 2)), None,
+                            {"moving_mesh": False}),
     # forest: Table 3 only, so paper-1's method: valid on 8 x 5 (11.669 s), 12 x 5
     # (10.935 s) and 16 x 5 (10.622 s, RK 0.3 cm, dense 0.42 %, 67-125 s at nice 19,
     # load 2-5; 2026-12-25), t_f still falling with the mesh; 20 x 5 did not converge.
