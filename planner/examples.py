@@ -165,8 +165,8 @@ EXAMPLES: dict[str, Example] = {
                        Mesh(12, 8, legs=(3, 2, 2, 2, 3)), None),
     # survey-point: the quadrotor's nose on the point all the way (pointing rows at the
     # nodes, a 1 deg band at the check points). Moving joints (the default) converge on
-    # 5 x 8 (11.904 s, RK 124 cm) but not finer: 12 x 8 10.980 s (RK 3.9 cm) with its
-    # exchange failed (dense 71 %, d(c3)/dt; 634 s), 15 x 8 and 16 x 8 stopped at 1000
+    # 5 x 8 (11.904 s, RK 124 cm) but not finer: 12 x 8 10.980 s (RK 3.9 cm) exceeds
+    # d(c3)/dt by 71 % between the nodes (634 s), 15 x 8 and 16 x 8 stopped at 1000
     # iterations (10.944 s, 11.554 s; 7-10 min), 10 x 8 fell into a slow optimum
     # (31.006 s, RK 129 cm). Joints held where the guess puts them (its corner times and
     # jerk switches) converge, and degree 8 is then refused by RK on every mesh tried:
