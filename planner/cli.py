@@ -285,6 +285,21 @@ def summary(plan: Plan) -> str:
     return "\n".join(lines)
 
 
+def _route_words(problem: Any) -> str:
+    """``50.0 m``, or with waypoints the polyline through them: ``36.9 m via 4
+    waypoints`` (a circuit's start and goal coincide)."""
+    if not problem.waypoints:
+        return f"{problem.distance_m:.1f} m"
+    import numpy as np
+
+    corners = np.array([problem.start_state[0:3],
+                        *(w.position_ned_m for w in problem.waypoints),
+                        problem.goal_state[0:3]], dtype=float)
+    length = float(np.sum(np.linalg.norm(np.diff(corners, axis=0), axis=1)))
+    count = len(problem.waypoints)
+    return f"{length:.1f} m via {count} waypoint{'s' if count != 1 else ''}"
+
+
 def _plan(args: argparse.Namespace) -> int:
     from planner.problem import Method, PlanningInputError
     from planner.solve import SolveError, solve
@@ -329,8 +344,8 @@ def _plan(args: argparse.Namespace) -> int:
         else:
             if progress is not None:
                 mesh = method.mesh.describe() if method.mesh else "chosen and refined"
-                progress(f"{problem.name}: {problem.model.name}, "
-                         f"{problem.distance_m:.1f} m, mesh {mesh}")
+                progress(f"{problem.name}: {problem.model.name}, {_route_words(problem)}, "
+                         f"mesh {mesh}")
             plan = solve(problem, method, progress)
     except PlanningInputError as err:
         raise PlannerCliError(str(err), 2) from None
