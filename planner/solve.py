@@ -96,11 +96,16 @@ FROM_GUESS_MAX_S = 120.0
 
 
 def initial_mesh(problem: Problem) -> Mesh:
-    """One degree-5 element per ~1.6 s of the guess's duration, 6 to 30 elements (with
+    """One element of the model's degree per its seconds of the guess's duration (degree 5
+    per ~1.6 s unless the model says otherwise: the quadrotor's motor lag wants degree 8),
+    at least 30 node intervals (6 elements of degree 5, 4 of degree 8: a quadrotor hop's
+    7 x 8 ran 400 iterations where 4 x 8 took 288) and at most 30 elements (with
     waypoints at least two per leg between them)."""
     duration = guess_profile(problem).duration_s
-    least = max(6, 2 * (len(problem.waypoints) + 1))
-    return Mesh(int(min(max(30, least), max(least, round(duration / SECONDS_PER_ELEMENT)))), 5)
+    degree = int(getattr(problem.model, "plan_degree", 5))
+    per_s = float(getattr(problem.model, "plan_seconds_per_element", SECONDS_PER_ELEMENT))
+    least = max(math.ceil(30 / degree), 2 * (len(problem.waypoints) + 1))
+    return Mesh(int(min(max(30, least), max(least, round(duration / per_s)))), degree)
 
 
 def solve(problem: Problem, method: Method | None = None,

@@ -61,6 +61,11 @@ class QuadrotorModel:
     name = "quadrotor"
     state_names = STATE_NAMES
     control_names = CONTROL_NAMES
+    # the self-refinement's first mesh (planner.solve.initial_mesh): five nodes per element
+    # do not resolve the motors' 0.04 s lag under moving commands (gates-4: 10 x 5 49 cm
+    # off in the RK check, 12 x 8 4.3 cm; 2026-12-25)
+    plan_degree = 8
+    plan_seconds_per_element = 1.2
 
     def __init__(self, params: QuadrotorParams = QUADROTOR) -> None:
         self.params = params

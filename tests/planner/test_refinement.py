@@ -61,6 +61,20 @@ def test_the_first_mesh_grows_with_the_guess_duration_within_limits():
     assert short.segments < long_.segments <= 30
 
 
+def test_the_quadrotor_s_first_mesh_is_of_its_own_degree():
+    # its motors' lag wants degree 8 (planner/models/quadrotor.py); at least 30 node
+    # intervals, so 4 elements of it for a short hop, two per leg with waypoints
+    from planner.examples import example
+    from planner.models import model_named
+
+    hop = hover_to_hover(model_named("quadrotor"), (0.0, 0.0, -5.0), (8.0, 3.0, -5.5),
+                         speed_max_m_s=3.0)
+    first = initial_mesh(hop)
+    assert (first.segments, first.degree) == (4, 8)
+    gates = initial_mesh(example("gates-4").build())
+    assert gates.degree == 8 and gates.segments >= 10
+
+
 def test_a_diagonal_climbing_hop_refines_to_a_valid_plan():
     # corpus item c2026-26 (32 m diagonal, 10 m climb, no obstacle): with rows at the
     # nodes only, its exchange rounds diverged (J between nodes 1e4 % over, t_f drifting
