@@ -67,6 +67,13 @@ def _without_obstacles(name: str, tf_s: float) -> str:
             f"with them {tf_s:.4f} s, {tf_s / plan.tf_s:.3f}x")
 
 
+def _flown_miss(w: dict[str, Any]) -> str:
+    """A gate with a normal: where its plane was crossed, from its centre; any other
+    waypoint: the closest flown approach ("none": no flown sample in its window)."""
+    value = w.get("plane_miss_m") if w.get("normal_ned") is not None else w.get("flown_miss_m")
+    return "none" if value is None else f"{value:.2f}"
+
+
 def _fly(plan_path: Path, root: Path) -> list[str]:
     from mintraj.runner import FlightSpec, fly
 
@@ -78,8 +85,7 @@ def _fly(plan_path: Path, root: Path) -> list[str]:
         outcome = fly(plan, plan_path, spec, out, plots=False)
         metrics = json.loads((out / "metrics.json").read_text()) \
             if (out / "metrics.json").exists() else {"waypoints": []}
-        crossings = ", ".join(f"{w['plane_miss_m']:.2f}" if w.get("plane_miss_m") is not None
-                              else "missed" for w in metrics["waypoints"])
+        crossings = ", ".join(_flown_miss(w) for w in metrics["waypoints"])
         rms = outcome.rms_position_error_m
         rows.append(f"| {seed} | {'flown' if outcome.passed else 'NOT FLOWN: ' + outcome.reason} "
                     f"| {rms if rms is None else f'{rms:.3f}'} | {crossings} "
@@ -114,8 +120,9 @@ def run() -> str:
             notes.append(f"- {name}, {_without_obstacles(name, data['tf_s'])}")
         if data["model"] == "quadrotor" and v["verdict"]["valid"]:
             flights.append(f"{name} ({data['tf_s']:.4f} s), lockstep, 2 m/s gusts:")
-            flights += ["", "| seed | flight | RMS (m) | gate crossings from centre (m) "
-                        "| gates missed |", "|---|---|---|---|---|"]
+            flights += ["", "| seed | flight | RMS (m) | per waypoint: flown miss, a gate's "
+                        "plane crossing from its centre (m) | gates missed |",
+                        "|---|---|---|---|---|"]
             flights += _fly(root / f"{name}.json", root / name)
             flights.append("")
     return "\n".join([*lines, "", *notes, "", *flights])
