@@ -102,3 +102,6 @@ class FlightLog:
     phases: tuple[Phase, ...] = ()
     # stretches of a damaged file that were not read (byte range, why, messages held)
     skipped: tuple[Skipped, ...] = ()
+    # the vehicle's heading as received (ATTITUDE's yaw, rad, NED): (n,) times and values
+    heading_t_s: FloatArray = field(default_factory=lambda: np.zeros(0))
+    heading_yaw_rad: FloatArray = field(default_factory=lambda: np.zeros(0))

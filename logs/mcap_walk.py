@@ -51,7 +51,7 @@ class Collector:
         self.topics: dict[int, str] = {}
         self.rows: dict[str, list[tuple[int, int, bytes]]] = {
             t.name: [] for t in (T.LOCAL_POSITION, T.SETPOINT, T.MODE, T.EVENTS,
-                                 T.PLAN_REFERENCE, T.TRUTH, T.TF, T.PHASE)}
+                                 T.PLAN_REFERENCE, T.TRUTH, T.TF, T.PHASE, T.ATTITUDE)}
         self.count = 0
         self.plan_text: bytes | None = None
         self.complete = False  # the footer was read

@@ -28,7 +28,7 @@ from logs.flight_log import (
 from logs.mcap_recover import Skipped, read_summary
 from logs.mcap_walk import MCAP_MAGIC, Collector, read_by_summary, walk_file
 from logs.tlog import looks_like_tlog, read_tlog
-from logs.tracks import Rows, setpoints_from_json, track_from_json
+from logs.tracks import Rows, loads_all, setpoints_from_json, track_from_json
 from planner.plan import PlanFileError, plan_from_dict
 
 __all__ = ["Event", "FlightLog", "LogReadError", "ModeChange", "Phase", "Setpoints", "Track",
@@ -106,6 +106,11 @@ def _read_mcap(path: Path, data: bytes) -> FlightLog:
                   ((t, json.loads(d)) for _, t, d in col.rows[T.MODE.name]))
     events = tuple(Event(t / 1e9, int(b["level"]), str(b["message"])) for t, b in
                    ((t, json.loads(d)) for _, t, d in col.rows[T.EVENTS.name]))
+    att = col.rows[T.ATTITUDE.name]
+    heading_t = np.array([t for _, t, _ in att], dtype=float) / 1e9
+    heading = np.array([b["yaw_rad"] for b in loads_all(att)], dtype=float) if att \
+        else np.zeros(0)
+    order = np.argsort(heading_t, kind="stable")
     return FlightLog(source=path, format="mcap", complete=complete, track=track,
                      setpoints=setpoints_from_json(col.rows[T.SETPOINT.name]),
                      modes=modes, events=events, reference_t_s=ref_t,
@@ -113,7 +118,8 @@ def _read_mcap(path: Path, data: bytes) -> FlightLog:
                      metadata=col.metadata, warnings=tuple(warnings),
                      reference_position_ned_m=ref_pos, reference_lead_s=ref_lead,
                      frame_offset_ned_m=_plan_frame_offset(col.rows[T.TF.name]),
-                     phases=phases, skipped=tuple(col.skipped))
+                     phases=phases, skipped=tuple(col.skipped),
+                     heading_t_s=heading_t[order], heading_yaw_rad=heading[order])
 
 
 def _damage_warning(path: Path, col: Collector, no_summary: str) -> str:

@@ -19,10 +19,12 @@ and each gate passed or not; ``gates_missed`` says which were not, one line each
 from __future__ import annotations
 
 import json
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -92,6 +94,7 @@ def replay(flight_path: str | Path, out_dir: str | Path, plan: Plan | str | Path
     flown = _flown_clearances(flight, the_plan, alignment)
     misses = _flown_misses(flight, the_plan, alignment)
     gates_missed = missed_gates(misses)
+    pointing = flown_pointing(flight, the_plan, alignment)
     skipped = plan_obstacles(the_plan.problem)[1]
     conditions = dict(flight.metadata.get(METADATA_CONDITIONS, {}))
     out = Path(out_dir)
@@ -117,12 +120,14 @@ def replay(flight_path: str | Path, out_dir: str | Path, plan: Plan | str | Path
         "obstacles_skipped": list(skipped),
         "waypoints": [m.to_dict() for m in misses],
         "gates_missed": gates_missed,
+        "pointing": pointing,
     }
     metrics_path = out / "metrics.json"
     metrics_path.write_text(json.dumps(body, indent=1, allow_nan=False) + "\n")
     report_path = out / "report.md"
     report_path.write_text(_report(flight, the_plan, source, metrics, figures, warnings,
-                                   conditions, flown, skipped, misses, gates_missed))
+                                   conditions, flown, skipped, misses, gates_missed,
+                                   pointing))
     return ReplayResult(out, metrics, alignment, metrics_path, report_path, tuple(figures),
                         tuple(warnings), misses, tuple(gates_missed))
 
@@ -167,6 +172,39 @@ def _flown_misses(flight: FlightLog, plan: Plan, alignment: Alignment
     flown = track.position_ned_m - np.asarray(alignment.origin_offset_ned_m)
     return flown_misses(waypoints, track.t_s - alignment.plan_start_vehicle_s, flown,
                         in_order=alignment.source == "mission start")
+
+
+def flown_pointing(flight: FlightLog, plan: Plan, alignment: Alignment
+                   ) -> dict[str, Any] | None:
+    """With the plan's point of interest: the flown heading's angle to the line of sight
+    from the flown position (plan frame), over the plan's duration; None without a
+    target or without ATTITUDE in the log."""
+    target = plan.problem.get("point_at_ned_m")
+    t_head = flight.heading_t_s - alignment.plan_start_vehicle_s
+    inside = (t_head >= 0.0) & (t_head <= plan.tf_s)
+    track = flight.track
+    if target is None or not np.any(inside) or len(track) < 2:
+        return None
+    from planner.pointing import pointing_errors_rad
+
+    t_track = track.t_s - alignment.plan_start_vehicle_s
+    flown = track.position_ned_m - np.asarray(alignment.origin_offset_ned_m)
+    xy = np.column_stack([np.interp(t_head[inside], t_track, flown[:, k]) for k in (0, 1)])
+    err = pointing_errors_rad(xy, flight.heading_yaw_rad[inside], [float(v) for v in target])
+    k = int(np.argmax(err))
+    return {"point_at_ned_m": [float(v) for v in target], "samples": int(err.size),
+            "max_error_rad": float(err[k]), "max_error_t_s": float(t_head[inside][k]),
+            "rms_error_rad": float(np.sqrt(np.mean(err**2)))}
+
+
+def _pointing_lines(pointing: dict[str, Any] | None) -> list[str]:
+    if pointing is None:
+        return []
+    return ["## Pointing (flown)", "",
+            f"- Nose to the target {pointing['point_at_ned_m']}: worst "
+            f"{math.degrees(pointing['max_error_rad']):.2f} deg at plan time "
+            f"{pointing['max_error_t_s']:.2f} s, RMS {math.degrees(pointing['rms_error_rad']):.2f}"
+            f" deg over {pointing['samples']} ATTITUDE samples", ""]
 
 
 def _waypoint_lines(misses: tuple[FlownMiss, ...], gates_missed: list[str]) -> list[str]:
@@ -232,7 +270,8 @@ def _obstacle_lines(flown: tuple[Clearance, ...], skipped: tuple[str, ...]) -> l
 def _report(flight: FlightLog, plan: Plan, plan_source: str, m: Metrics,
             figures: list[Path], warnings: list[str], conditions: dict[str, str],
             flown: tuple[Clearance, ...], skipped: tuple[str, ...],
-            misses: tuple[FlownMiss, ...] = (), gates_missed: list[str] | None = None) -> str:
+            misses: tuple[FlownMiss, ...] = (), gates_missed: list[str] | None = None,
+            pointing: dict[str, Any] | None = None) -> str:
     lines = [
         f"# Replay of `{flight.source.name}`",
         "",
@@ -276,6 +315,7 @@ def _report(flight: FlightLog, plan: Plan, plan_source: str, m: Metrics,
     ]
     lines += _obstacle_lines(flown, skipped)
     lines += _waypoint_lines(misses, gates_missed or [])
+    lines += _pointing_lines(pointing)
     titles = {"path_horizontal.png": "Horizontal path", "position.png": "Position",
               "velocity.png": "Velocity", "error.png": "Error, flight modes shaded"}
     for fig in figures:

@@ -140,3 +140,26 @@ def test_a_mission_flight_test_is_judged_by_its_distance_from_the_path(tmp_path)
     stream = FlightTestResult(tmp_path, tmp_path, tmp_path, None, None, None, 8.3, True,
                               False, "", 0.06, 0.15, 9.0, rms_path_distance_m=0.05)
     assert stream.judged_rms_m == 0.06 and "path        RMS" not in summary(stream)
+
+
+def test_the_replay_measures_the_flown_nose_against_the_plan_s_point_of_interest(tmp_path):
+    # a straight 12 m north at heading 0 with a target 100 m north, 10 m east: the nose
+    # is off the line of sight by atan(10 / (100 - north)), worst at the end; flown
+    # through ATTITUDE and LOCAL_POSITION_NED of a recorded log, in the plan's frame
+    # (the ground station's origin offset taken off)
+    plan = straight_line_plan(np.array([0.0, 0.0, -5.0]), np.array([12.0, 0.0, -5.0]),
+                              3.0, 1.5, 2.0)
+    pointed = plan.replace(problem={**plan.problem, "point_at_ned_m": [100.0, 10.0, 0.0]})
+    result = _replayed(tmp_path, pointed, synthetic.SyntheticFlight(
+        lag_s=0.0, origin_ned_m=(3.0, -2.0, 0.0)))
+    body = json.loads(result.metrics_path.read_text())
+    got = body["pointing"]
+    assert got["samples"] > 100
+    assert got["max_error_rad"] == pytest.approx(np.arctan2(10.0, 88.0), abs=2e-3)
+    assert got["max_error_t_s"] == pytest.approx(plan.tf_s, abs=0.05)
+    assert np.arctan2(10.0, 100.0) < got["rms_error_rad"] < np.arctan2(10.0, 88.0)
+    assert "## Pointing (flown)" in result.report_path.read_text()
+    # without a target, no figure
+    (tmp_path / "plain").mkdir()
+    plain = _replayed(tmp_path / "plain", plan, synthetic.SyntheticFlight(lag_s=0.0))
+    assert json.loads(plain.metrics_path.read_text())["pointing"] is None
