@@ -30,6 +30,9 @@ STORED: dict[str, tuple[Path, tuple[str, ...]]] = {
                 ("plan", "--example", "paper-2", "--segments", "12", "--degree", "5")),
     # gates-4 on its example mesh (12 x 8, 3/2/2/2/3 elements per leg): about 2 minutes
     "gates-4": (DATA / "gates4-12x8.json", ("plan", "--example", "gates-4", "--example-mesh")),
+    # survey-point on its example mesh (10 x 10, joints held): about 1.5 minutes
+    "survey-point": (DATA / "survey-point-10x10.json",
+                     ("plan", "--example", "survey-point", "--example-mesh")),
 }
 
 
