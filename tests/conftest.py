@@ -154,11 +154,13 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
 
 
 # The plans the flights fly: stored outputs of `mintraj plan` (paper-2 on 12 x 5, gates-4
-# on its 12 x 8), made by scripts/regen_stored_plans.py, which records how beside each
-# (*.source.json). The solves themselves are tests/planner's; tests/test_stored_plan.py
-# checks that these files still load and validate.
+# on its 12 x 8, survey-point on its 10 x 10), made by scripts/regen_stored_plans.py,
+# which records how beside each (*.source.json). The solves themselves are
+# tests/planner's; tests/test_stored_plan.py checks that these files still load and
+# validate.
 PAPER2_PLAN = ROOT / "tests" / "data" / "paper2-12x5.json"
 GATES4_PLAN = ROOT / "tests" / "data" / "gates4-12x8.json"
+SURVEY_POINT_PLAN = ROOT / "tests" / "data" / "survey-point-10x10.json"
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from planner.plan import load_plan
-from tests.conftest import GATES4_PLAN, PAPER2_PLAN, SUBPROCESS_ENV
+from tests.conftest import GATES4_PLAN, PAPER2_PLAN, SUBPROCESS_ENV, SURVEY_POINT_PLAN
 
 pytestmark = pytest.mark.offline
 
@@ -24,6 +24,9 @@ STORED = {
     GATES4_PLAN: ("gates-4", "quadrotor", 12, 8,
                   "mintraj plan --example gates-4 --example-mesh "
                   "--out tests/data/gates4-12x8.json"),
+    SURVEY_POINT_PLAN: ("survey-point", "quadrotor", 10, 10,
+                        "mintraj plan --example survey-point --example-mesh "
+                        "--out tests/data/survey-point-10x10.json"),
 }
 
 

@@ -3,7 +3,7 @@ verdict that catches what a coarse quadrotor mesh cannot fly.
 
 The example's own mesh (12 x 8, valid: 8.308 s, RK 4.3 cm) takes about 2 minutes
 (tests/data/gates4-12x8.json is its stored output, flown by
-tests/gcs/test_gates4_flight.py); on 10 x 5 the plan threads every gate and holds its
+tests/gcs/test_example_flights.py); on 10 x 5 the plan threads every gate and holds its
 bounds between nodes, but five nodes per element do not resolve the motors' 0.04 s lag
 and the exact model, open loop under the plan's controls, leaves the path by about half
 a metre (49 cm, 2026-12-25): exit 4, never flown.
