@@ -61,9 +61,9 @@ test: lint
 test-fast: lint
 	$(PYTEST) -n $(TEST_WORKERS) -m 'not realtime and not slow' tests
 
-# The plans the flight tests fly (paper-2, gates-4; PLANS="gates-4" for one), remade by
-# the real `mintraj plan` of this checkout (minutes each); the script records the
-# command and the commit beside each.
+# The plans the flight tests fly (paper-2, gates-4, survey-point; PLANS="gates-4" for one),
+# remade by the real `mintraj plan` of this checkout (minutes each); the script records
+# the command and the commit beside each.
 stored-plans: $(STAMP)
 	$(BIN)/python scripts/regen_stored_plans.py $(PLANS)
 
