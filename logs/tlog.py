@@ -38,6 +38,7 @@ def read_tlog(path: Path) -> FlightLog:
     setpoints: list[tuple[float, list[float], int, int]] = []
     beats: list[tuple[float, int, Any]] = []
     texts: list[tuple[float, int, int, str]] = []
+    attitudes: dict[int, list[tuple[float, float]]] = {}  # sysid -> (boot s, yaw rad)
     count = 0
     try:
         while True:
@@ -51,6 +52,9 @@ def read_tlog(path: Path) -> FlightLog:
                 positions.setdefault(msg.get_srcSystem(), []).append(
                     (host_s, msg.time_boot_ms / 1000.0,
                      [msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz]))
+            elif name == "ATTITUDE":
+                attitudes.setdefault(msg.get_srcSystem(), []).append(
+                    (msg.time_boot_ms / 1000.0, float(msg.yaw)))
             elif name == "SET_POSITION_TARGET_LOCAL_NED":
                 setpoints.append((host_s, [msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.afx,
                                            msg.afy, msg.afz, msg.yaw], msg.type_mask,
@@ -92,9 +96,12 @@ def read_tlog(path: Path) -> FlightLog:
     events = tuple(Event(float(to_vehicle(np.array([h]))[0]),
                          SEVERITY_TO_LOG_LEVEL.get(s, LOG_LEVELS["unknown"]), txt)
                    for h, _, s, txt in texts)
+    heading = sorted(attitudes.get(vehicle, []))
     return FlightLog(source=path, format="tlog", complete=True, track=track, setpoints=sp,
                      modes=tuple(modes), events=events, reference_t_s=np.zeros(0),
-                     reference_t_plan_s=np.zeros(0), plan=None, message_count=count)
+                     reference_t_plan_s=np.zeros(0), plan=None, message_count=count,
+                     heading_t_s=np.array([h[0] for h in heading], dtype=float),
+                     heading_yaw_rad=np.array([h[1] for h in heading], dtype=float))
 
 
 def _host_to_vehicle(host_s: FloatArray, boot_s: FloatArray) -> Callable[[FloatArray], FloatArray]:

@@ -6,6 +6,7 @@ import json
 import struct
 from pathlib import Path
 
+import numpy as np
 import pytest
 from pymavlink import mavutil
 
@@ -65,3 +66,26 @@ def test_a_tlog_without_plan_is_refused_in_one_line(plan: Plan, tmp_path: Path,
     err = capsys.readouterr().err.strip()
     assert code == 2 and "no plan found" in err and "--plan" in err
     assert len(err.splitlines()) == 1
+
+
+def test_a_tlog_gives_the_flown_pointing_as_the_mcap_of_that_flight(tmp_path: Path) -> None:
+    # ATTITUDE read from both formats on the vehicle's clock: the same flown nose angle
+    from logs.synthetic import SyntheticFlight
+    from planner.kinematics import straight_line_plan
+    from tests.logs.conftest import record_flight
+
+    line = straight_line_plan(np.array([0.0, 0.0, -5.0]), np.array([12.0, 0.0, -5.0]),
+                              3.0, 1.5, 2.0)
+    plan = line.replace(problem={**line.problem, "point_at_ned_m": [100.0, 10.0, 0.0]})
+    flight = SyntheticFlight(lag_s=0.0)
+    tlog = tmp_path / "flight.tlog"
+    write_tlog(tlog, plan, flight)
+    mcap = record_flight(tmp_path / "flight.mcap", plan, flight)
+    plan_file = plan.save(tmp_path / "plan.json")
+    a = json.loads(replay(tlog, tmp_path / "tlog", plan_file, plots=False)
+                   .metrics_path.read_text())["pointing"]
+    b = json.loads(replay(mcap, tmp_path / "mcap", plan_file, plots=False)
+                   .metrics_path.read_text())["pointing"]
+    assert a["samples"] == b["samples"] > 100
+    assert a["max_error_rad"] == pytest.approx(b["max_error_rad"], abs=1e-6)
+    assert a["max_error_rad"] == pytest.approx(np.arctan2(10.0, 88.0), abs=2e-3)
