@@ -225,7 +225,7 @@ def run_flight_test(cfg: FlightTestConfig,
         wall_time_s=time.monotonic() - started, notes=flown.notes, lead_s=flown.lead_s,
         plan_source=plan_source(cfg), sitl_pid=flown.sitl_pid,
         gates_missed=flown.gates_missed, mission=cfg.mission,
-        rms_path_distance_m=_path_rms_m(flown.metrics_path))
+        rms_path_distance_m=flown.rms_path_distance_m)
     config = asdict(cfg)
     if cfg.plan_path is not None:
         config["example"] = None  # not flown: --plan was
@@ -233,13 +233,6 @@ def run_flight_test(cfg: FlightTestConfig,
         {"config": jsonable(config), "result": jsonable(asdict(res)),
          "flight": jsonable(asdict(flown.flight))}, indent=1, allow_nan=False) + "\n")
     return res
-
-
-def _path_rms_m(metrics_path: Path | None) -> float | None:
-    if metrics_path is None or not metrics_path.exists():
-        return None
-    value = json.loads(metrics_path.read_text()).get("rms_path_distance_m")
-    return None if value is None else float(value)
 
 
 def _open_live(cfg: FlightTestConfig) -> Any:

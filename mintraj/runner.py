@@ -168,6 +168,7 @@ class FlightOutcome:
     # error over --max-rms-m is (`passed` says only that it was flown to its end)
     waypoints: tuple[Any, ...] = ()
     gates_missed: tuple[str, ...] = ()
+    rms_path_distance_m: float | None = None  # flown path to planned path (the replay's)
 
     @property
     def passed(self) -> bool:
@@ -287,13 +288,14 @@ def _replayed(plan: Any, plan_source: str, out: Path, flight_log: Path, result: 
     from logs.replay import replay
 
     metrics_path = report_path = None
-    rms = max_err = None
+    rms = max_err = path_rms = None
     waypoints: tuple[Any, ...] = ()
     gates_missed: tuple[str, ...] = ()
     try:
         rep = replay(flight_log, out, plan, plan_source=plan_source or None, plots=plots)
         metrics_path, report_path = rep.metrics_path, rep.report_path
         rms, max_err = rep.metrics.rms_position_error_m, rep.metrics.max_position_error_m
+        path_rms = rep.metrics.rms_path_distance_m
         waypoints, gates_missed = rep.waypoints, rep.gates_missed
     except Exception as err:  # a flight too short to compare still leaves its log
         if getattr(err, "exit_code", None) is None:
@@ -305,7 +307,8 @@ def _replayed(plan: Any, plan_source: str, out: Path, flight_log: Path, result: 
         metrics_path=metrics_path, report_path=report_path, completed=result.completed,
         aborted=result.aborted, reason=result.reason, rms_position_error_m=rms,
         max_position_error_m=max_err, notes=tuple(notes), lead_s=result.lead_s,
-        flight=result, sitl_pid=sitl_pid, waypoints=waypoints, gates_missed=gates_missed)
+        flight=result, sitl_pid=sitl_pid, waypoints=waypoints, gates_missed=gates_missed,
+        rms_path_distance_m=path_rms)
 
 
 def _with_cut(spec: FlightSpec, relay: FaultRelay | None,

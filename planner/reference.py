@@ -29,15 +29,13 @@ RIGID_BODY_STATES = ("px", "py", "pz", "u", "v", "w", "phi", "theta", "psi", "p"
 
 @dataclass(frozen=True)
 class Reference:
-    """The plan's kinematics at ``times_s`` (m,): rows of NED vectors (m, 3)."""
+    """The plan's kinematics at m given times: rows of NED vectors (m, 3), yaw (m,)."""
 
-    times_s: FloatArray
     position_ned_m: FloatArray
     velocity_ned_m_s: FloatArray
     acceleration_ned_m_s2: FloatArray
     yaw_rad: FloatArray
     yaw_rate_rad_s: FloatArray
-    from_dynamics: bool  # True: velocity and acceleration from the model's states and f
 
 
 def rigid_body(plan: Plan, model: Any = None) -> Any:
@@ -58,9 +56,8 @@ def plan_reference(plan: Plan, t_s: ArrayLike, model: Any = None) -> Reference:
     t = np.atleast_1d(np.asarray(t_s, dtype=float))
     body = rigid_body(plan, model)
     if body is None:
-        return Reference(t, plan.position_ned_m(t), plan.position_ned_m(t, 1),
-                         plan.position_ned_m(t, 2), plan.yaw_rad(t), plan.yaw_rad(t, 1),
-                         False)
+        return Reference(plan.position_ned_m(t), plan.position_ned_m(t, 1),
+                         plan.position_ned_m(t, 2), plan.yaw_rad(t), plan.yaw_rad(t, 1))
     import casadi as ca
 
     from planner.models.quadrotor import rotation_body_to_ned
@@ -78,4 +75,4 @@ def plan_reference(plan: Plan, t_s: ArrayLike, model: Any = None) -> Reference:
     vel, acc, yaw_rate = out[:, 0:3].copy(), out[:, 3:6].copy(), out[:, 6].copy()
     hold = (t < 0.0) | (t > plan.tf_s)
     vel[hold], acc[hold], yaw_rate[hold] = 0.0, 0.0, 0.0
-    return Reference(t, xs[:, 0:3], vel, acc, xs[:, 8], yaw_rate, True)
+    return Reference(xs[:, 0:3], vel, acc, xs[:, 8], yaw_rate)
