@@ -118,6 +118,7 @@ def solve(problem: Problem, method: Method | None = None,
         return _with_refinement(plan, [_mesh_record(plan)], None, True, t0, True)
     mesh = initial_mesh(problem)
     fractions: FloatArray | None = None
+    carried: list[FloatArray] | None = None
     history: list[dict[str, Any]] = []
     best: Plan | None = None
     change = math.nan  # no finer mesh compared yet
@@ -127,7 +128,8 @@ def solve(problem: Problem, method: Method | None = None,
         fresh_after: str | None = None
         try:
             plan = solve_on_mesh(problem, replace(method, mesh=mesh), progress, best,
-                                 fractions, confirms=_confirms(best, method))
+                                 fractions, confirms=_confirms(best, method),
+                                 carried=carried)
         except SolveError as err:
             if best is None:
                 bigger = Mesh(math.ceil(1.5 * mesh.segments), mesh.degree)
@@ -194,7 +196,9 @@ def solve(problem: Problem, method: Method | None = None,
             if progress is not None:
                 progress(f"  t_f settled, but the exact model is {100 * rk:.1f} cm off the "
                          f"path (> {100 * method.tolerances.rk_m:g} cm): refining on")
+        split = split_elements(problem, best)
         mesh, fractions = refined_mesh(problem, best)
+        carried = carried_checks(best, split)
         if mesh.node_count > method.max_nodes:
             history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                             "failed": f"over max_nodes {method.max_nodes}"})
@@ -255,9 +259,8 @@ def refined_mesh(problem: Problem, plan: Plan) -> tuple[Mesh, FloatArray]:
     with the largest dynamics residual between their nodes each split in two (degrees
     kept). Splitting inside elements keeps every joint, so each waypoint's too: the
     legs between them count the halves."""
-    residual = element_residuals(problem, plan)
+    worst = split_elements(problem, plan)
     k = len(plan.segments)
-    worst = set(np.argsort(residual)[::-1][:max(1, math.ceil(k / 3))].tolist())
     degrees: list[int] = []
     shares: list[float] = []
     for i, seg in enumerate(plan.segments):
@@ -273,6 +276,27 @@ def refined_mesh(problem: Problem, plan: Plan) -> tuple[Mesh, FloatArray]:
         mesh = replace(mesh, legs=legs)
     d = np.asarray(shares)
     return mesh, np.asarray(d / d.sum())
+
+
+def split_elements(problem: Problem, plan: Plan) -> set[int]:
+    """The elements :func:`refined_mesh` splits: the third with the largest residual."""
+    residual = element_residuals(problem, plan)
+    k = len(plan.segments)
+    return set(np.argsort(residual)[::-1][:max(1, math.ceil(k / 3))].tolist())
+
+
+def carried_checks(plan: Plan, split: set[int]) -> list[FloatArray]:
+    """``plan``'s check points (``solver.check_tau``) on the refined mesh's elements: an
+    unsplit element keeps its tau, a split one's fall in its halves (tau < 0 the first,
+    at 2 tau + 1; else the second, at 2 tau - 1)."""
+    out: list[FloatArray] = []
+    for e, taus in enumerate(plan.solver.get("check_tau") or [[] for _ in plan.segments]):
+        t = np.asarray(taus, dtype=float)
+        if e in split:
+            out += [2.0 * t[t < 0] + 1.0, 2.0 * t[t >= 0] - 1.0]
+        else:
+            out.append(t)
+    return out
 
 
 def element_residuals(problem: Problem, plan: Plan, per_interval: int = 4) -> FloatArray:
@@ -298,14 +322,17 @@ def element_residuals(problem: Problem, plan: Plan, per_interval: int = 4) -> Fl
 def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = None,
                   warm: Plan | None = None, fractions: FloatArray | None = None,
                   cap_attempts: bool = True,
-                  confirms: Callable[[float], bool] | None = None) -> Plan:
+                  confirms: Callable[[float], bool] | None = None,
+                  carried: Sequence[FloatArray] | None = None) -> Plan:
     """One mesh, with the bound exchange (module doc); ``warm``: the last mesh's plan
     (the start of its first attempts, :func:`_first_solve`); ``confirms(t_f)``: whether
     a t_f settles the refinement on a certified last plan, which then stands, so a
     failed exchange round ends the mesh without its restarts; ``fractions``: the
     elements' initial shares of t_f; ``cap_attempts``: a first-solve attempt with a
     fallback behind it stops at ATTEMPT_ITERATIONS (off for a pinned mesh, whose
-    moving-joint solves in tests/planner/test_refine.py need more than 400)."""
+    moving-joint solves in tests/planner/test_refine.py need more than 400);
+    ``carried``: the last mesh's check points on this mesh's elements
+    (:func:`carried_checks`), rows from the first solve on."""
     assert method.mesh is not None
     t0 = time.perf_counter()
     plugin, opts = solver_options(method)
@@ -314,6 +341,15 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     stages: list[dict[str, Any]] = []
     checks: list[list[FloatArray]] = []
     tr = Transcription(problem, method, fractions)
+    if carried is not None and any(c.size for c in carried):
+        # where the last mesh's exchange found excess, this mesh's plan has it too: rows
+        # there from the start, so the first round need not add them all at once (its
+        # warm start failed on 6 of 9 corpus meshes with 100-260 new points, 2026-12-25)
+        checks.append([np.asarray(c, dtype=float) for c in carried])
+        tr = tr.extended(checks[0])
+        if progress is not None:
+            progress(f"  {sum(c.size for c in carried)} check points carried from the "
+                     f"last mesh")
     sol, moving = _first_solve(problem, method, tr, plugin, opts, stages, progress, warm,
                                ATTEMPT_ITERATIONS if cap_attempts else method.max_iterations)
     plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
@@ -389,6 +425,9 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     solver = dict(plan.solver)
     solver["exchange_rounds"] = rounds
     solver["check_points"] = int(sum(p.size for c in checks for p in c))
+    solver["carried_check_points"] = int(sum(c.size for c in carried or []))
+    solver["check_tau"] = [sorted(round(float(t), 6) for c in checks for t in c[e])
+                           for e in range(len(plan.segments))]
     _, _, each = _excess(plan)
     solver["dense_max_excess"] = max((float(np.max(v, initial=0.0)) for v in each.values()),
                                      default=0.0)
@@ -478,11 +517,14 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
         else:
             attempts.append(("joints moving", True, tr.w0, _capped(opts, plugin, cap)))
     if point is not None:
-        attempts.append(("joints held at the last plan's", False, tr.w0,
-                         _capped(opts, plugin, cap)))
-        # capped too: the refinement starts the mesh afresh from the guess after it
+        # warm first: from the guess at the last plan's split, held joints failed on
+        # every finer mesh of three corpus items (400 iterations, or restoration with
+        # the carried check points: 26 s) where warm converged (2026-12-25)
         attempts.append(("joints held, warm from the last plan", False, point,
                          _capped(warm_opts, plugin, cap)))
+        # capped too: the refinement starts the mesh afresh from the guess after it
+        attempts.append(("joints held at the last plan's", False, tr.w0,
+                         _capped(opts, plugin, cap)))
     else:
         attempts.append(("joints held", False, tr.w0, opts))
     for name, moving, x0, o in attempts:
