@@ -26,6 +26,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
@@ -218,14 +219,22 @@ def _dense_over(plan: Plan, method: Method) -> bool:
     return not _dense(plan) <= method.tolerances.dense_excess
 
 
+# each plan's RK deviation, once: the refinement asks for the last plan's at every
+# failed round, rejection and settling check (a HeLion plan's integration takes seconds)
+_RK_M: weakref.WeakKeyDictionary[Plan, float | None] = weakref.WeakKeyDictionary()
+
+
 def _rk_deviation_m(plan: Plan) -> float | None:
     """The validation's open-loop exact-model deviation of ``plan`` (None: no model)."""
     from planner.validate import model_for, rk_deviation
 
+    if plan in _RK_M:
+        return _RK_M[plan]
     model = model_for(plan.model)
-    if model is None:
-        return None
-    return float(rk_deviation(plan, model)["rk_max_position_deviation_m"])
+    value = (None if model is None
+             else float(rk_deviation(plan, model)["rk_max_position_deviation_m"]))
+    _RK_M[plan] = value
+    return value
 
 
 def _mesh_record(plan: Plan) -> dict[str, Any]:
