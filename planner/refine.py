@@ -60,8 +60,9 @@ def warm_start(tr: Transcription, plan: Plan) -> FloatArray:
     from planner import lgl
 
     model = tr.problem.model
-    nx, nu, nz, nn, nr = tr.sizes
-    mm = tr.mm
+    lay, mm = tr.layout, tr.mm
+    nx, nu, nz, nn, nr = (lay.n_states, lay.n_controls, lay.n_algebraic, lay.n_nodes,
+                          lay.n_rows)
     X, U = np.zeros((nx, nn)), np.zeros((nu, nr))
     durations = plan.tf_s * np.asarray(mm.fractions, dtype=float)
     starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
@@ -150,13 +151,13 @@ def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = 
         # the joints where it stopped and restart IPOPT from its last point. Measured
         # 2026-12-17 (scratch): paper-2's split degree-8 ends, 1500 moving iterations
         # unconverged at 18.8703 s, then held: IPOPT's acceptable level in 591, 18.8696 s.
-        last = tr.decode(np.asarray(sol["x"]).reshape(-1))
-        h = last["durations_s"]
+        last = tr.node_values(np.asarray(sol["x"]).reshape(-1))
+        h = last.durations_s
         if not (np.all(np.isfinite(h)) and np.all(h > 0)):
             raise not_converged(method, f"refining the plan of {problem.name}", stages)
         tr = Transcription(problem, method, h / h.sum())
         # the new transcription's scales come from its own guess: rescale by value
-        w_last = tr.encode(last["states"], last["control_rows"], last["algebraic"], h)
+        w_last = tr.encode(last.states, last.control_rows, last.algebraic, h)
         nlp = ca.nlpsol("mintraj_refine_held", plugin, tr.nlp,
                         {**opts, **HELD_RESTART_OPTIONS} if method.solver == "ipopt" else opts)
         lbg, ubg = tr.lbg.copy(), tr.ubg.copy()

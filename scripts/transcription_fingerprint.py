@@ -109,8 +109,9 @@ def fingerprint(tr: Transcription, tag: str, seed: int) -> dict[str, np.ndarray]
     out[f"{tag}/fix_slice"] = np.array([tr.fix_slice.start, tr.fix_slice.stop])
     out[f"{tag}/group_rows"] = np.array([int(g.shape[0]) for g in tr.row_groups])
     out[f"{tag}/blocks"] = np.array([f"{n}\t{s}\t{c}" for n, s, c in tr.row_blocks])
-    out[f"{tag}/limit_rows"] = np.array([f"{n}\t{s}\t{c}\t{d is None}\t{p}"
-                                         for n, s, c, d, p in tr.limit_rows])
+    out[f"{tag}/limit_rows"] = np.array([
+        f"{','.join((n,) if isinstance(n, str) else n)}\t{s}\t{c}\t{d is None}\t{p}"
+        for n, s, c, d, p in tr.limit_rows])
     out[f"{tag}/limit_boxes"] = np.array([f"{n}\t{s.start}\t{s.stop}"
                                           for n, s in tr.limit_boxes])
     fg = ca.Function("fg", [tr.w], [tr.nlp["f"], tr.nlp["g"]])

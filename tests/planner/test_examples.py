@@ -185,7 +185,7 @@ def test_paper_2_warm_start_from_its_own_plan_is_its_optimum_again(paper_2):
     rows = np.asarray(ca.Function("g", [tr.w], [tr.nlp["g"]])(w)).reshape(-1)
     violation = np.maximum(tr.lbg - rows, rows - tr.ubg)
     violation[tr.fix_slice] = 0.0
-    assert tr.sizes[2] > 0  # HeLion's inflow unknowns are part of it
+    assert tr.layout.n_algebraic > 0  # HeLion's inflow unknowns are part of it
     assert np.max(violation) < 1e-5
 
 

@@ -32,8 +32,8 @@ def test_lifting_the_hover_end_jerk_changes_the_nlp_not_its_optimum(lifted_plan)
     assert blocks["V'' = Y at the hover ends"] == 6
     assert blocks["J at the hover ends"] == 2  # |Y| <= J_max at each end
     # the end unknowns start at the limit along the guess's own V'' (north at both ends)
-    y0 = lifted.w0[-6:] * lifted.kin_scales[2]
-    assert y0 == pytest.approx([J_MAX, 0.0, 0.0, J_MAX, 0.0, 0.0])
+    y0 = lifted.layout.unscaled("end_second", lifted.layout.unpack(lifted.w0)["end_second"])
+    assert y0.ravel(order="F") == pytest.approx([J_MAX, 0.0, 0.0, J_MAX, 0.0, 0.0])
     plain_plan = solve(point_mass_problem(), Method(mesh=Mesh(12, 5)))
     assert lifted_plan.tf_s == pytest.approx(plain_plan.tf_s, rel=1e-7)
     assert lifted_plan.solver["iterations"] < 100

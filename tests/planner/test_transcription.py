@@ -328,16 +328,16 @@ def test_node_speed_rows_bound_a_and_j_at_every_element_node_and_keep_the_bound(
     # velocity polynomials, is over the limit.
     w = np.array(tr.w0)
     vel = [tr.problem.model.state_names.index(n) for n in ("vx", "vy", "vz")]
-    nx, _, _, nn, nr = tr.sizes
+    nx, nn, nr = tr.layout.n_states, tr.layout.n_nodes, tr.layout.n_rows
     for i in vel:
         w[i:nx * nn:nx] *= 1.5
     g = np.asarray(ca.Function("g", [tr.nlp["x"]], [tr.nlp["g"]])(w)).ravel()
-    values = tr.decode(w)
+    values = tr.node_values(w)
     jerk = []
     d = lgl.LGL.of_degree(5).d
     for k, idx in enumerate(tr.mm.element_nodes):
-        V = values["states"][vel][:, idx]
-        scale = 2.0 / values["durations_s"][k]
+        V = values.states[vel][:, idx]
+        scale = 2.0 / values.durations_s[k]
         jerk.append(speed_derivatives(V.T, (V @ d.T).T * scale,
                                       (V @ (d @ d).T).T * scale ** 2)[2])
     jerk = np.concatenate(jerk)[1:-1]  # every element row but the two hover ends

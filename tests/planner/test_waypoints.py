@@ -383,6 +383,6 @@ def test_a_stop_hovers_at_its_own_heading_and_round_trips():
     tr = Transcription(problem, Method(mesh=Mesh(4, 5)))
     psi = problem.model.state_names.index("psi")
     node = int(tr.mm.element_nodes[tr.waypoint_joints[0]][0])
-    lo, hi = tr.lbw[psi + node * len(problem.model.state_names)], \
-        tr.ubw[psi + node * len(problem.model.state_names)]
-    assert lo * tr.sx[psi] == pytest.approx(-0.5) and hi * tr.sx[psi] == pytest.approx(-0.5)
+    lo, hi = (tr.layout.unscaled("states", tr.layout.unpack(b)["states"])[psi, node]
+              for b in (tr.lbw, tr.ubw))
+    assert lo == pytest.approx(-0.5) and hi == pytest.approx(-0.5)
