@@ -584,7 +584,7 @@ def hover_to_hover(model: VehicleModel, start_ned_m: tuple[float, float, float],
     kwargs.setdefault("control_rate_bounds", dict(defaults.control_rate))
     # A model whose controls are not held at trim in a hover (the point mass: its control
     # is the jerk, which a rest-to-rest optimum switches at t = 0) says so.
-    pin = getattr(model, "pin_trim_controls", True)
+    pin = model.pin_trim_controls
     return Problem(model=model, start_state=t0.state, goal_state=t1.state,
                    start_control=t0.control if pin else None,
                    goal_control=t1.control if pin else None, **kwargs)
@@ -592,7 +592,7 @@ def hover_to_hover(model: VehicleModel, start_ned_m: tuple[float, float, float],
 
 def steers_heading(model: VehicleModel) -> bool:
     """Whether the model's heading psi can change (the point mass carries it, constant)."""
-    return "psi" in model.state_names and bool(getattr(model, "steers_heading", True))
+    return "psi" in model.state_names and model.steers_heading
 
 
 def check_pointing(model: VehicleModel, corners: list[Any], target: Any) -> None:

@@ -15,12 +15,12 @@ polynomial derivatives are the plan.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planner.models import MODEL_NAMES, model_named
+from planner.models.base import VehicleModel
 from planner.plan import Plan
 
 FloatArray = NDArray[np.float64]
@@ -38,20 +38,21 @@ class Reference:
     yaw_rate_rad_s: FloatArray
 
 
-def rigid_body(plan: Plan, model: Any = None) -> Any:
+def rigid_body(plan: Plan, model: VehicleModel | None = None) -> VehicleModel | None:
     """The plan's model when its states begin with a rigid body's, else None."""
     if model is None:
         if plan.model not in MODEL_NAMES:
             return None
         model = model_named(plan.model)
-    if plan.model != getattr(model, "name", None) or \
+    if plan.model != model.name or \
             tuple(plan.state_names) != tuple(model.state_names) or \
             tuple(plan.state_names[:len(RIGID_BODY_STATES)]) != RIGID_BODY_STATES:
         return None
     return model
 
 
-def plan_reference(plan: Plan, t_s: ArrayLike, model: Any = None) -> Reference:
+def plan_reference(plan: Plan, t_s: ArrayLike, model: VehicleModel | None = None
+                   ) -> Reference:
     """The reference at ``t_s``; held at the ends (zero rates) outside [0, t_f]."""
     t = np.atleast_1d(np.asarray(t_s, dtype=float))
     body = rigid_body(plan, model)

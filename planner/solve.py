@@ -102,8 +102,8 @@ def initial_mesh(problem: Problem) -> Mesh:
     7 x 8 ran 400 iterations where 4 x 8 took 288) and at most 30 elements (with
     waypoints at least two per leg between them)."""
     duration = guess_profile(problem).duration_s
-    degree = int(getattr(problem.model, "plan_degree", 5))
-    per_s = float(getattr(problem.model, "plan_seconds_per_element", SECONDS_PER_ELEMENT))
+    degree = problem.model.plan_degree
+    per_s = problem.model.plan_seconds_per_element
     least = max(math.ceil(30 / degree), 2 * (len(problem.waypoints) + 1))
     return Mesh(int(min(max(30, least), max(least, round(duration / per_s)))), degree)
 

@@ -39,11 +39,27 @@ class Bounds:
     control_rate: dict[str, tuple[float, float]] = field(default_factory=dict)  # per second
 
 
+# What a model plans with unless it says otherwise: its |V| is the norm of the body
+# velocities (HeLion's u, v, w), and the self-refinement's first mesh has elements of
+# degree 5, one per 1.6 s of the guess (planner.solve.initial_mesh)
+BODY_VELOCITY_NAMES = ("u", "v", "w")
+PLAN_DEGREE = 5
+PLAN_SECONDS_PER_ELEMENT = 1.6
+
+
 @runtime_checkable
 class VehicleModel(Protocol):
+    """A vehicle model: its names, equations, hover trim and bounds, and what the planner
+    needs to know of it (each model class declares every attribute)."""
+
     name: str
     state_names: tuple[str, ...]
     control_names: tuple[str, ...]
+    velocity_names: tuple[str, str, str]  # the states whose norm is |V|
+    pin_trim_controls: bool  # a hover end holds the trim's controls, not only its states
+    steers_heading: bool     # psi is the model's to change (else carried along, constant)
+    plan_degree: int         # the self-refinement's first mesh: elements of this degree,
+    plan_seconds_per_element: float  # ... one per this much of the guess's duration
 
     def f(self, x: Any, u: Any, wind_ned_m_s: Any = None, smoothing: float = 0.0) -> Any:
         """dx/dt as a CasADi expression (column vector of len(state_names))."""
@@ -82,8 +98,7 @@ class NumericModel(Protocol):
         ...
 
 
-def velocity_names(model: Any) -> tuple[str, str, str]:
-    """The three states whose norm is |V|: the model's ``velocity_names`` (NED vx, vy, vz
-    for the point mass), else HeLion's body u, v, w."""
-    names = tuple(getattr(model, "velocity_names", ("u", "v", "w")))
-    return (names[0], names[1], names[2])
+def velocity_names(model: VehicleModel | None) -> tuple[str, str, str]:
+    """The three states whose norm is |V|: the model's (NED vx, vy, vz for the point mass),
+    or, for a plan of a model mintraj does not have (None), body u, v, w."""
+    return BODY_VELOCITY_NAMES if model is None else model.velocity_names

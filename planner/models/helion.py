@@ -51,7 +51,14 @@ import casadi as ca
 import numpy as np
 from scipy import optimize
 
-from planner.models.base import Bounds, FloatArray, Trim
+from planner.models.base import (
+    BODY_VELOCITY_NAMES,
+    PLAN_DEGREE,
+    PLAN_SECONDS_PER_ELEMENT,
+    Bounds,
+    FloatArray,
+    Trim,
+)
 
 STATE_NAMES = ("px", "py", "pz", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r",
                "a_s", "b_s", "delta_ped_int")
@@ -233,6 +240,11 @@ class HelionModel:
     state_names: tuple[str, ...] = STATE_NAMES
     control_names: tuple[str, ...] = CONTROL_NAMES
     algebraic_names: tuple[str, ...] = ALGEBRAIC_NAMES
+    velocity_names: tuple[str, str, str] = BODY_VELOCITY_NAMES
+    pin_trim_controls = True
+    steers_heading = True
+    plan_degree = PLAN_DEGREE
+    plan_seconds_per_element = PLAN_SECONDS_PER_ELEMENT
 
     def __init__(self, parameters: HelionParameters | None = None) -> None:
         self.params = parameters or HelionParameters()

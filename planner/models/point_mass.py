@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 
 from planner.kinematics import POINT_MASS_CONTROLS, POINT_MASS_STATES
-from planner.models.base import Bounds, Trim
+from planner.models.base import PLAN_DEGREE, PLAN_SECONDS_PER_ELEMENT, Bounds, Trim
 
 
 class PointMassModel:
@@ -26,6 +26,8 @@ class PointMassModel:
     velocity_names: tuple[str, str, str] = ("vx", "vy", "vz")
     pin_trim_controls = False  # the jerk is free at the ends of a rest-to-rest motion
     steers_heading = False     # psi is carried along, constant (planner.pointing)
+    plan_degree = PLAN_DEGREE
+    plan_seconds_per_element = PLAN_SECONDS_PER_ELEMENT
 
     def f(self, x: Any, u: Any, wind_ned_m_s: Any = None, smoothing: float = 0.0) -> Any:
         """dx/dt; wind does not act on a kinematic point."""

@@ -21,7 +21,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from planner.models.base import Bounds, Trim
+from planner.models.base import BODY_VELOCITY_NAMES, Bounds, Trim
 from planner.models.quadrotor_params import QUADROTOR, QuadrotorParams
 
 STATE_NAMES = ("px", "py", "pz", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r",
@@ -61,6 +61,9 @@ class QuadrotorModel:
     name = "quadrotor"
     state_names = STATE_NAMES
     control_names = CONTROL_NAMES
+    velocity_names: tuple[str, str, str] = BODY_VELOCITY_NAMES
+    pin_trim_controls = True
+    steers_heading = True
     # the self-refinement's first mesh (planner.solve.initial_mesh): five nodes per element
     # do not resolve the motors' 0.04 s lag under moving commands (gates-4: 10 x 5 49 cm
     # off in the RK check, 12 x 8 4.3 cm; 2026-12-25)

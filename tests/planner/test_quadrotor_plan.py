@@ -18,6 +18,7 @@ import pytest
 
 from mintraj.cli import main
 from planner.models import MODEL_NAMES, model_named
+from planner.models.base import VehicleModel
 from planner.models.quadrotor_params import QUADROTOR
 from planner.plan import load_plan
 from planner.problem import PlanningInputError
@@ -42,6 +43,8 @@ degree = 8
 def test_every_model_name_gives_a_model_and_an_exact_check():
     for name in MODEL_NAMES:
         assert model_named(name).name == name
+        # every attribute the planner reads of a model declared (planner.models.base)
+        assert isinstance(model_named(name), VehicleModel)
         assert model_for(name) is not None
     with pytest.raises(KeyError, match="helion, quadrotor, point-mass"):
         model_named("quadcopter")
