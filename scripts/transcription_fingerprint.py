@@ -180,7 +180,8 @@ def main(argv: list[str]) -> int:
                 exact += 1
                 continue
             if a.shape == b.shape and a.dtype.kind == "f" and b.dtype.kind == "f":
-                d = np.abs(a - b) / np.maximum(1.0, np.abs(a))
+                with np.errstate(invalid="ignore"):  # inf - inf where a bound is infinite
+                    d = np.abs(a - b) / np.maximum(1.0, np.abs(a))
                 worst.append(f"{k}: max relative difference {np.nanmax(d):.3g}")
             else:
                 worst.append(f"{k}: differs ({a.shape} {a.dtype} vs {b.shape} {b.dtype})")
