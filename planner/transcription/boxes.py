@@ -23,7 +23,6 @@ def box_per_name(bounds: Mapping[str, tuple[float, float]], names: Sequence[str]
             for n in names]
 
 
-
 def node_boxes(lohi: list[tuple[float, float]], scale: FloatArray, columns: int,
                start: FloatArray | None, goal: FloatArray | None
                ) -> tuple[FloatArray, FloatArray]:
@@ -69,7 +68,6 @@ def pin_waypoints(problem: Problem, mm: MeshMatrices, joints: Sequence[int],
             if problem.start_control is not None:
                 for r in (int(mm.row_start[e]) - 1, int(mm.row_start[e])):
                     lbu[:, r] = ubu[:, r] = trim.control / su
-
 
 
 def variable_boxes(problem: Problem, layout: Layout, mm: MeshMatrices, guess_tf_s: float,

@@ -110,10 +110,13 @@ class Transcription:
         f_rows, residual_rows = dynamics.at_element_rows(problem, method.smoothing_m_s, mm, u)
         c1 = joints.c1_state_indices(problem, method)  # a bad name is an error on any mesh
         self.continuous_controls = joints.continuous_controls(problem, method)
-        ctx = RowContext(problem, method, mm, layout, u, guess, profile, state_box,
-                         control_box, joint_elements, wp_nodes, stop_nodes, velocity_rows,
-                         self.continuous_controls, f_rows, residual_rows,
-                         u.halves(mm.row_elem), ca.DM(mm.colloc), fractions)
+        ctx = RowContext(
+            problem=problem, method=method, mm=mm, layout=layout, u=u, guess=guess,
+            profile=profile, state_box=state_box, control_box=control_box,
+            joints=joint_elements, waypoint_nodes=wp_nodes, stop_nodes=stop_nodes,
+            velocity_rows=velocity_rows, continuous_controls=self.continuous_controls,
+            f_rows=f_rows, residual_rows=residual_rows, half=u.halves(mm.row_elem),
+            colloc=ca.DM(mm.colloc), fractions=fractions)
         self._ctx = ctx
 
         split = timing.fixed_split(ctx)
@@ -151,9 +154,9 @@ class Transcription:
                            for b, s in zip(blocks, starts[:-1], strict=True)]
         self.limit_rows = [LimitRows(b.limit, int(s), b.count, b.limit_derivative, b.power)
                            for b, s in zip(blocks, starts[:-1], strict=True) if b.limit]
-        c0_rows, c1_rows = (sum(b.count for b in g) for g in self._groups[:2])
+        n_c0, n_c1 = (sum(b.count for b in g) for g in self._groups[:2])
         self.c0_mask = np.ones(int(starts[-1]), dtype=bool)
-        self.c0_mask[c0_rows:c0_rows + c1_rows] = False  # the C1 rows
+        self.c0_mask[n_c0:n_c0 + n_c1] = False  # the C1 rows
         groups = list(range(len(self.row_groups)))
         # which groups each NLP is (planner.stages.ipopt_functions)
         self.nlp_c0 = {"x": self.w, "f": self._objective,

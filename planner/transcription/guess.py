@@ -210,7 +210,6 @@ def variable_scales(lohi: list[tuple[float, float]], guess: FloatArray,
     return np.array(out)
 
 
-
 def algebraic_guess(problem: Problem, mm: MeshMatrices, guess: Guess, smoothing_m_s: float
                     ) -> FloatArray:
     """The model's algebraic unknowns (HeLion's inflow) solved at the guess's element rows:
