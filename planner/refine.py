@@ -151,7 +151,7 @@ def refine(problem: Problem, method: Method, plan: Plan, split: Sequence[int] = 
         # the joints where it stopped and restart IPOPT from its last point. Measured
         # 2026-12-17 (scratch): paper-2's split degree-8 ends, 1500 moving iterations
         # unconverged at 18.8703 s, then held: IPOPT's acceptable level in 591, 18.8696 s.
-        last = tr.node_values(np.asarray(sol["x"]).reshape(-1))
+        last = tr.decode(np.asarray(sol["x"]).reshape(-1))
         h = last.durations_s
         if not (np.all(np.isfinite(h)) and np.all(h > 0)):
             raise not_converged(method, f"refining the plan of {problem.name}", stages)

@@ -60,7 +60,6 @@ WARM_START_OPTIONS: dict[str, Any] = {
 # third mesh where this converged in 289 iterations (2026-12-22).
 WARM_POINT_OPTIONS: dict[str, Any] = {"ipopt.mu_init": 1e-2, "ipopt.bound_push": 1e-4,
                                       "ipopt.bound_frac": 1e-4}
-SECONDS_PER_ELEMENT = 1.6
 EXCHANGE_GRID = 20  # samples per node interval where the exchange looks for excess
 ELEMENT_POINTS = 3  # check points per node interval of an element when it first exceeds
 # IPOPT iterations for a stage that has a fallback behind it (a warm exchange round, the

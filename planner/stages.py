@@ -21,7 +21,7 @@ from planner.kinematic_guess import passages
 from planner.plan import Plan, Segment
 from planner.problem import Method, Problem
 from planner.roadmap import route
-from planner.transcription import Transcription, guess_path
+from planner.transcription import NodeValues, Transcription, guess_path
 
 Progress = Callable[[str], None]
 
@@ -175,21 +175,21 @@ def most_violated(tr: Transcription, g: Any, lbg: Any, ubg: Any,
     return [f"{k}: {v:.2g}" for k, v in sorted(worst.items(), key=lambda kv: -kv[1])[:count]]
 
 
-def package(problem: Problem, method: Method, tr: Transcription, values: dict[str, Any],
+def package(problem: Problem, method: Method, tr: Transcription, values: NodeValues,
             record: dict[str, Any]) -> Plan:
     from planner import lgl
 
     mm = tr.mm
-    tf = values["tf_s"]
-    h = values["durations_s"]
+    tf = values.tf_s
+    h = values.durations_s
     starts = np.concatenate([[0.0], np.cumsum(h)[:-1]])
     segments: list[Segment] = []
     for k, idx in enumerate(mm.element_nodes):
         tau = lgl.nodes(mm.degrees[k])
         t = starts[k] + (tau + 1.0) * h[k] / 2.0
         t[0] = 0.0 if k == 0 else segments[-1].t_s[-1]
-        rows = values["control_rows"][:, mm.element_rows(k)]
-        segments.append(Segment(tau=tau.copy(), t_s=t, states=values["states"][:, idx].T.copy(),
+        rows = values.control_rows[:, mm.element_rows(k)]
+        segments.append(Segment(tau=tau.copy(), t_s=t, states=values.states[:, idx].T.copy(),
                                 controls=rows.T.copy()))
     bound = problem.kinematic_bound_s()
     info = dict(record)

@@ -222,13 +222,9 @@ class Transcription:
                                durations_s)
         return np.clip(w, self.lbw, self.ubw)
 
-    def node_values(self, wopt: Any) -> NodeValues:
+    def decode(self, wopt: Any) -> NodeValues:
         """Node values (unscaled) from a solution vector."""
         return self.layout.decode(wopt)
-
-    def decode(self, wopt: Any) -> dict[str, Any]:
-        """:meth:`node_values` by name, the form planner.stages.package takes."""
-        return self.node_values(wopt).as_dict()
 
 
 def _group_rows(blocks: list[RowBlock]) -> Any:

@@ -98,16 +98,6 @@ class NodeValues:
     def tf_s(self) -> float:
         return float(np.sum(self.durations_s))
 
-    def as_dict(self) -> dict[str, Any]:
-        """By the names planner.stages.package reads (``tf_s`` included)."""
-        out: dict[str, Any] = {"states": self.states, "control_rows": self.control_rows,
-                               "algebraic": self.algebraic, "tf_s": self.tf_s,
-                               "durations_s": self.durations_s}
-        if self.speed_m_s is not None:
-            out.update(speed=self.speed_m_s, accel=self.accel_m_s2,
-                       jerk_rows=self.jerk_rows_m_s3)
-        return out
-
 
 @dataclass(frozen=True, eq=False)
 class Layout:

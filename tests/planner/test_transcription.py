@@ -332,7 +332,7 @@ def test_node_speed_rows_bound_a_and_j_at_every_element_node_and_keep_the_bound(
     for i in vel:
         w[i:nx * nn:nx] *= 1.5
     g = np.asarray(ca.Function("g", [tr.nlp["x"]], [tr.nlp["g"]])(w)).ravel()
-    values = tr.node_values(w)
+    values = tr.decode(w)
     jerk = []
     d = lgl.LGL.of_degree(5).d
     for k, idx in enumerate(tr.mm.element_nodes):

@@ -146,7 +146,7 @@ def test_decode_reads_back_what_encode_wrote_through_the_one_layout():
     assert [a for a, _ in edges[1:]] == [b for _, b in edges[:-1]]  # end to end
     g = tr.guess
     w = tr.encode(g.states, g.controls, np.zeros((0, ROWS)), g.tf_s * tr.mm.fractions)
-    values = tr.node_values(w)
+    values = tr.decode(w)
     np.testing.assert_allclose(values.states, g.states, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(values.control_rows, g.controls, rtol=1e-12, atol=1e-12)
     assert values.tf_s == pytest.approx(g.tf_s, rel=1e-12)
@@ -154,8 +154,6 @@ def test_decode_reads_back_what_encode_wrote_through_the_one_layout():
     speed = np.linalg.norm(g.states[3:6], axis=0)
     speed[[0, -1]] = 0.0
     np.testing.assert_allclose(values.speed_m_s, speed, rtol=1e-12, atol=1e-12)
-    assert tr.decode(w).keys() == {"states", "control_rows", "algebraic", "tf_s", "durations_s",
-                                   "speed", "accel", "jerk_rows"}
     # the objective at the start is the guess's t_f over its scale
     f = float(ca.Function("f", [tr.w], [tr.nlp["f"]])(tr.w0))
     assert f == pytest.approx(g.tf_s / lay.scales.time_s, rel=1e-12)
