@@ -12,6 +12,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import fields
 from typing import Any
 
 import casadi as ca
@@ -200,29 +201,24 @@ def package(problem: Problem, method: Method, tr: Transcription, values: NodeVal
     problem_info = problem.to_dict()
     mesh = method.mesh
     assert mesh is not None
+    # every option of Method (a new one is recorded without an edit here), with the
+    # resolved defaults the transcription chose, then the mesh and the guess's route
+    options = {f.name: getattr(method, f.name) for f in fields(Method) if "cli" in f.metadata}
+    options = {k: list(v) if isinstance(v, tuple) else v for k, v in options.items()}
     problem_info["method"] = {
-        "transcription": method.transcription,
+        **options,
+        "continuous_controls": tr.continuous_controls,
+        "end_jerk_lifted": tr.end_jerk_lifted,
         "mesh": mesh.describe(),
         "segments": mesh.segments,
         "degree": mesh.degree,
         **({"degrees": list(mesh.degrees)} if mesh.degrees else {}),
         "nodes": mesh.node_count,
         "tolerances": method.tolerances.to_dict(),
-        "exchange_threshold": method.exchange_threshold,
-        "kink_weight": method.kink_weight,
-        "moving_mesh": method.moving_mesh,
         # the side of each obstacle the initial guess (and so, mostly, the plan) took,
         # and how its path was found (planner/roadmap.py)
         "path_sides": guess_path(problem)[1],
         "guess_route": route(problem).to_dict(),
-        "dense_points": method.dense_points,
-        "continuous_controls": tr.continuous_controls,
-        "smoothing_m_s": method.smoothing_m_s,
-        "c1_states": list(method.c1_states),
-        "c1_controls": method.c1_controls,
-        "node_speed_rows": method.node_speed_rows,
-        "end_jerk_lifted": tr.end_jerk_lifted,
-        "tolerance": method.tolerance,
     }
     return Plan(model=problem.model.name, state_names=tuple(problem.model.state_names),
                 control_names=tuple(problem.model.control_names),
