@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from planner.models.base import FloatArray
@@ -67,6 +68,12 @@ ELEMENT_POINTS = 3  # check points per node interval of an element when it first
 # (a warm round that converges took 10-250 iterations, a first solve 100-400; the
 # failures ran to the 1000-iteration limit with constraint violation 1e4, 2026-12-22)
 WARM_ROUND_ITERATIONS = 300
+# a failed moving-joint solve's last iterate within this constraint violation is held
+# where it stopped and solved on (creeping moving solves ended at 1e-8 to 2e-4)
+HOLD_WHERE_STOPPED_VIOLATION = 1e-3
+# ... and its t_f within this of the last mesh's (a diagonal hop's 14 x 5 stopped
+# feasible at 18.61 s against 15.74 s, and held there found a worse optimum, 2026-12-25)
+HOLD_WHERE_STOPPED_TF_CHANGE = 0.01
 ATTEMPT_ITERATIONS = 400
 # Check points per interval from the start when a mesh's exchange fails. Nodes-only rows
 # first: 3 everywhere made a bang-bang optimum degenerate (the point mass's exact 16 x 5
@@ -118,7 +125,6 @@ def solve(problem: Problem, method: Method | None = None,
         return _with_refinement(plan, [_mesh_record(plan)], None, True, t0, True)
     mesh = initial_mesh(problem)
     fractions: FloatArray | None = None
-    carried: list[FloatArray] | None = None
     history: list[dict[str, Any]] = []
     best: Plan | None = None
     change = math.nan  # no finer mesh compared yet
@@ -128,8 +134,7 @@ def solve(problem: Problem, method: Method | None = None,
         fresh_after: str | None = None
         try:
             plan = solve_on_mesh(problem, replace(method, mesh=mesh), progress, best,
-                                 fractions, confirms=_confirms(best, method),
-                                 carried=carried)
+                                 fractions, confirms=_confirms(best, method))
         except SolveError as err:
             if best is None:
                 bigger = Mesh(math.ceil(1.5 * mesh.segments), mesh.degree)
@@ -196,9 +201,7 @@ def solve(problem: Problem, method: Method | None = None,
             if progress is not None:
                 progress(f"  t_f settled, but the exact model is {100 * rk:.1f} cm off the "
                          f"path (> {100 * method.tolerances.rk_m:g} cm): refining on")
-        split = split_elements(problem, best)
         mesh, fractions = refined_mesh(problem, best)
-        carried = carried_checks(best, split)
         if mesh.node_count > method.max_nodes:
             history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                             "failed": f"over max_nodes {method.max_nodes}"})
@@ -293,20 +296,6 @@ def split_elements(problem: Problem, plan: Plan) -> set[int]:
     return set(np.argsort(residual)[::-1][:max(1, math.ceil(k / 3))].tolist())
 
 
-def carried_checks(plan: Plan, split: set[int]) -> list[FloatArray]:
-    """``plan``'s check points (``solver.check_tau``) on the refined mesh's elements: an
-    unsplit element keeps its tau, a split one's fall in its halves (tau < 0 the first,
-    at 2 tau + 1; else the second, at 2 tau - 1)."""
-    out: list[FloatArray] = []
-    for e, taus in enumerate(plan.solver.get("check_tau") or [[] for _ in plan.segments]):
-        t = np.asarray(taus, dtype=float)
-        if e in split:
-            out += [2.0 * t[t < 0] + 1.0, 2.0 * t[t >= 0] - 1.0]
-        else:
-            out.append(t)
-    return out
-
-
 def element_residuals(problem: Problem, plan: Plan, per_interval: int = 4) -> FloatArray:
     """Per element: the largest |x' - f(x, u)| between its nodes, each state scaled by the
     largest |x'| of the plan (the collocation defect an element leaves unresolved)."""
@@ -330,17 +319,14 @@ def element_residuals(problem: Problem, plan: Plan, per_interval: int = 4) -> Fl
 def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = None,
                   warm: Plan | None = None, fractions: FloatArray | None = None,
                   cap_attempts: bool = True,
-                  confirms: Callable[[float], bool] | None = None,
-                  carried: Sequence[FloatArray] | None = None) -> Plan:
+                  confirms: Callable[[float], bool] | None = None) -> Plan:
     """One mesh, with the bound exchange (module doc); ``warm``: the last mesh's plan
     (the start of its first attempts, :func:`_first_solve`); ``confirms(t_f)``: whether
     a t_f settles the refinement on a certified last plan, which then stands, so a
     failed exchange round ends the mesh without its restarts; ``fractions``: the
     elements' initial shares of t_f; ``cap_attempts``: a first-solve attempt with a
     fallback behind it stops at ATTEMPT_ITERATIONS (off for a pinned mesh, whose
-    moving-joint solves in tests/planner/test_refine.py need more than 400);
-    ``carried``: the last mesh's check points on this mesh's elements
-    (:func:`carried_checks`), rows from the first solve on."""
+    moving-joint solves in tests/planner/test_refine.py need more than 400);"""
     assert method.mesh is not None
     t0 = time.perf_counter()
     plugin, opts = solver_options(method)
@@ -349,17 +335,9 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     stages: list[dict[str, Any]] = []
     checks: list[list[FloatArray]] = []
     tr = Transcription(problem, method, fractions)
-    if carried is not None and any(c.size for c in carried):
-        # where the last mesh's exchange found excess, this mesh's plan has it too: rows
-        # there from the start, so the first round need not add them all at once (its
-        # warm start failed on 6 of 9 corpus meshes with 100-260 new points, 2026-12-25)
-        checks.append([np.asarray(c, dtype=float) for c in carried])
-        tr = tr.extended(checks[0])
-        if progress is not None:
-            progress(f"  {sum(c.size for c in carried)} check points carried from the "
-                     f"last mesh")
-    sol, moving = _first_solve(problem, method, tr, plugin, opts, stages, progress, warm,
+    sol, hold = _first_solve(problem, method, tr, plugin, opts, stages, progress, warm,
                                ATTEMPT_ITERATIONS if cap_attempts else method.max_iterations)
+    moving = hold is None
     plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
     rounds = 0
     failed = False
@@ -373,7 +351,7 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
         checks.append(new)
         rounds += 1
         tr2 = tr.extended(new)  # the last round's NLP and its derivatives, + these rows
-        lbg, ubg = _bounds(tr2, moving)
+        lbg, ubg = _bounds(tr2, hold)
         lam_g = np.concatenate([np.asarray(sol["lam_g"]).reshape(-1),
                                 np.zeros(tr2.lbg.size - tr.lbg.size)])
         name = f"exchange round {rounds} (+{sum(p.size for p in new)} check points)"
@@ -433,9 +411,6 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     solver = dict(plan.solver)
     solver["exchange_rounds"] = rounds
     solver["check_points"] = int(sum(p.size for c in checks for p in c))
-    solver["carried_check_points"] = int(sum(c.size for c in carried or []))
-    solver["check_tau"] = [sorted(round(float(t), 6) for c in checks for t in c[e])
-                           for e in range(len(plan.segments))]
     _, _, each = _excess(plan)
     solver["dense_max_excess"] = max((float(np.max(v, initial=0.0)) for v in each.values()),
                                      default=0.0)
@@ -498,45 +473,60 @@ def _fractions(problem: Problem, method: Method) -> FloatArray | None:
     return None
 
 
-def _bounds(tr: Transcription, moving: bool) -> tuple[FloatArray, FloatArray]:
+def _bounds(tr: Transcription, hold: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+    """The rows' bounds: the joints free (``hold`` None) or the split rows held at
+    ``hold`` (zeros: the transcription's own split)."""
     lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
-    if not moving:
-        lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
+    if hold is not None:
+        lbg[tr.fix_slice] = ubg[tr.fix_slice] = hold
     return lbg, ubg
+
+
+def _held_where_stopped(tr: Transcription, sol: Any) -> FloatArray | None:
+    """The split rows' values where a failed moving-joint solve stopped, if its last
+    iterate is nearly feasible with every element of positive duration (else None)."""
+    x = np.asarray(sol["x"]).reshape(-1)
+    g = np.asarray(ca.Function("rows", [tr.w], [tr.nlp["g"]])(x)).reshape(-1)
+    if g.size != tr.lbg.size or not np.all(np.isfinite(g)):
+        return None
+    violation = float(np.max(np.concatenate([[0.0], tr.lbg - g, g - tr.ubg])))
+    if violation > HOLD_WHERE_STOPPED_VIOLATION or not np.all(tr.decode(x).durations_s > 0):
+        return None
+    return np.asarray(g[tr.fix_slice], dtype=float)
 
 
 def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: str,
                  opts: dict[str, Any], stages: list[dict[str, Any]],
                  progress: Progress | None, warm: Plan | None,
-                 cap: int) -> tuple[Any, bool]:
+                 cap: int) -> tuple[Any, FloatArray | None]:
     """The mesh's first NLP: joints moving (if the method says so), else held; from the
-    warm plan or the guess; with c1_states, a C0 pass then the full NLP warm from it."""
+    warm plan or the guess; with c1_states, a C0 pass then the full NLP warm from it.
+    (solution, the split rows' held values or None for moving joints)."""
     # Each attempt but the last stops at ``cap`` iterations: a failed one costs at most
     # that, not the 1000-iteration limit (96 s on a 15 x 5 HeLion mesh).
-    attempts: list[tuple[str, bool, Any, dict[str, Any]]] = []
+    held = np.zeros(tr.fix_slice.stop - tr.fix_slice.start)  # at the transcription's split
+    attempts: list[tuple[str, FloatArray | None, Any, dict[str, Any], Any]] = []
     point = warm_start(tr, warm) if warm is not None else None
     warm_opts = {**opts, **WARM_POINT_OPTIONS} if plugin == "ipopt" else opts
     if method.moving_mesh:
         # the joints free first: the switches of a bang-bang plan move with the mesh, and
         # held joints left t_f 1-1.5 % above the moving ones' on a HeLion hop (2026-12-22)
         if point is not None:
-            attempts.append(("joints moving, warm from the last plan", True, point,
-                             _capped(warm_opts, plugin, cap)))
+            attempts.append(("joints moving, warm from the last plan", None, point,
+                             _capped(warm_opts, plugin, cap), None))
         else:
-            attempts.append(("joints moving", True, tr.w0, _capped(opts, plugin, cap)))
+            attempts.append(("joints moving", None, tr.w0, _capped(opts, plugin, cap), None))
     if point is not None:
-        # warm first: from the guess at the last plan's split, held joints failed on
-        # every finer mesh of three corpus items (400 iterations, or restoration with
-        # the carried check points: 26 s) where warm converged (2026-12-25)
-        attempts.append(("joints held, warm from the last plan", False, point,
-                         _capped(warm_opts, plugin, cap)))
+        attempts.append(("joints held at the last plan's", held, tr.w0,
+                         _capped(opts, plugin, cap), None))
         # capped too: the refinement starts the mesh afresh from the guess after it
-        attempts.append(("joints held at the last plan's", False, tr.w0,
-                         _capped(opts, plugin, cap)))
+        attempts.append(("joints held, warm from the last plan", held, point,
+                         _capped(warm_opts, plugin, cap), None))
     else:
-        attempts.append(("joints held", False, tr.w0, opts))
-    for name, moving, x0, o in attempts:
-        sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, moving, x0)
+        attempts.append(("joints held", held, tr.w0, opts, None))
+    while attempts:
+        name, hold, x0, o, lam = attempts.pop(0)
+        sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, hold, x0, lam)
         report = stages[-1]
         if (report["success"] and warm is not None and worse_than(report["tf_s"], warm)
                 and certified(warm, method)):
@@ -547,17 +537,34 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
             if progress is not None:
                 progress(f"  rejected: {report['rejected']}")
         if report["success"]:
-            return sol, moving
+            return sol, hold
+        near = (warm is not None and abs(report["tf_s"] / warm.tf_s - 1.0)
+                <= HOLD_WHERE_STOPPED_TF_CHANGE)
+        stopped = (_held_where_stopped(tr, sol) if hold is None and near
+                   and "rejected" not in report and plugin == "ipopt" else None)
+        if stopped is not None:
+            # a moving-joint solve that creeps near the optimum without converging (the
+            # element durations a nearly flat direction: a 14 x 5 point-mass hop stopped
+            # at 400 iterations 0.004 % above the optimum): the joints held where it
+            # stopped, warm from its iterate and multipliers
+            attempts.insert(0, ("joints held where the moving solve stopped", stopped,
+                                sol["x"], _capped({**opts, **WARM_START_OPTIONS}, plugin,
+                                                  cap),
+                                (sol["lam_x"], sol["lam_g"])
+                                if np.asarray(sol["lam_g"]).size == tr.lbg.size else None))
     raise not_converged(method, f"on {problem.name}, mesh {tr.method.mesh.describe()}"
                         if tr.method.mesh else f"on {problem.name}", stages)
 
 
 def _solve_c0_c1(name: str, tr: Transcription, plugin: str, opts: dict[str, Any],
                  base_opts: dict[str, Any], stages: list[dict[str, Any]],
-                 progress: Progress | None, moving: bool, x0: Any) -> Any:
-    lbg, ubg = _bounds(tr, moving)
-    if not (tr.c0_mask.size and not tr.c0_mask.all()):
-        sol, report = run_stage(name, tr, tr.nlp, plugin, opts, lbg, ubg, progress, x0)
+                 progress: Progress | None, hold: FloatArray | None, x0: Any,
+                 lam: tuple[Any, Any] | None = None) -> Any:
+    """One attempt (``lam``: multipliers to start from, for the full NLP's rows)."""
+    lbg, ubg = _bounds(tr, hold)
+    if lam is not None or not (tr.c0_mask.size and not tr.c0_mask.all()):
+        sol, report = run_stage(name, tr, tr.nlp, plugin, opts, lbg, ubg, progress, x0,
+                                *(lam or ()))
         stages.append(report)
         return sol
     mask = tr.c0_mask
