@@ -71,9 +71,6 @@ WARM_ROUND_ITERATIONS = 300
 # a failed moving-joint solve's last iterate within this constraint violation is held
 # where it stopped and solved on (creeping moving solves ended at 1e-8 to 2e-4)
 HOLD_WHERE_STOPPED_VIOLATION = 1e-3
-# ... and its t_f within this of the last mesh's (a diagonal hop's 14 x 5 stopped
-# feasible at 18.61 s against 15.74 s, and held there found a worse optimum, 2026-12-25)
-HOLD_WHERE_STOPPED_TF_CHANGE = 0.01
 ATTEMPT_ITERATIONS = 400
 # Check points per interval from the start when a mesh's exchange fails. Nodes-only rows
 # first: 3 everywhere made a bang-bang optimum degenerate (the point mass's exact 16 x 5
@@ -538,8 +535,13 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
                 progress(f"  rejected: {report['rejected']}")
         if report["success"]:
             return sol, hold
-        near = (warm is not None and abs(report["tf_s"] / warm.tf_s - 1.0)
-                <= HOLD_WHERE_STOPPED_TF_CHANGE)
+        # ... only below the last mesh's t_f (within the refinement's tolerance): a
+        # finer mesh holds (nearly) every coarse plan, so a stop above it had not come
+        # near this mesh's optimum (a HeLion hop's 14 x 5 stopped 0.9 % above and, held
+        # there, found an optimum 1.7 % above; below, 0.005-0.3 %, held converged in
+        # 17-208 iterations, 2026-12-25)
+        near = (warm is not None
+                and report["tf_s"] <= warm.tf_s * (1.0 + method.tolerances.tf_change))
         stopped = (_held_where_stopped(tr, sol) if hold is None and near
                    and "rejected" not in report and plugin == "ipopt" else None)
         if stopped is not None:
