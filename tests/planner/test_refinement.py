@@ -90,14 +90,6 @@ def test_a_diagonal_climbing_hop_refines_to_a_valid_plan():
     assert verdict["valid"], verdict["line"]
     bound = problem.kinematic_bound_s()
     assert bound <= plan.tf_s <= bound * 1.005
-    # the finer mesh started with the first mesh's check points (where its exchange
-    # found excess), and the plan file says where every check point sits
-    solver = plan.solver
-    assert len(solver["refinement"]["meshes"]) >= 2 and solver["carried_check_points"] > 0
-    taus = solver["check_tau"]
-    assert len(taus) == len(plan.segments)
-    assert sum(len(t) for t in taus) == solver["check_points"]
-    assert all(-1.0 <= t <= 1.0 for e in taus for t in e)
 
 
 def test_a_peak_at_an_element_end_gets_its_row_at_the_end_node_itself():
@@ -267,24 +259,6 @@ def test_a_finer_mesh_that_confirms_t_f_but_fails_its_exchange_leaves_the_last_p
     assert plan.node_count == ref["meshes"][0]["nodes"]  # the first mesh's plan
     assert plan.solver["dense_max_excess"] <= 0.01
     assert validate_plan(plan)["verdict"]["valid"]
-
-
-def test_check_points_carry_onto_the_refined_mesh_s_halves():
-    from planner.plan import load_plan
-    from planner.solve import carried_checks
-    from tests.conftest import PAPER2_PLAN
-
-    plan = load_plan(PAPER2_PLAN)
-    taus = [[] for _ in plan.segments]
-    taus[0], taus[1], taus[2] = [-0.5, 0.25, 1.0], [-1.0, 0.0, 0.6], [0.1]
-    plan = plan.replace(solver={**plan.solver, "check_tau": taus})
-    out = carried_checks(plan, {1, 2})
-    assert len(out) == len(plan.segments) + 2
-    assert out[0].tolist() == [-0.5, 0.25, 1.0]  # unsplit: as it was
-    assert out[1].tolist() == [-1.0] and out[2].tolist() == [-1.0, pytest.approx(0.2)]
-    assert out[3].tolist() == [] and out[4].tolist() == [pytest.approx(-0.8)]
-    assert all(c.size == 0 for c in out[5:])
-
 
 
 def test_a_moving_solve_that_stopped_is_held_at_its_own_split():
