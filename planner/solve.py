@@ -31,7 +31,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from planner.models.base import FloatArray
@@ -68,9 +67,6 @@ ELEMENT_POINTS = 3  # check points per node interval of an element when it first
 # (a warm round that converges took 10-250 iterations, a first solve 100-400; the
 # failures ran to the 1000-iteration limit with constraint violation 1e4, 2026-12-22)
 WARM_ROUND_ITERATIONS = 300
-# a failed moving-joint solve's last iterate within this constraint violation is held
-# where it stopped and solved on (creeping moving solves ended at 1e-8 to 2e-4)
-HOLD_WHERE_STOPPED_VIOLATION = 1e-3
 ATTEMPT_ITERATIONS = 400
 # Check points per interval from the start when a mesh's exchange fails. Nodes-only rows
 # first: 3 everywhere made a bang-bang optimum degenerate (the point mass's exact 16 x 5
@@ -479,19 +475,6 @@ def _bounds(tr: Transcription, hold: FloatArray | None) -> tuple[FloatArray, Flo
     return lbg, ubg
 
 
-def _held_where_stopped(tr: Transcription, sol: Any) -> FloatArray | None:
-    """The split rows' values where a failed moving-joint solve stopped, if its last
-    iterate is nearly feasible with every element of positive duration (else None)."""
-    x = np.asarray(sol["x"]).reshape(-1)
-    g = np.asarray(ca.Function("rows", [tr.w], [tr.nlp["g"]])(x)).reshape(-1)
-    if g.size != tr.lbg.size or not np.all(np.isfinite(g)):
-        return None
-    violation = float(np.max(np.concatenate([[0.0], tr.lbg - g, g - tr.ubg])))
-    if violation > HOLD_WHERE_STOPPED_VIOLATION or not np.all(tr.decode(x).durations_s > 0):
-        return None
-    return np.asarray(g[tr.fix_slice], dtype=float)
-
-
 def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: str,
                  opts: dict[str, Any], stages: list[dict[str, Any]],
                  progress: Progress | None, warm: Plan | None,
@@ -502,7 +485,7 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
     # Each attempt but the last stops at ``cap`` iterations: a failed one costs at most
     # that, not the 1000-iteration limit (96 s on a 15 x 5 HeLion mesh).
     held = np.zeros(tr.fix_slice.stop - tr.fix_slice.start)  # at the transcription's split
-    attempts: list[tuple[str, FloatArray | None, Any, dict[str, Any], Any]] = []
+    attempts: list[tuple[str, FloatArray | None, Any, dict[str, Any]]] = []
     point = warm_start(tr, warm) if warm is not None else None
     warm_opts = {**opts, **WARM_POINT_OPTIONS} if plugin == "ipopt" else opts
     if method.moving_mesh:
@@ -510,20 +493,19 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
         # held joints left t_f 1-1.5 % above the moving ones' on a HeLion hop (2026-12-22)
         if point is not None:
             attempts.append(("joints moving, warm from the last plan", None, point,
-                             _capped(warm_opts, plugin, cap), None))
+                             _capped(warm_opts, plugin, cap)))
         else:
-            attempts.append(("joints moving", None, tr.w0, _capped(opts, plugin, cap), None))
+            attempts.append(("joints moving", None, tr.w0, _capped(opts, plugin, cap)))
     if point is not None:
         attempts.append(("joints held at the last plan's", held, tr.w0,
-                         _capped(opts, plugin, cap), None))
+                         _capped(opts, plugin, cap)))
         # capped too: the refinement starts the mesh afresh from the guess after it
         attempts.append(("joints held, warm from the last plan", held, point,
-                         _capped(warm_opts, plugin, cap), None))
+                         _capped(warm_opts, plugin, cap)))
     else:
-        attempts.append(("joints held", held, tr.w0, opts, None))
-    while attempts:
-        name, hold, x0, o, lam = attempts.pop(0)
-        sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, hold, x0, lam)
+        attempts.append(("joints held", held, tr.w0, opts))
+    for name, hold, x0, o in attempts:
+        sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, hold, x0)
         report = stages[-1]
         if (report["success"] and warm is not None and worse_than(report["tf_s"], warm)
                 and certified(warm, method)):
@@ -535,38 +517,16 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
                 progress(f"  rejected: {report['rejected']}")
         if report["success"]:
             return sol, hold
-        # ... only below the last mesh's t_f (within the refinement's tolerance): a
-        # finer mesh holds (nearly) every coarse plan, so a stop above it had not come
-        # near this mesh's optimum (a HeLion hop's 14 x 5 stopped 0.9 % above and, held
-        # there, found an optimum 1.7 % above; below, 0.005-0.3 %, held converged in
-        # 17-208 iterations, 2026-12-25)
-        near = (warm is not None
-                and report["tf_s"] <= warm.tf_s * (1.0 + method.tolerances.tf_change))
-        stopped = (_held_where_stopped(tr, sol) if hold is None and near
-                   and "rejected" not in report and plugin == "ipopt" else None)
-        if stopped is not None:
-            # a moving-joint solve that creeps near the optimum without converging (the
-            # element durations a nearly flat direction: a 14 x 5 point-mass hop stopped
-            # at 400 iterations 0.004 % above the optimum): the joints held where it
-            # stopped, warm from its iterate and multipliers
-            attempts.insert(0, ("joints held where the moving solve stopped", stopped,
-                                sol["x"], _capped({**opts, **WARM_START_OPTIONS}, plugin,
-                                                  cap),
-                                (sol["lam_x"], sol["lam_g"])
-                                if np.asarray(sol["lam_g"]).size == tr.lbg.size else None))
     raise not_converged(method, f"on {problem.name}, mesh {tr.method.mesh.describe()}"
                         if tr.method.mesh else f"on {problem.name}", stages)
 
 
 def _solve_c0_c1(name: str, tr: Transcription, plugin: str, opts: dict[str, Any],
                  base_opts: dict[str, Any], stages: list[dict[str, Any]],
-                 progress: Progress | None, hold: FloatArray | None, x0: Any,
-                 lam: tuple[Any, Any] | None = None) -> Any:
-    """One attempt (``lam``: multipliers to start from, for the full NLP's rows)."""
+                 progress: Progress | None, hold: FloatArray | None, x0: Any) -> Any:
     lbg, ubg = _bounds(tr, hold)
-    if lam is not None or not (tr.c0_mask.size and not tr.c0_mask.all()):
-        sol, report = run_stage(name, tr, tr.nlp, plugin, opts, lbg, ubg, progress, x0,
-                                *(lam or ()))
+    if not (tr.c0_mask.size and not tr.c0_mask.all()):
+        sol, report = run_stage(name, tr, tr.nlp, plugin, opts, lbg, ubg, progress, x0)
         stages.append(report)
         return sol
     mask = tr.c0_mask

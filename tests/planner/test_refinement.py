@@ -260,33 +260,3 @@ def test_a_finer_mesh_that_confirms_t_f_but_fails_its_exchange_leaves_the_last_p
     assert plan.solver["dense_max_excess"] <= 0.01
     assert validate_plan(plan)["verdict"]["valid"]
 
-
-def test_a_moving_solve_that_stopped_is_held_at_its_own_split():
-    # the split rows' values where a moving-joint solve stopped pin its joints there
-    # (planner.solve._first_solve); an iterate far from feasible is not held
-    import casadi as ca
-    import numpy as np
-
-    from planner.solve import _bounds, _held_where_stopped
-    from planner.transcription import Transcription
-
-    tr = Transcription(point_mass_problem(), Method(mesh=Mesh(6, 5)))
-    lbg, ubg = _bounds(tr, None)  # the joints free: IPOPT moves them off the guess's split
-    nlp = ca.nlpsol("moving", "ipopt", tr.nlp, {"ipopt.print_level": 0, "print_time": False,
-                                                "ipopt.sb": "yes"})
-    sol = nlp(x0=tr.w0, lbx=tr.lbw, ubx=tr.ubw, lbg=lbg, ubg=ubg)
-    assert nlp.stats()["success"]
-    w = np.asarray(sol["x"]).reshape(-1)
-    hold = _held_where_stopped(tr, {"x": w})
-    assert hold is not None
-    values = tr.decode(w)
-    h = values.durations_s
-    # held: the split rows at the plan's own durations, not at the guess's split
-    assert np.allclose(hold, (h - tr.mm.fractions * h.sum()) * h.size / tr.st, atol=1e-9)
-    assert np.max(np.abs(hold)) > 1e-3
-    lbg, ubg = _bounds(tr, hold)
-    assert np.array_equal(lbg[tr.fix_slice], hold) and np.array_equal(ubg[tr.fix_slice], hold)
-    assert np.all(np.isinf(_bounds(tr, None)[0][tr.fix_slice]))  # moving: free
-    far = tr.w0.copy()
-    far[: far.size // 2] += 5.0  # states and controls scrambled: infeasible
-    assert _held_where_stopped(tr, {"x": far}) is None
