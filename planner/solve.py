@@ -263,8 +263,9 @@ def refined_mesh(problem: Problem, plan: Plan) -> tuple[Mesh, FloatArray]:
     with the largest dynamics residual between their nodes each split in two (degrees
     kept). Splitting inside elements keeps every joint, so each waypoint's too: the
     legs between them count the halves."""
-    worst = split_elements(problem, plan)
+    residual = element_residuals(problem, plan)
     k = len(plan.segments)
+    worst = set(np.argsort(residual)[::-1][:max(1, math.ceil(k / 3))].tolist())
     degrees: list[int] = []
     shares: list[float] = []
     for i, seg in enumerate(plan.segments):
@@ -280,13 +281,6 @@ def refined_mesh(problem: Problem, plan: Plan) -> tuple[Mesh, FloatArray]:
         mesh = replace(mesh, legs=legs)
     d = np.asarray(shares)
     return mesh, np.asarray(d / d.sum())
-
-
-def split_elements(problem: Problem, plan: Plan) -> set[int]:
-    """The elements :func:`refined_mesh` splits: the third with the largest residual."""
-    residual = element_residuals(problem, plan)
-    k = len(plan.segments)
-    return set(np.argsort(residual)[::-1][:max(1, math.ceil(k / 3))].tolist())
 
 
 def element_residuals(problem: Problem, plan: Plan, per_interval: int = 4) -> FloatArray:
@@ -319,7 +313,7 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     failed exchange round ends the mesh without its restarts; ``fractions``: the
     elements' initial shares of t_f; ``cap_attempts``: a first-solve attempt with a
     fallback behind it stops at ATTEMPT_ITERATIONS (off for a pinned mesh, whose
-    moving-joint solves in tests/planner/test_refine.py need more than 400);"""
+    moving-joint solves in tests/planner/test_refine.py need more than 400)."""
     assert method.mesh is not None
     t0 = time.perf_counter()
     plugin, opts = solver_options(method)
@@ -328,9 +322,8 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     stages: list[dict[str, Any]] = []
     checks: list[list[FloatArray]] = []
     tr = Transcription(problem, method, fractions)
-    sol, hold = _first_solve(problem, method, tr, plugin, opts, stages, progress, warm,
+    sol, moving = _first_solve(problem, method, tr, plugin, opts, stages, progress, warm,
                                ATTEMPT_ITERATIONS if cap_attempts else method.max_iterations)
-    moving = hold is None
     plan = _plan(problem, method, tr, sol, stages, plugin, t0, moving)
     rounds = 0
     failed = False
@@ -344,7 +337,7 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
         checks.append(new)
         rounds += 1
         tr2 = tr.extended(new)  # the last round's NLP and its derivatives, + these rows
-        lbg, ubg = _bounds(tr2, hold)
+        lbg, ubg = _bounds(tr2, moving)
         lam_g = np.concatenate([np.asarray(sol["lam_g"]).reshape(-1),
                                 np.zeros(tr2.lbg.size - tr.lbg.size)])
         name = f"exchange round {rounds} (+{sum(p.size for p in new)} check points)"
@@ -466,46 +459,42 @@ def _fractions(problem: Problem, method: Method) -> FloatArray | None:
     return None
 
 
-def _bounds(tr: Transcription, hold: FloatArray | None) -> tuple[FloatArray, FloatArray]:
-    """The rows' bounds: the joints free (``hold`` None) or the split rows held at
-    ``hold`` (zeros: the transcription's own split)."""
+def _bounds(tr: Transcription, moving: bool) -> tuple[FloatArray, FloatArray]:
     lbg, ubg = tr.lbg.copy(), tr.ubg.copy()
-    if hold is not None:
-        lbg[tr.fix_slice] = ubg[tr.fix_slice] = hold
+    if not moving:
+        lbg[tr.fix_slice] = ubg[tr.fix_slice] = 0.0
     return lbg, ubg
 
 
 def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: str,
                  opts: dict[str, Any], stages: list[dict[str, Any]],
                  progress: Progress | None, warm: Plan | None,
-                 cap: int) -> tuple[Any, FloatArray | None]:
+                 cap: int) -> tuple[Any, bool]:
     """The mesh's first NLP: joints moving (if the method says so), else held; from the
-    warm plan or the guess; with c1_states, a C0 pass then the full NLP warm from it.
-    (solution, the split rows' held values or None for moving joints)."""
+    warm plan or the guess; with c1_states, a C0 pass then the full NLP warm from it."""
     # Each attempt but the last stops at ``cap`` iterations: a failed one costs at most
     # that, not the 1000-iteration limit (96 s on a 15 x 5 HeLion mesh).
-    held = np.zeros(tr.fix_slice.stop - tr.fix_slice.start)  # at the transcription's split
-    attempts: list[tuple[str, FloatArray | None, Any, dict[str, Any]]] = []
+    attempts: list[tuple[str, bool, Any, dict[str, Any]]] = []
     point = warm_start(tr, warm) if warm is not None else None
     warm_opts = {**opts, **WARM_POINT_OPTIONS} if plugin == "ipopt" else opts
     if method.moving_mesh:
         # the joints free first: the switches of a bang-bang plan move with the mesh, and
         # held joints left t_f 1-1.5 % above the moving ones' on a HeLion hop (2026-12-22)
         if point is not None:
-            attempts.append(("joints moving, warm from the last plan", None, point,
+            attempts.append(("joints moving, warm from the last plan", True, point,
                              _capped(warm_opts, plugin, cap)))
         else:
-            attempts.append(("joints moving", None, tr.w0, _capped(opts, plugin, cap)))
+            attempts.append(("joints moving", True, tr.w0, _capped(opts, plugin, cap)))
     if point is not None:
-        attempts.append(("joints held at the last plan's", held, tr.w0,
+        attempts.append(("joints held at the last plan's", False, tr.w0,
                          _capped(opts, plugin, cap)))
         # capped too: the refinement starts the mesh afresh from the guess after it
-        attempts.append(("joints held, warm from the last plan", held, point,
+        attempts.append(("joints held, warm from the last plan", False, point,
                          _capped(warm_opts, plugin, cap)))
     else:
-        attempts.append(("joints held", held, tr.w0, opts))
-    for name, hold, x0, o in attempts:
-        sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, hold, x0)
+        attempts.append(("joints held", False, tr.w0, opts))
+    for name, moving, x0, o in attempts:
+        sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, moving, x0)
         report = stages[-1]
         if (report["success"] and warm is not None and worse_than(report["tf_s"], warm)
                 and certified(warm, method)):
@@ -516,15 +505,15 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
             if progress is not None:
                 progress(f"  rejected: {report['rejected']}")
         if report["success"]:
-            return sol, hold
+            return sol, moving
     raise not_converged(method, f"on {problem.name}, mesh {tr.method.mesh.describe()}"
                         if tr.method.mesh else f"on {problem.name}", stages)
 
 
 def _solve_c0_c1(name: str, tr: Transcription, plugin: str, opts: dict[str, Any],
                  base_opts: dict[str, Any], stages: list[dict[str, Any]],
-                 progress: Progress | None, hold: FloatArray | None, x0: Any) -> Any:
-    lbg, ubg = _bounds(tr, hold)
+                 progress: Progress | None, moving: bool, x0: Any) -> Any:
+    lbg, ubg = _bounds(tr, moving)
     if not (tr.c0_mask.size and not tr.c0_mask.all()):
         sol, report = run_stage(name, tr, tr.nlp, plugin, opts, lbg, ubg, progress, x0)
         stages.append(report)

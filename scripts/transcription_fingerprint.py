@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable
-from dataclasses import asdict, is_dataclass
+from dataclasses import asdict
 from typing import Any
 
 import casadi as ca
@@ -28,7 +28,7 @@ from planner.examples import example
 from planner.models.point_mass import PointMassModel
 from planner.problem import Mesh, Method, Problem, VerticalCylinder, Waypoint, hover_to_hover
 from planner.solve import _fractions
-from planner.transcription import Transcription
+from planner.transcription import NodeValues, Transcription
 
 
 def _example(name: str, mesh: Mesh, **method: Any) -> tuple[Problem, Method]:
@@ -95,10 +95,9 @@ def _checks(tr: Transcription, seed: int) -> list[np.ndarray]:
     return out
 
 
-def _values(v: Any) -> dict[str, np.ndarray]:
-    """decode's node values as arrays by name (a dict or a dataclass of them)."""
-    items = asdict(v) if is_dataclass(v) and not isinstance(v, type) else dict(v)
-    return {k: np.asarray(x, dtype=float) for k, x in items.items() if x is not None}
+def _values(v: NodeValues) -> dict[str, np.ndarray]:
+    """decode's node values as arrays by name."""
+    return {k: np.asarray(x, dtype=float) for k, x in asdict(v).items() if x is not None}
 
 
 def fingerprint(tr: Transcription, tag: str, seed: int) -> dict[str, np.ndarray]:

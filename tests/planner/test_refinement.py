@@ -260,3 +260,22 @@ def test_a_finer_mesh_that_confirms_t_f_but_fails_its_exchange_leaves_the_last_p
     assert plan.solver["dense_max_excess"] <= 0.01
     assert validate_plan(plan)["verdict"]["valid"]
 
+
+
+def test_a_plan_s_rk_deviation_is_integrated_once(monkeypatch):
+    # the refinement asks for the last plan's at every failed round, rejection and
+    # settling check: one integration per plan, a new plan its own
+    import planner.validate
+    from planner.plan import load_plan
+    from planner.solve import _rk_deviation_m
+    from tests.conftest import PAPER2_PLAN
+
+    calls = []
+    real = planner.validate.rk_deviation
+    monkeypatch.setattr(planner.validate, "rk_deviation",
+                        lambda plan, model: calls.append(plan) or real(plan, model))
+    plan = load_plan(PAPER2_PLAN)
+    first = _rk_deviation_m(plan)
+    assert first is not None and _rk_deviation_m(plan) == first and len(calls) == 1
+    _rk_deviation_m(plan.replace())
+    assert len(calls) == 2
