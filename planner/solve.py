@@ -170,31 +170,42 @@ def solve(problem: Problem, method: Method | None = None,
             # the joints could not move on this mesh: hold them on the finer ones too
             # rather than spend ATTEMPT_ITERATIONS on each
             method = replace(method, moving_mesh=False)
+        why: str | None = None  # why this mesh's plan is no step of the refinement
         if best is not None:
-            change = plan.tf_s / best.tf_s - 1.0
-            history[-1]["tf_change"] = change
-        last, best = best, plan
-        if (not math.isnan(change) and abs(change) <= method.tolerances.tf_change
-                and last is not None and _dense_over(plan, method)
-                and not _dense_over(last, method)):
-            # the finer mesh confirms the last mesh's t_f but its exchange failed, so
-            # its plan exceeds a bound between nodes: the last, certified plan stands
-            # (paper-2's 22 x 5: a failed second round left 2.17 %, where 16 x 5 held
-            # 0.49 % at a t_f 0.001 % away; 2026-12-25)
-            history[-1]["kept_previous"] = (f"dense {100 * _dense(plan):.2f} % here; the "
-                                            f"last mesh's plan kept")
-            best = last
-        if not math.isnan(change) and abs(change) <= method.tolerances.tf_change:
-            # t_f has settled; refine on while the exact model flies off the path (the
-            # dense rows hold by the exchange; the RK check is the other tolerance)
-            rk = _rk_deviation_m(best)
-            history[-1]["rk_m"] = rk
-            if rk is None or rk <= method.tolerances.rk_m or best is last:
-                break  # (a kept plan's finer mesh was solved already)
-            if progress is not None:
-                progress(f"  t_f settled, but the exact model is {100 * rk:.1f} cm off the "
-                         f"path (> {100 * method.tolerances.rk_m:g} cm): refining on")
-        mesh, fractions = refined_mesh(problem, best)
+            here = plan.tf_s / best.tf_s - 1.0
+            history[-1]["tf_change"] = here
+            why = not_taken(plan, best, method)
+            if why is not None:
+                history[-1]["not_taken"] = why
+                if progress is not None:
+                    progress(f"  {why}")
+            else:
+                change = here
+        if why is None:
+            last, best = best, plan
+            if (not math.isnan(change) and abs(change) <= method.tolerances.tf_change
+                    and last is not None and _dense_over(plan, method)
+                    and not _dense_over(last, method)):
+                # the finer mesh confirms the last mesh's t_f but its exchange failed, so
+                # its plan exceeds a bound between nodes: the last, certified plan stands
+                # (paper-2's 22 x 5: a failed second round left 2.17 %, where 16 x 5 held
+                # 0.49 % at a t_f 0.001 % away; 2026-12-25)
+                history[-1]["kept_previous"] = (f"dense {100 * _dense(plan):.2f} % here; the "
+                                                f"last mesh's plan kept")
+                best = last
+            if not math.isnan(change) and abs(change) <= method.tolerances.tf_change:
+                # t_f has settled; refine on while the exact model flies off the path (the
+                # dense rows hold by the exchange; the RK check is the other tolerance)
+                rk = _rk_deviation_m(best)
+                history[-1]["rk_m"] = rk
+                if rk is None or rk <= method.tolerances.rk_m or best is last:
+                    break  # (a kept plan's finer mesh was solved already)
+                if progress is not None:
+                    progress(f"  t_f settled, but the exact model is {100 * rk:.1f} cm off the "
+                             f"path (> {100 * method.tolerances.rk_m:g} cm): refining on")
+        # from the last plan, or from this mesh's if it was not taken (it is finer)
+        mesh, fractions = refined_mesh(problem, plan if why is not None or best is None
+                                       else best)
         if mesh.node_count > method.max_nodes:
             history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                             "failed": f"over max_nodes {method.max_nodes}"})
@@ -401,6 +412,22 @@ def solve_on_mesh(problem: Problem, method: Method, progress: Progress | None = 
     solver["dense_max_excess"] = max((float(np.max(v, initial=0.0)) for v in each.values()),
                                      default=0.0)
     return plan.replace(solver=solver)
+
+
+def not_taken(plan: Plan, best: Plan, method: Method) -> str | None:
+    """Why a finer mesh's ``plan`` is no step of the refinement after ``best`` (None: it
+    is): its exchange failed, so it exceeds a bound between nodes where ``best`` does
+    not, and its t_f does not confirm ``best``'s (then :func:`solve` keeps ``best`` and
+    stops). The next mesh is refined from ``plan`` but starts from ``best`` and is
+    compared with it: a HeLion hop's 10 x 5 left J 31466 % over between nodes at a t_f
+    0.28 % below 7 x 5's, and 14 x 5, warm from it and compared with it, failed its
+    attempts and did not settle (2026-12-25)."""
+    if abs(plan.tf_s / best.tf_s - 1.0) <= method.tolerances.tf_change:
+        return None
+    if not _dense_over(plan, method) or _dense_over(best, method):
+        return None
+    return (f"dense {100 * _dense(plan):.2f} % between nodes (its exchange failed): the "
+            f"last mesh's plan kept")
 
 
 def _confirms(last: Plan | None, method: Method) -> Callable[[float], bool] | None:

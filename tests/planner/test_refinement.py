@@ -262,6 +262,42 @@ def test_a_finer_mesh_that_confirms_t_f_but_fails_its_exchange_leaves_the_last_p
 
 
 
+def test_a_finer_mesh_whose_exchange_fails_is_no_step_and_the_next_is_compared_with_the_last(
+        monkeypatch):
+    # the whole self-refinement, with the second mesh's exchange made to fail (warm rounds
+    # held to 1 iteration, the restarts to a few milliseconds, as a HeLion hop's 10 x 5
+    # failed on 2026-12-25): that mesh's plan, over its bounds between nodes at a t_f that
+    # does not confirm the first's, is not taken; the third mesh is refined from it, starts
+    # from the first mesh's plan and is compared with it
+    import planner.solve as solve_module
+    from planner.verdict import Tolerances
+
+    real = solve_module.solve_on_mesh
+    meshes: list[str] = []
+    knobs = {"WARM_ROUND_ITERATIONS": 1, "FROM_GUESS_MIN_S": 1e-3, "FROM_GUESS_MAX_S": 1e-3}
+    original = {k: getattr(solve_module, k) for k in knobs}
+
+    def second_mesh_fails_its_exchange(problem, method, *args, **kwargs):
+        meshes.append(method.mesh.describe())
+        for k, v in (knobs if len(meshes) == 2 else original).items():
+            monkeypatch.setattr(solve_module, k, v)
+        return real(problem, method, *args, **kwargs)
+
+    monkeypatch.setattr(solve_module, "solve_on_mesh", second_mesh_fails_its_exchange)
+    problem = point_mass_problem(distance_m=20.0, obstacles=(Sphere((10.0, 0.3, -10.0), 1.0),))
+    lines: list[str] = []
+    # t_f tolerance 0.02 %: the second mesh (-0.04 %) does not confirm the first, the
+    # third (-0.008 % from the first, +0.03 % from the second) does
+    plan = solve(problem, Method(tolerances=Tolerances(tf_change=2e-4)), progress=lines.append)
+    first, second, third, *_ = plan.solver["refinement"]["meshes"]
+    assert "its exchange failed" in second["not_taken"], second
+    assert second["dense_max_excess"] > 0.01
+    assert any("the last mesh's plan kept" in line for line in lines)
+    assert third["nodes"] > second["nodes"]  # refined from the mesh not taken
+    assert third["tf_change"] == pytest.approx(third["tf_s"] / first["tf_s"] - 1.0)
+    assert "not_taken" not in third
+    assert validate_plan(plan)["verdict"]["valid"]
+
 def test_a_plan_s_rk_deviation_is_integrated_once(monkeypatch):
     # the refinement asks for the last plan's at every failed round, rejection and
     # settling check: one integration per plan, a new plan its own
