@@ -203,9 +203,9 @@ def solve(problem: Problem, method: Method | None = None,
                 if progress is not None:
                     progress(f"  t_f settled, but the exact model is {100 * rk:.1f} cm off the "
                              f"path (> {100 * method.tolerances.rk_m:g} cm): refining on")
-        # from the last plan, or from this mesh's if it was not taken (it is finer)
-        mesh, fractions = refined_mesh(problem, plan if why is not None or best is None
-                                       else best)
+        # from this mesh's plan: the one just taken (a kept plan stopped above), or the
+        # one not taken, which is the finer
+        mesh, fractions = refined_mesh(problem, plan)
         if mesh.node_count > method.max_nodes:
             history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                             "failed": f"over max_nodes {method.max_nodes}"})

@@ -261,7 +261,6 @@ def test_a_finer_mesh_that_confirms_t_f_but_fails_its_exchange_leaves_the_last_p
     assert validate_plan(plan)["verdict"]["valid"]
 
 
-
 def test_a_finer_mesh_whose_exchange_fails_is_no_step_and_the_next_is_compared_with_the_last(
         monkeypatch):
     # the whole self-refinement, with the second mesh's exchange made to fail (warm rounds
