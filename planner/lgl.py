@@ -170,3 +170,12 @@ def evaluate(tau: ArrayLike, values: ArrayLike, at: ArrayLike, derivative: int =
         for _ in range(derivative):
             f = d @ f
     return np.asarray(interpolation_matrix(x, at) @ f, dtype=float)
+
+
+def top_mode_row(n: int) -> FloatArray:
+    """The row r with r @ values = the coefficient of L_n in the degree-n polynomial
+    through ``values`` at the LGL nodes (the last row of the inverse Legendre
+    Vandermonde matrix): the element's highest, most oscillating mode."""
+    tau = nodes(n)
+    vander = np.column_stack([_legendre_and_derivative(j, tau)[0] for j in range(n + 1)])
+    return np.asarray(np.linalg.inv(vander)[-1], dtype=float)

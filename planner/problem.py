@@ -377,6 +377,8 @@ class Method:
     continuous_controls: bool | None = None  # None: continuous iff control rates bounded
     kink_weight: float = _opt(0.0, "objective price per (m/s)^2 of position-derivative "
                                    "jump at element joints (Galerkin)")
+    modal_weight: float = _opt(0.0, "objective price on each element's highest Legendre "
+                                    "mode of the scaled states (damps wiggle between nodes)")
     c1_states: tuple[str, ...] = _opt((), "states whose time derivative is also continuous "
                                           "at element joints (comma-separated; two passes)")
     c1_controls: bool = _opt(False, "control slopes continuous at joints too (needs "
@@ -415,6 +417,8 @@ class Method:
                 raise PlanningInputError(f"{key} must be > 0, got {value}")
         if not (self.kink_weight >= 0 and math.isfinite(self.kink_weight)):
             raise PlanningInputError(f"kink_weight must be >= 0, got {self.kink_weight}")
+        if not (self.modal_weight >= 0 and math.isfinite(self.modal_weight)):
+            raise PlanningInputError(f"modal_weight must be >= 0, got {self.modal_weight}")
         if not self.exchange_threshold > 0:
             raise PlanningInputError(f"exchange_threshold must be > 0, got "
                                      f"{self.exchange_threshold}")

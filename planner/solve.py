@@ -82,6 +82,10 @@ FALLBACK_DENSE_POINTS = 3
 # 10 x 5 to 20 x 5). paper-2's 22 x 5 from the guess stopped at 44.5 s after 18.88 s
 # on 16 x 5, and the refinement spent two more meshes climbing back (2026-12-25).
 WORSE_THAN_LAST = 0.10
+# ... and this much above is rejected even against an uncertified last plan: a HeLion
+# hop's 15 x 5, held warm from the 8 x 5 plan at 12.05 s, stopped at IPOPT's acceptable
+# level at 400.67 s (2026-12-25)
+FAR_WORSE_THAN_LAST = 0.5
 # A failed warm round's restart from the guess may take this many times the warm round's
 # seconds per iteration, over ATTEMPT_ITERATIONS, at least FROM_GUESS_MIN_S (IPOPT's
 # max_wall_time, checked once per iteration). From the guess, the check-point rows make
@@ -156,7 +160,7 @@ def solve(problem: Problem, method: Method | None = None,
                 history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                                 "failed": f"{err}; from the guess too: {err2}"})
                 break
-            if worse_than(plan.tf_s, best) and certified(best, method):
+            if rejected_against(plan.tf_s, best, method):
                 history.append({"mesh": mesh.describe(), "nodes": mesh.node_count,
                                 "failed": f"{err}; from the guess: t_f {plan.tf_s:.4f} s, "
                                           f"another local optimum than the last mesh's "
@@ -446,6 +450,13 @@ def _restart_budget_s(paced_by: dict[str, Any]) -> float:
                                      FROM_GUESS_PACE * pace_s * ATTEMPT_ITERATIONS))
 
 
+def rejected_against(tf_s: float, last: Plan, method: Method) -> bool:
+    """Whether a finer mesh's ``tf_s`` is another local optimum than ``last``'s, not its
+    refinement: WORSE_THAN_LAST above a certified plan, FAR_WORSE_THAN_LAST above any."""
+    return ((worse_than(tf_s, last) and certified(last, method))
+            or tf_s > last.tf_s * (1.0 + FAR_WORSE_THAN_LAST))
+
+
 def worse_than(tf_s: float, last: Plan) -> bool:
     """Whether a finer mesh's ``tf_s`` is another, worse local optimum than ``last``'s."""
     return tf_s > last.tf_s * (1.0 + WORSE_THAN_LAST)
@@ -523,12 +534,12 @@ def _first_solve(problem: Problem, method: Method, tr: Transcription, plugin: st
     for name, moving, x0, o in attempts:
         sol = _solve_c0_c1(name, tr, plugin, o, opts, stages, progress, moving, x0)
         report = stages[-1]
-        if (report["success"] and warm is not None and worse_than(report["tf_s"], warm)
-                and certified(warm, method)):
+        if (report["success"] and warm is not None
+                and rejected_against(report["tf_s"], warm, method)):
             report["success"] = False
-            report["rejected"] = (f"t_f {report['tf_s']:.4f} s more than "
-                                  f"{100 * WORSE_THAN_LAST:g} % above the last mesh's "
-                                  f"{warm.tf_s:.4f} s: another local optimum")
+            report["rejected"] = (f"t_f {report['tf_s']:.4f} s, "
+                                  f"{100 * (report['tf_s'] / warm.tf_s - 1):.0f} % above the "
+                                  f"last mesh's {warm.tf_s:.4f} s: another local optimum")
             if progress is not None:
                 progress(f"  rejected: {report['rejected']}")
         if report["success"]:

@@ -234,9 +234,10 @@ def test_restart_budgets_follow_the_failed_stage_s_pace_within_their_limits():
 def test_a_finer_mesh_that_confirms_t_f_but_fails_its_exchange_leaves_the_last_plan(
         monkeypatch):
     # the whole self-refinement: the first mesh solves and holds its bounds; from the
-    # second on, warm exchange rounds are held to 1 iteration, so the finer mesh's
-    # exchange fails; its t_f within the (widened) t_f tolerance confirms the first's,
-    # so the first mesh's certified plan is the answer, and the history says so
+    # second on, warm exchange rounds are held to 1 iteration and their restarts to a
+    # millisecond, so the finer mesh's exchange fails; its t_f within the (widened) t_f
+    # tolerance confirms the first's, so the first mesh's certified plan is the answer,
+    # and the history says so
     import planner.solve as solve_module
     from planner.verdict import Tolerances
 
@@ -247,6 +248,8 @@ def test_a_finer_mesh_that_confirms_t_f_but_fails_its_exchange_leaves_the_last_p
         meshes.append(method.mesh.describe())
         if len(meshes) >= 2:
             monkeypatch.setattr(solve_module, "WARM_ROUND_ITERATIONS", 1)
+            monkeypatch.setattr(solve_module, "FROM_GUESS_MIN_S", 1e-3)
+            monkeypatch.setattr(solve_module, "FROM_GUESS_MAX_S", 1e-3)
         return real(problem, method, *args, **kwargs)
 
     monkeypatch.setattr(solve_module, "solve_on_mesh", second_mesh_fails_its_exchange)
