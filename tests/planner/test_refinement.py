@@ -317,3 +317,19 @@ def test_a_plan_s_rk_deviation_is_integrated_once(monkeypatch):
     assert first is not None and _rk_deviation_m(plan) == first and len(calls) == 1
     _rk_deviation_m(plan.replace())
     assert len(calls) == 2
+
+
+def test_a_finer_mesh_far_above_any_last_plan_is_another_optimum(self_refined):
+    # 10 % above a certified plan, 50 % above any (an uncertified one: here by a dense
+    # tolerance it does not meet); a HeLion hop's 15 x 5 had stopped at IPOPT's
+    # acceptable level 33x above its 8 x 5 plan (2026-12-25)
+    from planner.solve import certified, rejected_against
+    from planner.verdict import Tolerances
+
+    plan = self_refined
+    strict = Method(tolerances=Tolerances(dense_excess=1e-9))
+    assert certified(plan, Method()) and not certified(plan, strict)
+    assert rejected_against(1.2 * plan.tf_s, plan, Method())
+    assert not rejected_against(1.2 * plan.tf_s, plan, strict)
+    assert rejected_against(1.6 * plan.tf_s, plan, strict)
+    assert not rejected_against(1.01 * plan.tf_s, plan, Method())

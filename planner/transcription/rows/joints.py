@@ -68,8 +68,9 @@ def kink_price(ctx: RowContext) -> Any:
 
 def modal_price(ctx: RowContext) -> Any:
     """The objective's term on each element's highest Legendre mode of the scaled states
-    (their coefficient squared, times the element's share of t_f): a damper on the
-    wiggle between nodes that the rows at the nodes leave free."""
+    (their coefficient squared, times the element's share of t_f in the mesh, a
+    constant): a damper on the wiggle between nodes that the rows at the nodes leave
+    free."""
     weight = ctx.method.modal_weight
     if not weight > 0:
         return ca.DM(0.0)
