@@ -82,9 +82,9 @@ FALLBACK_DENSE_POINTS = 3
 # 10 x 5 to 20 x 5). paper-2's 22 x 5 from the guess stopped at 44.5 s after 18.88 s
 # on 16 x 5, and the refinement spent two more meshes climbing back (2026-12-25).
 WORSE_THAN_LAST = 0.10
-# ... and this much above is rejected even against an uncertified last plan: a HeLion
-# hop's 15 x 5, held warm from the 8 x 5 plan at 12.05 s, stopped at IPOPT's acceptable
-# level at 400.67 s (2026-12-25)
+# ... and this much above is rejected even against an uncertified last plan: five
+# corpus HeLion hops at 4cdb7ac took such optima, held at the last plan's joints from
+# the guess (c28: 1580 s, IPOPT's acceptable level, after 13.86 s; 2026-12-25)
 FAR_WORSE_THAN_LAST = 0.5
 # A failed warm round's restart from the guess may take this many times the warm round's
 # seconds per iteration, over ATTEMPT_ITERATIONS, at least FROM_GUESS_MIN_S (IPOPT's

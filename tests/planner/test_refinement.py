@@ -321,8 +321,8 @@ def test_a_plan_s_rk_deviation_is_integrated_once(monkeypatch):
 
 def test_a_finer_mesh_far_above_any_last_plan_is_another_optimum(self_refined):
     # 10 % above a certified plan, 50 % above any (an uncertified one: here by a dense
-    # tolerance it does not meet); a HeLion hop's 15 x 5 had stopped at IPOPT's
-    # acceptable level 33x above its 8 x 5 plan (2026-12-25)
+    # tolerance it does not meet); a corpus HeLion hop's 20 x 5 had stopped at IPOPT's
+    # acceptable level 114x above its last plan (2026-12-25)
     from planner.solve import certified, rejected_against
     from planner.verdict import Tolerances
 
