@@ -453,13 +453,8 @@ def _restart_budget_s(paced_by: dict[str, Any]) -> float:
 def rejected_against(tf_s: float, last: Plan, method: Method) -> bool:
     """Whether a finer mesh's ``tf_s`` is another local optimum than ``last``'s, not its
     refinement: WORSE_THAN_LAST above a certified plan, FAR_WORSE_THAN_LAST above any."""
-    return ((worse_than(tf_s, last) and certified(last, method))
+    return ((tf_s > last.tf_s * (1.0 + WORSE_THAN_LAST) and certified(last, method))
             or tf_s > last.tf_s * (1.0 + FAR_WORSE_THAN_LAST))
-
-
-def worse_than(tf_s: float, last: Plan) -> bool:
-    """Whether a finer mesh's ``tf_s`` is another, worse local optimum than ``last``'s."""
-    return tf_s > last.tf_s * (1.0 + WORSE_THAN_LAST)
 
 
 def certified(plan: Plan, method: Method) -> bool:

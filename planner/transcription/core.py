@@ -31,6 +31,7 @@ from planner.transcription.rows import (
     dynamics,
     joints,
     kinematics,
+    modal,
     obstacles,
     point_at,
     timing,
@@ -133,7 +134,7 @@ class Transcription:
               *point_at.at_nodes(ctx), *between.at_check_points(ctx, mm, "between nodes"),
               *waypoints.waypoint_rows(ctx)]
         c1_rows = [*joints.c1_state_rows(ctx, c1), *joints.control_slopes(ctx)]
-        self._objective = u.tf / self.st + joints.kink_price(ctx) + joints.modal_price(ctx)
+        self._objective = u.tf / self.st + joints.kink_price(ctx) + modal.modal_price(ctx)
         self._groups: list[list[RowBlock]] = [
             c0, c1_rows, *(between.exchange_round(ctx, r, pts) for r, pts in enumerate(checks))]
         start = sum(b.count for b in c0[:c0.index(split)])

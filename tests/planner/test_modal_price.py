@@ -34,6 +34,7 @@ def test_the_objective_is_t_f_plus_the_price_on_each_element_s_top_mode():
     mesh = Mesh.of_degrees([5, 4, 6, 5])
     plain = Transcription(problem, Method(mesh=mesh), None)
     priced = Transcription(problem, Method(mesh=mesh, modal_weight=0.3), None)
+
     def objective(tr):
         return float(ca.Function("f", [tr.w], [tr.nlp["f"]])(tr.w0))
 

@@ -7,7 +7,6 @@ from typing import Any
 
 import casadi as ca
 
-from planner.lgl import top_mode_row
 from planner.problem import Method, PlanningInputError, Problem
 from planner.transcription.rows.base import RowBlock, RowContext, rows
 
@@ -64,23 +63,6 @@ def kink_price(ctx: RowContext) -> Any:
     # (README, Planner): a small quadratic price on the jumps (m/s) picks, among
     # nearly-equal-time plans, the one that does not zig-zag.
     return ctx.method.kink_weight * ca.sum2(ca.sum1(_joint_jumps(ctx, ctx.u.X[0:3, :]) ** 2))
-
-
-def modal_price(ctx: RowContext) -> Any:
-    """The objective's term on each element's highest Legendre mode of the scaled states
-    (their coefficient squared, times the element's share of t_f in the mesh, a
-    constant): a damper on the wiggle between nodes that the rows at the nodes leave
-    free."""
-    weight = ctx.method.modal_weight
-    if not weight > 0:
-        return ca.DM(0.0)
-    mm = ctx.mm
-    total: Any = ca.DM(0.0)
-    for k, nodes in enumerate(mm.element_nodes):
-        row = ca.DM(top_mode_row(int(mm.degrees[k]))).T  # (1, n + 1)
-        coeff = row @ ctx.u.Xi[:, [int(i) for i in nodes]].T  # (1, nx)
-        total += float(mm.fractions[k]) * ca.sumsqr(coeff)
-    return weight * total
 
 
 def c1_state_rows(ctx: RowContext, c1: list[int]) -> list[RowBlock]:
